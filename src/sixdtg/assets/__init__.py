@@ -1,0 +1,1 @@
+"""Object assets: meshes, stable object-level grasps, and object-level task labels."""

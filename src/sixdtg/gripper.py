@@ -1,0 +1,262 @@
+"""The Franka Panda gripper in the ACRONYM convention, and every conversion of a grasp pose.
+
+Convention (ACRONYM, also Contact-GraspNet): a grasp is ``T_obj_gripper`` (4, 4) float64, the gripper
+frame in the object (or world, or camera) frame.
+
+* +z is the approach (palm to fingertips), +x the closing/baseline direction, y = z x x.
+* The origin is at the gripper base on the axis. Fingertips are at z = 0.1122 m and the finger-pad
+  centre, which we call the **grasp point**, at z = ``GRIPPER_DEPTH`` = 0.1034 m.
+* The gripper is symmetric under a rotation of pi about z: ``T`` and ``flip(T)`` are the same grasp.
+
+Units are metres. Functions take stacked arrays ``(N, 4, 4)`` and return stacked arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from sixdtg.errors import InputError
+
+GRIPPER_DEPTH = 0.1034
+"""Distance (m) from the gripper origin to the finger-pad centre along the approach."""
+FINGERTIP_Z = 0.1122
+MAX_WIDTH = 0.08
+"""Maximum opening (m) between the finger inner faces."""
+FINGER_INNER_X = 0.0399
+FINGER_THICKNESS_X = 0.0664 - 0.0399
+FINGER_HALF_Y = 0.0105
+FINGER_Z = (0.0585, 0.1122)
+PALM_BOUNDS = np.array([[-0.1004, -0.0316, -0.0259], [0.104, 0.0316, 0.066]])
+GRASPNET_HEIGHT = 0.02
+"""GraspNet-1Billion's default finger height (m), written into converted rows."""
+
+CONTROL_POINTS = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.05269, -6e-5, 0.07527],
+        [-0.05269, 6e-5, 0.07527],
+        [0.05269, -6e-5, 0.10527],
+        [-0.05269, 6e-5, 0.10527],
+    ]
+)
+"""(5, 3) float: Contact-GraspNet's control points in the gripper frame (m)."""
+
+_RZ_PI = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def _as_stack(T, name="transforms") -> tuple[np.ndarray, bool]:
+    T = np.asarray(T, dtype=np.float64)
+    single = T.ndim == 2
+    if single:
+        T = T[None]
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise InputError(f"{name} has shape {T.shape}, expected (N, 4, 4) or (4, 4)")
+    return T, single
+
+
+def flip(T: np.ndarray) -> np.ndarray:
+    """The same physical grasp rotated by pi about its approach: ``T @ Rz(pi)``. (N,4,4) -> (N,4,4)."""
+    return np.asarray(T, dtype=np.float64) @ _RZ_PI
+
+
+def collision_boxes(opening: float = MAX_WIDTH) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Palm, left finger and right finger as axis-aligned boxes in the gripper frame.
+
+    Returns a list of 3 ``(extents (3,), centre (3,))`` pairs (m). At ``opening`` w the finger inner
+    faces sit at x = +-w/2 scaled so that the full 0.08 m opening puts them at ACRONYM's +-0.0399.
+    """
+    if not 0.0 <= opening <= MAX_WIDTH + 1e-9:
+        raise InputError(f"gripper opening {opening} m is outside [0, {MAX_WIDTH}]")
+    lo, hi = PALM_BOUNDS
+    boxes = [(hi - lo, (hi + lo) / 2)]
+    inner = FINGER_INNER_X * opening / MAX_WIDTH
+    ext = np.array([FINGER_THICKNESS_X, 2 * FINGER_HALF_Y, FINGER_Z[1] - FINGER_Z[0]])
+    zc = (FINGER_Z[0] + FINGER_Z[1]) / 2
+    for s in (1.0, -1.0):
+        boxes.append((ext.copy(), np.array([s * (inner + FINGER_THICKNESS_X / 2), 0.0, zc])))
+    return boxes
+
+
+def control_points(T: np.ndarray, symmetric: bool = False) -> np.ndarray:
+    """Control points of grasps ``T`` (N,4,4) in the parent frame: (N, 5, 3) float64.
+
+    ``symmetric=True`` returns the points of the flipped grasp (fingers swapped).
+    """
+    T, _ = _as_stack(T)
+    pts = CONTROL_POINTS.copy()
+    if symmetric:
+        pts = pts @ _RZ_PI[:3, :3].T
+    return np.einsum("nij,pj->npi", T[:, :3, :3], pts) + T[:, None, :3, 3]
+
+
+def control_point_distance(T_pred: np.ndarray, T_gt: np.ndarray) -> np.ndarray:
+    """Mean control-point distance (m) between every prediction and ground truth, min over the flip.
+
+    T_pred (N,4,4), T_gt (M,4,4) -> (N, M) float64.
+    """
+    p = control_points(T_pred)
+    g = control_points(T_gt)
+    gf = control_points(T_gt, symmetric=True)
+    d = np.linalg.norm(p[:, None] - g[None], axis=-1).mean(-1)
+    df = np.linalg.norm(p[:, None] - gf[None], axis=-1).mean(-1)
+    return np.minimum(d, df)
+
+
+def from_grasp_point(point, approach, baseline) -> np.ndarray:
+    """Grasps from grasp points (finger-pad centres), approach and baseline directions.
+
+    point, approach, baseline: (N, 3). The baseline is orthonormalised against the approach
+    (Gram-Schmidt). Returns (N, 4, 4) with R = [b, a x b, a] and t = point - GRIPPER_DEPTH * a.
+    """
+    point = np.atleast_2d(np.asarray(point, dtype=np.float64))
+    a = np.atleast_2d(np.asarray(approach, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(baseline, dtype=np.float64))
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b - (b * a).sum(-1, keepdims=True) * a
+    nb = np.linalg.norm(b, axis=-1, keepdims=True)
+    if np.any(nb < 1e-9):
+        raise InputError("baseline is parallel to approach for some grasps")
+    b = b / nb
+    T = np.zeros((len(point), 4, 4))
+    T[:, :3, 0] = b
+    T[:, :3, 1] = np.cross(a, b)
+    T[:, :3, 2] = a
+    T[:, :3, 3] = point - GRIPPER_DEPTH * a
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def to_grasp_point(T) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`from_grasp_point`: (point, approach, baseline), each (N, 3)."""
+    T, _ = _as_stack(T)
+    a = T[:, :3, 2]
+    return T[:, :3, 3] + GRIPPER_DEPTH * a, a.copy(), T[:, :3, 0].copy()
+
+
+def from_contact(contact, approach, baseline, width) -> np.ndarray:
+    """Contact-GraspNet's grasp from one contact point: t = c + (w/2) b - GRIPPER_DEPTH a. (N,4,4)."""
+    contact = np.atleast_2d(np.asarray(contact, dtype=np.float64))
+    b = np.atleast_2d(np.asarray(baseline, dtype=np.float64))
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    w = np.asarray(width, dtype=np.float64).reshape(-1, 1)
+    return from_grasp_point(contact + 0.5 * w * b, approach, b)
+
+
+def to_contact(T, width) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`from_contact`: (contact, approach, baseline), each (N, 3)."""
+    p, a, b = to_grasp_point(T)
+    w = np.asarray(width, dtype=np.float64).reshape(-1, 1)
+    return p - 0.5 * w * b, a, b
+
+
+# GraspNet-1Billion: x = approach, y = closing, z = x cross y; translation at the grasp centre, with the
+# fingertips ``depth`` ahead of it. R_ours = R_gn @ _GN_TO_OURS.
+_GN_TO_OURS = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def to_graspnet(T, width, score=None, object_id=-1) -> np.ndarray:
+    """GraspNet-1Billion rows (N, 17): [score, width, height, depth, R (9, row-major), t (3), object_id].
+
+    The translation is our grasp point and ``depth`` = fingertip - pad centre (0.0088 m), so the
+    fingertips coincide in both conventions.
+    """
+    T, _ = _as_stack(T)
+    n = len(T)
+    rows = np.zeros((n, 17))
+    rows[:, 0] = 1.0 if score is None else np.broadcast_to(np.asarray(score, dtype=np.float64), (n,))
+    rows[:, 1] = np.broadcast_to(np.asarray(width, dtype=np.float64), (n,))
+    rows[:, 2] = GRASPNET_HEIGHT
+    rows[:, 3] = FINGERTIP_Z - GRIPPER_DEPTH
+    R_gn = T[:, :3, :3] @ _GN_TO_OURS.T
+    rows[:, 4:13] = R_gn.reshape(n, 9)
+    p, _, _ = to_grasp_point(T)
+    rows[:, 13:16] = p
+    rows[:, 16] = np.broadcast_to(np.asarray(object_id, dtype=np.float64), (n,))
+    return rows
+
+
+def from_graspnet(rows) -> dict[str, np.ndarray]:
+    """Parse GraspNet-1Billion rows (N, 17) into ``transforms`` (N,4,4), ``widths``, ``scores``, ``object_ids``."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != 17:
+        raise InputError(f"GraspNet rows have shape {rows.shape}, expected (N, 17)")
+    n = len(rows)
+    R_gn = rows[:, 4:13].reshape(n, 3, 3)
+    R = R_gn @ _GN_TO_OURS
+    a = R[:, :, 2]
+    tips = rows[:, 13:16] + rows[:, 3:4] * a
+    T = np.zeros((n, 4, 4))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = tips - FINGERTIP_Z * a
+    T[:, 3, 3] = 1.0
+    return {"transforms": T, "widths": rows[:, 1].copy(), "scores": rows[:, 0].copy(),
+            "object_ids": rows[:, 16].astype(np.int64)}
+
+
+def is_rigid(T, atol: float = 1e-4) -> np.ndarray:
+    """(N,) bool: rotation part orthonormal with det +1 and last row [0, 0, 0, 1]."""
+    T, _ = _as_stack(T)
+    R = T[:, :3, :3]
+    ortho = np.abs(R @ R.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2)) < atol
+    det = np.abs(np.linalg.det(R) - 1.0) < atol
+    last = np.abs(T[:, 3] - np.array([0, 0, 0, 1.0])).max(axis=1) < atol
+    return ortho & det & last & np.isfinite(T).all(axis=(1, 2))
+
+
+def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+    """Contact points of grasps on a mesh by ray casting from the finger pads (Contact-GraspNet).
+
+    Rays start at the pad centres (+-0.0399, 0, 0.1034) and point towards each other. A grasp has
+    contacts when both rays hit the mesh within ``max_width``. Returns ``points`` (N, 2, 3) float64
+    (left then right pad; NaN where missed) and ``valid`` (N,) bool.
+    """
+    T, _ = _as_stack(T)
+    n = len(T)
+    pads = np.array([[FINGER_INNER_X, 0, GRIPPER_DEPTH], [-FINGER_INNER_X, 0, GRIPPER_DEPTH]])
+    origins = np.einsum("nij,pj->npi", T[:, :3, :3], pads) + T[:, None, :3, 3]
+    x = T[:, :3, 0]
+    dirs = np.stack([-x, x], axis=1)
+    pts = np.full((n, 2, 3), np.nan)
+    if n == 0:
+        return pts, np.zeros(0, bool)
+    o = origins.reshape(-1, 3)
+    d = dirs.reshape(-1, 3)
+    locs, ray_idx, _ = mesh.ray.intersects_location(o, d, multiple_hits=False)
+    if len(ray_idx):
+        dist = np.linalg.norm(locs - o[ray_idx], axis=1)
+        ok = dist <= max_width
+        flat = pts.reshape(-1, 3)
+        flat[ray_idx[ok]] = locs[ok]
+    valid = np.isfinite(pts).all(axis=(1, 2))
+    return pts, valid
+
+
+def marker_mesh(T=None, width: float = MAX_WIDTH, color=(0, 200, 0, 255), radius: float = 0.002) -> trimesh.Trimesh:
+    """A thin gripper marker (palm bar, stem and two fingers) for drawing a grasp.
+
+    ``T`` (4, 4) places it; ``width`` opens the fingers (m); ``color`` is RGBA uint8.
+    """
+    h = width / 2
+    segs = [
+        ([0, 0, 0], [0, 0, 0.066]),
+        ([-h, 0, 0.066], [h, 0, 0.066]),
+        ([h, 0, 0.066], [h, 0, FINGERTIP_Z]),
+        ([-h, 0, 0.066], [-h, 0, FINGERTIP_Z]),
+    ]
+    parts = [trimesh.creation.cylinder(radius=radius, segment=np.array(s), sections=8) for s in segs]
+    m = trimesh.util.concatenate(parts)
+    if T is not None:
+        m.apply_transform(np.asarray(T, dtype=np.float64))
+    m.visual.face_colors = np.tile(np.asarray(color, dtype=np.uint8), (len(m.faces), 1))
+    return m
+
+
+def markers(T, widths=None, colors=None) -> trimesh.Trimesh:
+    """One mesh with a marker per grasp. T (N,4,4); widths (N,) or None; colors (N,4) uint8 or None."""
+    T, _ = _as_stack(T)
+    if len(T) == 0:
+        return trimesh.Trimesh()
+    widths = np.full(len(T), MAX_WIDTH) if widths is None else np.asarray(widths, dtype=np.float64)
+    colors = np.tile([0, 200, 0, 255], (len(T), 1)) if colors is None else np.asarray(colors)
+    return trimesh.util.concatenate([marker_mesh(t, w, c) for t, w, c in zip(T, widths, colors)])
