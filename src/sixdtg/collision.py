@@ -85,3 +85,70 @@ def gripper_boxes_mesh(T: np.ndarray, opening: float = MAX_WIDTH) -> trimesh.Tri
     m = trimesh.util.concatenate(parts)
     m.apply_transform(np.asarray(T, dtype=np.float64))
     return m
+
+
+# --- independent slow reference (no fcl): used by tests to cross-check the fast path ---------------
+
+_BOX_EDGES = np.array([[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7], [0, 4], [1, 5], [2, 6], [3, 7]])
+
+
+def _segments_hit_aabb(p0: np.ndarray, p1: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(S,) bool: segments p0->p1 (S,3) meet the closed box [-half, half] (slab test)."""
+    d = p1 - p0
+    tmin = np.zeros(len(p0))
+    tmax = np.ones(len(p0))
+    ok = np.ones(len(p0), bool)
+    for k in range(3):
+        small = np.abs(d[:, k]) < 1e-15
+        ok &= ~small | (np.abs(p0[:, k]) <= half[k])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (-half[k] - p0[:, k]) / d[:, k]
+            t2 = (half[k] - p0[:, k]) / d[:, k]
+        lo = np.where(small, -np.inf, np.minimum(t1, t2))
+        hi = np.where(small, np.inf, np.maximum(t1, t2))
+        tmin = np.maximum(tmin, lo)
+        tmax = np.minimum(tmax, hi)
+    return ok & (tmin <= tmax)
+
+
+def _segments_hit_triangles(p0: np.ndarray, p1: np.ndarray, tri: np.ndarray) -> bool:
+    """True if any segment (S,3)->(S,3) crosses any triangle (F,3,3) (Moller-Trumbore, all pairs)."""
+    d = (p1 - p0)[:, None]  # (S,1,3)
+    v0, e1, e2 = tri[None, :, 0], tri[None, :, 1] - tri[None, :, 0], tri[None, :, 2] - tri[None, :, 0]
+    h = np.cross(d, e2)
+    a = (e1 * h).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = 1.0 / a
+        s = p0[:, None] - v0
+        u = f * (s * h).sum(-1)
+        q = np.cross(s, e1)
+        v = f * (d * q).sum(-1)
+        t = f * (e2 * q).sum(-1)
+        hit = (np.abs(a) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+    return bool(hit.any())
+
+
+def naive_gripper_collides(T: np.ndarray, mesh: trimesh.Trimesh, opening: float = MAX_WIDTH) -> bool:
+    """Slow exact test of the gripper boxes at pose T (4,4) against a closed mesh, without fcl.
+
+    A box and a closed surface intersect iff a mesh edge meets the box, a box edge crosses a mesh
+    triangle, or the box lies inside the mesh.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    edges = mesh.edges_unique
+    tris_world = mesh.triangles
+    for ext, c in collision_boxes(opening):
+        half = ext / 2
+        # mesh into the box frame: p_box = R^T (p - (R c + t))
+        R = T[:3, :3]
+        centre = R @ c + T[:3, 3]
+        v = (mesh.vertices - centre) @ R
+        if _segments_hit_aabb(v[edges[:, 0]], v[edges[:, 1]], half).any():
+            return True
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        cw = corners @ R.T + centre
+        if _segments_hit_triangles(cw[_BOX_EDGES[:, 0]], cw[_BOX_EDGES[:, 1]], tris_world):
+            return True
+        if mesh.is_watertight and mesh.contains(cw[:1]).any():
+            return True
+    return False

@@ -204,12 +204,13 @@ def is_rigid(T, atol: float = 1e-4) -> np.ndarray:
     return ortho & det & last & np.isfinite(T).all(axis=(1, 2))
 
 
-def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH) -> tuple[np.ndarray, np.ndarray]:
+def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_faces: bool = False):
     """Contact points of grasps on a mesh by ray casting from the finger pads (Contact-GraspNet).
 
     Rays start at the pad centres (+-0.0399, 0, 0.1034) and point towards each other. A grasp has
     contacts when both rays hit the mesh within ``max_width``. Returns ``points`` (N, 2, 3) float64
-    (left then right pad; NaN where missed) and ``valid`` (N,) bool.
+    (left then right pad; NaN where missed) and ``valid`` (N,) bool; with ``return_faces`` also
+    ``faces`` (N, 2) int64, the hit triangle (-1 where missed).
     """
     T, _ = _as_stack(T)
     n = len(T)
@@ -218,18 +219,19 @@ def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH) -> tuple[np
     x = T[:, :3, 0]
     dirs = np.stack([-x, x], axis=1)
     pts = np.full((n, 2, 3), np.nan)
+    faces = np.full((n, 2), -1, dtype=np.int64)
     if n == 0:
-        return pts, np.zeros(0, bool)
+        return (pts, np.zeros(0, bool), faces) if return_faces else (pts, np.zeros(0, bool))
     o = origins.reshape(-1, 3)
     d = dirs.reshape(-1, 3)
-    locs, ray_idx, _ = mesh.ray.intersects_location(o, d, multiple_hits=False)
+    locs, ray_idx, tri_idx = mesh.ray.intersects_location(o, d, multiple_hits=False)
     if len(ray_idx):
         dist = np.linalg.norm(locs - o[ray_idx], axis=1)
         ok = dist <= max_width
-        flat = pts.reshape(-1, 3)
-        flat[ray_idx[ok]] = locs[ok]
+        pts.reshape(-1, 3)[ray_idx[ok]] = locs[ok]
+        faces.reshape(-1)[ray_idx[ok]] = tri_idx[ok]
     valid = np.isfinite(pts).all(axis=(1, 2))
-    return pts, valid
+    return (pts, valid, faces) if return_faces else (pts, valid)
 
 
 def marker_mesh(T=None, width: float = MAX_WIDTH, color=(0, 200, 0, 255), radius: float = 0.002) -> trimesh.Trimesh:

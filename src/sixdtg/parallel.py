@@ -1,0 +1,54 @@
+"""Local process pools for the build stages, with BLAS threads pinned to 1 in every worker.
+
+Without the pinning, two numpy workers on a 2-core machine run about 3x slower than one. The
+variables are set in the parent's environment while the pool lives, so every spawned worker has
+them before it imports numpy (the parent's own BLAS pool is already set up and is unaffected).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from tqdm.auto import tqdm
+
+PINNED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _pinned_env():
+    old = {k: os.environ.get(k) for k in PINNED}
+    os.environ.update(PINNED)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc: str = "", unit: str = "task"):
+    """Run ``fn(task)`` for every task; yields ``(task_index, result)`` as tasks finish.
+
+    ``workers <= 1`` runs in this process. ``fn`` must be a module-level function (picklable).
+    """
+    bar = tqdm(total=len(tasks), desc=desc, unit=unit, disable=not progress, dynamic_ncols=True)
+    try:
+        if workers <= 1 or len(tasks) <= 1:
+            for i, t in enumerate(tasks):
+                r = fn(t)
+                bar.update(1)
+                yield i, r
+            return
+        # Workers spawn lazily while tasks are submitted, so the environment stays pinned throughout.
+        with _pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
+            for f in as_completed(futs):
+                bar.update(1)
+                yield futs[f], f.result()
+    finally:
+        bar.close()

@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+import trimesh
+
+from sixdtg import gripper
+from sixdtg.assets import sampler as S
+from sixdtg.collision import naive_gripper_collides
+from sixdtg.errors import ConfigError
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    # a thick-handled "tool": a box handle and a thin plate, unioned into one watertight solid
+    import manifold3d as m3
+
+    handle = m3.Manifold.cube([0.1, 0.02, 0.015], center=True)
+    plate = m3.Manifold.cube([0.12, 0.04, 0.003], center=True).translate([0.1, 0, 0])
+    mg = (handle + plate).to_mesh()
+    return trimesh.Trimesh(mg.vert_properties[:, :3], mg.tri_verts, process=False)
+
+
+def test_fast_sampler_equals_naive_reference(mesh):
+    rng = np.random.default_rng(3)
+    pts, nrm, _ = S.surface_samples(mesh, 120, rng)
+    phases = rng.uniform(0, 2 * np.pi, len(pts))
+    cfg = S.SamplerConfig(n_approaches=6)
+    fast = S.sample_antipodal_from(mesh, pts, nrm, phases, cfg)
+    slow = S.sample_antipodal_naive(mesh, pts, nrm, phases, cfg)
+    assert len(fast.quality) > 50
+    assert len(fast.quality) == len(slow.quality)
+    np.testing.assert_allclose(fast.transforms, slow.transforms, atol=1e-7)
+    np.testing.assert_allclose(fast.quality, slow.quality, atol=1e-6)
+
+
+def test_sampled_grasps_are_antipodal_and_collision_free(mesh):
+    cfg = S.SamplerConfig(n_points=600, min_grasps=100, max_grasps=400)
+    g = S.sample_antipodal(mesh, cfg, np.random.default_rng(0))
+    assert 100 <= len(g.quality) <= 400
+    assert gripper.is_rigid(g.transforms).all()
+    assert (g.widths <= cfg.max_width + 1e-9).all() and (g.widths >= cfg.min_width).all()
+    assert ((g.quality >= 0) & (g.quality <= 1)).all()
+    # the finger-pad centre sits at the contact midpoint
+    p, _, b = gripper.to_grasp_point(g.transforms)
+    np.testing.assert_allclose(p, g.contacts.mean(axis=1), atol=1e-9)
+    # the closing direction is the contact axis
+    axis = g.contacts[:, 1] - g.contacts[:, 0]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    assert (np.abs((axis * b).sum(1)) > 1 - 1e-9).all()
+    # independent exact check of a subset
+    idx = np.random.default_rng(1).choice(len(g.quality), 25, replace=False)
+    assert not any(naive_gripper_collides(t, mesh) for t in g.transforms[idx])
+    # both thin plate and thick handle are grasped
+    assert (g.widths < 0.005).any() and (g.widths > 0.012).any()
+
+
+def test_sampler_is_deterministic(mesh):
+    cfg = S.SamplerConfig(n_points=300, min_grasps=10, max_grasps=200, max_rounds=1)
+    a = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
+    b = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
+    c = S.sample_antipodal(mesh, cfg, np.random.default_rng(8))
+    np.testing.assert_array_equal(a.transforms, b.transforms)
+    assert a.transforms.shape != c.transforms.shape or not np.array_equal(a.transforms, c.transforms)
+
+
+def test_wide_objects_get_no_grasps():
+    big = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
+    g = S.sample_antipodal(big, S.SamplerConfig(n_points=200, max_rounds=1), np.random.default_rng(0))
+    assert len(g.quality) == 0
+
+
+def test_bad_config():
+    with pytest.raises(ConfigError, match="max_width"):
+        S.SamplerConfig(max_width=0.1)
+    with pytest.raises(ConfigError, match="positive"):
+        S.SamplerConfig(n_points=0)
