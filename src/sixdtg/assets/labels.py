@@ -20,6 +20,7 @@ or within ``contact_radius`` (default 1 cm) of a contact of a task-t grasp.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -157,8 +158,16 @@ def task_points(mesh: trimesh.Trimesh, rng: np.random.Generator, cfg: LabelConfi
 
     contacts (G, 2, 3) with NaN for missed pads; grasp_masks (G,) uint8.
     """
-    pts, fid = trimesh.sample.sample_surface_even(mesh, cfg.n_task_points, seed=int(rng.integers(2**31)))
-    if len(pts) < cfg.n_task_points:  # even sampling can return fewer; top up uniformly
+    # Even (Poisson-disk-like) sampling covers thin parts evenly; it can return fewer points, which
+    # trimesh logs as a warning: that is expected here, and topped up uniformly below.
+    tlog = logging.getLogger("trimesh")
+    level = tlog.level
+    tlog.setLevel(logging.ERROR)
+    try:
+        pts, fid = trimesh.sample.sample_surface_even(mesh, cfg.n_task_points, seed=int(rng.integers(2**31)))
+    finally:
+        tlog.setLevel(level)
+    if len(pts) < cfg.n_task_points:
         extra, efid = trimesh.sample.sample_surface(mesh, cfg.n_task_points - len(pts), seed=int(rng.integers(2**31)))
         pts, fid = np.concatenate([pts, extra]), np.concatenate([fid, efid])
     mask = np.zeros(len(pts), dtype=np.uint8)

@@ -1,0 +1,407 @@
+"""The asset library: building it from a source, writing it, and reading it back.
+
+Layout (defined in :mod:`sixdtg.format`, explained in ``docs/assets.md``)::
+
+    DIR/manifest.json          format, version, toolkit version, resolved config, objects, report
+    DIR/objects/<asset_id>.h5  mesh, grasps with task masks, task-oriented points
+    DIR/source/                generated sources only: the ACRONYM-layout folder read back
+
+Every source goes through the same ACRONYM loader: procedural objects are first sampled with the
+antipodal sampler and written as ACRONYM files under ``DIR/source``. Object files are written
+atomically and the manifest last, so an interrupted build resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import trimesh
+
+from sixdtg import __version__, gripper
+from sixdtg import format as fmt
+from sixdtg.assets import acronym, labels
+from sixdtg.assets.sampler import SamplerConfig, sample_antipodal
+from sixdtg.assets.source import SourceObject
+from sixdtg.errors import ConfigError, InputError
+from sixdtg.parallel import run_tasks
+from sixdtg.util import atomic_write_text, build_lock
+from sixdtg.vocab import agd_task_map, load_verification, vocabulary
+
+SOURCES = ("procedural", "acronym")
+
+
+@dataclass(frozen=True)
+class AssetBuildConfig:
+    """Resolved configuration of an asset build (stored in the manifest)."""
+
+    source: str = "procedural"
+    path: str | None = None
+    """ACRONYM/AGD folder (``grasps/`` + ``meshes/``) for ``source='acronym'``."""
+    per_category: int = 33
+    """Procedural objects per category (198 in all, as in the paper)."""
+    categories: tuple[str, ...] | None = None
+    seed: int = 0
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    labels: labels.LabelConfig = field(default_factory=labels.LabelConfig)
+    affordance_dir: str | None = None
+    """Folder of ``<asset_id>.npz`` per-point affordance files (3D AffordanceNet names), optional."""
+    verification: str | None = None
+    """Verification list; None uses ``annotations/verification.csv``."""
+
+    def __post_init__(self):
+        if self.source not in SOURCES:
+            raise ConfigError(f"unknown asset source {self.source!r}; valid sources: {', '.join(SOURCES)}")
+        if self.source == "acronym" and not self.path:
+            raise ConfigError("source 'acronym' needs the folder holding grasps/ and meshes/")
+        if self.per_category < 1:
+            raise ConfigError(f"per_category must be >= 1, got {self.per_category}")
+        if self.categories is not None:
+            for c in self.categories:
+                vocabulary().category_id(c)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["categories"] = list(self.categories) if self.categories else None
+        return d
+
+    def digest(self) -> str:
+        """Hash of the config and of the verification list's content: an object file from an earlier
+        run is reused only when both are unchanged."""
+        from sixdtg.vocab import annotations_dir
+
+        vpath = Path(self.verification) if self.verification else annotations_dir() / "verification.csv"
+        h = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode())
+        h.update(vpath.read_bytes() if vpath.is_file() else b"")
+        h.update(__version__.encode())
+        return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Asset:
+    """One library object as read back. Arrays as in :data:`sixdtg.format.ASSET_ARRAYS`."""
+
+    asset_id: str
+    category: str
+    source: str
+    mesh: trimesh.Trimesh
+    face_parts: np.ndarray | None
+    part_names: tuple
+    grasps: np.ndarray
+    source_index: np.ndarray
+    quality: np.ndarray
+    width: np.ndarray
+    contacts: np.ndarray
+    task_mask: np.ndarray
+    point_xyz: np.ndarray
+    point_normals: np.ndarray
+    point_mask: np.ndarray
+    metadata: dict
+
+    def task_grasps(self, task: str) -> np.ndarray:
+        """(K,) int64 indices of the grasps labelled with ``task``."""
+        bit = 1 << vocabulary().task_id(task)
+        return np.nonzero(self.task_mask & bit)[0]
+
+
+# --- labelling one object ------------------------------------------------------------------------
+
+def label_object(obj: SourceObject, cfg: AssetBuildConfig, rng: np.random.Generator, verification) -> dict:
+    """Task masks, widths, contacts and task points of one source object (arrays for the h5 file)."""
+    mesh = obj.mesh
+    T = obj.grasps
+    pts, valid, faces = gripper.contacts(T, mesh, return_faces=True)
+    width = np.where(valid, np.linalg.norm(pts[:, 0] - pts[:, 1], axis=-1), np.nan)
+    face_masks = None
+    region_pts = region_masks = None
+    origin = "none"
+    if obj.task_sets:
+        mask = labels.label_from_sets(len(T), obj.task_sets)
+        origin = "task_sets"
+    elif obj.face_parts is not None:
+        face_masks = labels.part_face_masks(obj.category, obj.face_parts, obj.part_names)
+        mask = labels.label_from_contact_faces(obj.category, face_masks, faces)
+        origin = "parts"
+    else:
+        mask = np.zeros(len(T), dtype=np.uint8)
+        npz = Path(cfg.affordance_dir) / f"{obj.asset_id}.npz" if cfg.affordance_dir else None
+        if npz is not None and npz.is_file():
+            region_pts, region_masks = labels.load_affordance_npz(npz, obj.category)
+            gp, _, _ = gripper.to_grasp_point(T)
+            mask = labels.label_from_points(gp, region_pts, region_masks)
+            origin = "affordance"
+    allowed = vocabulary().task_mask(vocabulary().tasks_of(obj.category))
+    mask = (mask & allowed).astype(np.uint8)
+    mask, n_verified = labels.apply_verification(obj.asset_id, mask, verification)
+    xyz, nrm, pmask = labels.task_points(mesh, rng, cfg.labels, grasp_masks=mask, contacts=pts,
+                                         face_masks=face_masks, region_points=region_pts, region_masks=region_masks)
+    return {"task_mask": mask, "width": width, "contacts": pts, "points": xyz, "normals": nrm,
+            "point_mask": pmask, "label_origin": origin, "n_verified": n_verified}
+
+
+def write_asset(path: Path, obj: SourceObject, lab: dict, source: str, config_digest: str) -> None:
+    """Write one object file atomically (temp file, then rename)."""
+    tmp = path.with_suffix(".h5.tmp")
+    meta = dict(obj.metadata, label_origin=lab["label_origin"], n_verified=lab["n_verified"],
+                watertight=bool(obj.mesh.is_watertight), config_digest=config_digest)
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = fmt.ASSET_LIBRARY_FORMAT
+        f.attrs["format_version"] = fmt.ASSET_LIBRARY_VERSION
+        f.attrs["asset_id"] = obj.asset_id
+        f.attrs["category"] = obj.category
+        f.attrs["source"] = source
+        f.attrs["part_names"] = json.dumps(list(obj.part_names))
+        f.attrs["metadata_json"] = json.dumps(meta, sort_keys=True, default=_json_default)
+        f["mesh/vertices"] = np.asarray(obj.mesh.vertices, dtype=np.float64)
+        f["mesh/faces"] = np.asarray(obj.mesh.faces, dtype=np.int32)
+        if obj.face_parts is not None:
+            f["mesh/face_parts"] = np.asarray(obj.face_parts, dtype=np.int16)
+        f["grasps/transforms"] = obj.grasps.astype(np.float64)
+        f["grasps/source_index"] = obj.grasp_index.astype(np.int64)
+        f["grasps/quality"] = obj.quality.astype(np.float32)
+        f["grasps/width"] = lab["width"].astype(np.float32)
+        f["grasps/contacts"] = lab["contacts"].astype(np.float32)
+        f["grasps/task_mask"] = lab["task_mask"].astype(np.uint8)
+        f["task_points/points"] = lab["points"]
+        f["task_points/normals"] = lab["normals"]
+        f["task_points/mask"] = lab["point_mask"]
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON-able: {type(o)}")
+
+
+def read_asset(path) -> Asset:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: asset file not found")
+    with h5py.File(path, "r") as f:
+        fmt.check_version(path, f.attrs.get("format"), f.attrs.get("format_version"),
+                          fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+        for spec in fmt.ASSET_ARRAYS:
+            if spec.path not in f and spec.path != "mesh/face_parts":
+                raise InputError(f"{path}: missing /{spec.path} ({spec.shape} {spec.dtype})")
+        mesh = trimesh.Trimesh(f["mesh/vertices"][()], f["mesh/faces"][()], process=False)
+        fp = f["mesh/face_parts"][()] if "mesh/face_parts" in f else None
+        return Asset(
+            asset_id=str(f.attrs["asset_id"]), category=str(f.attrs["category"]), source=str(f.attrs["source"]),
+            mesh=mesh, face_parts=fp, part_names=tuple(json.loads(f.attrs["part_names"])),
+            grasps=f["grasps/transforms"][()], source_index=f["grasps/source_index"][()],
+            quality=f["grasps/quality"][()], width=f["grasps/width"][()], contacts=f["grasps/contacts"][()],
+            task_mask=f["grasps/task_mask"][()], point_xyz=f["task_points/points"][()],
+            point_normals=f["task_points/normals"][()], point_mask=f["task_points/mask"][()],
+            metadata=json.loads(f.attrs["metadata_json"]))
+
+
+# --- per-object build tasks (module level: they run in worker processes) ------------------------
+
+def _object_summary(asset_id, category, mask, n_grasps, meta) -> dict:
+    voc = vocabulary()
+    tasks = {t: int(np.count_nonzero(mask & (1 << voc.task_id(t)))) for t in voc.tasks_of(category)}
+    return {"asset_id": asset_id, "category": category, "file": f"{fmt.OBJECTS_DIR}/{asset_id}.h5",
+            "n_grasps": int(n_grasps), "tasks": tasks, "split": meta.get("split", "unknown"),
+            "label_origin": meta.get("label_origin"), "watertight": meta.get("watertight")}
+
+
+def _existing(path: Path, digest: str):
+    """Summary of an object file from an earlier run of the same config, else None."""
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            meta = json.loads(f.attrs["metadata_json"])
+            if meta.get("config_digest") != digest:
+                return None
+            return _object_summary(str(f.attrs["asset_id"]), str(f.attrs["category"]),
+                                   f["grasps/task_mask"][()], len(f["grasps/task_mask"]), meta)
+    except (OSError, KeyError, ValueError):
+        return None  # damaged or partial: rebuild it
+
+
+def _build_procedural_one(task) -> dict:
+    from sixdtg.assets import procedural
+
+    out, category, index, cfg = task
+    out = Path(out)
+    digest = cfg.digest()
+    po = procedural.make_object(category, index, cfg.seed)
+    target = out / fmt.OBJECTS_DIR / f"{po.asset_id}.h5"
+    done = _existing(target, digest)
+    if done is not None:
+        return done
+    rng = np.random.default_rng([cfg.seed, vocabulary().category_id(category), index, 1])
+    sampled = sample_antipodal(po.mesh, cfg.sampler, rng)
+    acr_cat = _acronym_category_name(category)
+    src = out / fmt.SOURCE_DIR
+    mesh_rel = f"meshes/{acr_cat}/{po.asset_id}.ply"
+    (src / mesh_rel).parent.mkdir(parents=True, exist_ok=True)
+    (src / "grasps").mkdir(parents=True, exist_ok=True)
+    tmp_mesh = src / (mesh_rel + ".tmp")
+    po.mesh.export(tmp_mesh, file_type="ply")
+    os.replace(tmp_mesh, src / mesh_rel)
+    h5 = src / "grasps" / f"{acr_cat}_{po.asset_id}_1.0.h5"
+    n = len(sampled.quality)
+    acronym.write_acronym_file(
+        h5, mesh_file=mesh_rel, scale=1.0, transforms=sampled.transforms, success=np.ones(n, np.int64),
+        quality=sampled.quality, mass=float(po.mesh.volume * 150.0), com=po.mesh.center_mass,
+        face_parts=po.face_parts, part_names=list(po.part_names),
+    )
+    obj = acronym.load_acronym_file(h5, src)
+    obj = dataclasses.replace(obj, asset_id=po.asset_id,
+                              metadata=dict(obj.metadata, family=po.family, params=po.params, split="unknown"))
+    lab = label_object(obj, cfg, rng, _verification(cfg))
+    write_asset(target, obj, lab, "procedural", digest)
+    return _object_summary(po.asset_id, category, lab["task_mask"], len(obj.grasps),
+                           dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(po.mesh.is_watertight)))
+
+
+def _build_acronym_one(task) -> dict:
+    out, h5, splits, cfg = task
+    out = Path(out)
+    digest = cfg.digest()
+    stem = Path(h5).stem
+    target = out / fmt.OBJECTS_DIR / f"{stem}.h5"
+    done = _existing(target, digest)
+    if done is not None:
+        return done
+    obj = acronym.load_acronym_file(h5, split=splits.get(stem, "unknown"))
+    idx = int(hashlib.sha256(stem.encode()).hexdigest()[:8], 16)
+    rng = np.random.default_rng([cfg.seed, idx])
+    lab = label_object(obj, cfg, rng, _verification(cfg))
+    write_asset(target, obj, lab, "acronym", digest)
+    return _object_summary(obj.asset_id, obj.category, lab["task_mask"], len(obj.grasps),
+                           dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(obj.mesh.is_watertight)))
+
+
+_VERIFICATION_CACHE: dict = {}
+
+
+def _verification(cfg: AssetBuildConfig):
+    key = cfg.verification
+    if key not in _VERIFICATION_CACHE:
+        _VERIFICATION_CACHE[key] = load_verification(cfg.verification)
+    return _VERIFICATION_CACHE[key]
+
+
+def _acronym_category_name(category: str) -> str:
+    names = {v: k for k, v in agd_task_map()["acronym_category_names"].items()}
+    return names[category]
+
+
+def _scan_acronym(root: Path, categories) -> tuple[list[Path], dict]:
+    """Grasp files of the wanted categories, and a report of the files left out and of the splits."""
+    names = agd_task_map()["acronym_category_names"]
+    keep, skipped = [], []
+    for path, acr in acronym.scan_acronym_dir(root):
+        if acr is None:
+            skipped.append({"file": path.name, "reason": "file name does not follow <Category>_<id>_<scale>.h5"})
+        elif acr not in names:
+            skipped.append({"file": path.name, "reason": f"category {acr!r} is not a 6DTG category"})
+        elif names[acr] in categories:
+            keep.append(path)
+    data_root = root if (root / "grasps").is_dir() else root.parent
+    split_of, conflicts = acronym.read_agd_splits(data_root)
+    return keep, {"skipped": skipped, "split_conflicts": conflicts, "_split_of": split_of}
+
+
+# --- the build -------------------------------------------------------------------------------------
+
+def build_library(out, cfg: AssetBuildConfig, *, workers: int = 1, progress: bool = False) -> dict:
+    """Build (or resume) the asset library in ``out``; returns the manifest dict."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / fmt.OBJECTS_DIR).mkdir(exist_ok=True)
+    _verification(cfg)  # fail early on a bad verification list
+    with build_lock(out / fmt.LOCK):
+        old = out / fmt.MANIFEST
+        if old.is_file():
+            prev = json.loads(old.read_text())
+            if prev.get("config") != cfg.to_dict():
+                raise InputError(f"{out}: holds an asset library built with another config; choose a new --out")
+        report: dict = {}
+        cats = cfg.categories or vocabulary().categories
+        if cfg.source == "procedural":
+            tasks = [(str(out), c, i, cfg) for c in cats for i in range(cfg.per_category)]
+            fn = _build_procedural_one
+        else:
+            files, report = _scan_acronym(Path(cfg.path), cats)
+            split_of = report.pop("_split_of")
+            tasks = [(str(out), str(p), split_of, cfg) for p in files]
+            fn = _build_acronym_one
+        if not tasks:
+            raise InputError(f"{cfg.path or out}: no objects to build")
+        results: list = [None] * len(tasks)
+        for i, r in run_tasks(fn, tasks, workers=workers, progress=progress, desc="assets", unit="obj"):
+            results[i] = r
+        manifest = {
+            "format": fmt.ASSET_LIBRARY_FORMAT,
+            "format_version": fmt.ASSET_LIBRARY_VERSION,
+            "toolkit_version": __version__,
+            "source": cfg.source,
+            "config": cfg.to_dict(),
+            "objects": results,
+            "report": report,
+        }
+        atomic_write_text(out / fmt.MANIFEST, json.dumps(manifest, indent=1, default=_json_default))
+    return manifest
+
+
+class AssetLibrary:
+    """Read access to a built library: ``AssetLibrary(path)``, ``lib[asset_id]``, ``lib.ids(category)``."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        mpath = self.path / fmt.MANIFEST
+        if not mpath.is_file():
+            raise InputError(f"{self.path}: not an asset library ({fmt.MANIFEST} missing); build one with 'sixdtg assets build'")
+        try:
+            self.manifest = json.loads(mpath.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{mpath}: not valid JSON ({exc})") from exc
+        fmt.check_version(mpath, self.manifest.get("format"), self.manifest.get("format_version"),
+                          fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+        self._by_id = {o["asset_id"]: o for o in self.manifest["objects"]}
+
+    def __len__(self):
+        return len(self._by_id)
+
+    def ids(self, category: str | None = None) -> list[str]:
+        return [o["asset_id"] for o in self.manifest["objects"] if category is None or o["category"] == category]
+
+    def entry(self, asset_id: str) -> dict:
+        try:
+            return self._by_id[asset_id]
+        except KeyError:
+            raise InputError(f"{self.path}: no asset {asset_id!r}") from None
+
+    def __getitem__(self, asset_id: str) -> Asset:
+        return read_asset(self.path / self.entry(asset_id)["file"])
+
+    def summary(self) -> dict:
+        return summarize(self.manifest)
+
+
+def summarize(manifest: dict) -> dict:
+    """Objects per category and grasps per (category, task) from a manifest."""
+    objs = manifest["objects"]
+    per_cat = Counter(o["category"] for o in objs)
+    grasps = Counter()
+    tasks = Counter()
+    for o in objs:
+        grasps[o["category"]] += o["n_grasps"]
+        for t, n in o["tasks"].items():
+            tasks[(o["category"], t)] += n
+    return {"objects": dict(per_cat), "grasps": dict(grasps), "task_grasps": {f"{c}/{t}": n for (c, t), n in sorted(tasks.items())},
+            "n_objects": len(objs), "n_grasps": sum(grasps.values()), "n_task_grasps": sum(tasks.values())}
