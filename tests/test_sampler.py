@@ -21,21 +21,22 @@ def mesh():
 
 def test_fast_sampler_equals_naive_reference(mesh):
     rng = np.random.default_rng(3)
-    pts, nrm, _ = S.surface_samples(mesh, 120, rng)
+    pts, nrm, fid = S.surface_samples(mesh, 120, rng)
     phases = rng.uniform(0, 2 * np.pi, len(pts))
     cfg = S.SamplerConfig(n_approaches=6)
-    fast = S.sample_antipodal_from(mesh, pts, nrm, phases, cfg)
-    slow = S.sample_antipodal_naive(mesh, pts, nrm, phases, cfg)
+    fast = S.sample_antipodal_from(mesh, pts, nrm, fid, phases, cfg)
+    slow = S.sample_antipodal_naive(mesh, pts, nrm, fid, phases, cfg)
     assert len(fast.quality) > 50
     assert len(fast.quality) == len(slow.quality)
     np.testing.assert_allclose(fast.transforms, slow.transforms, atol=1e-7)
     np.testing.assert_allclose(fast.quality, slow.quality, atol=1e-6)
+    np.testing.assert_array_equal(fast.faces, slow.faces)
 
 
 def test_sampled_grasps_are_antipodal_and_collision_free(mesh):
-    cfg = S.SamplerConfig(n_points=600, min_grasps=100, max_grasps=400)
+    cfg = S.SamplerConfig(n_points=600, max_grasps=400, oversample=1.0)
     g = S.sample_antipodal(mesh, cfg, np.random.default_rng(0))
-    assert 100 <= len(g.quality) <= 400
+    assert len(g.quality) >= 400
     assert gripper.is_rigid(g.transforms).all()
     assert (g.widths <= cfg.max_width + 1e-9).all() and (g.widths >= cfg.min_width).all()
     assert ((g.quality >= 0) & (g.quality <= 1)).all()
@@ -48,13 +49,17 @@ def test_sampled_grasps_are_antipodal_and_collision_free(mesh):
     assert (np.abs((axis * b).sum(1)) > 1 - 1e-9).all()
     # independent exact check of a subset
     idx = np.random.default_rng(1).choice(len(g.quality), 25, replace=False)
-    assert not any(naive_gripper_collides(t, mesh) for t in g.transforms[idx])
+    op = gripper.pregrasp_opening(g.widths)
+    assert not any(naive_gripper_collides(t, mesh, o) for t, o in zip(g.transforms[idx], op[idx]))
+    # the faces under the contacts are the faces the contact points lie on
+    d = np.abs(((g.contacts - mesh.triangles_center[g.faces]) * mesh.face_normals[g.faces]).sum(-1))
+    assert d.max() < 1e-6
     # both thin plate and thick handle are grasped
     assert (g.widths < 0.005).any() and (g.widths > 0.012).any()
 
 
 def test_sampler_is_deterministic(mesh):
-    cfg = S.SamplerConfig(n_points=300, min_grasps=10, max_grasps=200, max_rounds=1)
+    cfg = S.SamplerConfig(n_points=300, max_grasps=200, max_rounds=1)
     a = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
     b = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
     c = S.sample_antipodal(mesh, cfg, np.random.default_rng(8))
@@ -66,6 +71,15 @@ def test_wide_objects_get_no_grasps():
     big = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
     g = S.sample_antipodal(big, S.SamplerConfig(n_points=200, max_rounds=1), np.random.default_rng(0))
     assert len(g.quality) == 0
+
+
+def test_select_grasps_balances_strata():
+    rng = np.random.default_rng(0)
+    strata = np.array([0] * 900 + [1] * 30 + [2] * 70)
+    sel = S.select_grasps(1000, 100, rng, strata)
+    assert len(sel) == 100 and len(np.unique(sel)) == 100 and (np.diff(sel) > 0).all()
+    assert (strata[sel] == 1).sum() == 30 and (strata[sel] == 2).sum() >= 33
+    np.testing.assert_array_equal(S.select_grasps(50, 100, rng, None), np.arange(50))
 
 
 def test_bad_config():

@@ -94,3 +94,71 @@ def assets_info(library):
     m = lib.manifest
     click.echo(f"{library}: {m['format']} v{m['format_version']} (sixdtg {m['toolkit_version']}), source {m['source']}")
     _print_summary(lib.summary())
+
+
+def _load_config_file(path) -> dict:
+    import json
+
+    from sixdtg.errors import InputError
+
+    try:
+        return json.loads(open(path).read())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read config JSON ({exc})") from exc
+
+
+@main.command("build-scenes")
+@click.option("--assets", "library", required=True, type=click.Path(exists=True, file_okay=False), help="Asset library folder.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset store folder (zarr v3).")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="JSON file of SceneConfig fields (see docs/scenes.md); options below override it.")
+@click.option("--n-scenes", type=int, help="Number of scenes [default: 4391, paper scale].")
+@click.option("--seed", type=int, help="Seed of every scene's generator [default: 0].")
+@click.option("--scenes-per-shard", type=int, help="Scenes per shard [default: 32].")
+@click.option("--workers", default=1, show_default=True, help="Local worker processes (BLAS pinned to 1 thread).")
+@click.option("--dask-scheduler", help="Address of an existing Dask scheduler (needs sixdtg[dask]).")
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def build_scenes_cmd(library, out, config_file, n_scenes, seed, scenes_per_shard, workers, dask_scheduler, progress):
+    """Place objects in cluttered scenes and keep every collision-free scene-level grasp.
+
+    Resumable: rerun the same command after an interruption to finish the build.
+
+    \b
+    Examples:
+      sixdtg build-scenes --assets lib --out data --n-scenes 200 --workers 2
+      sixdtg build-scenes --assets lib --out data --dask-scheduler tcp://10.0.0.5:8786
+    """
+    from sixdtg.scenes import SceneConfig, build_scenes
+
+    d = _load_config_file(config_file) if config_file else {}
+    for k, v in (("n_scenes", n_scenes), ("seed", seed), ("scenes_per_shard", scenes_per_shard)):
+        if v is not None:
+            d[k] = v
+    cfg = SceneConfig.from_dict(d)
+    s = build_scenes(library, out, cfg, workers=workers, dask_scheduler=dask_scheduler, progress=progress)
+    click.echo(f"scenes written to {out}")
+    _print_scene_summary(s)
+
+
+def _print_scene_summary(s: dict, echo=click.echo):
+    echo(f"scenes: {s['scenes']} ({', '.join(f'{k} {v}' for k, v in s['scenes_per_split'].items())})")
+    echo(f"objects: {s['objects']}  lift cubes: {s['cubes']}  skipped objects: {s['skipped_objects']}")
+    echo(f"grasps checked: {s['grasps_checked']}  kept: {s['grasps_kept']}  task grasps: {s['task_grasps']}")
+    echo("task grasps per task: " + ", ".join(f"{t} {n}" for t, n in s["task_grasps_per_task"].items()))
+
+
+@main.command("info")
+@click.argument("dataset", type=click.Path(exists=True, file_okay=False))
+def info_cmd(dataset):
+    """Print what a dataset store holds.
+
+    \b
+    Example:
+      sixdtg info data
+    """
+    from sixdtg import store
+    from sixdtg.scenes import summarize_scenes
+
+    attrs = store.root_attrs(dataset)
+    click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), seed {attrs.get('seed')}")
+    _print_scene_summary(summarize_scenes(dataset))

@@ -42,6 +42,17 @@ class GeometryCollider:
         self._mgr.setup()
         self._box_cache: dict[float, list] = {}
 
+    @classmethod
+    def from_models(cls, models, poses) -> "GeometryCollider":
+        """A collider over prebuilt fcl geometries (BVH models or primitives) with poses (4,4)."""
+        self = cls.__new__(cls)
+        self._objs = [fcl.CollisionObject(m, _tf(np.asarray(p, dtype=np.float64))) for m, p in zip(models, poses)]
+        self._mgr = fcl.DynamicAABBTreeCollisionManager()
+        self._mgr.registerObjects(self._objs)
+        self._mgr.setup()
+        self._box_cache = {}
+        return self
+
     def _boxes(self, opening: float):
         key = round(float(opening), 6)
         if key not in self._box_cache:
@@ -50,13 +61,17 @@ class GeometryCollider:
             ]
         return self._box_cache[key]
 
-    def gripper_collides(self, transforms: np.ndarray, opening: float = MAX_WIDTH) -> np.ndarray:
-        """(N,) bool: True where the gripper at ``transforms`` (N,4,4) touches any mesh."""
+    def gripper_collides(self, transforms: np.ndarray, opening=MAX_WIDTH) -> np.ndarray:
+        """(N,) bool: True where the gripper at ``transforms`` (N,4,4) touches any mesh.
+
+        ``opening`` is a scalar or (N,) array (m), e.g. :func:`sixdtg.gripper.pregrasp_opening`.
+        """
         transforms = np.asarray(transforms, dtype=np.float64).reshape(-1, 4, 4)
-        boxes = self._boxes(opening)
+        op = np.broadcast_to(np.asarray(opening, dtype=np.float64), (len(transforms),))
         out = np.zeros(len(transforms), dtype=bool)
         req = fcl.CollisionRequest()
         for i, T in enumerate(transforms):
+            boxes = self._boxes(op[i])
             R = T[:3, :3]
             for obj, c in boxes:
                 obj.setTransform(fcl.Transform(R, R @ c + T[:3, 3]))

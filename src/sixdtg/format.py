@@ -64,3 +64,54 @@ def check_version(path, found_format, found_version, expected_format: str, expec
         )
 
 
+
+
+# --- dataset store (zarr v3) ---------------------------------------------------------------------
+DATASET_FORMAT = "sixdtg-dataset"
+DATASET_VERSION = 1
+SCENES_GROUP = "scenes"
+"""``DATASET/scenes/shard-NNNNN``: one zarr group per shard of ``scenes_per_shard`` scenes."""
+ASSETS_GROUP = "assets"
+"""``DATASET/assets``: the asset table used by the scenes (ids, categories, stable poses)."""
+SHARD_PREFIX = "shard-"
+SPLITS = ("train", "test", "test_novel")
+"""Scene splits: train/test scenes use only seen objects; test_novel scenes use held-out objects."""
+SUPPORT_TABLE, SUPPORT_CUBE = 0, 1
+INSTANCE_TABLE = 0
+"""Instance ids in a scene: 0 the table, 1..C the lift cubes, then the objects (see OBJECT_INSTANCE_BASE)."""
+OBJECT_INSTANCE_BASE = 16
+"""Object k of a scene (0-based, placement order) has instance id OBJECT_INSTANCE_BASE + k; cube j has 1 + j."""
+
+ASSET_TABLE_ARRAYS = (
+    ArraySpec("category", "int8", "(A,)", "category id of each asset (annotations/vocabulary.json order)"),
+    ArraySpec("held_out", "bool", "(A,)", "asset is held out of train (used only in test_novel scenes)"),
+    ArraySpec("stable_offsets", "int64", "(A+1,)", "packed offsets into stable_poses"),
+    ArraySpec("stable_poses", "float64", "(S, 4, 4)", "T_support_obj: rests the object on the plane z = 0"),
+    ArraySpec("stable_probs", "float64", "(S,)", "probability of each stable pose (trimesh), renormalised per asset"),
+)
+"""The asset table; attrs: asset_ids (list of str, index = asset index), library (path), library_digest."""
+
+SCENE_ARRAYS = (
+    ArraySpec("scene_index", "int64", "(K,)", "global index of each scene in the shard"),
+    ArraySpec("scene_split", "int8", "(K,)", "index into SPLITS"),
+    ArraySpec("obj_offsets", "int64", "(K+1,)", "packed offsets of the objects of each scene"),
+    ArraySpec("obj_asset", "int32", "(O,)", "asset index (into the asset table)"),
+    ArraySpec("obj_category", "int8", "(O,)", "category id"),
+    ArraySpec("obj_pose", "float64", "(O, 4, 4)", "T_world_obj"),
+    ArraySpec("obj_stable", "int32", "(O,)", "index of the stable pose used (within the asset's poses)"),
+    ArraySpec("obj_support", "int8", "(O,)", "SUPPORT_TABLE or SUPPORT_CUBE"),
+    ArraySpec("obj_cube", "int32", "(O,)", "index of the object's lift cube within the scene, -1 if none"),
+    ArraySpec("cube_offsets", "int64", "(K+1,)", "packed offsets of the lift cubes of each scene"),
+    ArraySpec("cube_pose", "float64", "(C, 4, 4)", "T_world_cube (cube centre)"),
+    ArraySpec("cube_extents", "float64", "(C, 3)", "cube size, metres"),
+    ArraySpec("skip_offsets", "int64", "(K+1,)", "packed offsets of the objects that could not be placed"),
+    ArraySpec("skip_asset", "int32", "(Q,)", "asset index of each skipped object"),
+    ArraySpec("grasp_offsets", "int64", "(K+1,)", "packed offsets of the scene-level grasps of each scene"),
+    ArraySpec("grasp_pose", "float32", "(G, 4, 4)", "T_world_gripper of each collision-free grasp"),
+    ArraySpec("grasp_object", "int8", "(G,)", "object index within the scene (0-based, placement order)"),
+    ArraySpec("grasp_task_mask", "uint8", "(G,)", "task bit mask (bit = task id); 0 = stable only"),
+    ArraySpec("grasp_source", "int32", "(G,)", "row of the grasp in the asset's object-level grasps"),
+    ArraySpec("grasp_width", "float32", "(G,)", "contact width, metres (NaN if unknown)"),
+    ArraySpec("n_checked", "int64", "(K,)", "object-level grasps checked per scene"),
+)
+"""One shard of scenes; shard attrs: shard, first_scene, n_scenes."""

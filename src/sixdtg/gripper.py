@@ -28,6 +28,8 @@ FINGER_THICKNESS_X = 0.0664 - 0.0399
 FINGER_HALF_Y = 0.0105
 FINGER_Z = (0.0585, 0.1122)
 PALM_BOUNDS = np.array([[-0.1004, -0.0316, -0.0259], [0.104, 0.0316, 0.066]])
+PREGRASP_MARGIN = 0.01
+"""Object-level checks open the gripper to the contact width plus this margin (m) on each side."""
 GRASPNET_HEIGHT = 0.02
 """GraspNet-1Billion's default finger height (m), written into converted rows."""
 
@@ -58,6 +60,17 @@ def _as_stack(T, name="transforms") -> tuple[np.ndarray, bool]:
 def flip(T: np.ndarray) -> np.ndarray:
     """The same physical grasp rotated by pi about its approach: ``T @ Rz(pi)``. (N,4,4) -> (N,4,4)."""
     return np.asarray(T, dtype=np.float64) @ _RZ_PI
+
+
+def pregrasp_opening(widths) -> np.ndarray:
+    """Opening (m) used by object-level checks: ``min(MAX_WIDTH, width + 2 * PREGRASP_MARGIN)``.
+
+    Rounded up to whole millimetres (so collision boxes can be cached per opening); unknown widths
+    (NaN) give the full opening.
+    """
+    w = np.asarray(widths, dtype=np.float64)
+    op = np.ceil((w + 2 * PREGRASP_MARGIN) * 1000 - 1e-6) / 1000
+    return np.where(np.isfinite(w), np.minimum(MAX_WIDTH, op), MAX_WIDTH)
 
 
 def collision_boxes(opening: float = MAX_WIDTH) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -204,18 +217,22 @@ def is_rigid(T, atol: float = 1e-4) -> np.ndarray:
     return ortho & det & last & np.isfinite(T).all(axis=(1, 2))
 
 
-def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_faces: bool = False):
+def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_faces: bool = False, opening=MAX_WIDTH):
     """Contact points of grasps on a mesh by ray casting from the finger pads (Contact-GraspNet).
 
-    Rays start at the pad centres (+-0.0399, 0, 0.1034) and point towards each other. A grasp has
+    Rays start at the pad centres (+-0.0399, 0, 0.1034) at full opening, or at +-0.0399 * o / 0.08
+    for an ``opening`` o (scalar or (N,)), and point towards each other. A grasp has
     contacts when both rays hit the mesh within ``max_width``. Returns ``points`` (N, 2, 3) float64
     (left then right pad; NaN where missed) and ``valid`` (N,) bool; with ``return_faces`` also
     ``faces`` (N, 2) int64, the hit triangle (-1 where missed).
     """
     T, _ = _as_stack(T)
     n = len(T)
-    pads = np.array([[FINGER_INNER_X, 0, GRIPPER_DEPTH], [-FINGER_INNER_X, 0, GRIPPER_DEPTH]])
-    origins = np.einsum("nij,pj->npi", T[:, :3, :3], pads) + T[:, None, :3, 3]
+    half = FINGER_INNER_X * np.broadcast_to(np.asarray(opening, dtype=np.float64), (n,)) / MAX_WIDTH
+    pads = np.zeros((n, 2, 3))
+    pads[:, 0, 0], pads[:, 1, 0] = half, -half
+    pads[:, :, 2] = GRIPPER_DEPTH
+    origins = np.einsum("nij,npj->npi", T[:, :3, :3], pads) + T[:, None, :3, 3]
     x = T[:, :3, 0]
     dirs = np.stack([-x, x], axis=1)
     pts = np.full((n, 2, 3), np.nan)

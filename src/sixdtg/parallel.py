@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tqdm.auto import tqdm
@@ -31,12 +32,19 @@ def _pinned_env():
                 os.environ[k] = v
 
 
+def progress_bar(total: int, desc: str, unit: str, enabled: bool):
+    """A tqdm bar on stderr; off a terminal (logs, CI) it redraws at most every 10 s."""
+    tty = sys.stderr.isatty()
+    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, dynamic_ncols=True,
+                mininterval=0.2 if tty else 10.0)
+
+
 def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc: str = "", unit: str = "task"):
     """Run ``fn(task)`` for every task; yields ``(task_index, result)`` as tasks finish.
 
     ``workers <= 1`` runs in this process. ``fn`` must be a module-level function (picklable).
     """
-    bar = tqdm(total=len(tasks), desc=desc, unit=unit, disable=not progress, dynamic_ncols=True)
+    bar = progress_bar(len(tasks), desc, unit, progress)
     try:
         if workers <= 1 or len(tasks) <= 1:
             for i, t in enumerate(tasks):

@@ -44,6 +44,8 @@ class Vocabulary:
     tasks: tuple[str, ...]
     categories: tuple[str, ...]
     category_tasks: dict[str, tuple[str, ...]]
+    lifted: tuple[str, ...] = ()
+    """Categories placed on a lift cube in scenes."""
 
     def task_id(self, name: str) -> int:
         try:
@@ -90,7 +92,8 @@ def vocabulary() -> Vocabulary:
             if t not in names:
                 raise InputError(f"annotations/vocabulary.json: category {c['name']} names unknown task {t}")
         ctasks[c["name"]] = tuple(c["tasks"])
-    return Vocabulary(tasks=names, categories=tuple(c["name"] for c in cats), category_tasks=ctasks)
+    return Vocabulary(tasks=names, categories=tuple(c["name"] for c in cats), category_tasks=ctasks,
+                      lifted=tuple(c["name"] for c in cats if c.get("lift")))
 
 
 @functools.cache

@@ -26,6 +26,7 @@ import trimesh
 
 from sixdtg.assets.source import SourceObject
 from sixdtg.errors import FormatVersionError, InputError
+from sixdtg.gripper import MAX_WIDTH as GRIPPER_WIDTH
 from sixdtg.gripper import is_rigid
 from sixdtg.vocab import agd_task_map, vocabulary
 
@@ -50,6 +51,8 @@ K_TRANSFORMS = "grasps/transforms"
 K_ADJUST = "grasps/transforms_adjust"
 K_SUCCESS = "grasps/qualities/flex/object_in_gripper"
 K_QUALITY = "grasps/qualities/antipodal/quality"
+K_WIDTH = "grasps/qualities/antipodal/width"
+"""Ours: contact width (m) of each sampled grasp; the pre-grasp opening follows from it."""
 K_GRIPPER_TYPE = "gripper/type"
 K_GRIPPER_CONF = "gripper/configuration"
 K_FILE = "object/file"
@@ -58,7 +61,7 @@ K_FACE_PARTS = "object/face_parts"
 K_PART_NAMES = "object/part_names"
 _OBJECT_FLOATS = ("mass", "friction", "density", "volume")
 _STANDARD_KEYS = {
-    K_TRANSFORMS, K_SUCCESS, K_QUALITY, K_GRIPPER_TYPE, K_GRIPPER_CONF, K_FILE, K_SCALE, K_FACE_PARTS,
+    K_TRANSFORMS, K_SUCCESS, K_QUALITY, K_WIDTH, K_GRIPPER_TYPE, K_GRIPPER_CONF, K_FILE, K_SCALE, K_FACE_PARTS,
     K_PART_NAMES, "object/com", "object/inertia", *(f"object/{k}" for k in _OBJECT_FLOATS),
 }
 
@@ -416,6 +419,9 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
         ds_q = r.dataset(K_QUALITY, required=False)
         if ds_q is not None and ds_q.shape != (n,):
             raise r.shape_error(K_QUALITY, ds_q, f"({n},) like /{K_TRANSFORMS}")
+        ds_w = r.dataset(K_WIDTH, required=False)
+        if ds_w is not None and ds_w.shape != (n,):
+            raise r.shape_error(K_WIDTH, ds_w, f"({n},) like /{K_TRANSFORMS}")
 
         T_raw = r.transforms(K_TRANSFORMS, ds_t)
         T_adj = r.transforms(K_ADJUST, ds_a, n=n) if ds_a is not None else None
@@ -431,6 +437,14 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
             if bad.any():
                 raise r.err(K_QUALITY, f"has {int(bad.sum())} values outside [0, 1] or non-finite "
                                        f"(first bad row {int(np.flatnonzero(bad)[0])})")
+
+        width_all = None
+        if ds_w is not None:
+            width_all = np.asarray(r.numeric(K_WIDTH, ds_w, "f", "floating point"), dtype=np.float64)
+            bad = ~(np.isfinite(width_all) & (width_all >= 0) & (width_all <= GRIPPER_WIDTH))
+            if bad.any():
+                raise r.err(K_WIDTH, f"has {int(bad.sum())} values outside [0, {GRIPPER_WIDTH}] m or non-finite "
+                                     f"(first bad row {int(np.flatnonzero(bad)[0])})")
 
         use_key = K_ADJUST if (T_adj is not None and use_adjusted) else K_TRANSFORMS
         T_use = T_adj if use_key == K_ADJUST else T_raw
@@ -572,6 +586,7 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
         grasps=np.ascontiguousarray(T_use[rows]),
         grasp_index=rows,
         quality=np.ascontiguousarray(quality, dtype=np.float64),
+        widths=None if width_all is None else np.ascontiguousarray(width_all[rows]),
         task_sets=task_sets,
         face_parts=face_parts,
         part_names=part_names,
@@ -776,7 +791,7 @@ def _as_str_list(values, what: str) -> list[str]:
     return out
 
 
-def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, success, quality=None,
+def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, success, quality=None, widths=None,
                        mass: float = 0.0, com=(0.0, 0.0, 0.0), volume: float = 0.0, density: float = 150.0,
                        friction: float = 1.0, inertia=None, face_parts=None, part_names=None,
                        extra: dict | None = None) -> Path:
@@ -813,6 +828,11 @@ def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, succes
         q = np.asarray(quality, dtype=np.float64)
         if q.shape != (n,) or not (np.isfinite(q) & (q >= 0) & (q <= 1)).all():
             raise InputError(f"{label}: quality must be ({n},) floats in [0, 1]")
+    w = None
+    if widths is not None:
+        w = np.asarray(widths, dtype=np.float64)
+        if w.shape != (n,) or not (np.isfinite(w) & (w >= 0) & (w <= GRIPPER_WIDTH)).all():
+            raise InputError(f"{label}: widths must be ({n},) floats in [0, {GRIPPER_WIDTH}] m")
     com = np.asarray(com, dtype=np.float64)
     if com.shape != (3,):
         raise InputError(f"{label}: com has shape {com.shape}, expected (3,)")
@@ -851,6 +871,8 @@ def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, succes
             f.create_dataset(K_SUCCESS, data=s.astype(np.int64))
             if q is not None:
                 f.create_dataset(K_QUALITY, data=q)
+            if w is not None:
+                f.create_dataset(K_WIDTH, data=w)
             f.create_dataset(K_GRIPPER_TYPE, data=GRIPPER_TYPE.encode(), dtype=str_dt)
             f.create_dataset(K_GRIPPER_CONF, data=np.array([GRIPPER_CONFIGURATION]))
             f.create_dataset(K_FILE, data=rel.encode("utf-8"), dtype=str_dt)

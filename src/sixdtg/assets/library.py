@@ -28,7 +28,7 @@ import trimesh
 from sixdtg import __version__, gripper
 from sixdtg import format as fmt
 from sixdtg.assets import acronym, labels
-from sixdtg.assets.sampler import SamplerConfig, sample_antipodal
+from sixdtg.assets.sampler import SamplerConfig, sample_antipodal, select_grasps
 from sixdtg.assets.source import SourceObject
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import run_tasks
@@ -51,6 +51,9 @@ class AssetBuildConfig:
     seed: int = 0
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     labels: labels.LabelConfig = field(default_factory=labels.LabelConfig)
+    min_task_grasps: int = 50
+    """Procedural objects: sampling searches each part until it has this many candidates (or the
+    sampler's max_rounds is spent)."""
     affordance_dir: str | None = None
     """Folder of ``<asset_id>.npz`` per-point affordance files (3D AffordanceNet names), optional."""
     verification: str | None = None
@@ -117,7 +120,10 @@ def label_object(obj: SourceObject, cfg: AssetBuildConfig, rng: np.random.Genera
     """Task masks, widths, contacts and task points of one source object (arrays for the h5 file)."""
     mesh = obj.mesh
     T = obj.grasps
-    pts, valid, faces = gripper.contacts(T, mesh, return_faces=True)
+    # sampled grasps know their contact width: cast from the pads of the pre-grasp opening, the
+    # opening the object-level collision check used; ACRONYM/AGD grasps use the full opening
+    opening = gripper.MAX_WIDTH if obj.widths is None else gripper.pregrasp_opening(obj.widths)
+    pts, valid, faces = gripper.contacts(T, mesh, return_faces=True, opening=opening)
     width = np.where(valid, np.linalg.norm(pts[:, 0] - pts[:, 1], axis=-1), np.nan)
     face_masks = None
     region_pts = region_masks = None
@@ -242,7 +248,18 @@ def _build_procedural_one(task) -> dict:
     if done is not None:
         return done
     rng = np.random.default_rng([cfg.seed, vocabulary().category_id(category), index, 1])
-    sampled = sample_antipodal(po.mesh, cfg.sampler, rng)
+    # search every task region (small ones such as a mug rim get rounds of their own), then balance
+    # the kept grasps over the tasks of the parts under the contacts
+    face_masks = labels.part_face_masks(category, po.face_parts, po.part_names)
+
+    def part_of(faces):  # the part under both contacts, -1 when they differ
+        p = po.face_parts[faces]
+        return np.where(p[:, 0] == p[:, 1], p[:, 0], -1)
+
+    cand = sample_antipodal(po.mesh, cfg.sampler, rng, face_strata=po.face_parts, grasp_strata=part_of,
+                            min_per_stratum=cfg.min_task_grasps)
+    strata = labels.label_from_contact_faces(category, face_masks, cand.faces)
+    sampled = cand.subset(select_grasps(len(cand.quality), cfg.sampler.max_grasps, rng, strata))
     acr_cat = _acronym_category_name(category)
     src = out / fmt.SOURCE_DIR
     mesh_rel = f"meshes/{acr_cat}/{po.asset_id}.ply"
@@ -251,11 +268,11 @@ def _build_procedural_one(task) -> dict:
     tmp_mesh = src / (mesh_rel + ".tmp")
     po.mesh.export(tmp_mesh, file_type="ply")
     os.replace(tmp_mesh, src / mesh_rel)
-    h5 = src / "grasps" / f"{acr_cat}_{po.asset_id}_1.0.h5"
+    h5 = src / "grasps" / f"{acr_cat}_{po.asset_id.replace('_', '-')}_1.0.h5"
     n = len(sampled.quality)
     acronym.write_acronym_file(
         h5, mesh_file=mesh_rel, scale=1.0, transforms=sampled.transforms, success=np.ones(n, np.int64),
-        quality=sampled.quality, mass=float(po.mesh.volume * 150.0), com=po.mesh.center_mass,
+        quality=sampled.quality, widths=sampled.widths, mass=float(po.mesh.volume * 150.0), com=po.mesh.center_mass,
         face_parts=po.face_parts, part_names=list(po.part_names),
     )
     obj = acronym.load_acronym_file(h5, src)

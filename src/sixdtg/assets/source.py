@@ -18,6 +18,7 @@ class SourceObject:
     grasps : (G, 4, 4) float64, successful stable grasps ``T_obj_gripper`` (ACRONYM convention).
     grasp_index : (G,) int64, row of each grasp in the source file.
     quality : (G,) float64 in [0, 1].
+    widths : (G,) float64 contact widths (m) of sampled grasps, or None (ACRONYM/AGD: unknown).
     task_sets : task name -> (K,) int64 indices into ``grasps`` (AGD ``good_*`` sets), may be empty.
     face_parts : (F,) int16 part index per mesh face, or None when the source has no part labels.
     part_names : names for the values of ``face_parts``.
@@ -30,6 +31,7 @@ class SourceObject:
     grasps: np.ndarray
     grasp_index: np.ndarray
     quality: np.ndarray
+    widths: np.ndarray | None = None
     task_sets: dict = field(default_factory=dict)
     face_parts: np.ndarray | None = None
     part_names: tuple = ()

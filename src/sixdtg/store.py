@@ -1,0 +1,117 @@
+"""The dataset store (zarr v3): the only module that touches zarr.
+
+Layout and dtypes are defined in :mod:`sixdtg.format` (``SCENE_ARRAYS`` and friends) and explained in
+``docs/formats.md``. Each shard is a zarr group written by exactly one writer: it is built in a
+temporary folder next to its final place and renamed into place when complete, so a reader (or a
+resumed build) sees either a whole shard or none, and a killed writer leaves only a temporary folder
+that the next run deletes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+import numpy as np
+import zarr
+from zarr.codecs import ZstdCodec
+
+from sixdtg import format as fmt
+from sixdtg.errors import InputError
+
+_COMPRESSOR = ZstdCodec(level=3)
+
+
+def _clean(obj):
+    """JSON-able copy (zarr attributes are JSON)."""
+    return json.loads(json.dumps(obj, default=lambda o: o.item() if isinstance(o, np.generic) else o.tolist()))
+
+
+def create_or_open_root(path: Path, attrs: dict, *, compare_keys=("format", "format_version", "config")) -> dict:
+    """Create the store's root group with ``attrs``, or check that an existing root matches them.
+
+    Returns the root attributes. A store built with another config is refused (name the keys).
+    """
+    path = Path(path)
+    attrs = _clean(attrs)
+    if (path / "zarr.json").is_file():
+        g = zarr.open_group(str(path), mode="r+")
+        old = dict(g.attrs)
+        for k in compare_keys:
+            if old.get(k) != attrs.get(k):
+                raise InputError(f"{path}: existing dataset store has another {k}; use a new output folder or the same config")
+        return old
+    path.mkdir(parents=True, exist_ok=True)
+    g = zarr.open_group(str(path), mode="w", zarr_format=3)
+    g.attrs.update(attrs)
+    return attrs
+
+
+def update_root_attrs(path: Path, **attrs) -> None:
+    g = zarr.open_group(str(path), mode="r+")
+    g.attrs.update(_clean(attrs))
+
+
+def root_attrs(path: Path) -> dict:
+    path = Path(path)
+    if not (path / "zarr.json").is_file():
+        raise InputError(f"{path}: not a sixdtg dataset store (zarr.json missing)")
+    return dict(zarr.open_group(str(path), mode="r").attrs)
+
+
+def write_group(path: Path, arrays: dict, attrs: dict | None = None) -> None:
+    """Write a complete group atomically: every array whole (one chunk per array), then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".tmp-{path.name}-{uuid.uuid4().hex[:8]}"
+    g = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+    for name, arr in arrays.items():
+        arr = np.ascontiguousarray(arr)
+        chunks = tuple(max(1, s) for s in arr.shape) if arr.ndim else ()
+        a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=chunks, compressors=[_COMPRESSOR])
+        if arr.size:
+            a[...] = arr
+    if attrs:
+        g.attrs.update(_clean(attrs))
+    if path.exists():  # an earlier complete copy of the same deterministic content
+        shutil.rmtree(path)
+    os.replace(tmp, path)
+
+
+def read_group(path: Path, names=None) -> tuple[dict, dict]:
+    """``(arrays, attrs)`` of a group; a damaged group raises InputError naming it."""
+    path = Path(path)
+    try:
+        g = zarr.open_group(str(path), mode="r")
+        keys = names if names is not None else sorted(g.array_keys())
+        arrays = {k: g[k][...] for k in keys}
+        return arrays, dict(g.attrs)
+    except Exception as exc:  # zarr raises many types for damaged data
+        raise InputError(f"{path}: damaged or missing shard ({type(exc).__name__}: {exc})") from exc
+
+
+def complete_groups(parent: Path) -> list[str]:
+    """Names of the complete groups under ``parent`` (temporary folders excluded), sorted."""
+    parent = Path(parent)
+    if not parent.is_dir():
+        return []
+    return sorted(p.name for p in parent.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "zarr.json").is_file())
+
+
+def remove_partial(parent: Path) -> int:
+    """Delete temporary folders left by killed writers; returns how many."""
+    parent = Path(parent)
+    n = 0
+    if parent.is_dir():
+        for p in parent.iterdir():
+            if p.name.startswith(".tmp-"):
+                shutil.rmtree(p, ignore_errors=True)
+                n += 1
+    return n
+
+
+def shard_name(i: int) -> str:
+    return f"{fmt.SHARD_PREFIX}{i:05d}"
