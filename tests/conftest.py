@@ -44,3 +44,23 @@ def agd_library(agd_root):
     t0 = time.perf_counter()
     objects, report = load_acronym_dir(agd_root)
     return objects, report, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="session")
+def proc_library(tmp_path_factory):
+    """A small procedural asset library: 2 objects per category (built once per session)."""
+    from sixdtg.assets.library import AssetBuildConfig, build_library
+
+    out = tmp_path_factory.mktemp("proclib")
+    build_library(out, AssetBuildConfig(per_category=2), workers=2)
+    return out
+
+
+@pytest.fixture(scope="session")
+def agd_assets(agd_root, tmp_path_factory):
+    """The whole AGD folder as an asset library (built once per session)."""
+    from sixdtg.assets.library import AssetBuildConfig, build_library
+
+    out = tmp_path_factory.mktemp("agdassets")
+    build_library(out, AssetBuildConfig(source="acronym", path=str(agd_root)), workers=2)
+    return out

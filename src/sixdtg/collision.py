@@ -65,21 +65,40 @@ class GeometryCollider:
         """(N,) bool: True where the gripper at ``transforms`` (N,4,4) touches any mesh.
 
         ``opening`` is a scalar or (N,) array (m), e.g. :func:`sixdtg.gripper.pregrasp_opening`.
+        Each box is tested against each held object with ``fcl.collide`` directly (the manager's
+        Python callback costs more than the query), the palm first: it is hit most often.
         """
         transforms = np.asarray(transforms, dtype=np.float64).reshape(-1, 4, 4)
         op = np.broadcast_to(np.asarray(opening, dtype=np.float64), (len(transforms),))
         out = np.zeros(len(transforms), dtype=bool)
+        if len(transforms) == 0:
+            return out
         req = fcl.CollisionRequest()
-        for i, T in enumerate(transforms):
-            boxes = self._boxes(op[i])
-            R = T[:3, :3]
-            for obj, c in boxes:
-                obj.setTransform(fcl.Transform(R, R @ c + T[:3, 3]))
-                data = fcl.CollisionData(request=req)
-                self._mgr.collide(obj, data, fcl.defaultCollisionCallback)
-                if data.result.is_collision:
-                    out[i] = True
+        # box centres in the parent frame for every grasp at once: (N, 3 boxes, 3)
+        keys = np.round(op, 6)
+        centres = np.empty((len(transforms), 3, 3))
+        for key in np.unique(keys):
+            sel = keys == key
+            cs = np.array([c for _, c in self._boxes(key)])
+            centres[sel] = np.einsum("nij,bj->nbi", transforms[sel, :3, :3], cs) + transforms[sel, None, :3, 3]
+        objs = self._objs
+        collide = fcl.collide
+        Transform = fcl.Transform
+        box_sets = {k: self._boxes(k) for k in np.unique(keys).tolist()}
+        res = fcl.CollisionResult()  # stays empty until a hit, so it is reused until then
+        for i, key in enumerate(keys.tolist()):
+            R = transforms[i, :3, :3]
+            hit = False
+            for b, (obj, _) in enumerate(box_sets[key]):
+                obj.setTransform(Transform(R, centres[i, b]))
+                for o in objs:
+                    if collide(obj, o, req, res):
+                        hit = True
+                        res = fcl.CollisionResult()
+                        break
+                if hit:
                     break
+            out[i] = hit
         return out
 
     def mesh_collides(self, mesh: trimesh.Trimesh, pose: np.ndarray | None = None) -> bool:

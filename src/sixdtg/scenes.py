@@ -106,7 +106,8 @@ class SceneConfig:
             raise ConfigError("scenes_per_shard, max_tries and sigma must be positive")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """JSON form (tuples as lists), as stored in the dataset's root attributes."""
+        return json.loads(json.dumps(asdict(self)))
 
     @staticmethod
     def from_dict(d: dict) -> "SceneConfig":
@@ -206,7 +207,9 @@ class SceneAsset:
 
 def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, np.ndarray]:
     """Stable resting poses (S,4,4) with probability > threshold (renormalised), deterministic."""
-    T, p = trimesh.poses.compute_stable_poses(mesh, sigma=0.0, n_samples=1, threshold=0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # degenerate hull facets give NaN, then p = 0
+        T, p = trimesh.poses.compute_stable_poses(mesh, sigma=0.0, n_samples=1, threshold=0.0)
+    p = np.nan_to_num(np.asarray(p, dtype=np.float64))
     keep = p > threshold
     if not keep.any():
         keep = p >= p.max()

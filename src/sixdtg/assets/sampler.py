@@ -35,7 +35,7 @@ from sixdtg.errors import ConfigError
 
 @dataclass(frozen=True)
 class SamplerConfig:
-    n_points: int = 1500
+    n_points: int = 800
     """Surface samples per round."""
     n_approaches: int = 12
     """Approach directions around each grasp axis."""
@@ -48,7 +48,7 @@ class SamplerConfig:
     oversample: float = 3.0
     """Sampling repeats with fresh points until ``oversample * max_grasps`` candidates are found
     (or ``max_rounds``), so that :func:`select_grasps` can balance the tasks."""
-    max_rounds: int = 6
+    max_rounds: int = 10
     surface_offset: float = 1e-5
     """Ray origins start this far inside the surface (m)."""
 

@@ -1,0 +1,5 @@
+"""``python -m sixdtg`` runs the command line."""
+
+from sixdtg.cli import main
+
+main()

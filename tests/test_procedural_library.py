@@ -1,0 +1,75 @@
+"""The procedural source end to end: sampled grasps, part-based task labels, the ACRONYM round trip."""
+
+import numpy as np
+
+from sixdtg import gripper
+from sixdtg.assets import acronym
+from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library
+from sixdtg.vocab import procedural_parts, vocabulary
+
+VOC = vocabulary()
+
+
+def test_every_object_has_grasps_for_every_task(proc_library):
+    lib = AssetLibrary(proc_library)
+    assert len(lib) == 2 * len(VOC.categories)
+    for aid in lib.ids():
+        a = lib[aid]
+        assert len(a.grasps) >= 300, aid
+        for t in VOC.tasks_of(a.category):
+            assert len(a.task_grasps(t)) >= 20, (aid, t)
+        # no task outside the category
+        allowed = VOC.task_mask(VOC.tasks_of(a.category))
+        assert not (a.task_mask & ~np.uint8(allowed)).any()
+        assert a.mesh.is_watertight
+
+
+def test_labels_follow_the_parts_under_the_contacts(proc_library):
+    """Independent of ray casting: the nearest surface face of each stored contact decides."""
+    lib = AssetLibrary(proc_library)
+    for aid in lib.ids()[::3]:
+        a = lib[aid]
+        spec = procedural_parts()[a.category]
+        ok = np.isfinite(a.contacts).all(axis=(1, 2))
+        idx = np.nonzero(ok)[0][:300]
+        _, _, fid = a.mesh.nearest.on_surface(a.contacts[idx].reshape(-1, 3).astype(np.float64))
+        parts = a.face_parts[fid].reshape(-1, 2)
+        tasks = [[spec["parts"][a.part_names[p]] for p in row] for row in parts]
+        agree = 0
+        for i, (t1, t2) in zip(idx, tasks):
+            expect = t1 if t1 == t2 else next(t for t in spec["precedence"] if t in (t1, t2))
+            agree += a.task_mask[i] == 1 << VOC.task_id(expect)
+        assert agree >= 0.97 * len(idx), (aid, agree, len(idx))
+
+
+def test_grasps_are_collision_free_at_the_pregrasp_opening(proc_library):
+    from sixdtg.collision import naive_gripper_collides
+
+    lib = AssetLibrary(proc_library)
+    a = lib[lib.ids("mug")[0]]
+    rng = np.random.default_rng(0)
+    idx = rng.choice(len(a.grasps), 15, replace=False)
+    op = gripper.pregrasp_opening(a.width)
+    assert not any(naive_gripper_collides(a.grasps[i], a.mesh, op[i]) for i in idx)
+    assert (a.width[np.isfinite(a.width)] <= 0.075 + 1e-6).all()
+
+
+def test_source_folder_is_acronym_layout_read_by_the_same_loader(proc_library):
+    files = acronym.scan_acronym_dir(proc_library / "source")
+    assert len(files) == 2 * len(VOC.categories)
+    obj = acronym.load_acronym_file(files[0][0])
+    lib = AssetLibrary(proc_library)
+    a = next(lib[i] for i in lib.ids() if lib[i].metadata["grasp_file"] == files[0][0].name)
+    np.testing.assert_array_equal(obj.grasps, a.grasps)
+    assert obj.face_parts is not None and len(obj.face_parts) == len(a.mesh.faces)
+
+
+def test_procedural_build_is_deterministic(tmp_path):
+    cfg = AssetBuildConfig(per_category=1, categories=("knife",))
+    build_library(tmp_path / "a", cfg)
+    build_library(tmp_path / "b", cfg)
+    a, b = AssetLibrary(tmp_path / "a"), AssetLibrary(tmp_path / "b")
+    x, y = a[a.ids()[0]], b[b.ids()[0]]
+    for f in ("grasps", "task_mask", "point_xyz", "point_mask", "quality"):
+        np.testing.assert_array_equal(getattr(x, f), getattr(y, f))
+    np.testing.assert_array_equal(x.mesh.vertices, y.mesh.vertices)

@@ -1,0 +1,243 @@
+"""Scenes: placement predicates, lift cubes, collision-free grasps, determinism, resume, Dask."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import manifold3d as m3
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from sixdtg import format as fmt
+from sixdtg import store
+from sixdtg.assets.library import AssetLibrary
+from sixdtg.cli import main
+from sixdtg.collision import naive_gripper_collides
+from sixdtg.errors import ConfigError, InputError
+from sixdtg.scenes import SceneConfig, TableConfig, build_scenes, iter_shards, load_scene, make_table
+from sixdtg.vocab import vocabulary
+
+VOC = vocabulary()
+CFG = SceneConfig(n_scenes=12, scenes_per_shard=4, novel_object_fraction=0.5, seed=3)
+
+
+@pytest.fixture(scope="module")
+def built(proc_library, tmp_path_factory):
+    out = tmp_path_factory.mktemp("scenes")
+    summary = build_scenes(proc_library, out, CFG, workers=1)
+    return out, summary
+
+
+def _scenes(out):
+    from sixdtg.scenes import _load_assets
+
+    assets, _ = _load_assets(str(store.root_attrs(out)["library"]), str(out))
+    return [load_scene(out, i) for i in range(CFG.n_scenes)], assets
+
+
+def _world(mesh, T):
+    m = mesh.copy()
+    m.apply_transform(T)
+    return m
+
+
+def test_summary_and_root_attrs(built):
+    out, s = built
+    assert s["scenes"] == 12 and s["grasps_kept"] > 0 and s["task_grasps"] > 0
+    attrs = store.root_attrs(out)
+    assert attrs["format"] == fmt.DATASET_FORMAT and attrs["format_version"] == fmt.DATASET_VERSION
+    assert attrs["config"]["scenes"] == CFG.to_dict() and attrs["seed"] == 3 and attrs["toolkit_version"]
+    assert attrs["scenes_complete"] is True
+    assert sum(s["scenes_per_split"].values()) == 12
+
+
+def test_objects_rest_on_their_support_within_the_table(built):
+    out, _ = built
+    scenes, assets = _scenes(out)
+    half = np.array(CFG.table.size[:2]) / 2
+    n = 0
+    for sc, _ in scenes:
+        assert CFG.min_objects <= len(sc.objects) + len(sc.skipped) <= CFG.max_objects or len(sc.objects) == len(set(VOC.categories))
+        for ai, T, _si, support, ci in sc.objects:
+            w = _world(assets[ai].mesh, T)
+            z0 = CFG.lift_height if support == fmt.SUPPORT_CUBE else 0.0
+            assert abs(w.bounds[0, 2] - z0) < 3e-3
+            assert (np.abs(w.vertices[:, :2]) <= half - CFG.table.margin + 1e-9).all()
+            n += 1
+    assert n >= 12 * CFG.min_objects * 0.8
+
+
+def test_objects_have_distinct_categories_and_no_two_intersect(built):
+    out, _ = built
+    scenes, assets = _scenes(out)
+    for sc, _ in scenes:
+        cats = [assets[o[0]].category for o in sc.objects]
+        assert len(cats) == len(set(cats))
+        solids = [_world(assets[o[0]].mesh, o[1]) for o in sc.objects]
+        solids += [_world(trimesh.creation.box(extents=e), T) for T, e in sc.cubes]
+        mans = [m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32))) for m in solids]
+        for i in range(len(mans)):
+            for j in range(i + 1, len(mans)):
+                assert (mans[i] ^ mans[j]).volume() < 1e-9, (sc.index, i, j)
+
+
+def test_lift_cube_exactly_for_lifted_categories(built):
+    out, _ = built
+    scenes, assets = _scenes(out)
+    lifted = {VOC.category_id(c) for c in VOC.lifted}
+    seen_lifted = 0
+    for sc, _ in scenes:
+        assert len(sc.cubes) == sum(assets[o[0]].category in lifted for o in sc.objects)
+        for ai, T, _si, support, ci in sc.objects:
+            is_l = assets[ai].category in lifted
+            seen_lifted += is_l
+            assert (ci >= 0) == is_l and (support == fmt.SUPPORT_CUBE) == is_l
+            if is_l:
+                Tc, ext = sc.cubes[ci]
+                assert ext[2] == pytest.approx(CFG.lift_height)
+                assert Tc[2, 3] - ext[2] / 2 == pytest.approx(0.0)
+                w = _world(assets[ai].mesh, T)
+                com = w.center_mass
+                assert np.allclose(Tc[:2, 3], com[:2], atol=1e-6)  # the cube sits under the centre of mass
+    assert seen_lifted > 0
+
+
+def test_kept_grasps_are_collision_free_and_some_dropped_collide(built, proc_library):
+    out, _ = built
+    scenes, assets = _scenes(out)
+    table = make_table(CFG.table)
+    rng = np.random.default_rng(0)
+    dropped_hits = 0
+    for sc, g in scenes[:4]:
+        others_of = {}
+        for k, (ai, T, *_r) in enumerate(sc.objects):
+            geo = [table.mesh] + [_world(trimesh.creation.box(extents=e), Tc) for Tc, e in sc.cubes]
+            geo += [_world(assets[o[0]].mesh, o[1]) for j, o in enumerate(sc.objects) if j != k]
+            others_of[k] = geo
+        kept = rng.choice(len(g["pose"]), min(8, len(g["pose"])), replace=False)
+        for i in kept:
+            k = int(g["object"][i])
+            Tw = g["pose"][i].astype(np.float64)
+            assert not any(naive_gripper_collides(Tw, m) for m in others_of[k]), (sc.index, i)
+            # and the stored pose is the object pose times the object-level grasp
+            a = assets[sc.objects[k][0]]
+            np.testing.assert_allclose(Tw, sc.objects[k][1] @ a.grasps[g["source"][i]], atol=1e-5)
+            assert g["task_mask"][i] == a.task_mask[g["source"][i]]
+        for k, (ai, T, *_r) in enumerate(sc.objects):
+            keep = set(g["source"][g["object"] == k].tolist())
+            drop = [j for j in range(len(assets[ai].grasps)) if j not in keep]
+            for j in rng.choice(drop, min(3, len(drop)), replace=False) if drop else []:
+                Tw = T @ assets[ai].grasps[j]
+                dropped_hits += any(naive_gripper_collides(Tw, m) for m in others_of[k])
+        assert dropped_hits >= 0
+    assert dropped_hits > 0
+
+
+def test_same_config_same_scenes_whatever_the_workers(built, proc_library, tmp_path):
+    out, _ = built
+    build_scenes(proc_library, tmp_path / "w2", CFG, workers=2)
+    _assert_same(out, tmp_path / "w2")
+
+
+def _assert_same(a, b):
+    sa, sb = dict(iter_shards(a)), dict(iter_shards(b))
+    assert sa.keys() == sb.keys() and len(sa) == 3
+    for name in sa:
+        for k in sa[name]:
+            np.testing.assert_array_equal(sa[name][k], sb[name][k], err_msg=f"{name}/{k}")
+
+
+def test_resume_after_kill_minus_9_equals_uninterrupted(built, proc_library, tmp_path):
+    out, _ = built
+    dst = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "sixdtg", "build-scenes", "--assets", str(proc_library), "--out", str(dst),
+           "--n-scenes", "12", "--scenes-per-shard", "4", "--seed", "3", "--no-progress"]
+    env = dict(os.environ)
+    cfg_file = tmp_path / "cfg.json"
+    cfg_file.write_text('{"novel_object_fraction": 0.5}')
+    cmd += ["--config", str(cfg_file)]
+    p = subprocess.Popen(cmd, env=env, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(store.complete_groups(dst / fmt.SCENES_GROUP)) < 1 and p.poll() is None:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    n_done = len(store.complete_groups(dst / fmt.SCENES_GROUP))
+    assert n_done < 3, "the build finished before it could be killed"
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    _assert_same(out, dst)
+    assert not any(p.name.startswith(".tmp-") for p in (dst / fmt.SCENES_GROUP).iterdir())
+
+
+def test_second_build_while_one_runs_is_refused(proc_library, tmp_path):
+    (tmp_path / fmt.LOCK).write_text(str(os.getppid()))
+    with pytest.raises(InputError, match="another build"):
+        build_scenes(proc_library, tmp_path, CFG)
+
+
+def test_dask_local_cluster_equals_local_build(built, proc_library, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="install sixdtg[dask] to test the Dask path")
+    out, _ = built
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        build_scenes(proc_library, tmp_path / "dask", CFG, dask_scheduler=cl.scheduler_address)
+    _assert_same(out, tmp_path / "dask")
+
+
+def test_novel_scenes_use_held_out_objects_only_there(built):
+    out, _ = built
+    arrays, _ = store.read_group(out / fmt.ASSETS_GROUP)
+    held = arrays["held_out"]
+    assert held.any() and (~held).any()
+    for _, a in iter_shards(out):
+        for k in range(len(a["scene_index"])):
+            objs = a["obj_asset"][a["obj_offsets"][k]:a["obj_offsets"][k + 1]]
+            if fmt.SPLITS[a["scene_split"][k]] != "test_novel":
+                assert not held[objs].any()
+
+
+def test_impossible_configs_fail_up_front(proc_library, tmp_path):
+    with pytest.raises(ConfigError, match="only 6 categories"):
+        build_scenes(proc_library, tmp_path / "a", SceneConfig(n_scenes=2, min_objects=3, max_objects=7, novel_object_fraction=0.5))
+    with pytest.raises(ConfigError, match="smaller than object"):
+        build_scenes(proc_library, tmp_path / "b", SceneConfig(n_scenes=2, novel_object_fraction=0.5, table=TableConfig(size=(0.1, 0.1, 0.1))))
+    with pytest.raises(ConfigError, match="no seen"):
+        build_scenes(proc_library, tmp_path / "c", SceneConfig(n_scenes=2, novel_object_fraction=0.9))
+    with pytest.raises(ConfigError, match="min_objects"):
+        SceneConfig(min_objects=4, max_objects=3)
+
+
+def test_table_mesh_uses_the_top_face_not_a_larger_lower_shelf(tmp_path):
+    top = trimesh.creation.box(extents=[0.8, 0.6, 0.04])
+    top.apply_translation([0, 0, 0.75])
+    shelf = trimesh.creation.box(extents=[1.2, 1.0, 0.04])
+    shelf.apply_translation([0.1, 0, 0.2])
+    leg = trimesh.creation.box(extents=[0.05, 0.05, 0.75])
+    leg.apply_translation([0, 0, 0.375])
+    path = tmp_path / "table.ply"
+    trimesh.util.concatenate([top, shelf, leg]).export(path)
+    t = make_table(TableConfig(mesh=str(path)))
+    np.testing.assert_allclose(t.bounds_xy, [[-0.4, -0.3], [0.4, 0.3]], atol=1e-9)
+    assert t.mesh.bounds[1, 2] == pytest.approx(0.0, abs=1e-9)
+    assert t.contains_xy(np.array([[0.0, 0.0], [0.39, 0.0], [0.5, 0.0]]), 0.02).tolist() == [True, False, False]
+
+
+def test_cli_build_scenes_and_info(proc_library, tmp_path):
+    cfg = tmp_path / "c.json"
+    cfg.write_text('{"novel_object_fraction": 0.5, "scenes_per_shard": 2}')
+    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
+                                  "--n-scenes", "2", "--config", str(cfg), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert "scenes: 2" in r.output and "grasps checked" in r.output
+    r = CliRunner().invoke(main, ["info", str(tmp_path / "d")])
+    assert r.exit_code == 0 and "sixdtg-dataset v1" in r.output
+    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
+                                  "--config", str(cfg), "--n-scenes", "2", "--seed", "1", "--no-progress"])
+    assert r.exit_code == 0
+    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
+                                  "--config", str(cfg), "--n-scenes", "3", "--no-progress"])
+    assert r.exit_code == 2 and "another config" in r.output
