@@ -73,3 +73,60 @@ def test_procedural_build_is_deterministic(tmp_path):
     for f in ("grasps", "task_mask", "point_xyz", "point_mask", "quality"):
         np.testing.assert_array_equal(getattr(x, f), getattr(y, f))
     np.testing.assert_array_equal(x.mesh.vertices, y.mesh.vertices)
+
+
+def test_cli_procedural_build_and_info(tmp_path):
+    from click.testing import CliRunner
+
+    from sixdtg.cli import main
+
+    r = CliRunner().invoke(main, ["assets", "build", "--out", str(tmp_path / "l"), "--per-category", "1",
+                                  "--category", "scissors", "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert "scissors" in r.output and "objects: 1" in r.output
+    r = CliRunner().invoke(main, ["assets", "info", str(tmp_path / "l")])
+    assert r.exit_code == 0 and "source procedural" in r.output
+    r = CliRunner().invoke(main, ["assets", "build", "--out", str(tmp_path / "x"), "--category", "spoon"])
+    assert r.exit_code == 2 and "unknown category 'spoon'" in r.output
+
+
+def test_user_mesh_sampling_then_affordance_labels(tmp_path):
+    """A user mesh without grasps: sample, build as ACRONYM, label from a 3D AffordanceNet npz."""
+    import trimesh
+    from click.testing import CliRunner
+
+    from sixdtg.cli import main
+    from sixdtg.vocab import affordancenet_map
+
+    handle = trimesh.creation.box(extents=[0.1, 0.02, 0.015])
+    blade = trimesh.creation.box(extents=[0.12, 0.03, 0.003])
+    blade.apply_translation([0.11, 0, 0])
+    import manifold3d as m3
+
+    mk = lambda m: m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)))  # noqa: E731
+    mg = (mk(handle) + mk(blade)).to_mesh()
+    knife = trimesh.Trimesh(mg.vert_properties[:, :3], mg.tri_verts)
+    mesh_file = tmp_path / "my_knife.ply"
+    knife.export(mesh_file)
+    r = CliRunner().invoke(main, ["assets", "sample-grasps", str(mesh_file), "--category", "knife",
+                                  "--out", str(tmp_path / "src"), "--max-grasps", "400"])
+    assert r.exit_code == 0, r.output
+    # per-point affordances: AffordanceNet 'grasp' on the handle (-> cut), 'cut' on the blade (-> handover)
+    names = affordancenet_map()["affordances"]
+    pts = knife.sample(3000, seed=1)
+    lab = np.zeros((len(pts), len(names)))
+    lab[pts[:, 0] < 0.05, names.index("grasp")] = 1.0
+    lab[pts[:, 0] >= 0.05, names.index("cut")] = 1.0
+    aff = tmp_path / "aff"
+    aff.mkdir()
+    np.savez(aff / "Knife_my-knife_1.0.npz", points=pts, labels=lab)
+    r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(tmp_path / "src"),
+                                  "--out", str(tmp_path / "lib"), "--affordance-dir", str(aff), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    lib = AssetLibrary(tmp_path / "lib")
+    a = lib[lib.ids()[0]]
+    gp = gripper.to_grasp_point(a.grasps)[0]
+    cut, hand = a.task_grasps("cut"), a.task_grasps("handover")
+    assert len(cut) > 20 and len(hand) > 20
+    assert (gp[cut, 0] < 0.06).all() and (gp[hand, 0] > 0.04).all()
+    assert a.metadata["label_origin"] == "affordance"

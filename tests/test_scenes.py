@@ -241,3 +241,25 @@ def test_cli_build_scenes_and_info(proc_library, tmp_path):
     r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
                                   "--config", str(cfg), "--n-scenes", "3", "--no-progress"])
     assert r.exit_code == 2 and "another config" in r.output
+
+
+def test_scenes_on_agd_table_mesh(agd_root, proc_library, tmp_path):
+    mesh = next((agd_root / "meshes" / "Table").glob("*.obj"))
+    # AGD's table is a 0.16 m model: scale it to about 1 m and turn it z-up (ShapeNetSem is y-up)
+    tcfg = TableConfig(mesh=str(mesh), mesh_scale=0.0582, mesh_up="y")
+    t = make_table(tcfg)
+    ext = t.bounds_xy[1] - t.bounds_xy[0]
+    assert (ext > 0.8).all() and abs(t.mesh.bounds[1, 2]) < 2e-3  # the top, at z = 0, is its highest face
+    cfg = SceneConfig(n_scenes=2, scenes_per_shard=2, novel_object_fraction=0.5, table=tcfg)
+    build_scenes(proc_library, tmp_path / "d", cfg)
+    from sixdtg.scenes import _load_assets
+
+    assets, _ = _load_assets(str(proc_library), str(tmp_path / "d"))
+    for i in range(2):
+        sc, g = load_scene(tmp_path / "d", i)
+        assert len(sc.objects) >= 3 and len(g["pose"]) > 0
+        for ai, T, _si, support, _ci in sc.objects:
+            w = _world(assets[ai].mesh, T)
+            z0 = cfg.lift_height if support == fmt.SUPPORT_CUBE else 0.0
+            assert abs(w.bounds[0, 2] - z0) < 3e-3
+            assert t.contains_xy(w.vertices[:, :2], 0.0).all()

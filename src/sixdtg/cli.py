@@ -162,3 +162,27 @@ def info_cmd(dataset):
     attrs = store.root_attrs(dataset)
     click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), seed {attrs.get('seed')}")
     _print_scene_summary(summarize_scenes(dataset))
+
+
+@assets.command("sample-grasps")
+@click.argument("mesh", type=click.Path(exists=True, dir_okay=False))
+@click.option("--category", required=True, help="6DTG category of the object (names the output file).")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="ACRONYM-layout folder to add the object to (grasps/ and meshes/).")
+@click.option("--scale", default=1.0, show_default=True, help="Scale applied to the mesh (to metres).")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--max-grasps", default=2000, show_default=True)
+def assets_sample_grasps(mesh, category, out_dir, scale, seed, max_grasps):
+    """Sample antipodal grasps on a user mesh and write them as an ACRONYM file.
+
+    The folder can then be built like any ACRONYM source; add task labels with --affordance-dir.
+
+    \b
+    Example:
+      sixdtg assets sample-grasps my_mug.obj --category mug --scale 0.001 --out my_objects
+      sixdtg assets build --source acronym my_objects --out my_lib --affordance-dir my_affordances
+    """
+    from sixdtg.assets.library import sample_user_mesh
+
+    path, n = sample_user_mesh(mesh, category, out_dir, scale=scale, seed=seed, max_grasps=max_grasps)
+    click.echo(f"{n} grasps written to {path}")

@@ -168,19 +168,19 @@ def make_table(cfg: TableConfig) -> Table:
     m.apply_scale(cfg.mesh_scale)
     if cfg.mesh_up == "y":
         m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
-    # top face: the highest facet (or single face) facing up, with at least 5% of the largest
-    # upward area, so that a lower, larger shelf never wins
-    in_facet = set(np.concatenate(m.facets).tolist()) if len(m.facets) else set()
-    groups = [list(f) for f in m.facets] + [[i] for i in range(len(m.faces)) if i not in in_facet]
-    cand = []
-    for g in groups:
-        n = m.face_normals[g].mean(0)
-        if n[2] / max(np.linalg.norm(n), 1e-12) > np.cos(np.radians(10)):
-            cand.append((m.triangles_center[g][:, 2].mean(), m.area_faces[g].sum(), g))
-    if not cand:
+    # top face: upward-facing triangles grouped by height (5 mm bands); the top is the highest group
+    # with at least 20% of the largest group's area, so that a lower, larger shelf never wins and a
+    # small bump on top does not either
+    up = np.nonzero(m.face_normals[:, 2] > np.cos(np.radians(10)))[0]
+    if len(up) == 0:
         raise InputError(f"{path}: table mesh has no upward-facing top face")
-    amax = max(c[1] for c in cand)
-    z, _, top = max((c for c in cand if c[1] >= 0.05 * amax), key=lambda c: c[0])
+    zc = m.triangles_center[up, 2]
+    order = np.argsort(zc)
+    band = np.concatenate([[0], np.cumsum(np.diff(zc[order]) > 0.005)])
+    areas = np.bincount(band, weights=m.area_faces[up][order])
+    best = max(b for b in range(len(areas)) if areas[b] >= 0.2 * areas.max())
+    top = up[order][band == best]
+    z = float(np.average(m.triangles_center[top, 2], weights=m.area_faces[top]))
     tri = m.triangles[top][:, :, :2]
     centre = tri.reshape(-1, 2).mean(0)
     m.apply_translation([-centre[0], -centre[1], -z])

@@ -422,3 +422,43 @@ def summarize(manifest: dict) -> dict:
             tasks[(o["category"], t)] += n
     return {"objects": dict(per_cat), "grasps": dict(grasps), "task_grasps": {f"{c}/{t}": n for (c, t), n in sorted(tasks.items())},
             "n_objects": len(objs), "n_grasps": sum(grasps.values()), "n_task_grasps": sum(tasks.values())}
+
+
+def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, seed: int = 0,
+                     max_grasps: int = 2000) -> tuple[Path, int]:
+    """Sample grasps on a user mesh and add it to an ACRONYM-layout folder (mesh copied as PLY).
+
+    Returns the grasp file and the number of grasps. The mesh must be a closed surface: the sampler
+    casts rays through it.
+    """
+    mesh_path = Path(mesh_path)
+    vocabulary().category_id(category)
+    try:
+        mesh = trimesh.load(mesh_path, force="mesh")
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise InputError(f"{mesh_path}: cannot read mesh ({exc})") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"{mesh_path}: no triangles")
+    if not np.isfinite(scale) or scale <= 0:
+        raise InputError(f"--scale must be a positive number, got {scale}")
+    mesh.apply_scale(scale)
+    if not mesh.is_watertight:
+        raise InputError(f"{mesh_path}: mesh is not watertight; antipodal sampling needs a closed surface")
+    cfg = SamplerConfig(max_grasps=max_grasps)
+    rng = np.random.default_rng([seed, int(hashlib.sha256(mesh_path.name.encode()).hexdigest()[:8], 16)])
+    cand = sample_antipodal(mesh, cfg, rng)
+    g = cand.subset(select_grasps(len(cand.quality), cfg.max_grasps, rng))
+    out = Path(out_dir)
+    acr = _acronym_category_name(category)
+    stem = mesh_path.stem.replace("_", "-")
+    rel = f"meshes/{acr}/{stem}.ply"
+    (out / rel).parent.mkdir(parents=True, exist_ok=True)
+    (out / "grasps").mkdir(parents=True, exist_ok=True)
+    tmp = out / (rel + ".tmp")
+    mesh.export(tmp, file_type="ply")
+    os.replace(tmp, out / rel)
+    h5 = out / "grasps" / f"{acr}_{stem}_1.0.h5"
+    acronym.write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=g.transforms,
+                               success=np.ones(len(g.quality), np.int64), quality=g.quality, widths=g.widths,
+                               mass=float(mesh.volume * 150.0), com=mesh.center_mass)
+    return h5, len(g.quality)
