@@ -243,23 +243,44 @@ def test_cli_build_scenes_and_info(proc_library, tmp_path):
     assert r.exit_code == 2 and "another config" in r.output
 
 
-def test_scenes_on_agd_table_mesh(agd_root, proc_library, tmp_path):
-    mesh = next((agd_root / "meshes" / "Table").glob("*.obj"))
-    # AGD's table is a 0.16 m model: scale it to about 1 m and turn it z-up (ShapeNetSem is y-up)
-    tcfg = TableConfig(mesh=str(mesh), mesh_scale=0.0582, mesh_up="y")
+def _lipped_table(tmp_path):
+    """A tray-topped table: a 0.9 x 1.0 m top with a 3 cm lip, a larger shelf below, one leg."""
+    top = trimesh.creation.box(extents=[0.9, 1.0, 0.03])
+    top.apply_translation([0, 0, 0.735])
+    lips = []
+    for (x, y, ex, ey) in [(0.44, 0, 0.02, 1.0), (-0.44, 0, 0.02, 1.0), (0, 0.49, 0.9, 0.02), (0, -0.49, 0.9, 0.02)]:
+        b = trimesh.creation.box(extents=[ex, ey, 0.03])
+        b.apply_translation([x, y, 0.765])
+        lips.append(b)
+    shelf = trimesh.creation.box(extents=[1.3, 1.3, 0.03])
+    shelf.apply_translation([0, 0, 0.2])
+    leg = trimesh.creation.box(extents=[0.05, 0.05, 0.72])
+    leg.apply_translation([0, 0, 0.36])
+    path = tmp_path / "tray_table.ply"
+    trimesh.util.concatenate([top, shelf, leg] + lips).export(path)
+    return path
+
+
+def test_scenes_on_a_table_mesh_with_a_lip_and_a_shelf(proc_library, tmp_path):
+    tcfg = TableConfig(mesh=str(_lipped_table(tmp_path)), margin=0.0)
     t = make_table(tcfg)
     ext = t.bounds_xy[1] - t.bounds_xy[0]
-    assert (ext > 0.8).all() and abs(t.mesh.bounds[1, 2]) < 2e-3  # the top, at z = 0, is its highest face
-    cfg = SceneConfig(n_scenes=2, scenes_per_shard=2, novel_object_fraction=0.5, table=tcfg)
+    assert (ext > 0.85).all() and (ext < 1.01).all()          # the tray's floor, not the 1.3 m shelf
+    assert t.mesh.bounds[1, 2] == pytest.approx(0.03, abs=1e-6)  # the lip stands 3 cm above the top
+    cfg = SceneConfig(n_scenes=3, scenes_per_shard=3, novel_object_fraction=0.5, sigma=0.3, table=tcfg)
     build_scenes(proc_library, tmp_path / "d", cfg)
     from sixdtg.scenes import _load_assets
 
     assets, _ = _load_assets(str(proc_library), str(tmp_path / "d"))
-    for i in range(2):
+    table_man = m3.Manifold(m3.Mesh(np.asarray(t.mesh.vertices, np.float32), np.asarray(t.mesh.faces, np.uint32)))
+    assert table_man.volume() > 0.05  # a valid solid, so the intersection test below can fail
+    for i in range(3):
         sc, g = load_scene(tmp_path / "d", i)
-        assert len(sc.objects) >= 3 and len(g["pose"]) > 0
+        assert len(sc.objects) >= 2 and len(g["pose"]) > 0
         for ai, T, _si, support, _ci in sc.objects:
             w = _world(assets[ai].mesh, T)
             z0 = cfg.lift_height if support == fmt.SUPPORT_CUBE else 0.0
             assert abs(w.bounds[0, 2] - z0) < 3e-3
             assert t.contains_xy(w.vertices[:, :2], 0.0).all()
+            obj = m3.Manifold(m3.Mesh(np.asarray(w.vertices, np.float32), np.asarray(w.faces, np.uint32)))
+            assert (obj ^ table_man).volume() < 1e-9  # clear of the lip

@@ -152,6 +152,10 @@ class Table:
         return ok & inside
 
 
+TOP_WINDOW = 0.1
+"""A table mesh's top is looked for within this height (m) below its highest upward surface."""
+
+
 def make_table(cfg: TableConfig) -> Table:
     if cfg.mesh is None:
         sx, sy, sz = cfg.size
@@ -168,9 +172,9 @@ def make_table(cfg: TableConfig) -> Table:
     m.apply_scale(cfg.mesh_scale)
     if cfg.mesh_up == "y":
         m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
-    # top face: upward-facing triangles grouped by height (5 mm bands); the top is the highest group
-    # with at least 20% of the largest group's area, so that a lower, larger shelf never wins and a
-    # small bump on top does not either
+    # top face: upward-facing triangles grouped by height (5 mm bands); the top is the largest band
+    # within TOP_WINDOW of the highest upward surface, so that a lower shelf (even a larger one) never
+    # wins, nor a raised lip or a bump on the top
     up = np.nonzero(m.face_normals[:, 2] > np.cos(np.radians(10)))[0]
     if len(up) == 0:
         raise InputError(f"{path}: table mesh has no upward-facing top face")
@@ -178,7 +182,9 @@ def make_table(cfg: TableConfig) -> Table:
     order = np.argsort(zc)
     band = np.concatenate([[0], np.cumsum(np.diff(zc[order]) > 0.005)])
     areas = np.bincount(band, weights=m.area_faces[up][order])
-    best = max(b for b in range(len(areas)) if areas[b] >= 0.2 * areas.max())
+    zb = np.array([zc[order][band == b].mean() for b in range(len(areas))])
+    near = np.nonzero(zb >= zb.max() - TOP_WINDOW)[0]
+    best = int(near[np.argmax(areas[near])])
     top = up[order][band == best]
     z = float(np.average(m.triangles_center[top, 2], weights=m.area_faces[top]))
     tri = m.triangles[top][:, :, :2]
@@ -318,6 +324,7 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
     chosen = rng.choice(avail, size=n, replace=False)
     lifted = {voc.category_id(c) for c in voc.lifted}
     placed_fcl: list = []
+    table_obj = None if table.is_box else _fcl_obj(_table_model(table), np.eye(4))
     objects, cubes, skipped = [], [], []
     for c in chosen:
         ai = int(rng.choice(by_cat[int(c)]))
@@ -351,6 +358,8 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
                 new.append(_fcl_obj(_box_model(tuple(ext)), Tc))
             if _too_close(new, placed_fcl, cfg.clearance):
                 continue
+            if table_obj is not None and any(fcl.collide(o, table_obj, fcl.CollisionRequest(), fcl.CollisionResult()) for o in new):
+                continue  # a mesh table's lip, bump or frame
             placed_fcl.extend(new)
             ci = -1
             if cube is not None:
@@ -362,6 +371,16 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
         if not ok:
             skipped.append(ai)
     return Scene(index, split, objects, cubes, skipped)
+
+
+_TABLE_MODELS: dict = {}
+
+
+def _table_model(table: Table) -> fcl.BVHModel:
+    key = id(table)
+    if key not in _TABLE_MODELS:
+        _TABLE_MODELS[key] = bvh(table.mesh)
+    return _TABLE_MODELS[key]
 
 
 @functools.lru_cache(maxsize=8)
@@ -401,7 +420,7 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
     """
     corners = _gripper_corners()
     geo = scene_geometry(scene, assets, table)
-    models = [bvh(table.mesh)] + [_box_model(tuple(ext)) for _, ext in scene.cubes] + [assets[o[0]].model for o in scene.objects]
+    models = [_table_model(table)] + [_box_model(tuple(ext)) for _, ext in scene.cubes] + [assets[o[0]].model for o in scene.objects]
     poses = [g[3] for g in geo]
     aabbs = []
     for kind, _, mesh, T in geo:

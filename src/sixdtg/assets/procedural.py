@@ -497,38 +497,27 @@ def _cap_profile(rc: float, z_cap: float, H: float, cr: float) -> list:
     return [(rc, z_cap)] + arc + [(0.0, H)]
 
 
+# Parameter ranges (m) per bottle family, drawn in this order.
+_BOTTLE_RANGES = {
+    "round_bottle": (("height", 0.15, 0.26), ("body_diameter", 0.045, 0.072), ("neck_diameter", 0.02, 0.032),
+                     ("shoulder_height", 0.025, 0.045), ("neck_height", 0.015, 0.03), ("cap_height", 0.012, 0.022)),
+    "wine_bottle": (("height", 0.28, 0.30), ("body_diameter", 0.068, 0.072), ("neck_diameter", 0.025, 0.03),
+                    ("shoulder_height", 0.05, 0.07), ("neck_height", 0.06, 0.08), ("cap_height", 0.03, 0.045)),
+    "flask_bottle": (("height", 0.16, 0.24), ("body_diameter", 0.06, 0.072), ("neck_diameter", 0.02, 0.035),
+                     ("shoulder_height", 0.015, 0.03), ("neck_height", 0.025, 0.04), ("cap_height", 0.012, 0.022)),
+    "square_bottle": (("height", 0.16, 0.26), ("body_width", 0.045, 0.065), ("neck_diameter", 0.02, 0.032),
+                      ("shoulder_height", 0.025, 0.045), ("neck_height", 0.015, 0.03), ("cap_height", 0.012, 0.022)),
+}
+
+
 def _build_bottle(family: str, d: _Draw) -> _Shape:
     m3 = _m3d()
     BODY = 0
     groups: dict = {}
-    if family == "round_bottle":
-        H = d.u("height", 0.15, 0.26)
-        R = d.u("body_diameter", 0.045, 0.072) / 2.0
-        rn = d.u("neck_diameter", 0.02, 0.032) / 2.0
-        hs = d.u("shoulder_height", 0.025, 0.045)
-        hn = d.u("neck_height", 0.015, 0.03)
-        hc = d.u("cap_height", 0.012, 0.022)
-    elif family == "wine_bottle":
-        H = d.u("height", 0.28, 0.30)
-        R = d.u("body_diameter", 0.068, 0.072) / 2.0
-        rn = d.u("neck_diameter", 0.025, 0.03) / 2.0
-        hs = d.u("shoulder_height", 0.05, 0.07)
-        hn = d.u("neck_height", 0.06, 0.08)
-        hc = d.u("cap_height", 0.03, 0.045)
-    elif family == "flask_bottle":
-        H = d.u("height", 0.16, 0.24)
-        R = d.u("body_diameter", 0.06, 0.072) / 2.0
-        rn = d.u("neck_diameter", 0.02, 0.035) / 2.0
-        hs = d.u("shoulder_height", 0.015, 0.03)
-        hn = d.u("neck_height", 0.025, 0.04)
-        hc = d.u("cap_height", 0.012, 0.022)
-    else:  # square_bottle
-        H = d.u("height", 0.16, 0.26)
-        R = d.u("body_width", 0.045, 0.065) / 2.0
-        rn = d.u("neck_diameter", 0.02, 0.032) / 2.0
-        hs = d.u("shoulder_height", 0.025, 0.045)
-        hn = d.u("neck_height", 0.015, 0.03)
-        hc = d.u("cap_height", 0.012, 0.022)
+    v = {name: d.u(name, lo, hi) for name, lo, hi in _BOTTLE_RANGES[family]}
+    H, hs, hn, hc = v["height"], v["shoulder_height"], v["neck_height"], v["cap_height"]
+    R = v.get("body_diameter", v.get("body_width")) / 2.0
+    rn = v["neck_diameter"] / 2.0
     rc = rn + d.u("cap_overhang", 0.0015, 0.003)
     cr = 0.0015
     hb = H - hc - hn - hs
