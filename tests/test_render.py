@@ -300,6 +300,44 @@ def test_gl_matches_raycast(gl, ray):
         assert np.abs(world[top, 2]).max() < 1e-3
 
 
+def _plane_depth(T, intr, offset):
+    """Analytic depth of the world plane z = 0 through pixel positions (u + offset, v + offset)."""
+    u = (np.arange(intr.width) + offset - intr.cx) / intr.fx
+    v = (np.arange(intr.height) + offset - intr.cy) / intr.fy
+    dz = T[2, 0] * u[None, :] + T[2, 1] * v[:, None] + T[2, 2]  # world z of the ray with unit depth
+    with np.errstate(divide="ignore"):
+        depth = -T[2, 3] / dz
+    depth[(depth < render.ZNEAR) | (depth > render.ZFAR)] = 0.0
+    return depth
+
+
+def test_gl_samples_pixel_centres(gl):
+    """GL depth of a tilted plane is the analytic depth through (u + 0.5, v + 0.5), not (u, v)."""
+    plane = trimesh.Trimesh([[-9, -9, 0], [9, -9, 0], [9, 9, 0], [-9, 9, 0]], [[0, 1, 2], [0, 2, 3]])
+    T = scene_cameras(1)[0]
+    depth, _ = gl.render([plane], [np.eye(4)], [0], T)
+    both = (depth > 0) & (_plane_depth(T, REALSENSE, 0.5) > 0)
+    assert both.mean() > 0.5
+    rel = np.abs(depth - _plane_depth(T, REALSENSE, 0.5))[both] / depth[both]
+    rel_corner = np.abs(depth - _plane_depth(T, REALSENSE, 0.0))[both] / depth[both]
+    assert np.quantile(rel, 0.999) < 2e-5 and np.median(rel_corner) > 20 * np.median(rel)
+
+
+def test_backend_resolution_rules(monkeypatch):
+    """auto falls back to ray casting; explicit GL backends explain why they cannot work."""
+    monkeypatch.setattr(render, "_gl_platform_in_process", lambda: "glx")
+    assert available_backend("auto") == "raycast"
+    with pytest.raises(ConfigError, match="already initialised PyOpenGL with 'glx'"):
+        available_backend("egl")
+    monkeypatch.setattr(render, "_gl_platform_in_process", lambda: None)
+    monkeypatch.setattr(render, "_probe_cache", {"egl": (False, "no libEGL"), "osmesa": (False, "no libOSMesa")})
+    assert available_backend("auto") == "raycast"
+    with pytest.raises(ConfigError, match="render backend 'osmesa' does not work here: no libOSMesa"):
+        available_backend("osmesa")
+    monkeypatch.setattr(render, "_probe_cache", {"egl": (False, "no libEGL"), "osmesa": (True, "ok")})
+    assert available_backend("auto") == "osmesa"
+
+
 def test_gl_decodes_large_ids_and_tracks_mesh_changes(gl):
     meshes, poses, _ = make_scene()
     big = [0, 255, 256, 65537, render.MAX_INSTANCE_ID]

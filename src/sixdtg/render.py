@@ -1,11 +1,11 @@
-"""Rendering: camera intrinsics and poses, depth and instance-id images of triangle-mesh scenes, point clouds.
+"""Rendering: cameras (intrinsics, poses), depth and instance-id images of mesh scenes, point clouds.
 
 This module knows nothing of datasets or zarr: it takes meshes, poses and instance ids and returns
 arrays. ``docs/render.md`` explains the choices in prose.
 
 Conventions (facts.md section 5):
 
-* Units are metres and degrees only in config fields named ``*_deg``. A transform ``T_a_b`` (4, 4)
+* Units are metres; angles are degrees, in config fields named ``*_deg`` only. A transform ``T_a_b`` (4, 4)
   float64 maps points in frame b into frame a. The world has z up and the table top at z = 0.
 * Camera poses are ``T_world_cam`` in the **OpenCV** convention: x right, y down, z forward (the
   optical axis). pyrender (OpenGL) cameras look along -z with y up, so the pyrender camera pose is
@@ -168,7 +168,9 @@ class CameraConfig:
         try:
             jitter = float(self.lookat_jitter)
         except (TypeError, ValueError):
-            raise ConfigError(f"camera config: lookat_jitter must be a number, got {self.lookat_jitter!r}") from None
+            raise ConfigError(
+                f"camera config: lookat_jitter must be a number, got {self.lookat_jitter!r}"
+            ) from None
         if not (math.isfinite(jitter) and jitter >= 0):
             raise ConfigError(f"camera config: lookat_jitter must be >= 0 metres, got {self.lookat_jitter!r}")
         object.__setattr__(self, "lookat_jitter", jitter)
@@ -177,7 +179,9 @@ class CameraConfig:
         except (TypeError, ValueError):
             lookat = ()
         if len(lookat) != 3 or not all(math.isfinite(v) for v in lookat):
-            raise ConfigError(f"camera config: lookat must be 3 finite numbers (x, y, z metres), got {self.lookat!r}")
+            raise ConfigError(
+                f"camera config: lookat must be 3 finite numbers (x, y, z metres), got {self.lookat!r}"
+            )
         object.__setattr__(self, "lookat", lookat)
         if self.intrinsics not in PRESETS:
             raise ConfigError(f"camera config: unknown intrinsics preset {self.intrinsics!r}; presets are: "
@@ -552,8 +556,11 @@ class Renderer:
                              f"{len(ids)} instance ids; expected one of each per mesh")
         for i, (m, inst) in enumerate(zip(meshes, ids)):
             if not isinstance(m, trimesh.Trimesh):
-                raise InputError(f"Renderer.render: meshes[{i}] is a {type(m).__name__}, expected trimesh.Trimesh")
-            if isinstance(inst, bool) or not isinstance(inst, (int, np.integer)) or not 0 <= inst <= MAX_INSTANCE_ID:
+                raise InputError(
+                    f"Renderer.render: meshes[{i}] is a {type(m).__name__}, expected trimesh.Trimesh"
+                )
+            is_int = isinstance(inst, (int, np.integer)) and not isinstance(inst, bool)
+            if not is_int or not 0 <= inst <= MAX_INSTANCE_ID:
                 raise InputError(f"Renderer.render: instance_ids[{i}] = {inst!r}, expected an int in "
                                  f"[0, {MAX_INSTANCE_ID}]")
         ids = [int(i) for i in ids]
@@ -599,8 +606,8 @@ class Renderer:
         camera = pr.IntrinsicsCamera(intr.fx, intr.fy, intr.cx, intr.cy, znear=ZNEAR, zfar=ZFAR)
         scene.add(camera, pose=T_world_cam @ _CV_TO_GL)
         # One SEG pass gives both images: pyrender disables multisampling for SEG, so colour and depth
-        # are both sampled at the pixel centre (a DEPTH_ONLY pass is multisampled and its resolved
-        # depth is taken off-centre at silhouettes, which disagrees with the pixel-centre rays).
+        # are both sampled at the pixel centre. A DEPTH_ONLY pass is 4x multisampled and its resolved
+        # depth comes from off-centre samples: millimetres off on sloped surfaces (docs/render.md).
         color, depth = self._offscreen.render(scene, flags=pr.RenderFlags.SEG, seg_node_map=seg_map)
         c = color.astype(np.int32)
         inst_img = (c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)) - 1
@@ -650,7 +657,7 @@ class Renderer:
             # hit is its depth. Built by broadcasting: an (N, 3) @ (3, 3) matmul is far slower here.
             u = (np.arange(w) + 0.5 - intr.cx) / intr.fx
             v = (np.arange(h) + 0.5 - intr.cy) / intr.fy
-            # float32 like embree itself; the hit is recomputed in float64 below.
+            # float32 like embree itself; the hit depth is then solved in float64 for this ray.
             r32 = R.astype(np.float32)
             u = u.astype(np.float32)[None, :, None]
             v = v.astype(np.float32)[:, None, None]
@@ -661,7 +668,7 @@ class Renderer:
             first = intersector.intersects_first(origins, d_world)
             ray = np.flatnonzero(first >= 0)
             tri = first[ray]
-            # Exact float64 hit on the triangle's plane n . p = n . p0 (embree itself works in float32).
+            # Depth of the hit from the triangle's plane n . p = n . p0, in float64.
             num = (plane_offset - plane_normal @ c)[tri]
             den = np.einsum("ij,ij->i", plane_normal[tri], d_world[ray])
             with np.errstate(divide="ignore", invalid="ignore"):
