@@ -150,7 +150,7 @@ def _print_scene_summary(s: dict, echo=click.echo):
 @main.command("info")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
 def info_cmd(dataset):
-    """Print what a dataset store holds.
+    """Print what a dataset store holds: scenes, views, triplets per split, grasps per task and category.
 
     \b
     Example:
@@ -162,6 +162,79 @@ def info_cmd(dataset):
     attrs = store.root_attrs(dataset)
     click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), seed {attrs.get('seed')}")
     _print_scene_summary(summarize_scenes(dataset))
+    if attrs.get("render_complete"):
+        from sixdtg.dataset import dataset_summary, grasps_per_category_task
+
+        d = dataset_summary(dataset)
+        click.echo(f"views: {d['views']}  triplets: {d['triplets']} ({', '.join(f'{k} {v}' for k, v in d['triplets_per_split'].items())})")
+        click.echo("triplets per task: " + ", ".join(f"{t} {n}" for t, n in d["triplets_per_task"].items()))
+        click.echo("scene-level task grasps per category: " + "; ".join(
+            f"{c}: " + ", ".join(f"{t} {n}" for t, n in tasks.items()) for c, tasks in grasps_per_category_task(dataset).items()))
+        click.echo(f"content hash: {d['content_hash']}  (rendered with {attrs.get('render_backend')})")
+    else:
+        click.echo("views: not rendered yet (sixdtg render DATASET)")
+
+
+def _render_cfg(config_file):
+    from sixdtg.dataset import RenderConfig
+
+    d = _load_config_file(config_file) if config_file else {}
+    return RenderConfig.from_dict(d.get("render", d) if config_file else {})
+
+
+@main.command("render")
+@click.argument("dataset", type=click.Path(exists=True, file_okay=False))
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="JSON file of RenderConfig fields (or a full build config with a 'render' section).")
+@click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
+@click.option("--workers", default=1, show_default=True)
+@click.option("--dask-scheduler", help="Address of an existing Dask scheduler (needs sixdtg[dask]).")
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress):
+    """Render two views per scene into labelled point clouds and write the triplets.
+
+    Resumable: rerun the same command after an interruption.
+
+    \b
+    Example:
+      sixdtg render data --workers 2
+    """
+    from sixdtg.dataset import build_render
+
+    s = build_render(dataset, _render_cfg(config_file), backend=backend, workers=workers,
+                     dask_scheduler=dask_scheduler, progress=progress)
+    click.echo(f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
+               f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})")
+    click.echo(f"content hash: {s['content_hash']}")
+
+
+@main.command("build")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="JSON with optional sections 'assets', 'scenes' and 'render' (see docs/dataset.md).")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset folder.")
+@click.option("--workers", default=1, show_default=True)
+@click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def build_cmd(config_file, out, workers, backend, progress):
+    """Build a whole dataset in one go: assets -> scenes -> render, from one config.
+
+    The asset library goes next to OUT (OUT.library) unless the config's assets section names one
+    ("library"). Resumable like each stage.
+
+    \b
+    Example:
+      sixdtg build --config configs/small.json --out out/dataset --workers 2
+    """
+    from sixdtg.pipeline import build_all
+
+    cfg = _load_config_file(config_file) if config_file else {}
+    s = build_all(cfg, out, workers=workers, backend=backend, progress=progress)
+    click.echo(f"dataset written to {out}")
+    _print_scene_summary(s["scenes"])
+    r = s["render"]
+    click.echo(f"views: {r['views']} ({r['backend']})  triplets: {r['triplets']} "
+               f"({', '.join(f'{k} {v}' for k, v in r['triplets_per_split'].items())})")
+    click.echo(f"content hash: {r['content_hash']}")
 
 
 @assets.command("sample-grasps")

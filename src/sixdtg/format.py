@@ -115,3 +115,54 @@ SCENE_ARRAYS = (
     ArraySpec("n_checked", "int64", "(K,)", "object-level grasps checked per scene"),
 )
 """One shard of scenes; shard attrs: shard, first_scene, n_scenes."""
+
+
+# --- rendered views and triplets (same dataset store) ----------------------------------------------
+VIEWS_GROUP = "views"
+"""``DATASET/views/shard-NNNNN``: ``views_per_shard`` views, each array sharded with one chunk per view."""
+TRIPLETS_GROUP = "triplets"
+"""``DATASET/triplets``: the triplet table, written when every view shard is complete."""
+POINT_ENCODINGS = ("float32", "float16", "int16_mm")
+"""How ``points`` are stored: float32 metres, float16 metres, or int16 millimetres (chosen by measurement,
+see ``docs/dataset.md``)."""
+NO_CATEGORY = -1
+"""Category of points on the table or a lift cube."""
+
+VIEW_ARRAYS = (
+    ArraySpec("view_index", "int64", "(V,)", "global view index = scene_index * views_per_scene + j"),
+    ArraySpec("scene_index", "int64", "(V,)", "scene of the view"),
+    ArraySpec("T_world_cam", "float64", "(V, 4, 4)", "camera pose, OpenCV camera frame (x right, y down, z forward)"),
+    ArraySpec("intrinsics", "float64", "(V, 6)", "fx, fy, cx, cy, width, height"),
+    ArraySpec("points", "see POINT_ENCODINGS", "(V, N, 3)", "points in the camera frame, resampled to N"),
+    ArraySpec("instance", "int16", "(V, N)", "instance id of each point (INSTANCE_TABLE, 1 + cube, OBJECT_INSTANCE_BASE + object)"),
+    ArraySpec("category", "int8", "(V, N)", "category id of the object under each point, NO_CATEGORY for table and cubes"),
+    ArraySpec("task_mask", "uint8", "(V, N)", "task bit mask: the point is a task-oriented point of its object"),
+    ArraySpec("n_valid", "int64", "(V,)", "valid depth pixels before resampling"),
+)
+
+TRIPLET_ARRAYS = (
+    ArraySpec("view_index", "int64", "(T,)", "view of the triplet"),
+    ArraySpec("scene_index", "int64", "(T,)", "scene of the triplet"),
+    ArraySpec("object", "int8", "(T,)", "target object index within the scene (instance = OBJECT_INSTANCE_BASE + object)"),
+    ArraySpec("category", "int8", "(T,)", "target category id"),
+    ArraySpec("task", "int8", "(T,)", "task id"),
+    ArraySpec("split", "int8", "(T,)", "index into SPLITS"),
+    ArraySpec("asset", "int32", "(T,)", "asset index of the target"),
+    ArraySpec("n_points", "int32", "(T,)", "points of the target in the view"),
+    ArraySpec("n_gt", "int32", "(T,)", "ground-truth task grasps of the target"),
+)
+
+
+def triplet_id(scene: int, view: int, obj: int, task: str) -> str:
+    """Stable string id of a triplet: ``s<scene>-v<view in scene>-o<object>-<task>``."""
+    return f"s{scene:06d}-v{view}-o{obj}-{task}"
+
+
+def parse_triplet_id(tid: str) -> tuple[int, int, int, str]:
+    try:
+        s, v, o, task = tid.split("-", 3)
+        if s[0] != "s" or v[0] != "v" or o[0] != "o":
+            raise ValueError
+        return int(s[1:]), int(v[1:]), int(o[1:]), task
+    except (ValueError, IndexError):
+        raise InputError(f"triplet id {tid!r} is not of the form s<scene>-v<view>-o<object>-<task>") from None

@@ -209,6 +209,8 @@ class SceneAsset:
     grasps: np.ndarray  # (G, 4, 4)
     task_mask: np.ndarray
     width: np.ndarray
+    point_xyz: np.ndarray  # (P, 3) task-oriented surface points, object frame
+    point_mask: np.ndarray  # (P,) their task masks
 
 
 def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, np.ndarray]:
@@ -265,7 +267,8 @@ def _load_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset], dict
         s0, s1 = arrays["stable_offsets"][i], arrays["stable_offsets"][i + 1]
         hull = a.mesh.convex_hull.vertices if len(a.mesh.vertices) > 3 else a.mesh.vertices
         out.append(SceneAsset(aid, int(arrays["category"][i]), a.mesh, np.asarray(hull), np.asarray(a.mesh.center_mass),
-                              bvh(a.mesh), arrays["stable_poses"][s0:s1], a.grasps, a.task_mask, a.width))
+                              bvh(a.mesh), arrays["stable_poses"][s0:s1], a.grasps, a.task_mask, a.width,
+                              a.point_xyz, a.point_mask))
     return out, arrays
 
 
@@ -607,16 +610,17 @@ def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_sched
     return summary
 
 
-def _run_dask(tasks, address: str, progress: bool):
+def _run_dask(tasks, address: str, progress: bool, fn=None, desc: str = "scene shards"):
+    """Run per-shard tasks on an existing Dask cluster (the same functions as the local pool)."""
     from sixdtg.errors import require
 
     distributed = require("distributed", "dask")
     from sixdtg.parallel import progress_bar
 
     with distributed.Client(address) as client:
-        futs = client.map(build_shard, tasks, pure=False)
+        futs = client.map(fn or build_shard, tasks, pure=False)
         out = []
-        with progress_bar(len(futs), "scene shards", "shard", progress) as bar:
+        with progress_bar(len(futs), desc, "shard", progress) as bar:
             for f in distributed.as_completed(futs):
                 out.append(f.result())
                 bar.update(1)
@@ -657,12 +661,18 @@ def summarize_scenes(path) -> dict:
             "task_grasps_per_task": per_task, "scenes_per_split": per_split}
 
 
-def load_scene(path, index: int) -> tuple[Scene, dict]:
-    """Scene ``index`` of a store and its grasp arrays."""
+@functools.lru_cache(maxsize=4)
+def _scene_shard(path: str, shard: int) -> dict:
+    return store.read_group(Path(path) / fmt.SCENES_GROUP / store.shard_name(shard))[0]
+
+
+def load_scene(path, index: int, scenes_per_shard: int | None = None) -> tuple[Scene, dict]:
+    """Scene ``index`` of a store and its grasp arrays (the shard is cached)."""
     path = Path(path)
-    cfg = SceneConfig.from_dict(store.root_attrs(path)["config"]["scenes"])
-    shard, k = divmod(index, cfg.scenes_per_shard)
-    a, _ = store.read_group(path / fmt.SCENES_GROUP / store.shard_name(shard))
+    if scenes_per_shard is None:
+        scenes_per_shard = SceneConfig.from_dict(store.root_attrs(path)["config"]["scenes"]).scenes_per_shard
+    shard, k = divmod(index, scenes_per_shard)
+    a = _scene_shard(str(path.resolve()), shard)
     o0, o1 = a["obj_offsets"][k], a["obj_offsets"][k + 1]
     c0, c1 = a["cube_offsets"][k], a["cube_offsets"][k + 1]
     q0, q1 = a["skip_offsets"][k], a["skip_offsets"][k + 1]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import zarr
-from zarr.codecs import ZstdCodec
+from zarr.codecs import BloscCodec, BloscShuffle, ZstdCodec
 
 from sixdtg import format as fmt
 from sixdtg.errors import InputError
@@ -62,8 +62,15 @@ def root_attrs(path: Path) -> dict:
     return dict(zarr.open_group(str(path), mode="r").attrs)
 
 
-def write_group(path: Path, arrays: dict, attrs: dict | None = None) -> None:
-    """Write a complete group atomically: every array whole (one chunk per array), then rename."""
+_ROW_COMPRESSOR = BloscCodec(cname="zstd", clevel=3, shuffle=BloscShuffle.shuffle)
+
+
+def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked: tuple = ()) -> None:
+    """Write a complete group atomically: every array whole, then rename the folder into place.
+
+    Arrays are one chunk each (Zstd), except those named in ``row_chunked``: one chunk per row (first
+    axis), all rows in one zarr shard (Blosc-Zstd with byte shuffle), so that one row reads alone.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.parent / f".tmp-{path.name}-{uuid.uuid4().hex[:8]}"
@@ -71,7 +78,11 @@ def write_group(path: Path, arrays: dict, attrs: dict | None = None) -> None:
     for name, arr in arrays.items():
         arr = np.ascontiguousarray(arr)
         chunks = tuple(max(1, s) for s in arr.shape) if arr.ndim else ()
-        a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=chunks, compressors=[_COMPRESSOR])
+        if name in row_chunked and arr.ndim and arr.shape[0] > 0:
+            a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=(1,) + chunks[1:], shards=chunks,
+                               compressors=[_ROW_COMPRESSOR])
+        else:
+            a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=chunks, compressors=[_COMPRESSOR])
         if arr.size:
             a[...] = arr
     if attrs:
@@ -91,6 +102,24 @@ def read_group(path: Path, names=None) -> tuple[dict, dict]:
         return arrays, dict(g.attrs)
     except Exception as exc:  # zarr raises many types for damaged data
         raise InputError(f"{path}: damaged or missing shard ({type(exc).__name__}: {exc})") from exc
+
+
+def open_arrays(path: Path, names) -> dict:
+    """Lazy zarr array handles of a group (for row reads); a damaged group raises InputError."""
+    path = Path(path)
+    try:
+        g = zarr.open_group(str(path), mode="r")
+        return {k: g[k] for k in names}
+    except Exception as exc:
+        raise InputError(f"{path}: damaged or missing shard ({type(exc).__name__}: {exc})") from exc
+
+
+def read_row(arr, i: int, path: Path | None = None):
+    """Row ``i`` of a lazy array; errors name the shard."""
+    try:
+        return arr[i]
+    except Exception as exc:
+        raise InputError(f"{path or arr}: damaged shard ({type(exc).__name__}: {exc})") from exc
 
 
 def complete_groups(parent: Path) -> list[str]:

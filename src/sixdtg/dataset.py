@@ -1,0 +1,482 @@
+"""Rendered views, per-point labels and (point cloud, object, task) triplets: building and reading.
+
+``sixdtg render DATASET`` adds to a store that holds scenes (:mod:`sixdtg.scenes`):
+
+* ``views_per_scene`` (2) cameras per scene, drawn from ``default_rng([seed, scene, 7001])``
+  (:func:`sixdtg.render.sample_camera_poses`), rendered offscreen (EGL, OSMesa or embree ray casting).
+* Per view: the valid depth pixels as points in the OpenCV camera frame, optionally with depth noise,
+  resampled to ``n_points`` (20000; with replacement only when fewer are valid), and per point the
+  instance id, the category id and the task bit mask of the asset's task-oriented point nearest to it
+  (in the object's frame).
+* Triplets: for every view, every object with at least ``min_target_points`` of the resampled points
+  and every task of its category with at least one surviving scene-level task grasp. The split is the
+  scene's; in a ``test_novel`` scene, a target that is not held out belongs to ``test``.
+
+The layout is in :mod:`sixdtg.format` and ``docs/formats.md``. Each view shard is written whole by one
+writer and records the sha256 of its arrays; the dataset's content hash combines the scene shards,
+the view shards and the triplet table, so an interrupted and resumed build has the same hash as an
+uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sixdtg import format as fmt
+from sixdtg import store
+from sixdtg.errors import ConfigError, InputError
+from sixdtg.parallel import run_tasks
+from sixdtg.render import CameraConfig, Intrinsics, Renderer, add_depth_noise, available_backend, depth_to_points, sample_camera_poses
+from sixdtg.scenes import SceneConfig, _load_assets, _table, load_scene
+from sixdtg.util import build_lock
+from sixdtg.vocab import vocabulary
+
+_CAMERA_STREAM = 7001
+_NOISE_STREAM = 7002
+_RESAMPLE_STREAM = 7003
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    views_per_scene: int = 2
+    n_points: int = 20000
+    depth_noise: bool = False
+    noise_sigma: float = 0.001
+    noise_clip: float = 0.005
+    min_target_points: int = 100
+    """A visible object needs this many of the resampled points to be a triplet target."""
+    views_per_shard: int = 64
+    point_encoding: str = "int16_mm"
+    """``float32``, ``float16`` or ``int16_mm`` (the default, chosen by benchmarks/bench_dataset.py)."""
+
+    def __post_init__(self):
+        if self.views_per_scene < 1 or self.n_points < 1 or self.views_per_shard < 1 or self.min_target_points < 1:
+            raise ConfigError("views_per_scene, n_points, views_per_shard and min_target_points must be >= 1")
+        if self.point_encoding not in fmt.POINT_ENCODINGS:
+            raise ConfigError(f"unknown point_encoding {self.point_encoding!r}; valid: {', '.join(fmt.POINT_ENCODINGS)}")
+        if self.noise_sigma < 0 or self.noise_clip < 0:
+            raise ConfigError("noise_sigma and noise_clip must be >= 0")
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(asdict(self)))
+
+    @staticmethod
+    def from_dict(d: dict) -> "RenderConfig":
+        d = dict(d)
+        cam = dict(d.pop("camera", {}) or {})
+        for k in ("distance", "elevation_deg", "azimuth_deg", "lookat"):
+            if k in cam:
+                cam[k] = tuple(cam[k])
+        return RenderConfig(camera=CameraConfig(**cam), **d)
+
+
+# --- point encodings -----------------------------------------------------------------------------
+
+def encode_points(p: np.ndarray, encoding: str) -> np.ndarray:
+    if encoding == "float32":
+        return p.astype(np.float32)
+    if encoding == "float16":
+        return p.astype(np.float16)
+    return np.clip(np.round(p * 1000.0), -32768, 32767).astype(np.int16)
+
+
+def decode_points(p: np.ndarray, encoding: str) -> np.ndarray:
+    if encoding == "int16_mm":
+        return p.astype(np.float32) / 1000.0
+    return p.astype(np.float32)
+
+
+# --- one view --------------------------------------------------------------------------------------
+
+def camera_poses(seed: int, scene: int, cfg: RenderConfig) -> np.ndarray:
+    """(views_per_scene, 4, 4) T_world_cam of a scene's cameras."""
+    return sample_camera_poses(np.random.default_rng([seed, scene, _CAMERA_STREAM]), cfg.camera, cfg.views_per_scene)
+
+
+_TREES: dict = {}
+_RENDERERS: dict = {}
+
+
+def _tree(key: tuple, points: np.ndarray) -> cKDTree:
+    """KD-tree of an asset's task-oriented points, once per worker process."""
+    if key not in _TREES:
+        _TREES[key] = cKDTree(points)
+    return _TREES[key]
+
+
+def _renderer(intr: Intrinsics, backend: str) -> Renderer:
+    key = (intr, backend)
+    if key not in _RENDERERS:
+        _RENDERERS[key] = Renderer(intr, backend)
+    return _RENDERERS[key]
+
+
+def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfig, cfg: RenderConfig,
+                backend: str, view_index: int) -> tuple[dict, list]:
+    """Render one view: its arrays (see ``VIEW_ARRAYS``) and its triplets ``[(object, task, n_points, n_gt)]``."""
+    voc = vocabulary()
+    scene_index, j = divmod(view_index, cfg.views_per_scene)
+    assets, _ = _load_assets(lib_path, store_path)
+    table = _table(json.dumps(asdict(scene_cfg.table), sort_keys=True))
+    sc, g = load_scene(store_path, scene_index, scene_cfg.scenes_per_shard)
+    T_wc = camera_poses(seed, scene_index, cfg)[j]
+    intr = cfg.camera.resolved_intrinsics()
+    meshes, poses, ids = [table.mesh], [np.eye(4)], [fmt.INSTANCE_TABLE]
+    for c, (Tc, ext) in enumerate(sc.cubes):
+        meshes.append(_cube_mesh(tuple(ext)))
+        poses.append(Tc)
+        ids.append(1 + c)
+    for k, (ai, T, *_r) in enumerate(sc.objects):
+        meshes.append(assets[ai].mesh)
+        poses.append(T)
+        ids.append(fmt.OBJECT_INSTANCE_BASE + k)
+    depth, inst = _renderer(intr, backend).render(meshes, poses, ids, T_wc)
+    if cfg.depth_noise:
+        depth = add_depth_noise(depth, np.random.default_rng([seed, scene_index, j, _NOISE_STREAM]), cfg.noise_sigma, cfg.noise_clip)
+    pts, pix = depth_to_points(depth, intr)
+    lab = inst.ravel()[pix]
+    n_valid = len(pts)
+    rng = np.random.default_rng([seed, scene_index, j, _RESAMPLE_STREAM])
+    N = cfg.n_points
+    if n_valid == 0:
+        pts, lab = np.zeros((N, 3), np.float32), np.full(N, -1, np.int64)
+    else:
+        sel = rng.choice(n_valid, N, replace=n_valid < N)
+        pts, lab = pts[sel], lab[sel]
+    category = np.full(N, fmt.NO_CATEGORY, np.int8)
+    mask = np.zeros(N, np.uint8)
+    T_cw_points = pts.astype(np.float64) @ T_wc[:3, :3].T + T_wc[:3, 3]  # world frame
+    triplets = []
+    for k, (ai, T_obj, *_r) in enumerate(sc.objects):
+        on = lab == fmt.OBJECT_INSTANCE_BASE + k
+        a = assets[ai]
+        category[on] = a.category
+        if on.any():
+            p_obj = (T_cw_points[on] - T_obj[:3, 3]) @ T_obj[:3, :3]
+            _, nn = _tree((lib_path, a.asset_id), a.point_xyz).query(p_obj)
+            mask[on] = a.point_mask[nn]
+        n_on = int(on.sum())
+        if n_on >= cfg.min_target_points:
+            gm = g["task_mask"][g["object"] == k]
+            for t in voc.tasks_of(voc.categories[a.category]):
+                n_gt = int(np.count_nonzero(gm & (1 << voc.task_id(t))))
+                if n_gt:
+                    triplets.append((k, voc.task_id(t), n_on, n_gt))
+    arrays = {
+        "view_index": view_index, "scene_index": scene_index, "T_world_cam": T_wc,
+        "intrinsics": np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height], np.float64),
+        "points": encode_points(pts, cfg.point_encoding), "instance": np.where(lab < 0, -1, lab).astype(np.int16),
+        "category": category, "task_mask": mask, "n_valid": n_valid,
+    }
+    return arrays, triplets
+
+
+@functools.lru_cache(maxsize=8)
+def _cube_mesh(ext: tuple):
+    import trimesh
+
+    return trimesh.creation.box(extents=ext)
+
+
+def _hash_arrays(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def render_shard(task) -> dict:
+    """Render and write one view shard (module level for process pools and Dask)."""
+    store_path, lib_path, seed, scene_cfg_d, cfg_d, backend, shard, held_out = task
+    scene_cfg = SceneConfig.from_dict(scene_cfg_d)
+    cfg = RenderConfig.from_dict(cfg_d)
+    t0 = time.perf_counter()
+    n_views = scene_cfg.n_scenes * cfg.views_per_scene
+    first = shard * cfg.views_per_shard
+    views = range(first, min(first + cfg.views_per_shard, n_views))
+    rows, trips = [], []
+    for v in views:
+        arrays, tr = render_view(store_path, lib_path, seed, scene_cfg, cfg, backend, v)
+        rows.append(arrays)
+        sc, _ = load_scene(store_path, int(arrays["scene_index"]), scene_cfg.scenes_per_shard)
+        for k, t, n_on, n_gt in tr:
+            ai = sc.objects[k][0]
+            split = sc.split
+            if fmt.SPLITS[split] == "test_novel" and not held_out[ai]:
+                split = fmt.SPLITS.index("test")
+            trips.append((v, int(arrays["scene_index"]), k, _asset_category(lib_path, store_path, ai), t, split, ai, n_on, n_gt))
+    out = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
+    tr = np.array(trips, dtype=np.int64).reshape(-1, 9)
+    names = ["view_index", "scene_index", "object", "category", "task", "split", "asset", "n_points", "n_gt"]
+    dtypes = [np.int64, np.int64, np.int8, np.int8, np.int8, np.int8, np.int32, np.int32, np.int32]
+    for i, (n, dt) in enumerate(zip(names, dtypes)):
+        out[f"trip_{n}"] = tr[:, i].astype(dt)
+    digest = _hash_arrays(out)
+    store.write_group(Path(store_path) / fmt.VIEWS_GROUP / store.shard_name(shard), out,
+                      {"shard": shard, "first_view": first, "n_views": len(rows), "sha256": digest},
+                      row_chunked=("points", "instance", "category", "task_mask"))
+    return {"shard": shard, "views": len(rows), "triplets": len(tr), "seconds": time.perf_counter() - t0}
+
+
+def _asset_category(lib_path, store_path, ai) -> int:
+    assets, _ = _load_assets(lib_path, store_path)
+    return assets[ai].category
+
+
+# --- the build -------------------------------------------------------------------------------------
+
+def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = "auto", workers: int = 1,
+                 dask_scheduler: str | None = None, progress: bool = False) -> dict:
+    """Render the views of a scene store, write triplets and the content hash. Resumable."""
+    path = Path(dataset)
+    attrs = store.root_attrs(path)
+    if attrs.get("format") != fmt.DATASET_FORMAT:
+        raise InputError(f"{path}: not a sixdtg dataset store")
+    fmt.check_version(path, attrs.get("format"), attrs.get("format_version"), fmt.DATASET_FORMAT, fmt.DATASET_VERSION)
+    if not attrs.get("scenes_complete"):
+        raise InputError(f"{path}: scenes are not complete; finish them first with 'sixdtg build-scenes' (same command)")
+    t0 = time.perf_counter()
+    used = available_backend(backend)
+    with build_lock(path / fmt.LOCK):
+        old = attrs.get("render_config")
+        if old is not None and old != cfg.to_dict():
+            raise InputError(f"{path}: views were rendered with another render config; use a new dataset or the same config")
+        store.update_root_attrs(path, render_config=cfg.to_dict(), render_complete=False)
+        scene_cfg = SceneConfig.from_dict(attrs["config"]["scenes"])
+        lib_path = str(Path(attrs["library"]))
+        held_out = store.read_group(path / fmt.ASSETS_GROUP)[0]["held_out"]
+        n_views = scene_cfg.n_scenes * cfg.views_per_scene
+        n_shards = -(-n_views // cfg.views_per_shard)
+        vdir = path / fmt.VIEWS_GROUP
+        store.remove_partial(vdir)
+        done = set(store.complete_groups(vdir))
+        todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
+        tasks = [(str(path), lib_path, attrs["seed"], scene_cfg.to_dict(), cfg.to_dict(), used, s, held_out) for s in todo]
+        if dask_scheduler:
+            from sixdtg.scenes import _run_dask
+
+            _run_dask(tasks, dask_scheduler, progress, fn=render_shard, desc="view shards")
+        else:
+            for _ in run_tasks(render_shard, tasks, workers=workers, progress=progress, desc="view shards", unit="shard"):
+                pass
+        content = finalize(path, n_shards)
+        store.update_root_attrs(path, render_complete=True, render_backend=used, content_hash=content)
+    s = dataset_summary(path)
+    s["seconds"] = time.perf_counter() - t0
+    s["backend"] = used
+    s["built_shards"] = len(todo)
+    return s
+
+
+def finalize(path: Path, n_shards: int) -> str:
+    """Write the triplet table from the view shards and return the dataset's content hash."""
+    vdir = path / fmt.VIEWS_GROUP
+    names = [a.path for a in fmt.TRIPLET_ARRAYS]
+    parts = {n: [] for n in names}
+    h = hashlib.sha256()
+    for name in store.complete_groups(path / fmt.SCENES_GROUP):
+        arrays, _ = store.read_group(path / fmt.SCENES_GROUP / name)
+        h.update(name.encode())
+        h.update(_hash_arrays(arrays).encode())
+    for s in range(n_shards):
+        sp = vdir / store.shard_name(s)
+        arrays, attrs = store.read_group(sp, [f"trip_{n}" for n in names])
+        for n in names:
+            parts[n].append(arrays[f"trip_{n}"])
+        h.update(store.shard_name(s).encode())
+        h.update(attrs["sha256"].encode())
+    table = {n: np.concatenate(parts[n]) for n in names}
+    store.write_group(path / fmt.TRIPLETS_GROUP, table, {"n_triplets": int(len(table["task"]))})
+    h.update(_hash_arrays(table).encode())
+    return h.hexdigest()
+
+
+def dataset_summary(path) -> dict:
+    ds = open_dataset(path)
+    voc = vocabulary()
+    per_split = {s: int(np.count_nonzero(ds.table["split"] == i)) for i, s in enumerate(fmt.SPLITS)}
+    per_task = {t: int(np.count_nonzero(ds.table["task"] == i)) for i, t in enumerate(voc.tasks)}
+    return {"scenes": ds.n_scenes, "views": ds.n_views, "triplets": len(ds), "triplets_per_split": per_split,
+            "triplets_per_task": per_task, "content_hash": ds.content_hash}
+
+
+# --- reading ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Triplet:
+    """One (point cloud, object, task) triplet with its ground truth, in the view's camera frame.
+
+    points (N, 3) float32; instance (N,) int16; category_labels (N,) int8; task_mask (N,) uint8;
+    gt_grasps (K, 4, 4) T_cam_gripper of the target's scene-level grasps for the task; gt_widths (K,);
+    stable_grasps (S, 4, 4) / stable_widths (S,): all the target's scene-level grasps (two-stage protocol).
+    """
+
+    id: str
+    index: int
+    split: str
+    scene: int
+    view: int
+    object: int
+    instance: int
+    category: str
+    task: str
+    points: np.ndarray
+    instance_labels: np.ndarray
+    category_labels: np.ndarray
+    task_mask: np.ndarray
+    T_world_cam: np.ndarray
+    intrinsics: np.ndarray
+    gt_grasps: np.ndarray
+    gt_widths: np.ndarray
+    stable_grasps: np.ndarray
+    stable_widths: np.ndarray
+
+
+class Dataset:
+    """Read access to a finished dataset: ``len(ds)``, ``ds[i]``, ``ds[id]``, ``ds.iter_split(name)``.
+
+    Access to a triplet reads one chunk of each per-view array (zarr shard index), so its cost does
+    not grow with the dataset; iterating a split streams in view order with bounded caches.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        attrs = store.root_attrs(self.path)
+        fmt.check_version(self.path, attrs.get("format"), attrs.get("format_version"), fmt.DATASET_FORMAT, fmt.DATASET_VERSION)
+        if not attrs.get("render_complete"):
+            raise InputError(f"{self.path}: views are not rendered (or the render did not finish); run 'sixdtg render {self.path}'")
+        self.attrs = attrs
+        self.content_hash = attrs["content_hash"]
+        self.scene_cfg = SceneConfig.from_dict(attrs["config"]["scenes"])
+        self.render_cfg = RenderConfig.from_dict(attrs["render_config"])
+        self.table, _ = store.read_group(self.path / fmt.TRIPLETS_GROUP)
+        self.n_scenes = self.scene_cfg.n_scenes
+        self.n_views = self.n_scenes * self.render_cfg.views_per_scene
+        self._ids = None
+        self._index = None
+        self._handles: dict = {}
+
+    def __len__(self) -> int:
+        return len(self.table["task"])
+
+    @property
+    def ids(self) -> list[str]:
+        if self._ids is None:
+            voc = vocabulary()
+            vps = self.render_cfg.views_per_scene
+            t = self.table
+            self._ids = [fmt.triplet_id(int(s), int(v) % vps, int(o), voc.tasks[k])
+                         for s, v, o, k in zip(t["scene_index"], t["view_index"], t["object"], t["task"])]
+        return self._ids
+
+    def index_of(self, tid: str) -> int:
+        if self._index is None:
+            self._index = {t: i for i, t in enumerate(self.ids)}
+        try:
+            return self._index[tid]
+        except KeyError:
+            fmt.parse_triplet_id(tid)
+            raise InputError(f"{self.path}: no triplet {tid!r}") from None
+
+    def split_indices(self, split: str) -> np.ndarray:
+        if split not in fmt.SPLITS:
+            raise InputError(f"unknown split {split!r}; valid splits: {', '.join(fmt.SPLITS)}")
+        return np.nonzero(self.table["split"] == fmt.SPLITS.index(split))[0]
+
+    def _shard(self, view: int):
+        s = view // self.render_cfg.views_per_shard
+        if s not in self._handles:
+            if len(self._handles) > 8:
+                self._handles.pop(next(iter(self._handles)))
+            sp = self.path / fmt.VIEWS_GROUP / store.shard_name(s)
+            names = [a.path for a in fmt.VIEW_ARRAYS]
+            try:
+                self._handles[s] = (sp, store.open_arrays(sp, names))
+            except InputError as exc:
+                raise InputError(f"{exc}; rebuild it: delete {sp} and rerun 'sixdtg render {self.path}'") from None
+        return self._handles[s]
+
+    def view(self, view: int) -> dict:
+        """Arrays of one view (points decoded to float32 metres)."""
+        if not 0 <= view < self.n_views:
+            raise InputError(f"view {view} out of range [0, {self.n_views})")
+        sp, h = self._shard(view)
+        r = view - (view // self.render_cfg.views_per_shard) * self.render_cfg.views_per_shard
+        try:
+            out = {k: store.read_row(a, r, sp) for k, a in h.items()}
+        except InputError as exc:
+            raise InputError(f"{exc}; rebuild it: delete {sp} and rerun 'sixdtg render {self.path}'") from None
+        out["points"] = decode_points(out["points"], self.render_cfg.point_encoding)
+        return out
+
+    def __getitem__(self, key) -> Triplet:
+        i = self.index_of(key) if isinstance(key, str) else int(key)
+        if not 0 <= i < len(self):
+            raise IndexError(f"triplet index {i} out of range [0, {len(self)})")
+        t = self.table
+        v = int(t["view_index"][i])
+        return self._make(i, self.view(v))
+
+    def _make(self, i: int, vw: dict) -> Triplet:
+        voc = vocabulary()
+        t = self.table
+        scene, k, task = int(t["scene_index"][i]), int(t["object"][i]), int(t["task"][i])
+        _, g = load_scene(self.path, scene, self.scene_cfg.scenes_per_shard)
+        T_cw = np.linalg.inv(vw["T_world_cam"])
+        mine = g["object"] == k
+        gt = mine & ((g["task_mask"] & (1 << task)) != 0)
+        to_cam = lambda P: T_cw @ P.astype(np.float64)  # noqa: E731
+        return Triplet(
+            id=self.ids[i], index=i, split=fmt.SPLITS[int(t["split"][i])], scene=scene, view=int(t["view_index"][i]),
+            object=k, instance=fmt.OBJECT_INSTANCE_BASE + k, category=voc.categories[int(t["category"][i])],
+            task=voc.tasks[task], points=vw["points"], instance_labels=vw["instance"], category_labels=vw["category"],
+            task_mask=vw["task_mask"], T_world_cam=vw["T_world_cam"], intrinsics=vw["intrinsics"],
+            gt_grasps=to_cam(g["pose"][gt]), gt_widths=g["width"][gt],
+            stable_grasps=to_cam(g["pose"][mine]), stable_widths=g["width"][mine])
+
+    def iter_split(self, split: str):
+        """Yield the triplets of a split in view order, reading each view once."""
+        idx = self.split_indices(split)
+        order = idx[np.argsort(self.table["view_index"][idx], kind="stable")]
+        cur, vw = -1, None
+        for i in order:
+            v = int(self.table["view_index"][i])
+            if v != cur:
+                cur, vw = v, self.view(v)
+            yield self._make(int(i), vw)
+
+
+def open_dataset(path) -> Dataset:
+    """Open a finished sixdtg dataset for reading."""
+    return Dataset(path)
+
+
+
+def grasps_per_category_task(path) -> dict:
+    """Scene-level task grasps per category and task: ``{category: {task: count}}``."""
+    from sixdtg.scenes import iter_shards
+
+    voc = vocabulary()
+    out = {c: {t: 0 for t in voc.tasks_of(c)} for c in voc.categories}
+    for _, a in iter_shards(path):
+        obj_of_grasp = np.zeros(len(a["grasp_object"]), np.int64)
+        for k in range(len(a["scene_index"])):
+            g0, g1 = a["grasp_offsets"][k], a["grasp_offsets"][k + 1]
+            obj_of_grasp[g0:g1] = a["obj_offsets"][k] + a["grasp_object"][g0:g1]
+        cats = a["obj_category"][obj_of_grasp]
+        for c in voc.categories:
+            sel = cats == voc.category_id(c)
+            for t in voc.tasks_of(c):
+                out[c][t] += int(np.count_nonzero(a["grasp_task_mask"][sel] & (1 << voc.task_id(t))))
+    return {c: v for c, v in out.items() if any(v.values())}
