@@ -5,7 +5,8 @@
 * ``views_per_scene`` (2) cameras per scene, drawn from ``default_rng([seed, scene, 7001])``
   (:func:`sixdtg.render.sample_camera_poses`), rendered offscreen (EGL, OSMesa or embree ray casting).
 * Per view: the valid depth pixels as points in the OpenCV camera frame, optionally with depth noise,
-  resampled to ``n_points`` (20000; with replacement only when fewer are valid), and per point the
+  resampled to ``n_points`` (20000: the valid pixels of lowest random priority, cycled when fewer
+  are valid), and per point the
   instance id, the category id and the task bit mask of the asset's task-oriented point nearest to it
   (in the object's frame).
 * Triplets: for every view, every object with at least ``min_target_points`` of the resampled points
@@ -145,12 +146,17 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
     pts, pix = depth_to_points(depth, intr)
     lab = inst.ravel()[pix]
     n_valid = len(pts)
+    # Resampling by a random priority per *pixel*: the N valid pixels of lowest priority (cycled when
+    # fewer are valid). A pixel's chance does not depend on which other pixels are valid, so two
+    # backends that differ on a silhouette pixel still pick the same points everywhere else.
     rng = np.random.default_rng([seed, scene_index, j, _RESAMPLE_STREAM])
     N = cfg.n_points
+    priority = rng.random(depth.size)
     if n_valid == 0:
         pts, lab = np.zeros((N, 3), np.float32), np.full(N, -1, np.int64)
     else:
-        sel = rng.choice(n_valid, N, replace=n_valid < N)
+        order = np.argsort(priority[pix], kind="stable")
+        sel = order[:N] if n_valid >= N else np.resize(order, N)
         pts, lab = pts[sel], lab[sel]
     category = np.full(N, fmt.NO_CATEGORY, np.int8)
     mask = np.zeros(N, np.uint8)

@@ -1,0 +1,228 @@
+"""Rendered views, per-point labels, triplets, the reader, resume and damage handling."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from sixdtg import format as fmt
+from sixdtg import store
+from sixdtg.cli import main
+from sixdtg.dataset import RenderConfig, build_render, camera_poses, open_dataset
+from sixdtg.errors import ConfigError, InputError
+from sixdtg.scenes import SceneConfig, _load_assets, build_scenes, load_scene
+from sixdtg.vocab import vocabulary
+
+VOC = vocabulary()
+SCFG = SceneConfig(n_scenes=4, scenes_per_shard=2, novel_object_fraction=0.5, novel_scene_fraction=0.3, seed=5)
+RCFG = RenderConfig(views_per_shard=3, n_points=5000, min_target_points=50)
+
+
+def _scenes_only(proc_library, dst):
+    build_scenes(proc_library, dst, SCFG)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def scenes_store(proc_library, tmp_path_factory):
+    return _scenes_only(proc_library, tmp_path_factory.mktemp("ds") / "scenes")
+
+
+@pytest.fixture(scope="module")
+def dataset(scenes_store, tmp_path_factory):
+    dst = tmp_path_factory.mktemp("ds") / "full"
+    shutil.copytree(scenes_store, dst)
+    s = build_render(dst, RCFG, backend="egl")
+    return dst, s
+
+
+def test_views_and_arrays(dataset):
+    path, s = dataset
+    ds = open_dataset(path)
+    assert ds.n_views == 8 and s["views"] == 8 and len(ds) == s["triplets"] > 0
+    v = ds.view(3)
+    assert v["points"].shape == (5000, 3) and v["points"].dtype == np.float32
+    assert v["instance"].dtype == np.int16 and v["category"].dtype == np.int8 and v["task_mask"].dtype == np.uint8
+    intr = v["intrinsics"]
+    assert intr.tolist() == [616.37, 616.20, 310.26, 236.60, 640, 480]
+    # cameras are the scene's, drawn from its seed
+    np.testing.assert_allclose(v["T_world_cam"], camera_poses(SCFG.seed, 1, RCFG)[1])
+    assert store.root_attrs(path)["render_backend"] == "egl"
+
+
+def test_points_lie_on_the_surfaces_their_labels_name(dataset, proc_library):
+    path, _ = dataset
+    ds = open_dataset(path)
+    assets, _ = _load_assets(str(proc_library), str(path))
+    checked = 0
+    for view in (0, 5):
+        v = ds.view(view)
+        sc, _ = load_scene(path, view // 2, SCFG.scenes_per_shard)
+        pw = v["points"] @ v["T_world_cam"][:3, :3].T + v["T_world_cam"][:3, 3]
+        table = v["instance"] == fmt.INSTANCE_TABLE
+        inside = table & (np.abs(pw[:, 0]) < 0.49) & (np.abs(pw[:, 1]) < 0.59)  # not the box's sides
+        assert inside.sum() > 100 and np.abs(pw[inside, 2]).max() < 2e-3  # the table top is z = 0
+        assert pw[table, 2].max() < 2e-3
+        assert (v["category"][table] == fmt.NO_CATEGORY).all()
+        for k, (ai, T, *_r) in enumerate(sc.objects):
+            on = v["instance"] == fmt.OBJECT_INSTANCE_BASE + k
+            if on.sum() < 20:
+                continue
+            a = assets[ai]
+            p_obj = (pw[on] - T[:3, 3]) @ T[:3, :3]
+            _, dist, _ = trimesh.proximity.closest_point(a.mesh, p_obj[:200])
+            assert np.percentile(dist, 99) < 2e-3, (view, k)  # int16 millimetres: within 0.9 mm + rendering
+            assert (v["category"][on] == a.category).all()
+            # task bits: brute-force nearest task point, independent of the KD-tree (the stored points
+            # are millimetre-rounded, so a near tie may go the other way)
+            d = np.linalg.norm(p_obj[:200, None] - a.point_xyz[None], axis=-1)
+            assert (v["task_mask"][on][:200] == a.point_mask[d.argmin(1)]).mean() >= 0.95
+            checked += 1
+    assert checked >= 3
+
+
+def test_triplets_and_ground_truth(dataset, proc_library):
+    path, _ = dataset
+    ds = open_dataset(path)
+    held = store.read_group(path / fmt.ASSETS_GROUP)[0]["held_out"]
+    for i in range(len(ds)):
+        t = ds[i]
+        assert (t.instance_labels == t.instance).sum() >= RCFG.min_target_points
+        assert t.task in VOC.tasks_of(t.category)
+        assert len(t.gt_grasps) == ds.table["n_gt"][i] > 0
+        assert len(t.stable_grasps) >= len(t.gt_grasps)
+        sc, g = load_scene(path, t.scene, SCFG.scenes_per_shard)
+        world = t.T_world_cam @ t.gt_grasps
+        sel = (g["object"] == t.object) & ((g["task_mask"] & (1 << VOC.task_id(t.task))) != 0)
+        np.testing.assert_allclose(world, g["pose"][sel], atol=1e-5)
+        ai = sc.objects[t.object][0]
+        if t.split == "test_novel":
+            assert held[ai]
+        if t.split == "train":
+            assert not held[ai] and fmt.SPLITS[sc.split] == "train"
+        assert ds[t.id].index == i
+    assert {"train", "test"} <= set(ds[i].split for i in range(len(ds)))
+
+
+def test_iterating_a_split_streams_every_triplet_once(dataset):
+    path, _ = dataset
+    ds = open_dataset(path)
+    for split in fmt.SPLITS:
+        got = [t.index for t in ds.iter_split(split)]
+        assert sorted(got) == sorted(ds.split_indices(split).tolist())
+    with pytest.raises(InputError, match="valid splits"):
+        ds.split_indices("val")
+    with pytest.raises(InputError, match="no triplet"):
+        ds["s999999-v0-o0-cut"]
+    with pytest.raises(InputError, match="form"):
+        ds["nonsense"]
+
+
+def test_render_backends_give_the_same_labels(scenes_store, dataset, tmp_path):
+    """Ray casting as the cross-check of GL, through the whole pipeline."""
+    dst = tmp_path / "rc"
+    shutil.copytree(scenes_store, dst)
+    build_render(dst, RCFG, backend="raycast")
+    a, b = open_dataset(dataset[0]), open_dataset(dst)
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(a.table["task"], b.table["task"])
+    for v in range(a.n_views):
+        va, vb = a.view(v), b.view(v)
+        assert (va["instance"] == vb["instance"]).mean() > 0.995
+        assert (np.abs(va["points"] - vb["points"]).max(1) <= 0.0015).mean() > 0.995
+
+
+def test_kill_minus_9_then_rerun_gives_the_same_content_hash(scenes_store, dataset, tmp_path):
+    dst = tmp_path / "killed"
+    shutil.copytree(scenes_store, dst)
+    cfg = tmp_path / "r.json"
+    import json
+
+    cfg.write_text(json.dumps(RCFG.to_dict()))
+    cmd = [sys.executable, "-m", "sixdtg", "render", str(dst), "--config", str(cfg), "--backend", "egl", "--no-progress"]
+    p = subprocess.Popen(cmd, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not store.complete_groups(dst / fmt.VIEWS_GROUP) and p.poll() is None:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    assert len(store.complete_groups(dst / fmt.VIEWS_GROUP)) < 3, "finished before the kill"
+    with pytest.raises(InputError, match="not rendered"):
+        open_dataset(dst)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset[0])["content_hash"]
+
+
+def test_damaged_shard_names_itself_and_the_rebuild_command(dataset, tmp_path):
+    dst = tmp_path / "damaged"
+    shutil.copytree(dataset[0], dst)
+    shard = dst / fmt.VIEWS_GROUP / store.shard_name(1)
+    for f in (shard / "points" / "c").rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"\x00garbage")
+    ds = open_dataset(dst)
+    with pytest.raises(InputError) as e:
+        ds.view(4)
+    assert "shard-00001" in str(e.value) and f"sixdtg render {dst}" in str(e.value)
+    ds.view(0)  # other shards still read
+
+
+def test_depth_noise_is_seeded_and_bounded(scenes_store, tmp_path):
+    cfgn = RenderConfig(views_per_shard=8, n_points=3000, depth_noise=True)
+    out = []
+    for name in ("n1", "n2"):
+        dst = tmp_path / name
+        shutil.copytree(scenes_store, dst)
+        build_render(dst, cfgn, backend="egl")
+        out.append(open_dataset(dst))
+    assert out[0].content_hash == out[1].content_hash
+    clean = tmp_path / "clean"
+    shutil.copytree(scenes_store, clean)
+    build_render(clean, RenderConfig(views_per_shard=8, n_points=3000), backend="egl")
+    a, b = open_dataset(clean).view(0), out[0].view(0)
+    np.testing.assert_array_equal(a["instance"], b["instance"])  # same pixels chosen
+    dz = b["points"][:, 2] - a["points"][:, 2]
+    assert 0.0005 < dz.std() < 0.0015 and np.abs(dz).max() <= 0.0051
+
+
+def test_info_render_and_build_commands(scenes_store, tmp_path):
+    dst = tmp_path / "cli"
+    shutil.copytree(scenes_store, dst)
+    r = CliRunner().invoke(main, ["info", str(dst)])
+    assert r.exit_code == 0 and "not rendered yet" in r.output
+    r = CliRunner().invoke(main, ["render", str(dst), "--backend", "egl", "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert "triplets" in r.output and "content hash" in r.output
+    r = CliRunner().invoke(main, ["info", str(dst)])
+    assert r.exit_code == 0 and "views: 8" in r.output and "triplets per task" in r.output
+    assert "scene-level task grasps per category" in r.output
+
+
+def test_one_shot_build(tmp_path):
+    import json
+
+    cfg = tmp_path / "b.json"
+    cfg.write_text(json.dumps({"assets": {"per_category": 1, "categories": ["knife", "mug", "bowl"]},
+                               "scenes": {"n_scenes": 2, "novel_scene_fraction": 0.0, "min_objects": 2, "max_objects": 3},
+                               "render": {"n_points": 2000, "min_target_points": 20}}))
+    r = CliRunner().invoke(main, ["build", "--config", str(cfg), "--out", str(tmp_path / "d"), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    ds = open_dataset(tmp_path / "d")
+    assert ds.n_views == 4 and len(ds) > 0
+    r = CliRunner().invoke(main, ["build", "--config", str(cfg), "--out", str(tmp_path / "d"), "--no-progress"])
+    assert r.exit_code == 0  # rerun: everything reused
+
+
+def test_config_errors(scenes_store):
+    with pytest.raises(ConfigError, match="point_encoding"):
+        RenderConfig(point_encoding="jpeg")
+    with pytest.raises(InputError, match="not a sixdtg dataset store"):
+        build_render(scenes_store.parent, RCFG)
