@@ -155,8 +155,12 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
     if n_valid == 0:
         pts, lab = np.zeros((N, 3), np.float32), np.full(N, -1, np.int64)
     else:
-        order = np.argsort(priority[pix], kind="stable")
-        sel = order[:N] if n_valid >= N else np.resize(order, N)
+        pr = priority[pix]
+        if n_valid > N:  # the N lowest priorities, in priority order (argpartition, then a small sort)
+            part = np.argpartition(pr, N - 1)[:N]
+            sel = part[np.argsort(pr[part], kind="stable")]
+        else:
+            sel = np.resize(np.argsort(pr, kind="stable"), N)
         pts, lab = pts[sel], lab[sel]
     category = np.full(N, fmt.NO_CATEGORY, np.int8)
     mask = np.zeros(N, np.uint8)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec, BloscShuffle, ZstdCodec
+from zarr.codecs import ZstdCodec
 
 from sixdtg import format as fmt
 from sixdtg.errors import InputError
@@ -62,14 +62,16 @@ def root_attrs(path: Path) -> dict:
     return dict(zarr.open_group(str(path), mode="r").attrs)
 
 
-_ROW_COMPRESSOR = BloscCodec(cname="zstd", clevel=3, shuffle=BloscShuffle.shuffle)
+_ROW_COMPRESSOR = ZstdCodec(level=3)
+"""Per-view arrays: Zstd 3 beat Blosc-Zstd with byte shuffle on real int16 views (3.3x vs 3.0x against
+raw float32; benchmarks/bench_dataset.py --backends)."""
 
 
 def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked: tuple = ()) -> None:
     """Write a complete group atomically: every array whole, then rename the folder into place.
 
-    Arrays are one chunk each (Zstd), except those named in ``row_chunked``: one chunk per row (first
-    axis), all rows in one zarr shard (Blosc-Zstd with byte shuffle), so that one row reads alone.
+    Arrays are one chunk each (Zstd level 3), except those named in ``row_chunked``: one chunk per row
+    (first axis), all rows in one zarr shard, so that one row reads alone.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
