@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs sixdtg into .venv (with the Debian GL libraries when run as root) and, unless --no-demo is
-# given, runs the main job on the embedded default data: the procedural asset library.
+# given, runs the main job on the embedded default data: a small dataset built from the procedural
+# asset library (assets -> scenes -> rendered views and triplets).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,6 +24,7 @@ PY=${PYTHON:-python3}
 
 if [ "${1:-}" != "--no-demo" ]; then
   workers=$(nproc 2>/dev/null || echo 2)
-  .venv/bin/sixdtg assets build --out out/assets --workers "$workers"
-  .venv/bin/sixdtg assets info out/assets
+  # the small default dataset: the 198 procedural objects, 200 scenes, 400 rendered views
+  .venv/bin/sixdtg build --config configs/small.json --out out/dataset --workers "$workers"
+  .venv/bin/sixdtg info out/dataset
 fi

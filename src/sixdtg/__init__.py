@@ -4,4 +4,12 @@ __version__ = "0.1.0"
 
 from sixdtg.errors import SixdtgError  # noqa: E402
 
-__all__ = ["__version__", "SixdtgError"]
+
+def open_dataset(path):
+    """Open a finished dataset for reading (see :class:`sixdtg.dataset.Dataset`)."""
+    from sixdtg.dataset import open_dataset as _open
+
+    return _open(path)
+
+
+__all__ = ["__version__", "SixdtgError", "open_dataset"]
