@@ -226,3 +226,12 @@ def test_config_errors(scenes_store):
         RenderConfig(point_encoding="jpeg")
     with pytest.raises(InputError, match="not a sixdtg dataset store"):
         build_render(scenes_store.parent, RCFG)
+
+
+def test_dask_render_equals_local(scenes_store, dataset, tmp_path):
+    distributed = pytest.importorskip("distributed", reason="install sixdtg[dask] to test the Dask path")
+    dst = tmp_path / "dask"
+    shutil.copytree(scenes_store, dst)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        build_render(dst, RCFG, backend="egl", dask_scheduler=cl.scheduler_address)
+    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset[0])["content_hash"]

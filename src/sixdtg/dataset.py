@@ -36,7 +36,7 @@ from sixdtg import store
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import run_tasks
 from sixdtg.render import CameraConfig, Intrinsics, Renderer, add_depth_noise, available_backend, depth_to_points, sample_camera_poses
-from sixdtg.scenes import SceneConfig, _load_assets, _table, load_scene
+from sixdtg.scenes import SceneConfig, _load_assets, _table, load_scene, scene_grasps
 from sixdtg.util import build_lock
 from sixdtg.vocab import vocabulary
 
@@ -442,7 +442,7 @@ class Dataset:
         voc = vocabulary()
         t = self.table
         scene, k, task = int(t["scene_index"][i]), int(t["object"][i]), int(t["task"][i])
-        _, g = load_scene(self.path, scene, self.scene_cfg.scenes_per_shard)
+        g = scene_grasps(self.path, scene, self.scene_cfg.scenes_per_shard)
         T_cw = np.linalg.inv(vw["T_world_cam"])
         mine = g["object"] == k
         gt = mine & ((g["task_mask"] & (1 << task)) != 0)

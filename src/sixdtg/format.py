@@ -166,3 +166,24 @@ def parse_triplet_id(tid: str) -> tuple[int, int, int, str]:
         return int(s[1:]), int(v[1:]), int(o[1:]), task
     except (ValueError, IndexError):
         raise InputError(f"triplet id {tid!r} is not of the form s<scene>-v<view>-o<object>-<task>") from None
+
+
+# --- predictions file (benchmark submissions) ------------------------------------------------------
+PREDICTIONS_FORMAT = "sixdtg-predictions"
+PREDICTIONS_VERSION = 1
+MAX_GRASPS_PER_TRIPLET = 1000
+"""Cap on predicted grasps per triplet (a submission over it is refused, code E050)."""
+MAX_PREDICTIONS_BYTES = 4 * 1024**3
+"""Largest predictions file read."""
+PREDICTION_ATTRS = ("format", "format_version", "dataset_hash", "split", "method")
+PREDICTION_ARRAYS = (
+    ArraySpec("triplet_ids", "fixed-length ASCII bytes", "(T,)", "stable triplet ids (sixdtg.format.triplet_id)"),
+    ArraySpec("offsets", "int64", "(T+1,)", "predictions of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M"),
+    ArraySpec("transforms", "float32 or float64", "(M, 4, 4)", "T_cam_gripper in the view's OpenCV camera frame, ACRONYM gripper convention"),
+    ArraySpec("scores", "float32 or float64", "(M,)", "confidence; higher is better (ranks the top-k)"),
+    ArraySpec("widths", "float32 or float64", "(M,)", "optional: predicted opening, metres"),
+)
+
+# --- leaderboard entries ---------------------------------------------------------------------------
+ENTRY_FORMAT = "sixdtg-leaderboard-entry"
+ENTRY_VERSION = 1

@@ -504,6 +504,29 @@ def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -
     }
 
 
+GRASP_CHUNK_ROWS = 8192
+"""Scene-level grasp arrays are stored in chunks of this many rows, so that one scene's grasps read
+without decoding the whole shard."""
+
+
+def scene_grasps(path, index: int, scenes_per_shard: int) -> dict:
+    """The grasp arrays of one scene (``pose``, ``object``, ``task_mask``, ``source``, ``width``),
+    reading only the chunks that hold them."""
+    shard, k = divmod(index, scenes_per_shard)
+    h = _grasp_handles(str(Path(path).resolve()), shard)
+    g0, g1 = int(h["offsets"][k]), int(h["offsets"][k + 1])
+    return {n: h[n][g0:g1] for n in ("pose", "object", "task_mask", "source", "width")}
+
+
+@functools.lru_cache(maxsize=64)
+def _grasp_handles(path: str, shard: int) -> dict:
+    sp = Path(path) / fmt.SCENES_GROUP / store.shard_name(shard)
+    arrs = store.open_arrays(sp, ["grasp_offsets", "grasp_pose", "grasp_object", "grasp_task_mask", "grasp_source", "grasp_width"])
+    out = {n.replace("grasp_", ""): a for n, a in arrs.items()}
+    out["offsets"] = out["offsets"][...]
+    return out
+
+
 def build_shard(task) -> dict:
     """Build and write one shard; module level so that process pools and Dask can run it."""
     lib_path, store_path, cfg_dict, shard = task
@@ -522,7 +545,8 @@ def build_shard(task) -> dict:
         checked.append(n)
     packed = _pack(scenes, grasps, checked, assets)
     store.write_group(Path(store_path) / fmt.SCENES_GROUP / store.shard_name(shard), packed,
-                      {"shard": shard, "first_scene": first, "n_scenes": len(scenes)})
+                      {"shard": shard, "first_scene": first, "n_scenes": len(scenes)},
+                      chunk_rows={k: GRASP_CHUNK_ROWS for k in packed if k.startswith("grasp_") and k != "grasp_offsets"})
     return {"shard": shard, "scenes": len(scenes), "grasps": int(len(packed["grasp_pose"])),
             "checked": int(packed["n_checked"].sum()), "seconds": time.perf_counter() - t0}
 

@@ -67,12 +67,15 @@ _ROW_COMPRESSOR = ZstdCodec(level=3)
 raw float32; benchmarks/bench_dataset.py --backends)."""
 
 
-def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked: tuple = ()) -> None:
+def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked: tuple = (),
+                chunk_rows: dict | None = None) -> None:
     """Write a complete group atomically: every array whole, then rename the folder into place.
 
     Arrays are one chunk each (Zstd level 3), except those named in ``row_chunked``: one chunk per row
-    (first axis), all rows in one zarr shard, so that one row reads alone.
+    (first axis), all rows in one zarr shard, so that one row reads alone; and those in ``chunk_rows``
+    (name -> rows): chunks of that many rows in one shard, so that a slice reads only its chunks.
     """
+    chunk_rows = chunk_rows or {}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.parent / f".tmp-{path.name}-{uuid.uuid4().hex[:8]}"
@@ -80,7 +83,12 @@ def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked
     for name, arr in arrays.items():
         arr = np.ascontiguousarray(arr)
         chunks = tuple(max(1, s) for s in arr.shape) if arr.ndim else ()
-        if name in row_chunked and arr.ndim and arr.shape[0] > 0:
+        if name in chunk_rows and arr.ndim and arr.shape[0] > chunk_rows[name]:
+            r = chunk_rows[name]
+            shard = (-(-arr.shape[0] // r) * r,) + chunks[1:]  # a whole number of chunks
+            a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=(r,) + chunks[1:],
+                               shards=shard, compressors=[_ROW_COMPRESSOR])
+        elif name in row_chunked and arr.ndim and arr.shape[0] > 0:
             a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=(1,) + chunks[1:], shards=chunks,
                                compressors=[_ROW_COMPRESSOR])
         else:

@@ -1,0 +1,276 @@
+"""The predictions file (a benchmark submission): writing, reading and validating it.
+
+Format version 1 (:data:`sixdtg.format.PREDICTION_ARRAYS`, ``docs/benchmark.md``): an HDF5 file with
+root attributes ``format`` = "sixdtg-predictions", ``format_version`` = 1, ``dataset_hash`` (the
+dataset's content hash), ``split`` and ``method``, and flat arrays with offsets: ``triplet_ids``
+(T,), ``offsets`` (T+1,), ``transforms`` (M, 4, 4) T_cam_gripper, ``scores`` (M,), optional
+``widths`` (M,).
+
+Files are untrusted: shapes, dtypes and sizes are checked before any data is read, only numeric and
+fixed-length byte-string datasets are read, and nothing is ever unpickled. Validation collects every
+problem (with an error code and a few examples) instead of stopping at the first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from sixdtg import format as fmt
+from sixdtg import gripper
+from sixdtg.errors import InputError
+
+CODES = {
+    "E001": "file cannot be read as HDF5",
+    "E002": "missing or wrong root attribute (format, format_version, dataset_hash, split, method)",
+    "E003": "file larger than the limit",
+    "E010": "triplet ids of the split missing from the file",
+    "E011": "triplet ids not in the split",
+    "E012": "duplicate triplet ids",
+    "E020": "missing dataset or wrong shape",
+    "E021": "wrong dtype",
+    "E030": "NaN or inf values",
+    "E031": "non-rigid rotation (not orthonormal with det +1, or last row not [0, 0, 0, 1])",
+    "E040": "offsets not monotone, not starting at 0, or not ending at M",
+    "E050": "more grasps for a triplet than the cap",
+    "E060": "dataset hash differs from the dataset's content hash",
+    "E061": "split is not one of the dataset's splits",
+}
+
+
+@dataclass
+class Problem:
+    code: str
+    message: str
+    examples: list = field(default_factory=list)
+    count: int = 1
+
+    def __str__(self):
+        ex = f" (e.g. {', '.join(map(str, self.examples[:5]))})" if self.examples else ""
+        n = f" [{self.count}]" if self.count > 1 else ""
+        return f"{self.code} {self.message}{n}{ex}"
+
+
+class ValidationError(InputError):
+    """A predictions file with problems; ``.problems`` lists them all."""
+
+    def __init__(self, path, problems: list[Problem]):
+        self.problems = problems
+        lines = "\n".join(f"  {p}" for p in problems)
+        super().__init__(f"{path}: {len(problems)} problem(s) in the predictions file:\n{lines}")
+
+
+@dataclass(frozen=True)
+class Predictions:
+    """A read predictions file. transforms (M,4,4) f64, scores (M,) f64, widths (M,) or None."""
+
+    path: str
+    method: str
+    split: str
+    dataset_hash: str
+    triplet_ids: list
+    offsets: np.ndarray
+    transforms: np.ndarray
+    scores: np.ndarray
+    widths: np.ndarray | None
+    sha256: str
+
+    def of(self, i: int) -> slice:
+        return slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+
+
+def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: str, split: str, method: str,
+                      widths=None) -> Path:
+    """Write a submission in one call.
+
+    ``transforms``/``scores``/``widths`` are lists (one entry per triplet) of (n_i, 4, 4) / (n_i,)
+    arrays, in the order of ``triplet_ids``. The file is written to a temporary name and renamed.
+    """
+    path = Path(path)
+    ids = [str(t) for t in triplet_ids]
+    if len(transforms) != len(ids) or len(scores) != len(ids) or (widths is not None and len(widths) != len(ids)):
+        raise InputError("write_predictions: triplet_ids, transforms, scores (and widths) need one entry per triplet")
+    counts = [len(np.asarray(s).reshape(-1)) for s in scores]
+    offsets = np.zeros(len(ids) + 1, np.int64)
+    offsets[1:] = np.cumsum(counts)
+    T = np.concatenate([np.asarray(t, np.float64).reshape(-1, 4, 4) for t in transforms]) if ids else np.zeros((0, 4, 4))
+    S = np.concatenate([np.asarray(s, np.float64).reshape(-1) for s in scores]) if ids else np.zeros(0)
+    if len(T) != offsets[-1]:
+        raise InputError("write_predictions: each triplet needs as many transforms as scores")
+    tmp = path.with_name(path.name + ".tmp")
+    width = max([len(i) for i in ids] + [1])
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = fmt.PREDICTIONS_FORMAT
+        f.attrs["format_version"] = fmt.PREDICTIONS_VERSION
+        f.attrs["dataset_hash"] = dataset_hash
+        f.attrs["split"] = split
+        f.attrs["method"] = method
+        f.create_dataset("triplet_ids", data=np.array([i.encode("ascii") for i in ids], dtype=f"S{width}"))
+        f.create_dataset("offsets", data=offsets)
+        f.create_dataset("transforms", data=T, compression="gzip", compression_opts=4)
+        f.create_dataset("scores", data=S)
+        if widths is not None:
+            f.create_dataset("widths", data=np.concatenate([np.asarray(w, np.float64).reshape(-1) for w in widths]) if ids else np.zeros(0))
+    os.replace(tmp, path)
+    return path
+
+
+def from_graspnet(rows_per_triplet: list, triplet_ids, **kw) -> dict:
+    """Arguments for :func:`write_predictions` from GraspNet-1Billion 17-column rows per triplet.
+
+    Each rows array is (n_i, 17) in the view's camera frame; score, width and pose are converted to
+    our convention (:func:`sixdtg.gripper.from_graspnet`).
+    """
+    T, S, W = [], [], []
+    for rows in rows_per_triplet:
+        g = gripper.from_graspnet(np.asarray(rows, dtype=np.float64).reshape(-1, 17))
+        T.append(g["transforms"])
+        S.append(g["scores"])
+        W.append(g["widths"])
+    return dict(triplet_ids=list(triplet_ids), transforms=T, scores=S, widths=W, **kw)
+
+
+def _attr(f, name):
+    v = f.attrs.get(name)
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if isinstance(v, np.generic):
+        v = v.item()
+    return v
+
+
+def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS) -> Predictions:
+    """Read and validate a predictions file; raises :class:`ValidationError` listing every problem.
+
+    expected_ids : the triplet ids of the split (for missing/extra ids), or None to skip that check.
+    dataset_hash : the dataset's content hash, or None to skip that check.
+    """
+    path = Path(path)
+    problems: list[Problem] = []
+    if not path.is_file():
+        raise ValidationError(path, [Problem("E001", "file not found")])
+    size = path.stat().st_size
+    if size > fmt.MAX_PREDICTIONS_BYTES:
+        raise ValidationError(path, [Problem("E003", f"file is {size} bytes, the limit is {fmt.MAX_PREDICTIONS_BYTES}")])
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValidationError(path, [Problem("E001", f"not an HDF5 file ({exc})")]) from None
+    with f:
+        attrs = {k: _attr(f, k) for k in fmt.PREDICTION_ATTRS}
+        if attrs["format"] != fmt.PREDICTIONS_FORMAT:
+            problems.append(Problem("E002", f"attribute format is {attrs['format']!r}, expected {fmt.PREDICTIONS_FORMAT!r}"))
+        if attrs["format_version"] != fmt.PREDICTIONS_VERSION:
+            problems.append(Problem("E002", f"attribute format_version is {attrs['format_version']!r}, expected {fmt.PREDICTIONS_VERSION}"))
+        for k in ("dataset_hash", "split", "method"):
+            if not isinstance(attrs[k], str) or not attrs[k]:
+                problems.append(Problem("E002", f"attribute {k} is missing or not a string"))
+        if isinstance(attrs["split"], str) and attrs["split"] and attrs["split"] not in splits:
+            problems.append(Problem("E061", f"split {attrs['split']!r} is not one of {', '.join(splits)}"))
+        if dataset_hash is not None and isinstance(attrs["dataset_hash"], str) and attrs["dataset_hash"] != dataset_hash:
+            problems.append(Problem("E060", f"dataset_hash {attrs['dataset_hash'][:16]}... was made for another dataset "
+                                            f"(this one is {dataset_hash[:16]}...)"))
+        ds = {}
+        for name in ("triplet_ids", "offsets", "transforms", "scores", "widths"):
+            obj = f.get(name, getclass=True)
+            if obj is None:
+                if name != "widths":
+                    problems.append(Problem("E020", f"/{name} is missing"))
+                continue
+            d = f[name]
+            if not isinstance(d, h5py.Dataset):
+                problems.append(Problem("E020", f"/{name} is a group, expected a dataset"))
+                continue
+            ds[name] = d
+        T_n = ds["triplet_ids"].shape[0] if "triplet_ids" in ds and ds["triplet_ids"].ndim == 1 else None
+        M = ds["scores"].shape[0] if "scores" in ds and ds["scores"].ndim == 1 else None
+        checks = {
+            "triplet_ids": ((T_n,), "S"), "offsets": (((T_n + 1) if T_n is not None else None,), "iu"),
+            "transforms": ((M, 4, 4), "f"), "scores": ((M,), "f"), "widths": ((M,), "f"),
+        }
+        ok = {}
+        for name, d in ds.items():
+            shape, kinds = checks[name]
+            exp = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+            if d.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, d.shape)):
+                problems.append(Problem("E020", f"/{name} has shape {d.shape}, expected {exp}"))
+                continue
+            if d.dtype.kind not in kinds:
+                want = {"S": "fixed-length ASCII bytes", "iu": "integer", "f": "float"}[kinds]
+                problems.append(Problem("E021", f"/{name} has dtype {d.dtype}, expected {want}"))
+                continue
+            ok[name] = d
+        if "scores" not in ds and "transforms" in ds and ds["transforms"].ndim == 3:
+            M = ds["transforms"].shape[0]
+        if len(ok) < 4 and not problems:
+            problems.append(Problem("E020", "required datasets are missing"))
+        data = {name: d[()] for name, d in ok.items()}
+    ids = None
+    if "triplet_ids" in data:
+        ids = [b.decode("ascii", "replace") for b in data["triplet_ids"].tolist()]
+        u, c = np.unique(np.array(ids, dtype=object), return_counts=True)
+        dup = u[c > 1].tolist()
+        if dup:
+            problems.append(Problem("E012", "duplicate triplet ids", dup[:5], len(dup)))
+        if expected_ids is not None:
+            exp = set(expected_ids)
+            got = set(ids)
+            missing = sorted(exp - got)
+            extra = sorted(got - exp)
+            if missing:
+                problems.append(Problem("E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)))
+            if extra:
+                problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", extra[:5], len(extra)))
+    for name in ("transforms", "scores", "widths"):
+        if name in data:
+            bad = ~np.isfinite(data[name]).reshape(len(data[name]), -1).all(axis=1)
+            if bad.any():
+                problems.append(Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum())))
+    if "transforms" in data:
+        finite = np.isfinite(data["transforms"]).all(axis=(1, 2))
+        rigid = gripper.is_rigid(data["transforms"], atol=1e-3) | ~finite
+        if not rigid.all():
+            bad = np.nonzero(~rigid)[0]
+            problems.append(Problem("E031", "/transforms rows are not rigid", bad[:5].tolist(), len(bad)))
+    if "offsets" in data:
+        o = data["offsets"].astype(np.int64)
+        m = M if M is not None else -1
+        if len(o) == 0 or o[0] != 0 or (np.diff(o) < 0).any() or (m >= 0 and o[-1] != m):
+            where = np.nonzero(np.diff(o) < 0)[0][:5].tolist() if len(o) else []
+            problems.append(Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where,
+                                    max(1, len(where))))
+        else:
+            n = np.diff(o)
+            over = np.nonzero(n > fmt.MAX_GRASPS_PER_TRIPLET)[0]
+            if len(over):
+                ex = [f"{ids[i] if ids else i}: {int(n[i])}" for i in over[:5]]
+                problems.append(Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over)))
+    if problems:
+        raise ValidationError(path, problems)
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return Predictions(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids, data["offsets"].astype(np.int64),
+                       data["transforms"].astype(np.float64), data["scores"].astype(np.float64),
+                       data["widths"].astype(np.float64) if "widths" in data else None, h.hexdigest())
+
+
+def expected_input_format() -> str:
+    """The submission format, as printed by ``sixdtg score --print-format``."""
+    lines = [f"{fmt.PREDICTIONS_FORMAT} version {fmt.PREDICTIONS_VERSION} (HDF5)", "", "root attributes:"]
+    lines += [f"  {a}" for a in fmt.PREDICTION_ATTRS]
+    lines += ["", "datasets:"]
+    for a in fmt.PREDICTION_ARRAYS:
+        lines.append(f"  /{a.path:<12} {a.shape:<10} {a.dtype:<26} {a.doc}")
+    lines += ["", f"at most {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet; every triplet of the split must be listed",
+              "(with zero grasps if you predict none). Write one from Python with",
+              "  sixdtg.benchmark.write_predictions(path, triplet_ids=..., transforms=[...], scores=[...],",
+              "                                     dataset_hash=ds.content_hash, split='test', method='mine')",
+              "", "error codes:"] + [f"  {k} {v}" for k, v in CODES.items()]
+    return "\n".join(lines)
