@@ -64,3 +64,16 @@ def agd_assets(agd_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("agdassets")
     build_library(out, AssetBuildConfig(source="acronym", path=str(agd_root)), workers=2)
     return out
+
+
+@pytest.fixture(scope="session")
+def small_dataset(proc_library, tmp_path_factory):
+    """A rendered dataset of 6 scenes (12 views) from the procedural library (built once per session)."""
+    from sixdtg.dataset import RenderConfig, build_render
+    from sixdtg.scenes import SceneConfig, build_scenes
+
+    out = tmp_path_factory.mktemp("small") / "data"
+    build_scenes(proc_library, out, SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5,
+                                                novel_scene_fraction=0.2, seed=11))
+    build_render(out, RenderConfig(views_per_shard=4, n_points=4000, min_target_points=40), backend="egl")
+    return out

@@ -259,3 +259,64 @@ def assets_sample_grasps(mesh, category, out_dir, scale, seed, max_grasps):
 
     path, n = sample_user_mesh(mesh, category, out_dir, scale=scale, seed=seed, max_grasps=max_grasps)
     click.echo(f"{n} grasps written to {path}")
+
+
+@main.command("validate")
+@click.argument("predictions", type=click.Path(dir_okay=False))
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+def validate_cmd(predictions, dataset):
+    """Check a predictions file against a dataset and list every problem with its error code.
+
+    \b
+    Example:
+      sixdtg validate predictions.h5 --dataset data
+    """
+    import h5py
+
+    from sixdtg import format as fmt
+    from sixdtg.benchmark.predictions import read_predictions
+    from sixdtg.dataset import open_dataset
+
+    ds = open_dataset(dataset)
+    expected = None
+    try:
+        with h5py.File(predictions, "r") as f:
+            split = f.attrs.get("split")
+            split = split.decode() if isinstance(split, bytes) else split
+        if split in fmt.SPLITS:
+            expected = [ds.ids[i] for i in ds.split_indices(split)]
+    except OSError:
+        pass  # read_predictions reports it (E001)
+    p = read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
+    click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {len(p.scores)} grasps, method {p.method!r}, split {p.split!r})")
+
+
+@main.command("score")
+@click.argument("predictions", required=False, type=click.Path(dir_okay=False))
+@click.option("--dataset", type=click.Path(exists=True, file_okay=False), help="The dataset the predictions are for.")
+@click.option("--out", "out_json", type=click.Path(dir_okay=False), help="Write the JSON result here.")
+@click.option("--per-triplet", "per_triplet", type=click.Path(dir_okay=False), help="Write a per-triplet CSV here.")
+@click.option("--print-format", is_flag=True, help="Print the expected predictions format and exit.")
+def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
+    """Score a predictions file: Success Rate, Coverage, GT coverage and precision, with breakdowns.
+
+    \b
+    Examples:
+      sixdtg score --print-format
+      sixdtg score predictions.h5 --dataset data --out result.json
+    """
+    from sixdtg.benchmark.predictions import expected_input_format
+    from sixdtg.errors import InputError
+
+    if print_format:
+        click.echo(expected_input_format())
+        return
+    if not predictions or not dataset:
+        raise InputError("score needs PREDICTIONS and --dataset (or --print-format)")
+    from sixdtg.benchmark.scorer import format_table, score, write_result
+
+    r = score(predictions, dataset, per_triplet_csv=per_triplet)
+    click.echo(format_table(r))
+    if out_json:
+        write_result(r, out_json)
+        click.echo(f"result written to {out_json}")

@@ -228,7 +228,8 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
                 problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", extra[:5], len(extra)))
     for name in ("transforms", "scores", "widths"):
         if name in data:
-            bad = ~np.isfinite(data[name]).reshape(len(data[name]), -1).all(axis=1)
+            a = data[name]
+            bad = ~np.isfinite(a).all(axis=tuple(range(1, a.ndim))) if a.ndim > 1 else ~np.isfinite(a)
             if bad.any():
                 problems.append(Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum())))
     if "transforms" in data:

@@ -1,0 +1,251 @@
+"""Predictions format, validation corpus, metrics sanity checks and the scorer."""
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.spatial.transform import Rotation
+
+from sixdtg import gripper
+from sixdtg.benchmark import ValidationError, read_predictions, write_predictions
+from sixdtg.benchmark import metrics as M
+from sixdtg.benchmark.predictions import expected_input_format, from_graspnet
+from sixdtg.benchmark.scorer import _Context, ground_truth, score
+from sixdtg.cli import main
+from sixdtg.dataset import open_dataset
+
+
+@pytest.fixture(scope="module")
+def ds(small_dataset):
+    return open_dataset(small_dataset)
+
+
+@pytest.fixture(scope="module")
+def truth(ds):
+    """Ground truth of every test triplet: ids, gt poses (capped at 200), task points."""
+    ctx = _Context(ds)
+    idx = ds.split_indices("test")
+    out = []
+    for i in idx:
+        gt, pts = ground_truth(ctx, int(i))
+        out.append((ds.ids[i], gt[:200], pts))
+    assert len(out) > 3
+    return out
+
+
+def _write(path, ds, ids, T, S, **kw):
+    args = dict(dataset_hash=ds.content_hash, split="test", method="t")
+    args.update(kw)
+    return write_predictions(path, triplet_ids=ids, transforms=T, scores=S, **args)
+
+
+def _score(tmp_path, ds, truth, make, name="p.h5"):
+    ids = [t[0] for t in truth]
+    T, S = [], []
+    for tid, gt, pts in truth:
+        t, s = make(gt)
+        T.append(t)
+        S.append(s)
+    p = _write(tmp_path / name, ds, ids, T, S)
+    return score(p, ds, bootstrap=200)
+
+
+def test_ground_truth_scores_exactly_one_and_so_does_its_flip(tmp_path, ds, truth):
+    r = _score(tmp_path, ds, truth, lambda g: (g, np.ones(len(g))))
+    assert r["metrics"]["success_rate@1"]["mean"] == 1.0
+    assert r["metrics"]["success_rate@all"]["mean"] == 1.0
+    assert r["metrics"]["precision"]["mean"] == 1.0
+    assert r["metrics"]["coverage@all"]["mean"] == 1.0
+    r = _score(tmp_path, ds, truth, lambda g: (gripper.flip(g), np.ones(len(g))), "f.h5")
+    assert r["metrics"]["success_rate@1"]["mean"] == 1.0 and r["metrics"]["precision"]["mean"] == 1.0
+
+
+def _perturb(g, dist, deg):
+    """Move every grasp point by ``dist`` and rotate by ``deg`` about an axis through the grasp point."""
+    rng = np.random.default_rng(0)
+    out = g.copy()
+    for i in range(len(g)):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        R = Rotation.from_rotvec(np.deg2rad(deg) * axis).as_matrix()
+        p = gripper.to_grasp_point(g[i])[0][0]
+        T = g[i].copy()
+        T[:3, :3] = R @ g[i][:3, :3]
+        T[:3, 3] = p + dist * d - gripper.GRIPPER_DEPTH * T[:3, 2]
+        out[i] = T
+    return out
+
+
+def test_thresholds_are_inclusive_and_sharp(tmp_path, ds, truth):
+    one = [(t, g[:1], p) for t, g, p in truth]
+    inside = _score(tmp_path, ds, one, lambda g: (_perturb(g, 0.029, 29.0), np.ones(1)), "in.h5")
+    assert inside["metrics"]["success_rate@1"]["mean"] == 1.0
+    # just outside, against the single ground-truth grasp it came from
+    t_out = [(t, g[:1], p) for t, g, p in one]
+    dist_out = _score(tmp_path, ds, t_out, lambda g: (_perturb(g, 0.031, 0.0), np.ones(1)), "d.h5")
+    ang_out = _score(tmp_path, ds, t_out, lambda g: (_perturb(g, 0.0, 31.0), np.ones(1)), "a.h5")
+    # other ground-truth grasps of the triplet may still be near: compare with a direct check
+    for r in (dist_out, ang_out):
+        assert r["metrics"]["success_rate@1"]["mean"] < 1.0
+    g = truth[0][1][:1]
+    assert M.match_matrix(_perturb(g, 0.031, 0), g).sum() == 0
+    assert M.match_matrix(_perturb(g, 0.0, 31.0), g).sum() == 0
+    assert M.match_matrix(_perturb(g, 0.03 - 1e-7, 30.0 - 1e-5), g).sum() == 1
+
+
+def test_other_task_ground_truth_scores_lower(tmp_path, ds, truth):
+    ctx = _Context(ds)
+    by_id = {t[0]: t for t in truth}
+    swapped = []
+    for i in ds.split_indices("test"):
+        tid = ds.ids[i]
+        others = [j for j in range(len(ds)) if j != i and ds.table["view_index"][j] == ds.table["view_index"][i]
+                  and ds.table["object"][j] == ds.table["object"][i] and ds.table["task"][j] != ds.table["task"][i]]
+        other = ground_truth(ctx, others[0])[0][:200] if others else np.zeros((0, 4, 4))
+        swapped.append((tid, other, by_id[tid][2]))
+    right = _score(tmp_path, ds, truth, lambda g: (g, np.ones(len(g))), "r.h5")
+    wrong = _score(tmp_path, ds, swapped, lambda g: (g, np.ones(len(g))), "w.h5")
+    assert wrong["metrics"]["success_rate@1"]["mean"] < right["metrics"]["success_rate@1"]["mean"] - 0.2
+    assert wrong["metrics"]["coverage@all"]["mean"] < 0.9
+
+
+def test_empty_submission_scores_zero(tmp_path, ds, truth):
+    r = _score(tmp_path, ds, truth, lambda g: (np.zeros((0, 4, 4)), np.zeros(0)), "e.h5")
+    assert all(v["mean"] == 0.0 for v in r["metrics"].values())
+
+
+def test_order_does_not_matter(tmp_path, ds, truth):
+    rng = np.random.default_rng(3)
+    noisy = [(t, _perturb(g, 0.02, 20.0)[:50], p) for t, g, p in truth]
+
+    def make(g):
+        return g, np.linspace(1, 0, len(g))
+
+    a = _score(tmp_path, ds, noisy, make, "o1.h5")
+    shuffled = []
+    for t, g, p in noisy[::-1]:
+        shuffled.append((t, g, p))
+
+    def make2(g):
+        perm = rng.permutation(len(g))
+        return g[perm], np.linspace(1, 0, len(g))[perm]
+
+    b = _score(tmp_path, ds, shuffled, make2, "o2.h5")
+    assert a["metrics"] == b["metrics"]
+
+
+def test_vectorised_metrics_equal_naive_loops(truth):
+    rng = np.random.default_rng(1)
+    for tid, g, pts in truth[:4]:
+        pred = _perturb(g[:20], 0.028, 25.0)
+        pred = np.concatenate([pred, _perturb(g[:20], 0.05, 10.0)])
+        s = rng.random(len(pred))
+        r = M.triplet_metrics(pred, s, g, pts)
+        for k in (1, 10, None):
+            assert r[f"success_rate@{'all' if k is None else k}"] == M.naive_success(pred, s, g, k)
+        # coverage: a grasp covers when a task point lies between its fingers
+        order = np.argsort(-s, kind="stable")
+        naive = []
+        for T in pred[order]:
+            local = (pts - T[:3, 3]) @ T[:3, :3]
+            naive.append(bool(((local >= M.CLOSING_BOX[0]) & (local <= M.CLOSING_BOX[1])).all(1).any()))
+        assert r["coverage@all"] == pytest.approx(np.mean(naive))
+
+
+def test_submission_round_trip_and_graspnet_converter(tmp_path, ds, truth):
+    ids = [t[0] for t in truth]
+    rows = [gripper.to_graspnet(g, 0.05, score=0.5) for _, g, _ in truth]
+    p = write_predictions(tmp_path / "gn.h5", **from_graspnet(rows, ids, dataset_hash=ds.content_hash, split="test", method="gn"))
+    r = read_predictions(p)
+    assert r.triplet_ids == ids and r.method == "gn"
+    np.testing.assert_allclose(r.transforms[r.of(0)], truth[0][1], atol=1e-9)
+    assert score(p, ds, bootstrap=0)["metrics"]["success_rate@1"]["mean"] == 1.0
+    assert "E050" in expected_input_format() and "/transforms" in expected_input_format()
+
+
+def _corrupt(tmp_path, ds, truth, name, edit):
+    ids = [t[0] for t in truth]
+    p = _write(tmp_path / name, ds, ids, [g[:3] for _, g, _ in truth], [np.ones(min(3, len(g))) for _, g, _ in truth])
+    with h5py.File(p, "a") as f:
+        edit(f)
+    return p
+
+
+def _set(f, name, data):
+    del f[name]
+    f[name] = data
+
+
+CORPUS = {
+    "E002": lambda f: f.attrs.__setitem__("format_version", 7),
+    "E010": lambda f: (_set(f, "triplet_ids", f["triplet_ids"][1:]), _set(f, "offsets", f["offsets"][1:] - f["offsets"][1])),
+    "E011": lambda f: _set(f, "triplet_ids", np.array([b"s999999-v0-o0-cut"] + list(f["triplet_ids"][1:]))),
+    "E012": lambda f: _set(f, "triplet_ids", np.array([f["triplet_ids"][1]] + list(f["triplet_ids"][1:]))),
+    "E020": lambda f: _set(f, "transforms", f["transforms"][:, :3, :]),
+    "E021": lambda f: _set(f, "scores", np.array([str(x).encode() for x in f["scores"][()]])),
+    "E030": lambda f: _set(f, "scores", np.where(np.arange(len(f["scores"])) == 0, np.nan, f["scores"][()])),
+    "E031": lambda f: _set(f, "transforms", f["transforms"][()] * np.array([1.5, 1, 1, 1.0])[:, None]),
+    "E040": lambda f: _set(f, "offsets", f["offsets"][()][::-1].copy()),
+    "E050": lambda f: (_set(f, "transforms", np.tile(np.eye(4), (1001 + len(f["scores"]), 1, 1))),
+                       _set(f, "scores", np.ones(1001 + len(f["scores"]))),
+                       _set(f, "offsets", np.concatenate([[0], f["offsets"][1:] + 1001]))),
+    "E060": lambda f: f.attrs.__setitem__("dataset_hash", "0" * 64),
+    "E061": lambda f: f.attrs.__setitem__("split", "validation"),
+}
+
+
+@pytest.mark.parametrize("code", sorted(CORPUS))
+def test_broken_files_get_their_error_code(tmp_path, ds, truth, code):
+    p = _corrupt(tmp_path, ds, truth, f"{code}.h5", CORPUS[code])
+    with pytest.raises(ValidationError) as e:
+        score(p, ds, bootstrap=0)
+    codes = {pr.code for pr in e.value.problems}
+    assert code in codes, str(e.value)
+    assert str(p) in str(e.value)
+
+
+def test_all_problems_are_listed_not_just_the_first(tmp_path, ds, truth):
+    def many(f):
+        f.attrs["dataset_hash"] = "x"
+        _set(f, "scores", np.where(np.arange(len(f["scores"])) == 0, np.inf, f["scores"][()]))
+        _set(f, "transforms", f["transforms"][()] * 2)
+
+    p = _corrupt(tmp_path, ds, truth, "many.h5", many)
+    with pytest.raises(ValidationError) as e:
+        score(p, ds, bootstrap=0)
+    assert {"E060", "E030", "E031"} <= {pr.code for pr in e.value.problems}
+
+
+def test_not_hdf5_and_object_dtypes_are_refused(tmp_path, ds, truth):
+    bad = tmp_path / "x.h5"
+    bad.write_bytes(b"not hdf5")
+    with pytest.raises(ValidationError, match="E001"):
+        read_predictions(bad)
+    p = _corrupt(tmp_path, ds, truth, "vlen.h5",
+                 lambda f: _set(f, "triplet_ids", np.array([t.decode() for t in f["triplet_ids"][()]], dtype=h5py.string_dtype())))
+    with pytest.raises(ValidationError, match="E021"):
+        read_predictions(p)
+
+
+def test_cli_validate_score_and_print_format(tmp_path, ds, truth, small_dataset):
+    ids = [t[0] for t in truth]
+    p = _write(tmp_path / "c.h5", ds, ids, [g for _, g, _ in truth], [np.ones(len(g)) for _, g, _ in truth])
+    r = CliRunner().invoke(main, ["validate", str(p), "--dataset", str(small_dataset)])
+    assert r.exit_code == 0 and "valid" in r.output
+    r = CliRunner().invoke(main, ["score", str(p), "--dataset", str(small_dataset), "--out", str(tmp_path / "r.json"),
+                                  "--per-triplet", str(tmp_path / "r.csv")])
+    assert r.exit_code == 0, r.output
+    assert "success_rate@1" in r.output and "100.00" in r.output
+    assert (tmp_path / "r.csv").read_text().count("\n") == len(ids) + 1
+    import json
+
+    res = json.loads((tmp_path / "r.json").read_text())
+    assert res["scorer_version"] and res["dataset_hash"] == ds.content_hash and len(res["submission_sha256"]) == 64
+    assert set(res["breakdowns"]) == {"task", "category", "split"}
+    r = CliRunner().invoke(main, ["score", "--print-format"])
+    assert r.exit_code == 0 and "sixdtg-predictions version 1" in r.output
+    bad = _corrupt(tmp_path, ds, truth, "b.h5", CORPUS["E060"])
+    r = CliRunner().invoke(main, ["validate", str(bad), "--dataset", str(small_dataset)])
+    assert r.exit_code == 2 and "E060" in r.output
