@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sixdtg import format as fmt
 from sixdtg import store
@@ -17,6 +18,7 @@ from sixdtg.assets.library import AssetLibrary
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import read_predictions
 from sixdtg.dataset import Dataset, open_dataset
+from sixdtg.parallel import run_tasks
 from sixdtg.vocab import vocabulary
 
 SCORER_VERSION = "1.0"
@@ -34,6 +36,8 @@ class _Context:
         self._scene_shard = (None, None)
         self._view_shard = (None, None)
         self._points: dict = {}
+        self._raw: dict = {}
+        self._trees: dict = {}
 
     def scene(self, scene: int) -> dict:
         sps = self.ds.scene_cfg.scenes_per_shard
@@ -57,27 +61,72 @@ class _Context:
         return self._view_shard[1][r]
 
     def task_points(self, asset: int, task: int) -> np.ndarray:
-        if asset not in self._points:
-            a = self.lib[self.asset_ids[asset]]
-            self._points[asset] = (a.point_xyz.astype(np.float64), a.point_mask)
-        xyz, mask = self._points[asset]
-        return xyz[(mask & (1 << task)) != 0]
+        """(P, 3) task-t points of an asset, object frame (read once per asset)."""
+        key = (asset, task)
+        if key not in self._points:
+            if asset not in self._raw:
+                self._raw[asset] = _read_task_points(self.lib.path / self.lib.entry(self.asset_ids[asset])["file"])
+            xyz, mask = self._raw[asset]
+            self._points[key] = xyz[(mask & (1 << task)) != 0]
+        return self._points[key]
+
+    def tree(self, asset: int, task: int) -> cKDTree:
+        key = (asset, task)
+        if key not in self._trees:
+            self._trees[key] = cKDTree(self.task_points(asset, task))
+        return self._trees[key]
+
+
+def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
+    """Only the task-oriented points of an asset file (not its mesh and grasps)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return f["task_points/points"][()].astype(np.float64), f["task_points/mask"][()]
+
+
+def ground_truth_object_frame(ctx: _Context, i: int):
+    """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), their KD-tree,
+    T_obj_cam (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the
+    task points and their tree are shared by all the views of the object."""
+    t = ctx.ds.table
+    scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
+    sc = ctx.scene(scene)
+    T_wo = sc["pose"][k]
+    T_ow = np.linalg.inv(T_wo)
+    sel = (sc["grasp_object"] == k) & ((sc["grasp_task_mask"] & (1 << task)) != 0)
+    gt = T_ow @ sc["grasp_pose"][sel].astype(np.float64)
+    asset = int(sc["asset"][k])
+    pts = ctx.task_points(asset, task)
+    tree = ctx.tree(asset, task)
+    return gt, pts, tree, T_ow @ ctx.camera(view)
 
 
 def ground_truth(ctx: _Context, i: int) -> tuple[np.ndarray, np.ndarray]:
     """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
-    t = ctx.ds.table
-    scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
-    sc = ctx.scene(scene)
-    T_cw = np.linalg.inv(ctx.camera(view))
-    sel = (sc["grasp_object"] == k) & ((sc["grasp_task_mask"] & (1 << task)) != 0)
-    gt = T_cw @ sc["grasp_pose"][sel].astype(np.float64)
-    T_co = T_cw @ sc["pose"][k]
-    pts = ctx.task_points(int(sc["asset"][k]), task)
-    return gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
+    gt, pts, _, T_oc = ground_truth_object_frame(ctx, i)
+    T_co = np.linalg.inv(T_oc)
+    return T_co @ gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
 
 
-def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000) -> dict:
+def _score_part(task) -> list:
+    """Metrics of a run of triplets (module level: it runs in worker processes)."""
+    path, index, transforms, scores = task
+    ctx = _Context(open_dataset(path))
+    out = []
+    for i, T, S in zip(index, transforms, scores):
+        if len(T):
+            gt, pts, tree, T_oc = ground_truth_object_frame(ctx, int(i))
+            r = M.triplet_metrics(T_oc @ T, S, gt, pts, tree)
+        else:  # nothing predicted: every metric is 0 and the ground truth need not be read
+            r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
+            r["n_gt"] = int(ctx.ds.table["n_gt"][i])
+        r["index"] = int(i)
+        out.append(r)
+    return out
+
+
+def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
     """Validate and score a predictions file. Returns the result dict (see ``docs/benchmark.md``)."""
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
     import h5py
@@ -90,18 +139,21 @@ def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000) 
         ids = ds.ids
         expected = [ids[i] for i in ds.split_indices(split)]
     pred = read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
-    ctx = _Context(ds)
-    index = [ds.index_of(tid) for tid in pred.triplet_ids]
-    order = np.argsort([ds.table["scene_index"][i] for i in index], kind="stable")  # shard by shard
-    rows = [None] * len(index)
-    for j in order:
-        i = index[j]
-        gt, pts = ground_truth(ctx, i)
-        sl = pred.of(int(j))
-        r = M.triplet_metrics(pred.transforms[sl], pred.scores[sl], gt, pts)
-        r.update(id=pred.triplet_ids[j], task=vocabulary().tasks[int(ds.table["task"][i])],
-                 category=vocabulary().categories[int(ds.table["category"][i])], split=fmt.SPLITS[int(ds.table["split"][i])])
-        rows[j] = r
+    index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
+    order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
+    # the work is split into contiguous runs of scene shards, one per worker process
+    parts = [p for p in np.array_split(order, max(1, min(workers, len(order) // 500 or 1))) if len(p)]
+    tasks = [(str(ds.path), index[p], [pred.transforms[pred.of(int(j))] for j in p],
+              [pred.scores[pred.of(int(j))] for j in p]) for p in parts]
+    rows = []
+    for _, part in run_tasks(_score_part, tasks, workers=len(tasks)):
+        rows.extend(part)
+    ids = ds.ids
+    voc = vocabulary()
+    for r in rows:
+        i = r.pop("index")
+        r.update(id=ids[i], task=voc.tasks[int(ds.table["task"][i])], category=voc.categories[int(ds.table["category"][i])],
+                 split=fmt.SPLITS[int(ds.table["split"][i])])
     rows.sort(key=lambda r: r["id"])  # results (bootstrap intervals included) do not depend on file order
     result = {
         "scorer_version": SCORER_VERSION, "format": fmt.PREDICTIONS_FORMAT, "format_version": fmt.PREDICTIONS_VERSION,
