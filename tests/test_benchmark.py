@@ -249,3 +249,59 @@ def test_cli_validate_score_and_print_format(tmp_path, ds, truth, small_dataset)
     bad = _corrupt(tmp_path, ds, truth, "b.h5", CORPUS["E060"])
     r = CliRunner().invoke(main, ["validate", str(bad), "--dataset", str(small_dataset)])
     assert r.exit_code == 2 and "E060" in r.output
+
+
+def test_committed_submission_scores_to_golden_numbers():
+    """tests/data/golden_triplets.npz (6 triplets) against the numbers pinned in golden_metrics.json."""
+    import json
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    z = np.load(data / "golden_triplets.npz")
+    golden = json.loads((data / "golden_metrics.json").read_text())
+    for t, exp in enumerate(golden):
+        got = M.triplet_metrics(z[f"pred{t}"], z[f"scores{t}"], z[f"gt{t}"], z[f"points{t}"])
+        assert got == pytest.approx(exp, abs=1e-12), t
+    assert any(0 < g["success_rate@all"] for g in golden) and any(0 < g["coverage@all"] < 1 for g in golden)
+    assert golden[0]["n_pred"] == 0 and all(v == 0 for k, v in golden[0].items() if k not in ("n_gt",))
+
+
+def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
+    import json
+
+    from sixdtg.benchmark.leaderboard import check_entry, entry_from_result, load_entries, render_markdown
+    from sixdtg.errors import InputError
+
+    refs = load_entries()
+    assert {e["kind"] for e in refs} == {"reference"} and len(refs) >= 6
+    ostg = next(e for e in refs if e["method"].startswith("OSTG"))
+    assert ostg["metrics"]["success_rate@all"]["mean"] == 0.7213 and ostg["dataset"]["hash"] is None
+    md = render_markdown(refs)
+    assert "not comparable to this dataset" in md and "72.13" in md and "11.73" in md
+    # add a scored result through the CLI
+    ids = [t[0] for t in truth]
+    p = _write(tmp_path / "lb.h5", ds, ids, [g for _, g, _ in truth], [np.ones(len(g)) for _, g, _ in truth])
+    r = CliRunner().invoke(main, ["score", str(p), "--dataset", str(small_dataset), "--out", str(tmp_path / "res.json")])
+    assert r.exit_code == 0, r.output
+    entries = tmp_path / "entries"
+    entries.mkdir()
+    args = ["leaderboard", "add", str(tmp_path / "res.json"), "--method", "GT oracle", "--paper", "none",
+            "--code", "https://example.org/code", "--command", "sixdtg score ...", "--dataset-name", "test set",
+            "--entries", str(entries)]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 2 and "exists" in r.output
+    r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries)])
+    assert r.exit_code == 0 and "GT oracle" in r.output and ds.content_hash in r.output and "100.00" in r.output
+    e = json.loads(next(entries.glob("*.json")).read_text())
+    bad = dict(e, verification="trust me")
+    with pytest.raises(InputError, match="verification"):
+        check_entry(bad)
+    with pytest.raises(InputError, match="dataset.hash"):
+        check_entry(dict(e, dataset={"name": "x", "hash": "abc"}))
+    with pytest.raises(InputError, match="missing field 'command'"):
+        check_entry({k: v for k, v in e.items() if k != "command"})
+    with pytest.raises(InputError, match="missing 'metrics'"):
+        entry_from_result({"scorer_version": "1", "dataset_hash": "0" * 64, "split": "test"}, method="m", paper="p",
+                          code="c", command="x", dataset_name="d")

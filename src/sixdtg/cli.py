@@ -320,3 +320,51 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
     if out_json:
         write_result(r, out_json)
         click.echo(f"result written to {out_json}")
+
+
+@main.group("leaderboard", invoke_without_command=True)
+@click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
+@click.option("--write", "write_path", type=click.Path(dir_okay=False), help="Also write the Markdown to this file.")
+@click.pass_context
+def leaderboard(ctx, entries, write_path):
+    """Print the leaderboard (Markdown) from the entries, grouped by dataset hash and scorer version.
+
+    \b
+    Examples:
+      sixdtg leaderboard --write benchmark/leaderboard.md
+      sixdtg leaderboard add result.json --method mine --paper "..." --code https://... --command "..."
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from sixdtg.benchmark.leaderboard import load_entries, render_markdown
+
+    md = render_markdown(load_entries(entries))
+    click.echo(md)
+    if write_path:
+        open(write_path, "w").write(md + "\n")
+
+
+@leaderboard.command("add")
+@click.argument("result", type=click.Path(exists=True, dir_okay=False))
+@click.option("--method", required=True)
+@click.option("--paper", required=True)
+@click.option("--code", required=True, help="Link to the code.")
+@click.option("--command", "command", required=True, help="The exact command that reproduces the result.")
+@click.option("--dataset-name", required=True, help="A readable name of the dataset (the hash comes from the result).")
+@click.option("--kind", type=click.Choice(["submitted", "reproduced"]), default="submitted", show_default=True)
+@click.option("--verified", is_flag=True, help="The maintainers reran the command and got this result.")
+@click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
+def leaderboard_add(result, method, paper, code, command, dataset_name, kind, verified, entries):
+    """Check a score result and add it to the leaderboard entries."""
+    import json
+
+    from sixdtg.benchmark.leaderboard import add_entry, entry_from_result
+    from sixdtg.errors import InputError
+
+    try:
+        r = json.loads(open(result).read())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{result}: not valid JSON ({exc})") from exc
+    e = entry_from_result(r, method=method, paper=paper, code=code, command=command, dataset_name=dataset_name,
+                          kind=kind, verification="verified" if verified else "self-reported")
+    click.echo(f"entry written to {add_entry(e, entries)}")
