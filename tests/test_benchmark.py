@@ -218,6 +218,22 @@ def test_all_problems_are_listed_not_just_the_first(tmp_path, ds, truth):
     assert {"E060", "E030", "E031"} <= {pr.code for pr in e.value.problems}
 
 
+def test_declared_size_is_checked_before_reading(tmp_path, ds, truth, monkeypatch):
+    from sixdtg import format as fmt
+
+    def bomb(f):  # 25 MB of zeros that compress to a few kB
+        n = 200_000
+        del f["transforms"], f["scores"]
+        f.create_dataset("transforms", data=np.zeros((n, 4, 4)), compression="gzip", compression_opts=9)
+        f.create_dataset("scores", data=np.zeros(n), compression="gzip", compression_opts=9)
+
+    p = _corrupt(tmp_path, ds, truth, "big.h5", bomb)
+    assert p.stat().st_size < 2_000_000
+    monkeypatch.setattr(fmt, "MAX_PREDICTIONS_BYTES", 2_000_000)  # the real limit is 4 GiB
+    with pytest.raises(ValidationError, match="E003 datasets would take"):
+        read_predictions(p)
+
+
 def test_not_hdf5_and_object_dtypes_are_refused(tmp_path, ds, truth):
     bad = tmp_path / "x.h5"
     bad.write_bytes(b"not hdf5")

@@ -66,38 +66,34 @@ def match_matrix(pred: np.ndarray, gt: np.ndarray, th_d: float = TH_DIST, th_a: 
     return out
 
 
-def closing_region_hits(pred: np.ndarray, points: np.ndarray, tree: cKDTree | None = None) -> np.ndarray:
+def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(n,) bool: some point (P, 3) lies in the closing region of prediction i.
 
-    ``tree`` is an optional prebuilt ``cKDTree(points)`` (the scorer caches one per object and task).
+    The gripper-frame coordinates of every point for every prediction are three (P, n) products,
+    ``x = p . X_i - t_i . X_i`` (and y, z likewise), so the test is a few BLAS calls per triplet.
     """
     out = np.zeros(len(pred), bool)
     if len(pred) == 0 or len(points) == 0:
         return out
-    tree = cKDTree(points) if tree is None else tree
-    centre = (CLOSING_BOX[0] + CLOSING_BOX[1]) / 2
-    radius = float(np.linalg.norm(CLOSING_BOX[1] - centre)) + _EPS
-    c = np.einsum("nij,j->ni", pred[:, :3, :3], centre) + pred[:, :3, 3]
-    # broad phase: only points within the box's circumscribed sphere can be inside it
-    pairs = cKDTree(c).sparse_distance_matrix(tree, radius, output_type="ndarray")
-    if len(pairs) == 0:
-        return out
-    gi, pj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    local = np.einsum("pi,pij->pj", points[pj] - pred[gi, :3, 3], pred[gi, :3, :3])  # into each gripper frame
-    inside = np.all((local >= CLOSING_BOX[0] - _EPS) & (local <= CLOSING_BOX[1] + _EPS), axis=1)
-    out[gi[inside]] = True
-    return out
+    lo, hi = CLOSING_BOX[0] - _EPS, CLOSING_BOX[1] + _EPS
+    t = pred[:, :3, 3]
+    inside = None
+    for axis in range(3):
+        a = pred[:, :3, axis]  # (n, 3) gripper axis in the parent frame
+        c = points @ a.T - (t * a).sum(1)  # (P, n) coordinate along that axis
+        ok = (c >= lo[axis]) & (c <= hi[axis])
+        inside = ok if inside is None else inside & ok
+    return inside.any(axis=0)
 
 
-def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray,
-                    tree: cKDTree | None = None) -> dict:
+def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray) -> dict:
     """Every metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3), all in
-    one frame (every metric is invariant to the choice); ``tree``: optional ``cKDTree(task_points)``."""
+    one frame (every metric is invariant to the choice)."""
     order = np.argsort(-scores, kind="stable")
     pred = pred[order]
     m = match_matrix(pred, gt)
     matched = m.any(1)
-    cover = closing_region_hits(pred, task_points, tree)
+    cover = closing_region_hits(pred, task_points)
     out = {}
     for k in TOPK:
         name = "all" if k is None else str(k)

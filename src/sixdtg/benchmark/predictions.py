@@ -28,7 +28,7 @@ from sixdtg.errors import InputError
 CODES = {
     "E001": "file cannot be read as HDF5",
     "E002": "missing or wrong root attribute (format, format_version, dataset_hash, split, method)",
-    "E003": "file larger than the limit",
+    "E003": "file (or its data once decompressed) larger than the limit",
     "E010": "triplet ids of the split missing from the file",
     "E011": "triplet ids not in the split",
     "E012": "duplicate triplet ids",
@@ -209,6 +209,11 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
             M = ds["transforms"].shape[0]
         if len(ok) < 4 and not problems:
             problems.append(Problem("E020", "required datasets are missing"))
+        # compressed data can expand: bound what reading would allocate, before reading it
+        declared = sum(int(d.size) * d.dtype.itemsize for d in ok.values())
+        if declared > fmt.MAX_PREDICTIONS_BYTES:
+            problems.append(Problem("E003", f"datasets would take {declared} bytes once read, the limit is {fmt.MAX_PREDICTIONS_BYTES}"))
+            ok = {}
         data = {name: d[()] for name, d in ok.items()}
     ids = None
     if "triplet_ids" in data:

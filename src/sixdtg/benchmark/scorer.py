@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from sixdtg import format as fmt
 from sixdtg import store
@@ -37,7 +36,6 @@ class _Context:
         self._view_shard = (None, None)
         self._points: dict = {}
         self._raw: dict = {}
-        self._trees: dict = {}
 
     def scene(self, scene: int) -> dict:
         sps = self.ds.scene_cfg.scenes_per_shard
@@ -70,12 +68,6 @@ class _Context:
             self._points[key] = xyz[(mask & (1 << task)) != 0]
         return self._points[key]
 
-    def tree(self, asset: int, task: int) -> cKDTree:
-        key = (asset, task)
-        if key not in self._trees:
-            self._trees[key] = cKDTree(self.task_points(asset, task))
-        return self._trees[key]
-
 
 def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
     """Only the task-oriented points of an asset file (not its mesh and grasps)."""
@@ -86,9 +78,9 @@ def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ground_truth_object_frame(ctx: _Context, i: int):
-    """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), their KD-tree,
-    T_obj_cam (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the
-    task points and their tree are shared by all the views of the object."""
+    """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), T_obj_cam
+    (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the task points
+    are shared by all the views of the object (read once)."""
     t = ctx.ds.table
     scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
     sc = ctx.scene(scene)
@@ -98,13 +90,12 @@ def ground_truth_object_frame(ctx: _Context, i: int):
     gt = T_ow @ sc["grasp_pose"][sel].astype(np.float64)
     asset = int(sc["asset"][k])
     pts = ctx.task_points(asset, task)
-    tree = ctx.tree(asset, task)
-    return gt, pts, tree, T_ow @ ctx.camera(view)
+    return gt, pts, T_ow @ ctx.camera(view)
 
 
 def ground_truth(ctx: _Context, i: int) -> tuple[np.ndarray, np.ndarray]:
     """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
-    gt, pts, _, T_oc = ground_truth_object_frame(ctx, i)
+    gt, pts, T_oc = ground_truth_object_frame(ctx, i)
     T_co = np.linalg.inv(T_oc)
     return T_co @ gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
 
@@ -116,8 +107,8 @@ def _score_part(task) -> list:
     out = []
     for i, T, S in zip(index, transforms, scores):
         if len(T):
-            gt, pts, tree, T_oc = ground_truth_object_frame(ctx, int(i))
-            r = M.triplet_metrics(T_oc @ T, S, gt, pts, tree)
+            gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
+            r = M.triplet_metrics(T_oc @ T, S, gt, pts)
         else:  # nothing predicted: every metric is 0 and the ground truth need not be read
             r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
             r["n_gt"] = int(ctx.ds.table["n_gt"][i])
