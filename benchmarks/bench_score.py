@@ -62,6 +62,7 @@ def main():
         "gt_per_triplet_mean": float(np.mean(n_gt)), "gt_per_triplet_max": int(np.max(n_gt)),
         "score_seconds": round(dt, 2), "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
         "peak_rss_mib_before_scoring": round(rss0 / 1024),
+        "peak_rss_mib_worker": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024),
         "success_rate@all": r["metrics"]["success_rate@all"]["mean"], "file_mib": round(path.stat().st_size / 2**20, 1),
     }))
 

@@ -211,10 +211,16 @@ def is_rigid(T, atol: float = 1e-4) -> np.ndarray:
     """(N,) bool: rotation part orthonormal with det +1 and last row [0, 0, 0, 1]."""
     T, _ = _as_stack(T)
     R = T[:, :3, :3]
-    ortho = np.abs(R @ R.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2)) < atol
-    det = np.abs(np.linalg.det(R) - 1.0) < atol
-    last = np.abs(T[:, 3] - np.array([0, 0, 0, 1.0])).max(axis=1) < atol
-    return ortho & det & last & np.isfinite(T).all(axis=(1, 2))
+    finite = np.isfinite(T).all(axis=(1, 2))
+    with np.errstate(invalid="ignore", over="ignore"):
+        # columns orthonormal: the 6 distinct entries of R^T R against the identity
+        c0, c1, c2 = R[:, :, 0], R[:, :, 1], R[:, :, 2]
+        dots = np.stack([(c0 * c0).sum(1) - 1, (c1 * c1).sum(1) - 1, (c2 * c2).sum(1) - 1,
+                         (c0 * c1).sum(1), (c0 * c2).sum(1), (c1 * c2).sum(1)], axis=1)
+        ortho = np.abs(dots).max(axis=1) < atol
+        det = np.abs((np.cross(c0, c1) * c2).sum(1) - 1.0) < atol  # det R = (c0 x c1) . c2
+        last = np.abs(T[:, 3] - np.array([0, 0, 0, 1.0])).max(axis=1) < atol
+    return ortho & det & last & finite
 
 
 def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_faces: bool = False, opening=MAX_WIDTH):

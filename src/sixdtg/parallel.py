@@ -39,10 +39,13 @@ def progress_bar(total: int, desc: str, unit: str, enabled: bool):
                 mininterval=0.2 if tty else 10.0)
 
 
-def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc: str = "", unit: str = "task"):
+def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc: str = "", unit: str = "task",
+              start_method: str = "spawn"):
     """Run ``fn(task)`` for every task; yields ``(task_index, result)`` as tasks finish.
 
     ``workers <= 1`` runs in this process. ``fn`` must be a module-level function (picklable).
+    ``start_method`` "fork" starts workers in milliseconds, for short pure-numpy jobs (scoring); the
+    build stages spawn, so that no GL or zarr thread state is inherited.
     """
     bar = progress_bar(len(tasks), desc, unit, progress)
     try:
@@ -53,7 +56,7 @@ def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc
                 yield i, r
             return
         # Workers spawn lazily while tasks are submitted, so the environment stays pinned throughout.
-        with _pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        with _pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method)) as pool:
             futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for f in as_completed(futs):
                 bar.update(1)

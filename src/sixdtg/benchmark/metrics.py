@@ -128,11 +128,19 @@ def naive_success(pred, scores, gt, k=None) -> float:
     return 0.0
 
 
-def bootstrap_ci(values: np.ndarray, n: int = 1000, seed: int = 0) -> tuple[float, float]:
-    """95% percentile interval of the mean over triplets (n resamples, seeded)."""
+def bootstrap_ci(values: np.ndarray, n: int = 1000, seed: int = 0, index: np.ndarray | None = None) -> tuple[float, float]:
+    """95% percentile interval of the mean over triplets (n resamples, seeded).
+
+    ``index`` (n, len(values)) reuses one set of resamples for several metrics (:func:`resample_index`).
+    """
     v = np.asarray(values, dtype=np.float64)
     if len(v) == 0:
         return (0.0, 0.0)
-    rng = np.random.default_rng(seed)
-    means = v[rng.integers(0, len(v), size=(n, len(v)))].mean(1)
+    idx = resample_index(len(v), n, seed) if index is None else index
+    means = v[idx].mean(1)
     return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def resample_index(n_items: int, n: int = 1000, seed: int = 0) -> np.ndarray:
+    """(n, n_items) int32 bootstrap resamples of the items, from ``default_rng(seed)``."""
+    return np.random.default_rng(seed).integers(0, n_items, size=(n, n_items), dtype=np.int32)

@@ -112,7 +112,9 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
         f.attrs["method"] = method
         f.create_dataset("triplet_ids", data=np.array([i.encode("ascii") for i in ids], dtype=f"S{width}"))
         f.create_dataset("offsets", data=offsets)
-        f.create_dataset("transforms", data=T, compression="gzip", compression_opts=4)
+        # float32 (micrometre precision at a metre) and uncompressed: pose noise does not compress, and
+        # plain float32 reads fastest when the file is scored
+        f.create_dataset("transforms", data=T.astype(np.float32))
         f.create_dataset("scores", data=S)
         if widths is not None:
             f.create_dataset("widths", data=np.concatenate([np.asarray(w, np.float64).reshape(-1) for w in widths]) if ids else np.zeros(0))

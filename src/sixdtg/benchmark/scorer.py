@@ -132,12 +132,16 @@ def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, 
     pred = read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
     order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
-    # the work is split into contiguous runs of scene shards, one per worker process
-    parts = [p for p in np.array_split(order, max(1, min(workers, len(order) // 500 or 1))) if len(p)]
+    # the work is split into contiguous runs (in scene order, so each scene shard is read by one
+    # worker) of about equal cost: a triplet costs its predictions (empty ones almost nothing)
+    n_parts = max(1, min(workers, len(order) // 500 or 1))
+    cost = np.cumsum(np.diff(pred.offsets)[order] + 1) if len(order) else np.zeros(0)
+    cuts = np.searchsorted(cost, cost[-1] * np.arange(1, n_parts) / n_parts) if len(order) else []
+    parts = [p for p in np.split(order, cuts) if len(p)]
     tasks = [(str(ds.path), index[p], [pred.transforms[pred.of(int(j))] for j in p],
               [pred.scores[pred.of(int(j))] for j in p]) for p in parts]
     rows = []
-    for _, part in run_tasks(_score_part, tasks, workers=len(tasks)):
+    for _, part in run_tasks(_score_part, tasks, workers=len(tasks), start_method="fork"):
         rows.extend(part)
     ids = ds.ids
     voc = vocabulary()
@@ -166,6 +170,7 @@ def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, 
 
 def _aggregate(rows: list, bootstrap: int) -> dict:
     out = {}
+    shared = M.resample_index(len(rows), bootstrap) if bootstrap and rows else None
     for m in METRICS:
         if m == "precision":
             v = np.array([r[m] for r in rows if r["n_pred"] > 0])
@@ -174,7 +179,8 @@ def _aggregate(rows: list, bootstrap: int) -> dict:
         mean = float(v.mean()) if len(v) else 0.0
         out[m] = {"mean": mean}
         if bootstrap:
-            lo, hi = M.bootstrap_ci(v, bootstrap)
+            same = shared is not None and len(v) == shared.shape[1]
+            lo, hi = M.bootstrap_ci(v, bootstrap, index=shared if same else None)
             out[m]["ci95"] = [lo, hi]
     return out
 
