@@ -271,23 +271,10 @@ def validate_cmd(predictions, dataset):
     Example:
       sixdtg validate predictions.h5 --dataset data
     """
-    import h5py
-
-    from sixdtg import format as fmt
-    from sixdtg.benchmark.predictions import read_predictions
+    from sixdtg.benchmark.scorer import validate
     from sixdtg.dataset import open_dataset
 
-    ds = open_dataset(dataset)
-    expected = None
-    try:
-        with h5py.File(predictions, "r") as f:
-            split = f.attrs.get("split")
-            split = split.decode() if isinstance(split, bytes) else split
-        if split in fmt.SPLITS:
-            expected = [ds.ids[i] for i in ds.split_indices(split)]
-    except OSError:
-        pass  # read_predictions reports it (E001)
-    p = read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
+    p = validate(predictions, open_dataset(dataset))
     click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {len(p.scores)} grasps, method {p.method!r}, split {p.split!r})")
 
 

@@ -117,19 +117,27 @@ def _score_part(task) -> list:
     return out
 
 
+def validate(predictions, ds: Dataset):
+    """Read and validate a predictions file against a dataset (ids of its split, content hash)."""
+    import h5py
+
+    expected = None
+    try:
+        with h5py.File(predictions, "r") as f:  # the split names the expected ids; validated below
+            split = f.attrs.get("split")
+        split = split.decode() if isinstance(split, bytes) else split
+        if split in fmt.SPLITS:
+            ids = ds.ids
+            expected = [ids[i] for i in ds.split_indices(split)]
+    except OSError:
+        pass  # not readable: read_predictions reports it with its code
+    return read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
+
+
 def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
     """Validate and score a predictions file. Returns the result dict (see ``docs/benchmark.md``)."""
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
-    import h5py
-
-    with h5py.File(predictions, "r") as f:  # the split decides the expected ids; validated below
-        split = f.attrs.get("split")
-        split = split.decode() if isinstance(split, bytes) else split
-    expected = None
-    if split in fmt.SPLITS:
-        ids = ds.ids
-        expected = [ids[i] for i in ds.split_indices(split)]
-    pred = read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
+    pred = validate(predictions, ds)
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
     order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
     # the work is split into contiguous runs (in scene order, so each scene shard is read by one
