@@ -355,3 +355,32 @@ def leaderboard_add(result, method, paper, code, command, dataset_name, kind, ve
     e = entry_from_result(r, method=method, paper=paper, code=code, command=command, dataset_name=dataset_name,
                           kind=kind, verification="verified" if verified else "self-reported")
     click.echo(f"entry written to {add_entry(e, entries)}")
+
+
+@main.group("baseline")
+def baseline():
+    """Run the paper's baselines on a dataset: predict, score and print the leaderboard row."""
+
+
+@baseline.command("random")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Predictions file [default: random-<split>.h5].")
+@click.option("--result", type=click.Path(dir_okay=False), help="Also write the score result JSON here.")
+def baseline_random(dataset, split, seed, out, result):
+    """Random (two-stage): ground-truth stable grasps of the target, each kept with probability 1 / n_tasks.
+
+    \b
+    Example:
+      sixdtg baseline random --dataset data --seed 0
+    """
+    from sixdtg.baselines.random_baseline import predict
+    from sixdtg.benchmark.scorer import format_table, score, write_result
+
+    path = predict(dataset, out or f"random-{split}.h5", split=split, seed=seed)
+    r = score(path, dataset)
+    click.echo(f"predictions written to {path}")
+    click.echo(format_table(r))
+    if result:
+        write_result(r, result)
