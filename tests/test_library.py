@@ -127,3 +127,10 @@ def test_cli_assets_build_and_info(tmp_path, agd_root):
     assert r.exit_code == 0 and "objects: 7" in r.output and "grasp 129" in r.output
     r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "Error: --source acronym needs PATH" in r.output
+
+
+def test_missing_optional_dependency_names_the_extra():
+    from sixdtg.errors import MissingDependencyError, require
+
+    with pytest.raises(MissingDependencyError, match=r"pip install 'sixdtg\[baselines\]'"):
+        require("a_module_that_is_not_installed", "baselines")
