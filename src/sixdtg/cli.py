@@ -384,3 +384,41 @@ def baseline_random(dataset, split, seed, out, result):
     click.echo(format_table(r))
     if result:
         write_result(r, result)
+
+
+@baseline.command("ostg")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--out-dir", default="runs/ostg", show_default=True, type=click.Path(file_okay=False))
+@click.option("--steps", default=300, show_default=True, help="Training steps (the default CPU budget).")
+@click.option("--batch-size", default=4, show_default=True)
+@click.option("--n-points", default=2048, show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--tiny", is_flag=True, help="A tiny network (smoke runs).")
+@click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
+@click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True)
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def baseline_ostg(dataset, out_dir, steps, batch_size, n_points, seed, device, tiny, skip_train, split, progress):
+    """OSTG: train on the train split, predict the test split, score, print the result.
+
+    \b
+    Example:
+      sixdtg baseline ostg --dataset data --steps 300
+    """
+    from pathlib import Path
+
+    from sixdtg.baselines.train import TrainConfig, predict, train
+    from sixdtg.benchmark.scorer import format_table, score, write_result
+
+    out = Path(out_dir)
+    ck = out / "ostg.pt"
+    if not skip_train:
+        cfg = TrainConfig(steps=steps, batch_size=batch_size, n_points=n_points, seed=seed, device=device, tiny=tiny)
+        st = train(dataset, ck, cfg, progress=progress)
+        click.echo(f"trained {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s), "
+                   f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}")
+    path, ps = predict(dataset, ck, out / f"predictions-{split}.h5", split=split, device=device, n_points=n_points, seed=seed)
+    click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet)")
+    r = score(path, dataset)
+    write_result(r, out / f"result-{split}.json")
+    click.echo(format_table(r))
