@@ -14,7 +14,6 @@ from click.testing import CliRunner
 
 from sixdtg import format as fmt
 from sixdtg import store
-from sixdtg.assets.library import AssetLibrary
 from sixdtg.cli import main
 from sixdtg.collision import naive_gripper_collides
 from sixdtg.errors import ConfigError, InputError

@@ -19,7 +19,7 @@ stable head).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 from sixdtg.baselines.common import grasp_loss, grasps_from_heads, torch
 from sixdtg.baselines.pointnet2 import PointNet2, gather

@@ -16,7 +16,6 @@ from sixdtg import format as fmt
 from sixdtg.baselines.common import TripletDataset, collate, seed_everything, torch
 from sixdtg.baselines.ostg import OSTG, OSTGConfig, losses
 from sixdtg.benchmark.predictions import write_predictions
-from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg.parallel import progress_bar
 
