@@ -1,0 +1,92 @@
+"""Baseline 1 (two-stage, TaskGrasp-style): ground-truth stable grasps scored by a learned task evaluator.
+
+For each candidate grasp the evaluator takes a crop of the cloud around the grasp point (``crop``
+points nearest to it, in the gripper frame) plus the gripper's 5 control points, tagged by a point-type
+channel, encodes them with a small PointNet++ and classifies "is this grasp a task-t grasp of the
+object" from the code concatenated with the task and category one-hots. It is trained on the train
+split: positives are the target's task grasps, negatives its other stable grasps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from sixdtg import gripper
+from sixdtg.baselines.common import torch
+from sixdtg.baselines.pointnet2 import PointNet2
+
+nn = torch.nn
+F = torch.nn.functional
+_CP = torch.tensor(gripper.CONTROL_POINTS, dtype=torch.float32)
+
+
+@dataclass(frozen=True)
+class EvaluatorConfig:
+    crop: int = 256
+    levels: tuple = ((64, 0.04, 16, (32, 64)), (16, 0.1, 16, (64, 128)))
+    head: int = 128
+    n_categories: int = 6
+    n_tasks: int = 7
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def tiny() -> "EvaluatorConfig":
+        return EvaluatorConfig(crop=64, levels=((16, 0.06, 8, (16, 32)),), head=32)
+
+
+def crops(points: "torch.Tensor", grasps: "torch.Tensor", k: int) -> "torch.Tensor":
+    """(G, k + 5, 4): the k cloud points nearest each grasp point and the 5 control points, in the
+    gripper frame, with a 4th channel 0 for cloud points and 1 for control points.
+
+    points (N, 3) camera frame; grasps (G, 4, 4) T_cam_gripper.
+    """
+    R, t = grasps[:, :3, :3], grasps[:, :3, 3]
+    centre = t + gripper.GRIPPER_DEPTH * R[:, :, 2]
+    idx = torch.cdist(centre, points).topk(min(k, len(points)), largest=False).indices  # (G, k)
+    local = torch.einsum("gki,gij->gkj", points[idx] - t[:, None], R)  # into each gripper frame
+    cp = _CP.to(points).expand(len(grasps), -1, -1)
+    pts = torch.cat([local, cp], dim=1)
+    tag = torch.cat([torch.zeros(len(grasps), local.shape[1], 1), torch.ones(len(grasps), 5, 1)], dim=1).to(points)
+    return torch.cat([pts, tag], dim=-1)
+
+
+class TaskEvaluator(nn.Module):
+    def __init__(self, cfg: EvaluatorConfig = EvaluatorConfig()):
+        super().__init__()
+        self.cfg = cfg
+        levels = [(n, r, k, list(m)) for n, r, k, m in cfg.levels]
+        self.encoder = PointNet2(levels, [], in_channels=1)
+        c = levels[-1][3][-1]
+        self.mlp = nn.Sequential(nn.Linear(c + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
+                                 nn.Linear(cfg.head, 1))
+
+    def forward(self, crop: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
+        """crop (G, K, 4), one-hots (C,), (T,) -> (G,) logits of 'task grasp'."""
+        f = self.encoder(crop[..., :3], crop[..., 3:].transpose(1, 2))  # (G, C, S): coarsest level
+        code = f.max(dim=-1).values
+        g = len(crop)
+        x = torch.cat([code, category_onehot.expand(g, -1), task_onehot.expand(g, -1)], dim=1)
+        return self.mlp(x)[:, 0]
+
+
+def labels_of(stable: "torch.Tensor", gt: "torch.Tensor") -> "torch.Tensor":
+    """(S,) 1.0 where a stable grasp is one of the ground-truth task grasps (same pose)."""
+    if len(gt) == 0 or len(stable) == 0:
+        return torch.zeros(len(stable))
+    d = torch.cdist(stable[:, :3, 3], gt[:, :3, 3])
+    return (d.min(1).values < 1e-4).float()
+
+
+def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: "torch.Generator") -> "torch.Tensor":
+    """BCE over up to n_grasps stable grasps of one triplet, half positives where possible."""
+    st, lab = item["stable_grasps"], labels_of(item["stable_grasps"], item["gt_grasps"])
+    pos, neg = torch.nonzero(lab > 0).flatten(), torch.nonzero(lab == 0).flatten()
+    half = n_grasps // 2
+    pick = torch.cat([pos[torch.randperm(len(pos), generator=gen)[:half]],
+                      neg[torch.randperm(len(neg), generator=gen)[: n_grasps - min(half, len(pos))]]])
+    if len(pick) == 0:
+        return torch.zeros((), requires_grad=True)
+    logits = model(crops(item["points"], st[pick], model.cfg.crop), item["category_onehot"], item["task_onehot"])
+    return F.binary_cross_entropy_with_logits(logits, lab[pick])

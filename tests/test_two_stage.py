@@ -1,0 +1,45 @@
+"""Baseline 1, the TaskGrasp-style evaluator: crops in the gripper frame, overfitting a fixed item."""
+
+import pytest
+
+torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
+
+from sixdtg import gripper  # noqa: E402
+from sixdtg.baselines.common import TripletDataset, seed_everything  # noqa: E402
+from sixdtg.baselines.two_stage import EvaluatorConfig, TaskEvaluator, crops, labels_of, loss  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def item(small_dataset):
+    ds = TripletDataset(small_dataset, "train", n_points=1024)
+    for k in range(len(ds)):
+        it = ds[k]
+        lab = labels_of(it["stable_grasps"], it["gt_grasps"])
+        if 0 < lab.sum() < len(lab):
+            return it
+    pytest.skip("no train triplet with both task and other stable grasps")
+
+
+def test_crops_are_in_the_gripper_frame(item):
+    g = item["stable_grasps"][:5]
+    c = crops(item["points"], g, 32)
+    assert c.shape == (5, 37, 4)
+    assert torch.allclose(c[:, 32:, :3], torch.tensor(gripper.CONTROL_POINTS, dtype=torch.float32).expand(5, -1, -1))
+    assert (c[:, :32, 3] == 0).all() and (c[:, 32:, 3] == 1).all()
+    # the nearest cloud points sit around the finger-pad centre (0, 0, 0.1034) of each grasp
+    d = (c[:, :32, :3] - torch.tensor([0, 0, gripper.GRIPPER_DEPTH])).norm(dim=-1)
+    assert d.min(1).values.max() < 0.05
+
+
+def test_evaluator_overfits_a_fixed_item(item):
+    seed_everything(0)
+    model = TaskEvaluator(EvaluatorConfig.tiny())
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    hist = []
+    for step in range(60):
+        L = loss(model, item, 32, torch.Generator().manual_seed(0))  # the same grasps every step
+        opt.zero_grad()
+        L.backward()
+        opt.step()
+        hist.append(float(L.detach()))
+    assert hist[-1] < 0.3 * hist[0], hist
