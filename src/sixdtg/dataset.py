@@ -123,10 +123,11 @@ def _renderer(intr: Intrinsics, backend: str) -> Renderer:
 
 def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfig, cfg: RenderConfig,
                 backend: str, view_index: int) -> tuple[dict, list]:
-    """Render one view: its arrays (see ``VIEW_ARRAYS``) and its triplets ``[(object, task, n_points, n_gt)]``."""
+    """Render one view: its arrays (see ``VIEW_ARRAYS``) and its triplets, as rows of
+    ``(view, scene, object, category, task, split, asset, n_points, n_gt)`` (``TRIPLET_ARRAYS``)."""
     voc = vocabulary()
     scene_index, j = divmod(view_index, cfg.views_per_scene)
-    assets, _ = _load_assets(lib_path, store_path)
+    assets, asset_arrays = _load_assets(lib_path, store_path)
     table = _table(json.dumps(asdict(scene_cfg.table), sort_keys=True))
     sc, g = load_scene(store_path, scene_index, scene_cfg.scenes_per_shard)
     T_wc = camera_poses(seed, scene_index, cfg)[j]
@@ -176,11 +177,14 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
             mask[on] = a.point_mask[nn]
         n_on = int(on.sum())
         if n_on >= cfg.min_target_points:
+            split = sc.split  # a seen target in a test_novel scene belongs to test
+            if fmt.SPLITS[split] == "test_novel" and not asset_arrays["held_out"][ai]:
+                split = fmt.SPLITS.index("test")
             gm = g["task_mask"][g["object"] == k]
             for t in voc.tasks_of(voc.categories[a.category]):
                 n_gt = int(np.count_nonzero(gm & (1 << voc.task_id(t))))
                 if n_gt:
-                    triplets.append((k, voc.task_id(t), n_on, n_gt))
+                    triplets.append((view_index, scene_index, k, a.category, voc.task_id(t), split, ai, n_on, n_gt))
     arrays = {
         "view_index": view_index, "scene_index": scene_index, "T_world_cam": T_wc,
         "intrinsics": np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height], np.float64),
@@ -208,7 +212,7 @@ def _hash_arrays(arrays: dict) -> str:
 
 def render_shard(task) -> dict:
     """Render and write one view shard (module level for process pools and Dask)."""
-    store_path, lib_path, seed, scene_cfg_d, cfg_d, backend, shard, held_out = task
+    store_path, lib_path, seed, scene_cfg_d, cfg_d, backend, shard = task
     scene_cfg = SceneConfig.from_dict(scene_cfg_d)
     cfg = RenderConfig.from_dict(cfg_d)
     t0 = time.perf_counter()
@@ -219,29 +223,16 @@ def render_shard(task) -> dict:
     for v in views:
         arrays, tr = render_view(store_path, lib_path, seed, scene_cfg, cfg, backend, v)
         rows.append(arrays)
-        sc, _ = load_scene(store_path, int(arrays["scene_index"]), scene_cfg.scenes_per_shard)
-        for k, t, n_on, n_gt in tr:
-            ai = sc.objects[k][0]
-            split = sc.split
-            if fmt.SPLITS[split] == "test_novel" and not held_out[ai]:
-                split = fmt.SPLITS.index("test")
-            trips.append((v, int(arrays["scene_index"]), k, _asset_category(lib_path, store_path, ai), t, split, ai, n_on, n_gt))
+        trips.extend(tr)
     out = {k: np.stack([np.asarray(r[k]) for r in rows]) for k in rows[0]}
-    tr = np.array(trips, dtype=np.int64).reshape(-1, 9)
-    names = ["view_index", "scene_index", "object", "category", "task", "split", "asset", "n_points", "n_gt"]
-    dtypes = [np.int64, np.int64, np.int8, np.int8, np.int8, np.int8, np.int32, np.int32, np.int32]
-    for i, (n, dt) in enumerate(zip(names, dtypes)):
-        out[f"trip_{n}"] = tr[:, i].astype(dt)
+    tr = np.array(trips, dtype=np.int64).reshape(-1, len(fmt.TRIPLET_ARRAYS))
+    for i, spec in enumerate(fmt.TRIPLET_ARRAYS):  # the column order of render_view's rows
+        out[f"trip_{spec.path}"] = tr[:, i].astype(spec.dtype)
     digest = _hash_arrays(out)
     store.write_group(Path(store_path) / fmt.VIEWS_GROUP / store.shard_name(shard), out,
                       {"shard": shard, "first_view": first, "n_views": len(rows), "sha256": digest},
                       row_chunked=("points", "instance", "category", "task_mask"))
     return {"shard": shard, "views": len(rows), "triplets": len(tr), "seconds": time.perf_counter() - t0}
-
-
-def _asset_category(lib_path, store_path, ai) -> int:
-    assets, _ = _load_assets(lib_path, store_path)
-    return assets[ai].category
 
 
 # --- the build -------------------------------------------------------------------------------------
@@ -265,14 +256,13 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
         store.update_root_attrs(path, render_config=cfg.to_dict(), render_complete=False)
         scene_cfg = SceneConfig.from_dict(attrs["config"]["scenes"])
         lib_path = str(Path(attrs["library"]))
-        held_out = store.read_group(path / fmt.ASSETS_GROUP)[0]["held_out"]
         n_views = scene_cfg.n_scenes * cfg.views_per_scene
         n_shards = -(-n_views // cfg.views_per_shard)
         vdir = path / fmt.VIEWS_GROUP
         store.remove_partial(vdir)
         done = set(store.complete_groups(vdir))
         todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
-        tasks = [(str(path), lib_path, attrs["seed"], scene_cfg.to_dict(), cfg.to_dict(), used, s, held_out) for s in todo]
+        tasks = [(str(path), lib_path, attrs["seed"], scene_cfg.to_dict(), cfg.to_dict(), used, s) for s in todo]
         if dask_scheduler:
             from sixdtg.scenes import _run_dask
 
