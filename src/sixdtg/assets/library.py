@@ -260,21 +260,9 @@ def _build_procedural_one(task) -> dict:
                             min_per_stratum=cfg.min_task_grasps)
     strata = labels.label_from_contact_faces(category, face_masks, cand.faces)
     sampled = cand.subset(select_grasps(len(cand.quality), cfg.sampler.max_grasps, rng, strata))
-    acr_cat = _acronym_category_name(category)
     src = out / fmt.SOURCE_DIR
-    mesh_rel = f"meshes/{acr_cat}/{po.asset_id}.ply"
-    (src / mesh_rel).parent.mkdir(parents=True, exist_ok=True)
-    (src / "grasps").mkdir(parents=True, exist_ok=True)
-    tmp_mesh = src / (mesh_rel + ".tmp")
-    po.mesh.export(tmp_mesh, file_type="ply")
-    os.replace(tmp_mesh, src / mesh_rel)
-    h5 = src / "grasps" / f"{acr_cat}_{po.asset_id.replace('_', '-')}_1.0.h5"
-    n = len(sampled.quality)
-    acronym.write_acronym_file(
-        h5, mesh_file=mesh_rel, scale=1.0, transforms=sampled.transforms, success=np.ones(n, np.int64),
-        quality=sampled.quality, widths=sampled.widths, mass=float(po.mesh.volume * 150.0), com=po.mesh.center_mass,
-        face_parts=po.face_parts, part_names=list(po.part_names),
-    )
+    h5 = write_sampled_object(src, category, po.asset_id, po.asset_id.replace("_", "-"), po.mesh, sampled,
+                              face_parts=po.face_parts, part_names=list(po.part_names))
     obj = acronym.load_acronym_file(h5, src)
     obj = dataclasses.replace(obj, asset_id=po.asset_id,
                               metadata=dict(obj.metadata, family=po.family, params=po.params, split="unknown"))
@@ -310,6 +298,28 @@ def _verification(cfg: AssetBuildConfig):
     if key not in _VERIFICATION_CACHE:
         _VERIFICATION_CACHE[key] = load_verification(cfg.verification)
     return _VERIFICATION_CACHE[key]
+
+
+def write_sampled_object(root: Path, category: str, mesh_stem: str, grasp_stem: str, mesh: trimesh.Trimesh,
+                         grasps, face_parts=None, part_names=None) -> Path:
+    """Add a mesh (as PLY) and its sampled grasps (an ACRONYM file, scale 1) to an ACRONYM-layout folder.
+
+    ``grasps`` is a :class:`sixdtg.assets.sampler.SampledGrasps`; returns the grasp file, named
+    ``<Category>_<grasp_stem>_1.0.h5`` (the stem must not contain "_").
+    """
+    acr = _acronym_category_name(category)
+    rel = f"meshes/{acr}/{mesh_stem}.ply"
+    (root / rel).parent.mkdir(parents=True, exist_ok=True)
+    (root / "grasps").mkdir(parents=True, exist_ok=True)
+    tmp = root / (rel + ".tmp")
+    mesh.export(tmp, file_type="ply")
+    os.replace(tmp, root / rel)
+    h5 = root / "grasps" / f"{acr}_{grasp_stem}_1.0.h5"
+    acronym.write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=grasps.transforms,
+                               success=np.ones(len(grasps.quality), np.int64), quality=grasps.quality,
+                               widths=grasps.widths, mass=float(mesh.volume * 150.0), com=mesh.center_mass,
+                               face_parts=face_parts, part_names=part_names)
+    return h5
 
 
 def _acronym_category_name(category: str) -> str:
@@ -448,17 +458,5 @@ def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, s
     rng = np.random.default_rng([seed, int(hashlib.sha256(mesh_path.name.encode()).hexdigest()[:8], 16)])
     cand = sample_antipodal(mesh, cfg, rng)
     g = cand.subset(select_grasps(len(cand.quality), cfg.max_grasps, rng))
-    out = Path(out_dir)
-    acr = _acronym_category_name(category)
     stem = mesh_path.stem.replace("_", "-")
-    rel = f"meshes/{acr}/{stem}.ply"
-    (out / rel).parent.mkdir(parents=True, exist_ok=True)
-    (out / "grasps").mkdir(parents=True, exist_ok=True)
-    tmp = out / (rel + ".tmp")
-    mesh.export(tmp, file_type="ply")
-    os.replace(tmp, out / rel)
-    h5 = out / "grasps" / f"{acr}_{stem}_1.0.h5"
-    acronym.write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=g.transforms,
-                               success=np.ones(len(g.quality), np.int64), quality=g.quality, widths=g.widths,
-                               mass=float(mesh.volume * 150.0), com=mesh.center_mass)
-    return h5, len(g.quality)
+    return write_sampled_object(Path(out_dir), category, stem, stem, mesh, g), len(g.quality)
