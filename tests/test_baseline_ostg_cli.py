@@ -16,7 +16,7 @@ def test_ostg_train_predict_score(small_dataset, tmp_path):
     r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--out-dir", str(out),
                                   "--steps", "4", "--batch-size", "2", "--n-points", "512", "--tiny", "--no-progress"])
     assert r.exit_code == 0, r.output
-    assert "trained 4 steps" in r.output and "s per triplet" in r.output and "success_rate@1" in r.output
+    assert "trained ostg 4 steps" in r.output and "s per triplet" in r.output and "success_rate@1" in r.output
     p = read_predictions(out / "predictions-test.h5")
     assert p.method == "ostg" and len(p.scores) > 0
     assert (out / "result-test.json").is_file()

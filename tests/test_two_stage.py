@@ -12,12 +12,16 @@ from sixdtg.baselines.two_stage import EvaluatorConfig, TaskEvaluator, crops, la
 @pytest.fixture(scope="module")
 def item(small_dataset):
     ds = TripletDataset(small_dataset, "train", n_points=1024)
-    for k in range(len(ds)):
+    best, score = None, 0
+    for k in range(len(ds)):  # the triplet with the most task and other stable grasps
         it = ds[k]
         lab = labels_of(it["stable_grasps"], it["gt_grasps"])
-        if 0 < lab.sum() < len(lab):
-            return it
-    pytest.skip("no train triplet with both task and other stable grasps")
+        s = min(float(lab.sum()), float(len(lab) - lab.sum()))
+        if s > score:
+            best, score = it, s
+    if score < 16:
+        pytest.skip("no train triplet with 16 task and 16 other stable grasps")
+    return best
 
 
 def test_crops_are_in_the_gripper_frame(item):
@@ -36,10 +40,20 @@ def test_evaluator_overfits_a_fixed_item(item):
     model = TaskEvaluator(EvaluatorConfig.tiny())
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
     hist = []
-    for step in range(60):
+    for step in range(100):
         L = loss(model, item, 32, torch.Generator().manual_seed(0))  # the same grasps every step
         opt.zero_grad()
         L.backward()
         opt.step()
         hist.append(float(L.detach()))
     assert hist[-1] < 0.3 * hist[0], hist
+
+
+def test_labels_find_every_ground_truth_grasp_among_the_stable_ones(small_dataset):
+    """Ground-truth task grasps are a subset of the stable grasps; the labels must find each of them
+    (float32 cdist's matrix shortcut misses about 1 in 10 at camera distances)."""
+    ds = TripletDataset(small_dataset, "train")
+    for k in range(len(ds)):
+        it = ds[k]
+        lab = labels_of(it["stable_grasps"], it["gt_grasps"])
+        assert int(lab.sum()) == len(it["gt_grasps"]), it["id"]

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
 
 from sixdtg import __version__
-from sixdtg.errors import SixdtgError
+from sixdtg.errors import InputError, SixdtgError
 
 
 class _Group(click.Group):
@@ -386,39 +387,144 @@ def baseline_random(dataset, split, seed, out, result):
         write_result(r, result)
 
 
-@baseline.command("ostg")
-@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
-@click.option("--out-dir", default="runs/ostg", show_default=True, type=click.Path(file_okay=False))
-@click.option("--steps", default=300, show_default=True, help="Training steps (the default CPU budget).")
-@click.option("--batch-size", default=4, show_default=True)
-@click.option("--n-points", default=2048, show_default=True)
-@click.option("--seed", default=0, show_default=True)
-@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
-@click.option("--tiny", is_flag=True, help="A tiny network (smoke runs).")
-@click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-@click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True)
-@click.option("--progress/--no-progress", default=True, show_default=True)
-def baseline_ostg(dataset, out_dir, steps, batch_size, n_points, seed, device, tiny, skip_train, split, progress):
-    """OSTG: train on the train split, predict the test split, score, print the result.
+_DEFAULT_STEPS = {"ostg": 300, "cgn": 300, "two-stage": 300}
+_METHOD_HELP = {
+    "ostg": "OSTG (the paper's one-stage model): PointNet++, task-oriented point selection, task-guided grasp head.",
+    "cgn": "Baseline 2, Contact-GraspNet-style one-stage: per-point grasps with task and object one-hots, no selection.",
+    "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator scores the ground-truth stable grasps.",
+}
+
+
+def _train_options(f):
+    for opt in reversed([
+        click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
+        click.option("--steps", type=int, help="Training steps [default: 300, the documented CPU budget]."),
+        click.option("--batch-size", default=4, show_default=True),
+        click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
+        click.option("--lr", default=1e-3, show_default=True),
+        click.option("--seed", default=0, show_default=True),
+        click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True),
+        click.option("--tiny", is_flag=True, help="A tiny network (smoke runs and tests)."),
+        click.option("--progress/--no-progress", default=True, show_default=True),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _predict_options(f):
+    for opt in reversed([
+        click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
+        click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
+        click.option("--threshold", default=0.5, show_default=True, help="two-stage: keep grasps with probability >= this."),
+        click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress):
+    from sixdtg.baselines.train import TrainConfig, train
+
+    cfg = TrainConfig(method=name, steps=steps or _DEFAULT_STEPS[name], batch_size=batch_size, n_points=n_points, lr=lr,
+                      seed=seed, device=device, tiny=tiny)
+    st = train(dataset, checkpoint, cfg, progress=progress)
+    click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s), "
+               f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}")
+    return st
+
+
+def _predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device, progress):
+    from sixdtg.baselines.train import predict
+
+    opts = {"threshold": threshold} if name == "two-stage" else {}
+    path, ps = predict(dataset, checkpoint, out, split=split, top_k=top_k, device=device, n_points=n_points, seed=seed,
+                       allow_other_dataset=allow_other_dataset, expect=name, progress=progress, **opts)
+    click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
+               f"predictions written to {path}")
+    return path, ps
+
+
+def _learned_command(name):
+    @baseline.command(name, help=_METHOD_HELP[name] + f"""
+
+    Trains on the train split, predicts the test split, scores and prints the result; writes
+    {name}.pt, predictions-SPLIT.h5, result-SPLIT.json and run.json into --out-dir.
 
     \b
     Example:
-      sixdtg baseline ostg --dataset data --steps 300
+      sixdtg baseline {name} --dataset data --seed 0
+    """)
+    @_train_options
+    @_predict_options
+    @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
+    @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
+    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, progress, split, top_k, threshold,
+            allow_other_dataset, out_dir, skip_train):
+        import json
+        import platform
+        from pathlib import Path
+
+        from sixdtg.benchmark.scorer import format_table, score, write_result
+
+        out = Path(out_dir or f"runs/{name}-seed{seed}")
+        ck = out / f"{name}.pt"
+        st = None
+        if not skip_train:
+            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress)
+        elif not ck.is_file():
+            raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
+        path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold,
+                            allow_other_dataset, n_points, seed, device, progress)
+        r = score(path, dataset)
+        write_result(r, out / f"result-{split}.json")
+        run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
+               + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
+        (out / "run.json").write_text(json.dumps(run, indent=1) + "\n")
+        click.echo(format_table(r))
+
+    return cmd
+
+
+def _cuda_name() -> str:
+    import torch
+
+    return torch.cuda.get_device_name(0)
+
+
+for _name in ("two-stage", "cgn", "ostg"):
+    _learned_command(_name)
+
+
+@baseline.command("train")
+@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@_train_options
+@click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
+def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, progress, checkpoint):
+    """Train a learned baseline on the train split and write a checkpoint (state dict, configs, dataset hash).
+
+    \b
+    Example:
+      sixdtg baseline train cgn --dataset data --steps 300 --checkpoint runs/cgn.pt
     """
-    from pathlib import Path
+    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress)
 
-    from sixdtg.baselines.train import TrainConfig, predict, train
-    from sixdtg.benchmark.scorer import format_table, score, write_result
 
-    out = Path(out_dir)
-    ck = out / "ostg.pt"
-    if not skip_train:
-        cfg = TrainConfig(steps=steps, batch_size=batch_size, n_points=n_points, seed=seed, device=device, tiny=tiny)
-        st = train(dataset, ck, cfg, progress=progress)
-        click.echo(f"trained {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s), "
-                   f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}")
-    path, ps = predict(dataset, ck, out / f"predictions-{split}.h5", split=split, device=device, n_points=n_points, seed=seed)
-    click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet)")
-    r = score(path, dataset)
-    write_result(r, out / f"result-{split}.json")
-    click.echo(format_table(r))
+@baseline.command("predict")
+@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--checkpoint", required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Predictions file to write.")
+@_predict_options
+@click.option("--n-points", default=2048, show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device,
+                     progress):
+    """Write a benchmark predictions file for a split with a trained checkpoint (score it with 'sixdtg score').
+
+    \b
+    Example:
+      sixdtg baseline predict cgn --dataset data --checkpoint runs/cgn.pt --out cgn-test.h5
+    """
+    _predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device, progress)

@@ -72,6 +72,12 @@ def grasp_loss(pred: "torch.Tensor", gt: "torch.Tensor", confidence: "torch.Tens
     return per.mean()
 
 
+def sample_points(label: "torch.Tensor", k: int, gen: "torch.Generator") -> "torch.Tensor":
+    """Indices of up to k points with label > 0 (N,), drawn without replacement with ``gen``."""
+    pos = torch.nonzero(label > 0).flatten()
+    return pos[torch.randperm(len(pos), generator=gen)[:k].to(pos.device)]
+
+
 class TripletDataset(torch.utils.data.Dataset):
     """Triplets of a split as tensors: points, per-point labels, target/task one-hots, grasps.
 

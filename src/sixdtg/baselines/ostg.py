@@ -13,15 +13,16 @@
 Loss: L = L_o + L_to + L_task + L_g(task) + L_g(stable). The point losses are BCE; each grasp loss is the
 5-control-point distance to the nearest ground-truth grasp, minimum over the 180-degree flip
 (:func:`sixdtg.baselines.common.grasp_loss`), weighted by the confidence label, plus a BCE on the
-confidence (label: the point is a task point of the target, for the task head; on an object, for the
-stable head).
+confidence (label: the point is a task point of the target, for the task head; on the target, for the
+stable head, whose grasp loss takes up to ``stable_samples`` target points against the target's stable
+grasps: a triplet carries the stable grasps of its target only).
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from sixdtg.baselines.common import grasp_loss, grasps_from_heads, torch
+from sixdtg.baselines.common import grasp_loss, grasps_from_heads, sample_points, torch
 from sixdtg.baselines.pointnet2 import PointNet2, gather
 
 nn = torch.nn
@@ -39,7 +40,7 @@ class OSTGConfig:
     n_categories: int = 6
     n_tasks: int = 7
     stable_samples: int = 256
-    """Points (random, seeded by the step) whose stable-head grasps enter the stable grasp loss."""
+    """Target points (random, seeded by the step) whose stable-head grasps enter the stable grasp loss."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -51,9 +52,17 @@ class OSTGConfig:
                           n_obj=128, n_target=64, n_task=32, head=32, stable_samples=32)
 
 
-def _head(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
+def head_mlp(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
     return nn.Sequential(nn.Conv1d(c_in, c_hidden, 1), nn.GroupNorm(min(8, c_hidden), c_hidden), nn.ReLU(inplace=True),
                          nn.Conv1d(c_hidden, c_out, 1))
+
+
+def heads_to_grasps(xyz, out):
+    """Head output (B, 8, P) at points xyz (B, P, 3) -> grasps (B, P, 4, 4) and confidence logits (B, P):
+    channels approach 0:3, baseline 3:6, width 6 (sigmoid x 8 cm), confidence 7."""
+    a, b = out[:, 0:3].transpose(1, 2), out[:, 3:6].transpose(1, 2)
+    w = torch.sigmoid(out[:, 6]) * 0.08
+    return grasps_from_heads(xyz, a, b, w), out[:, 7]
 
 
 def _select(prob: "torch.Tensor", k: int) -> "torch.Tensor":
@@ -68,17 +77,11 @@ class OSTG(nn.Module):
         levels = [(n, r, k, list(m)) for n, r, k, m in cfg.levels]
         self.backbone = PointNet2(levels, [list(m) for m in cfg.fp])
         c = self.backbone.out_channels
-        self.objectness = _head(c, cfg.head, 1)
-        self.target = _head(c + cfg.n_categories, cfg.head, 1)
-        self.taskness = _head(c + cfg.n_tasks, cfg.head, 1)
-        self.grasp = _head(c + cfg.n_tasks, cfg.head, 8)  # approach 3, baseline 3, width 1, confidence 1
-        self.stable = _head(c, cfg.head, 8)
-
-    @staticmethod
-    def _grasps(xyz, out):
-        a, b = out[:, 0:3].transpose(1, 2), out[:, 3:6].transpose(1, 2)
-        w = torch.sigmoid(out[:, 6]) * 0.08
-        return grasps_from_heads(xyz, a, b, w), out[:, 7]
+        self.objectness = head_mlp(c, cfg.head, 1)
+        self.target = head_mlp(c + cfg.n_categories, cfg.head, 1)
+        self.taskness = head_mlp(c + cfg.n_tasks, cfg.head, 1)
+        self.grasp = head_mlp(c + cfg.n_tasks, cfg.head, 8)  # approach 3, baseline 3, width 1, confidence 1
+        self.stable = head_mlp(c, cfg.head, 8)
 
     def forward(self, points, category_onehot, task_onehot, guide: dict | None = None) -> dict:
         """points (B, N, 3) -> heads' logits, the selected indices and the grasps of both grasp heads.
@@ -110,8 +113,8 @@ class OSTG(nn.Module):
         j3 = _select(key(lk, "taskness", i2), self.cfg.n_task)
         i3 = torch.gather(i2, 1, j3)
         f3 = gather(f2.transpose(1, 2), j3).transpose(1, 2)
-        g_task, c_task = self._grasps(gather(points, i3), self.grasp(torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1)))
-        g_stable, c_stable = self._grasps(points, self.stable(f))
+        g_task, c_task = heads_to_grasps(gather(points, i3), self.grasp(torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1)))
+        g_stable, c_stable = heads_to_grasps(points, self.stable(f))
         return {"objectness": lo, "target": lt, "taskness": lk, "i1": i1, "i2": i2, "i3": i3,
                 "task_grasps": g_task, "task_conf": c_task, "stable_grasps": g_stable, "stable_conf": c_stable}
 
@@ -128,12 +131,20 @@ def losses(model: OSTG, batch: dict, out: dict, step: int = 0) -> dict:
     gen = torch.Generator().manual_seed(step)
     for b in range(len(obj)):
         gl.append(grasp_loss(out["task_grasps"][b], batch["gt_grasps"][b], conf_t[b]))
-        n = out["stable_grasps"].shape[1]
-        pick = torch.randperm(n, generator=gen)[: model.cfg.stable_samples]
-        w = obj[b, pick]
-        sl.append(grasp_loss(out["stable_grasps"][b, pick], batch["stable_grasps"][b], w))
+        pick = sample_points(tgt[b], model.cfg.stable_samples, gen)
+        sl.append(grasp_loss(out["stable_grasps"][b, pick], batch["stable_grasps"][b]))
     L["task_grasp"] = torch.stack(gl).mean()
     L["stable_grasp"] = torch.stack(sl).mean()
-    L["stable_conf"] = F.binary_cross_entropy_with_logits(out["stable_conf"], obj)
+    L["stable_conf"] = F.binary_cross_entropy_with_logits(out["stable_conf"], tgt)
     L["total"] = sum(v for k, v in L.items())
     return L
+
+
+@torch.no_grad()
+def predict_one(model: OSTG, batch: dict, top_k: int, *, seed: int = 0):
+    """(top_k, 4, 4) grasps and scores of one triplet: the selected points ranked by confidence x taskness."""
+    o = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+    pos = (o["i2"].unsqueeze(1) == o["i3"].unsqueeze(2)).float().argmax(-1)  # i3 within the taskness input
+    conf = torch.sigmoid(o["task_conf"][0]) * torch.sigmoid(torch.gather(o["taskness"], 1, pos)[0])
+    order = conf.argsort(descending=True)[:top_k]
+    return o["task_grasps"][0, order], conf[order]

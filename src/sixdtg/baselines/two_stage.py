@@ -44,7 +44,7 @@ def crops(points: "torch.Tensor", grasps: "torch.Tensor", k: int) -> "torch.Tens
     """
     R, t = grasps[:, :3, :3], grasps[:, :3, 3]
     centre = t + gripper.GRIPPER_DEPTH * R[:, :, 2]
-    idx = torch.cdist(centre, points).topk(min(k, len(points)), largest=False).indices  # (G, k)
+    idx = torch.cdist(centre, points, compute_mode="donot_use_mm_for_euclid_dist").topk(min(k, len(points)), largest=False).indices  # (G, k)
     local = torch.einsum("gki,gij->gkj", points[idx] - t[:, None], R)  # into each gripper frame
     cp = _CP.to(points).expand(len(grasps), -1, -1)
     pts = torch.cat([local, cp], dim=1)
@@ -72,10 +72,13 @@ class TaskEvaluator(nn.Module):
 
 
 def labels_of(stable: "torch.Tensor", gt: "torch.Tensor") -> "torch.Tensor":
-    """(S,) 1.0 where a stable grasp is one of the ground-truth task grasps (same pose)."""
+    """(S,) 1.0 where a stable grasp is one of the ground-truth task grasps (same pose within 0.1 mm and
+    1e-4 in each rotation entry). Compared in float64 without cdist's matrix-product shortcut, whose
+    float32 rounding at camera distances (about 0.5 mm) would mislabel grasps."""
     if len(gt) == 0 or len(stable) == 0:
-        return torch.zeros(len(stable))
-    d = torch.cdist(stable[:, :3, 3], gt[:, :3, 3])
+        return torch.zeros(len(stable), device=stable.device)
+    a, b = stable.double().flatten(1)[:, :12], gt.double().flatten(1)[:, :12]
+    d = torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist")
     return (d.min(1).values < 1e-4).float()
 
 
@@ -90,3 +93,36 @@ def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: "torch.Generator"
         return torch.zeros((), requires_grad=True)
     logits = model(crops(item["points"], st[pick], model.cfg.crop), item["category_onehot"], item["task_onehot"])
     return F.binary_cross_entropy_with_logits(logits, lab[pick])
+
+
+def _item(batch: dict, b: int) -> dict:
+    return {"points": batch["points"][b], "stable_grasps": batch["stable_grasps"][b], "gt_grasps": batch["gt_grasps"][b],
+            "category_onehot": batch["category_onehot"][b], "task_onehot": batch["task_onehot"][b]}
+
+
+def losses(model: "TaskEvaluator", batch: dict, out=None, step: int = 0, n_grasps: int = 32) -> dict:
+    """Mean evaluator BCE over the triplets of a batch (``n_grasps`` stable grasps each, half positives
+    where possible, drawn with a generator seeded by the step)."""
+    gen = torch.Generator().manual_seed(step)
+    per = [loss(model, _item(batch, b), n_grasps, gen) for b in range(len(batch["points"]))]
+    return {"total": torch.stack(per).mean()}
+
+
+@torch.no_grad()
+def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float = 0.5, max_candidates: int = 2048,
+                chunk: int = 256, seed: int = 0):
+    """Score the target's ground-truth stable grasps of one triplet; keep those with probability >=
+    ``threshold``, the ``top_k`` most probable. Triplets with more than ``max_candidates`` stable grasps
+    are scored on a seeded random subset of that size."""
+    it = _item(batch, 0)
+    st = it["stable_grasps"]
+    if len(st) > max_candidates:
+        g = torch.Generator().manual_seed(seed)
+        st = st[torch.randperm(len(st), generator=g)[:max_candidates].sort().values.to(st.device)]
+    if len(st) == 0:
+        return st, torch.zeros(0, device=st.device)
+    p = torch.cat([torch.sigmoid(model(crops(it["points"], st[i:i + chunk], model.cfg.crop), it["category_onehot"],
+                                       it["task_onehot"])) for i in range(0, len(st), chunk)])
+    keep = torch.nonzero(p >= threshold).flatten()
+    keep = keep[p[keep].argsort(descending=True)[:top_k]]
+    return st[keep], p[keep]

@@ -1,0 +1,71 @@
+"""Baseline 2 (Contact-GraspNet-style): shapes, rigid grasps, overfitting a fixed mini-batch, determinism."""
+
+import pytest
+
+torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
+
+from sixdtg.baselines.cgn import CGN, CGNConfig, losses, predict_one  # noqa: E402
+from sixdtg.baselines.common import TripletDataset, collate, seed_everything  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def batch(small_dataset):
+    ds = TripletDataset(small_dataset, "train", n_points=1024)
+    items = [ds[k] for k in range(len(ds))]
+    # the two with the most task grasps among those with some task points: a per-point grasp head can only
+    # reach a task grasp from a task point near its contacts
+    items = [it for it in items if float(it["taskness"].sum()) >= 15]
+    assert len(items) >= 2, "the small dataset should have train triplets with task points"
+    items.sort(key=lambda it: -len(it["gt_grasps"]))
+    return collate(items[:2])
+
+
+def _train(batch, steps, seed=0):
+    seed_everything(seed)
+    model = CGN(CGNConfig.tiny())
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    hist = []
+    for step in range(steps):
+        out = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+        L = losses(model, batch, out, step)
+        opt.zero_grad()
+        L["total"].backward()
+        opt.step()
+        hist.append({k: float(v.detach()) for k, v in L.items()})
+    return model, hist
+
+
+def test_per_point_heads_and_one_hot_conditioning(batch):
+    seed_everything(0)
+    model = CGN(CGNConfig.tiny())
+    out = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+    assert out["task_grasps"].shape == (2, 1024, 4, 4) and out["task_conf"].shape == (2, 1024)
+    assert out["stable_grasps"].shape == (2, 1024, 4, 4)
+    R = out["task_grasps"][..., :3, :3]
+    assert torch.allclose(R.transpose(-1, -2) @ R, torch.eye(3).expand_as(R), atol=1e-4)
+    # the task head depends on the task one-hot, the stable head does not
+    other = torch.roll(batch["task_onehot"], 1, dims=1)
+    out2 = model(batch["points"], batch["category_onehot"], other)
+    assert not torch.allclose(out["task_conf"], out2["task_conf"])
+    assert torch.allclose(out["stable_conf"], out2["stable_conf"])
+
+
+def test_overfits_a_fixed_mini_batch(batch):
+    model, hist = _train(batch, 60)
+    first, last = hist[0], hist[-1]
+    assert last["total"] < 0.35 * first["total"], (first, last)
+    assert last["task_grasp"] < 0.6 * first["task_grasp"]
+    # after overfitting, the most confident points are task points of the target
+    model.eval()
+    one = {k: (v[:1] if isinstance(v, torch.Tensor) else v[:1]) for k, v in batch.items()}
+    g, s = predict_one(model, one, 10)
+    o = model(one["points"], one["category_onehot"], one["task_onehot"])
+    top = torch.sigmoid(o["task_conf"][0]).argsort(descending=True)[:10]
+    assert one["taskness"][0, top].mean() >= 0.5  # against a base rate of about 2%
+    assert g.shape == (10, 4, 4) and (s[:-1] >= s[1:]).all()
+
+
+def test_training_is_deterministic_on_cpu(batch):
+    _, h1 = _train(batch, 3, seed=5)
+    _, h2 = _train(batch, 3, seed=5)
+    assert h1 == h2
