@@ -35,7 +35,7 @@ def test_train_predict_score(name, small_dataset, tmp_path):
 
 def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path):
     """Two-stage predictions are a subset of the target's stable grasps, so its precision is that of a
-    classifier of them; with threshold 0 and top-k large it keeps every stable grasp."""
+    classifier of them; with threshold 0 and top-k large it keeps every stable grasp it scores (at most --max-candidates)."""
     import numpy as np
 
     ck = tmp_path / "ts.pt"
@@ -43,7 +43,7 @@ def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path
                                   *TINY])
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(main, ["baseline", "predict", "two-stage", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                  "--out", str(tmp_path / "p.h5"), "--threshold", "0", "--top-k", "100000",
+                                  "--out", str(tmp_path / "p.h5"), "--threshold", "0", "--top-k", "100000", "--max-candidates", "600",
                                   "--n-points", "512", "--no-progress"])
     assert r.exit_code == 0, r.output
     p = read_predictions(tmp_path / "p.h5")
@@ -51,7 +51,7 @@ def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path
     for k, tid in enumerate(p.triplet_ids[:5]):
         t = ds[tid]
         T = p.transforms[p.of(k)]
-        assert len(T) == min(len(t.stable_grasps), fmt.MAX_GRASPS_PER_TRIPLET)
+        assert len(T) == min(len(t.stable_grasps), 600, fmt.MAX_GRASPS_PER_TRIPLET)
         d = np.linalg.norm(T[:, None, :3, 3] - t.stable_grasps[None, :, :3, 3], axis=-1).min(1)
         assert d.max() < 1e-5
 

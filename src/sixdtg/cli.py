@@ -416,6 +416,8 @@ def _predict_options(f):
         click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
         click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
         click.option("--threshold", default=0.5, show_default=True, help="two-stage: keep grasps with probability >= this."),
+        click.option("--max-candidates", default=512, show_default=True,
+                     help="two-stage: score at most this many stable grasps per triplet (a seeded random subset)."),
         click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),
     ]):
         f = opt(f)
@@ -433,10 +435,11 @@ def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, dev
     return st
 
 
-def _predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device, progress):
+def _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed, device,
+             progress):
     from sixdtg.baselines.train import predict
 
-    opts = {"threshold": threshold} if name == "two-stage" else {}
+    opts = {"threshold": threshold, "max_candidates": max_candidates} if name == "two-stage" else {}
     path, ps = predict(dataset, checkpoint, out, split=split, top_k=top_k, device=device, n_points=n_points, seed=seed,
                        allow_other_dataset=allow_other_dataset, expect=name, progress=progress, **opts)
     click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
@@ -459,7 +462,7 @@ def _learned_command(name):
     @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
     @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
     def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, progress, split, top_k, threshold,
-            allow_other_dataset, out_dir, skip_train):
+            max_candidates, allow_other_dataset, out_dir, skip_train):
         import json
         import platform
         from pathlib import Path
@@ -473,7 +476,7 @@ def _learned_command(name):
             st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress)
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
-        path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold,
+        path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
                             allow_other_dataset, n_points, seed, device, progress)
         r = score(path, dataset)
         write_result(r, out / f"result-{split}.json")
@@ -519,12 +522,13 @@ def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device,
 @click.option("--seed", default=0, show_default=True)
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--progress/--no-progress", default=True, show_default=True)
-def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device,
-                     progress):
+def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points,
+                     seed, device, progress):
     """Write a benchmark predictions file for a split with a trained checkpoint (score it with 'sixdtg score').
 
     \b
     Example:
       sixdtg baseline predict cgn --dataset data --checkpoint runs/cgn.pt --out cgn-test.h5
     """
-    _predict(name, dataset, checkpoint, out, split, top_k, threshold, allow_other_dataset, n_points, seed, device, progress)
+    _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed,
+             device, progress)

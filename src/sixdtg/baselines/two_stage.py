@@ -109,7 +109,7 @@ def losses(model: "TaskEvaluator", batch: dict, out=None, step: int = 0, n_grasp
 
 
 @torch.no_grad()
-def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float = 0.5, max_candidates: int = 2048,
+def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float = 0.5, max_candidates: int = 512,
                 chunk: int = 256, seed: int = 0):
     """Score the target's ground-truth stable grasps of one triplet; keep those with probability >=
     ``threshold``, the ``top_k`` most probable. Triplets with more than ``max_candidates`` stable grasps
