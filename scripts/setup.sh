@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs sixdtg into .venv (with the Debian GL libraries when run as root) and, unless --no-demo is
 # given, runs the main job on the embedded default data: a small dataset built from the procedural
-# asset library (assets -> scenes -> rendered views and triplets).
+# asset library (assets -> scenes -> rendered views and triplets), then the quick baselines on it and the
+# leaderboard.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,4 +28,13 @@ if [ "${1:-}" != "--no-demo" ]; then
   # the small default dataset: the 198 procedural objects, 200 scenes, 400 rendered views
   .venv/bin/sixdtg build --config configs/small.json --out out/dataset --workers "$workers"
   .venv/bin/sixdtg info out/dataset
+  # the quick baselines on it (a smoke budget of 50 training steps, not the reproduced 300), then the
+  # leaderboard with these local results beside the reproduced entries of the same dataset
+  .venv/bin/sixdtg baseline random --dataset out/dataset --out runs/quick/random/predictions-test.h5 \
+    --result runs/quick/random/result-test.json
+  for m in ostg cgn; do
+    .venv/bin/sixdtg baseline "$m" --dataset out/dataset --steps 50 --out-dir "runs/quick/$m" --no-progress
+  done
+  .venv/bin/sixdtg leaderboard --result runs/quick/random/result-test.json \
+    --result runs/quick/ostg/result-test.json --result runs/quick/cgn/result-test.json
 fi

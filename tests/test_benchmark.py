@@ -289,7 +289,8 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     from sixdtg.errors import InputError
 
     refs = load_entries()
-    assert {e["kind"] for e in refs} == {"reference"} and len(refs) >= 6
+    assert {e["kind"] for e in refs} <= {"reference", "reproduced"}
+    assert sum(e["kind"] == "reference" for e in refs) >= 6
     ostg = next(e for e in refs if e["method"].startswith("OSTG"))
     assert ostg["metrics"]["success_rate@all"]["mean"] == 0.7213 and ostg["dataset"]["hash"] is None
     md = render_markdown(refs)
@@ -311,6 +312,13 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries)])
     assert r.exit_code == 0 and "GT oracle" in r.output and ds.content_hash in r.output and "100.00" in r.output
     e = json.loads(next(entries.glob("*.json")).read_text())
+    res = json.loads((tmp_path / "res.json").read_text())
+    assert e["breakdowns"]["task"] == res["breakdowns"]["task"]  # per-task charts of the leaderboard page
+    # a local result is shown in the group of its dataset, marked, and is not written as an entry
+    r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries), "--result", str(tmp_path / "res.json")])
+    assert r.exit_code == 0, r.output
+    group = r.output.split(ds.content_hash)[1]
+    assert "GT oracle" in group and "local run, not an entry" in group and len(list(entries.glob("*.json"))) == 1
     bad = dict(e, verification="trust me")
     with pytest.raises(InputError, match="verification"):
         check_entry(bad)

@@ -313,8 +313,10 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
 @main.group("leaderboard", invoke_without_command=True)
 @click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
 @click.option("--write", "write_path", type=click.Path(dir_okay=False), help="Also write the Markdown to this file.")
+@click.option("--result", "results", multiple=True, type=click.Path(exists=True, dir_okay=False),
+              help="A local score result JSON to show beside the entries (repeatable).")
 @click.pass_context
-def leaderboard(ctx, entries, write_path):
+def leaderboard(ctx, entries, write_path, results):
     """Print the leaderboard (Markdown) from the entries, grouped by dataset hash and scorer version.
 
     \b
@@ -324,9 +326,9 @@ def leaderboard(ctx, entries, write_path):
     """
     if ctx.invoked_subcommand is not None:
         return
-    from sixdtg.benchmark.leaderboard import load_entries, render_markdown
+    from sixdtg.benchmark.leaderboard import load_entries, local_rows, render_markdown
 
-    md = render_markdown(load_entries(entries))
+    md = render_markdown(load_entries(entries) + local_rows(results))
     click.echo(md)
     if write_path:
         open(write_path, "w").write(md + "\n")

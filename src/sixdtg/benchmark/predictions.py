@@ -102,6 +102,7 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
     S = np.concatenate([np.asarray(s, np.float64).reshape(-1) for s in scores]) if ids else np.zeros(0)
     if len(T) != offsets[-1]:
         raise InputError("write_predictions: each triplet needs as many transforms as scores")
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     width = max([len(i) for i in ids] + [1])
     with h5py.File(tmp, "w") as f:

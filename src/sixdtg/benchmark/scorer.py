@@ -210,4 +210,5 @@ def format_table(result: dict) -> str:
 
 
 def write_result(result: dict, path) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(result, indent=1))
