@@ -534,3 +534,16 @@ def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, ma
     """
     _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed,
              device, progress)
+
+
+# --- figures and pages (sixdtg show ..., sixdtg leaderboard html) ---------------------------------
+
+def _register_viz() -> None:
+    from sixdtg.cli_show import show
+    from sixdtg.viz import pages
+
+    pages.register(show, leaderboard)
+    main.add_command(show)
+
+
+_register_viz()
