@@ -1,0 +1,289 @@
+"""PNG figures of ``sixdtg show`` (sixdtg.viz.figures, sixdtg.cli_show) on the small rendered dataset.
+
+The checks read pixels: palette colours must appear where the figure draws them (the figure's camera
+is in its PNG text chunk, so grasps can be projected onto it) and must be absent where nothing of
+that kind is drawn.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+
+from sixdtg import gripper, store
+from sixdtg.benchmark import metrics as M
+from sixdtg.benchmark.predictions import write_predictions
+from sixdtg.cli_show import show
+from sixdtg.dataset import open_dataset
+from sixdtg.errors import InputError
+from sixdtg.scenes import load_scene
+from sixdtg.viz import figures as F
+from sixdtg.vocab import vocabulary
+
+SMALL = (320, 240)
+
+
+def _rgb(path) -> np.ndarray:
+    with Image.open(path) as im:
+        assert im.format == "PNG"
+        return np.asarray(im.convert("RGB")).astype(np.int64)
+
+
+def _near(img, rgb, tol=10) -> np.ndarray:
+    """(H, W) bool: pixels within ``tol`` of ``rgb`` in every channel."""
+    return np.abs(img - np.asarray(rgb)).max(-1) <= tol
+
+
+@pytest.fixture(scope="module")
+def ds(small_dataset):
+    return open_dataset(small_dataset)
+
+
+@pytest.fixture(scope="module")
+def rich_object(ds):
+    """(scene, object, {task id: n grasps}) of the object with the most tasks that have >= 5 grasps."""
+    best = None
+    for s in range(ds.n_scenes):
+        _, g = load_scene(ds.path, s)
+        for k in np.unique(g["object"]):
+            m = g["task_mask"][g["object"] == k].astype(np.int64)
+            counts = {t: int(np.count_nonzero(m & (1 << t))) for t in range(len(vocabulary().tasks))}
+            counts = {t: c for t, c in counts.items() if c >= 5}
+            if best is None or len(counts) > len(best[2]):
+                best = (s, int(k), counts)
+    assert best is not None and len(best[2]) >= 2, "the small dataset should have an object with two tasks"
+    return best
+
+
+def _grasp_box(ds, scene, obj, cam_png, pad=8):
+    """Pixel bounding box of the object's grasp markers (base, grasp point, fingertips) in a figure."""
+    _, g = load_scene(ds.path, scene)
+    T = g["pose"][g["object"] == obj].astype(np.float64)
+    pts = [T[:, :3, 3], gripper.to_grasp_point(T)[0]]
+    for x in (-gripper.MAX_WIDTH / 2, gripper.MAX_WIDTH / 2):
+        pts.append((T @ np.array([x, 0, gripper.FINGERTIP_Z, 1.0]))[:, :3])
+    uv = F.project(cam_png, np.concatenate(pts))
+    return uv.min(0) - pad, uv.max(0) + pad
+
+
+def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
+    scene, obj, counts = rich_object
+    out = F.grasps_figure(ds, scene, obj, tmp_path / "g.png", size=SMALL, legend=False)
+    img = _rgb(out)
+    assert img.shape == (SMALL[1], SMALL[0], 3)
+    lo, hi = _grasp_box(ds, scene, obj, out)
+    vv, uu = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    inside = (uu + 0.5 >= lo[0]) & (uu + 0.5 <= hi[0]) & (vv + 0.5 >= lo[1]) & (vv + 0.5 <= hi[1])
+    for t, rgb in enumerate(F.TASK_COLORS[:len(vocabulary().tasks)]):
+        px = _near(img, rgb)
+        if t in counts:
+            assert px.sum() >= 15, f"task {t} has {counts[t]} grasps but only {px.sum()} pixels of its colour"
+            assert px[inside].sum() >= 0.98 * px.sum(), "task-coloured pixels outside the grasps' projection"
+        else:
+            assert px.sum() <= 2, f"task {t} has no grasps on this object but {px.sum()} pixels of its colour"
+    # one task only: the other tasks' colours disappear
+    keep = min(counts, key=lambda t: -counts[t])
+    name = vocabulary().tasks[keep]
+    img1 = _rgb(F.grasps_figure(ds, scene, obj, tmp_path / "g1.png", tasks=[name], size=SMALL, legend=False))
+    for t in counts:
+        n = _near(img1, F.TASK_COLORS[t]).sum()
+        assert (n >= 15) if t == keep else (n <= 2), (t, n)
+
+
+def test_grasps_subsample_is_seeded_and_capped():
+    mask = np.array([1] * 500 + [2] * 40 + [3] * 7, np.uint8)  # task 0, task 1, both
+    a = F.select_task_grasps(mask, [0, 1], max_markers=50, seed=3)
+    b = F.select_task_grasps(mask, [0, 1], max_markers=50, seed=3)
+    assert a == b and len(a) <= 52
+    assert len({i for i, _ in a}) == len(a), "a grasp is drawn once"
+    assert {t for _, t in a} == {0, 1}
+    assert F.select_task_grasps(mask, [0, 1], max_markers=50, seed=4) != a
+    assert len(F.select_task_grasps(mask, [1], max_markers=1000)) == 47
+
+
+def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
+    scene = rich_object[0]
+    out = F.scene_figure(ds, scene, tmp_path / "s.png", size=(400, 300))
+    img = _rgb(out)
+    assert img.shape == (300, 400, 3)
+    for t, rgb in enumerate(F.TASK_COLORS):
+        assert _near(img, rgb).sum() <= 2, f"scene figure has no grasps but shows task {t}'s colour"
+    assert not np.all(img == img[0, 0]), "empty picture"
+    # both camera frusta are drawn, around the projections of the view cameras
+    frustum = _near(img, F.FRUSTUM_COLOR, tol=4)
+    vps = ds.render_cfg.views_per_scene
+    for k in range(vps):
+        c = ds.view(scene * vps + k)["T_world_cam"][:3, 3]
+        u, v = F.project(out, c)[0]
+        vv, uu = np.nonzero(frustum)
+        assert np.any(np.hypot(uu + 0.5 - u, vv + 0.5 - v) < 6), f"no frustum line at camera {k}"
+    with Image.open(out) as im:
+        assert im.text["sixdtg:figure"] == "scene"
+    # a store whose views are not rendered yet: the scene without frusta
+    copy = tmp_path / "scenes_only"
+    shutil.copytree(ds.path, copy, ignore=shutil.ignore_patterns("views", "triplets"))
+    store.update_root_attrs(copy, render_complete=False)
+    img = _rgb(F.scene_figure(copy, scene, tmp_path / "s0.png", size=(400, 300), legend=False))
+    assert _near(img[30:], F.FRUSTUM_COLOR, tol=4).sum() == 0  # below the caption
+    assert _near(img, F.CUBE_COLOR, tol=60).sum() + _near(img, F.TABLE_COLOR, tol=60).sum() > 1000
+
+
+def test_cloud_figure_by_task_and_instance(ds, tmp_path):
+    voc = vocabulary()
+    view = int(np.argmax([np.count_nonzero(ds.view(v)["task_mask"]) for v in range(ds.n_views)]))
+    vw = ds.view(view)
+    m = vw["task_mask"].astype(np.int64)
+    lowest = np.full(len(m), -1)  # a multi-task point shows its lowest task id
+    for t in range(len(voc.tasks) - 1, -1, -1):
+        lowest[(m & (1 << t)) != 0] = t
+    expected = {t for t in range(len(voc.tasks)) if np.count_nonzero(lowest == t) >= 20}
+    assert expected
+    img = _rgb(F.cloud_figure(ds, view, tmp_path / "c.png", "task", size=SMALL, legend=False))
+    assert img.shape == (SMALL[1], SMALL[0], 3)
+    for t in range(len(voc.tasks)):
+        n = _near(img, F.TASK_COLORS[t]).sum()
+        if t in expected:
+            assert n >= 5, f"task {t}: {np.count_nonzero(lowest == t)} points, {n} pixels"
+        elif not np.any(lowest == t):
+            assert n <= 2, f"task {t} is absent from the view but has {n} pixels of its colour"
+    assert _near(img, F.NO_TASK_COLOR).sum() > 100
+    # by instance: every visible object in its colour
+    img = _rgb(F.cloud_figure(ds, str(view), tmp_path / "ci.png", "instance", size=SMALL, legend=False))
+    objs = [int(i) - 16 for i in np.unique(vw["instance"]) if i >= 16 and np.count_nonzero(vw["instance"] == i) >= 30]
+    for k in objs:
+        assert _near(img, F.INSTANCE_COLORS[k % len(F.INSTANCE_COLORS)], tol=6).sum() >= 5, f"object {k}"
+    # a triplet: only its target's points of its task are coloured
+    i = int(np.argmax(ds.table["n_points"]))
+    trip = ds[i]
+    img = _rgb(F.cloud_figure(ds, trip.id, tmp_path / "ct.png", "task", size=SMALL, legend=False))
+    tid = voc.task_id(trip.task)
+    n_target = np.count_nonzero((trip.instance_labels == trip.instance) & ((trip.task_mask.astype(int) & (1 << tid)) != 0))
+    if n_target >= 20:
+        assert _near(img, F.TASK_COLORS[tid]).sum() >= 5
+    for t in set(range(len(voc.tasks))) - {tid}:
+        assert _near(img, F.TASK_COLORS[t]).sum() <= 2
+
+
+@pytest.fixture(scope="module")
+def prediction_case(ds, tmp_path_factory):
+    """A triplet with >= 4 ground-truth grasps, and prediction files: GT (matched), shifted (unmatched), both."""
+    i = int(np.argmax(ds.table["n_gt"] * (ds.table["n_points"] >= 100)))
+    t = ds[i]
+    assert len(t.gt_grasps) >= 4
+    rng = np.random.default_rng(0)
+    good = t.gt_grasps[rng.choice(len(t.gt_grasps), 4, replace=False)]
+    bad = good.copy()
+    bad[:, :3, 3] += np.array([0.07, 0.0, 0.0])  # 7 cm off: no ground-truth grasp within 3 cm
+    bad = bad[~M.match_matrix(bad, t.gt_grasps).any(1)]
+    assert len(bad) >= 2
+    d = tmp_path_factory.mktemp("pred")
+    files = {}
+    for name, T in (("good", good), ("bad", bad), ("both", np.concatenate([good, bad]))):
+        files[name] = write_predictions(d / f"{name}.h5", triplet_ids=[t.id], transforms=[T],
+                                        scores=[np.linspace(1, 0.5, len(T))], dataset_hash=ds.content_hash,
+                                        split=t.split, method="test")
+    return t, files
+
+
+def test_prediction_figure_matched_green_unmatched_red(ds, prediction_case, tmp_path):
+    t, files = prediction_case
+    counts = {}
+    for name, path in files.items():
+        img = _rgb(F.prediction_figure(ds, path, t.id, tmp_path / f"{name}.png", size=SMALL, legend=False))
+        assert img.shape == (SMALL[1], SMALL[0], 3)
+        counts[name] = (_near(img, F.MATCHED_COLOR).sum(), _near(img, F.UNMATCHED_COLOR).sum(),
+                        _near(img, F.GT_COLOR, tol=3).sum())
+    g, r, gt = counts["both"]
+    assert g >= 15 and r >= 15 and gt >= 5, counts
+    assert counts["good"][0] >= 15 and counts["good"][1] == 0, counts
+    assert counts["bad"][0] == 0 and counts["bad"][1] >= 15, counts
+
+
+def test_prediction_figure_errors(ds, prediction_case, tmp_path):
+    t, files = prediction_case
+    with pytest.raises(InputError, match="no triplet 's000000-v0-o9-cut'"):
+        F.prediction_figure(ds, files["both"], "s000000-v0-o9-cut", tmp_path / "x.png")
+    with pytest.raises(InputError, match="not of the form"):
+        F.prediction_figure(ds, files["both"], "nonsense", tmp_path / "x.png")
+    other = next(tid for tid in ds.ids if tid != t.id)
+    with pytest.raises(InputError, match=f"no entry for triplet '{other}'"):
+        F.prediction_figure(ds, files["both"], other, tmp_path / "x.png")
+    wrong = write_predictions(tmp_path / "wrong.h5", triplet_ids=[t.id], transforms=[t.gt_grasps[:1]], scores=[[1.0]],
+                              dataset_hash="0" * 64, split=t.split, method="x")
+    with pytest.raises(InputError, match="E060"):
+        F.prediction_figure(ds, wrong, t.id, tmp_path / "x.png")
+
+
+def _result(values: dict) -> dict:
+    return {"method": "m", "split": "test", "n_triplets": 9,
+            "metrics": {m: {"mean": 0.5} for m in F.DEFAULT_METRICS},
+            "breakdowns": {"task": {t: {m: v for m in F.DEFAULT_METRICS} for t, v in values.items()}}}
+
+
+def test_task_bar_chart_bars(tmp_path):
+    voc = vocabulary()
+    a, b = voc.tasks[0], voc.tasks[4]
+    out = F.task_bar_chart(_result({a: 0.8, b: 0.2}), tmp_path / "chart.png", size=(800, 500))
+    img = _rgb(out)
+    assert img.shape == (500, 800, 3)
+    na, nb = _near(img, F.TASK_COLORS[0], 2).sum(), _near(img, F.TASK_COLORS[4], 2).sum()
+    assert nb > 100 and 2.5 < na / nb < 5.5, (na, nb)  # bar areas follow the values (plus legend swatches)
+    assert _near(img, F.OVERALL_COLOR, 2).sum() > 100
+    for t in (1, 2, 3, 5, 6):
+        assert _near(img, F.TASK_COLORS[t], 2).sum() == 0
+    with pytest.raises(InputError, match=r"breakdowns\.task"):
+        F.task_bar_chart({"metrics": {}}, tmp_path / "x.png")
+    with pytest.raises(InputError, match=rf"breakdowns\.task\.{a}\.nope"):
+        F.task_bar_chart(_result({a: 0.1}), tmp_path / "x.png", metrics=["nope"])
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(InputError, match="bad.json: not valid JSON"):
+        F.task_bar_chart(bad, tmp_path / "x.png")
+
+
+def test_input_errors(ds, tmp_path):
+    with pytest.raises(InputError, match=rf"scene 99 out of range: the dataset has {ds.n_scenes} scenes"):
+        F.scene_figure(ds, 99, tmp_path / "x.png")
+    with pytest.raises(InputError, match="scene 0 has .* objects .*got object 40"):
+        F.grasps_figure(ds, 0, 40, tmp_path / "x.png")
+    with pytest.raises(InputError, match=rf"view 500 out of range: the dataset has {ds.n_views} views"):
+        F.cloud_figure(ds, 500, tmp_path / "x.png")
+    with pytest.raises(InputError, match="color_by 'colour'"):
+        F.cloud_figure(ds, 0, tmp_path / "x.png", "colour")
+    with pytest.raises(InputError, match="size '320x'"):
+        F.scene_figure(ds, 0, tmp_path / "x.png", size="320x")
+    with pytest.raises(InputError, match="not a sixdtg dataset store"):
+        F.scene_figure(tmp_path, 0, tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_cli(ds, prediction_case, tmp_path):
+    t, files = prediction_case
+    run = CliRunner().invoke
+    r = run(show, ["scene", str(ds.path), "0", "--out", str(tmp_path / "a" / "s.png"), "--size", "200x150"])
+    assert r.exit_code == 0, r.output
+    with Image.open(tmp_path / "a" / "s.png") as im:
+        assert im.size == (200, 150)
+    r = run(show, ["cloud", str(ds.path), t.id, "--color-by", "task", "--out", str(tmp_path / "c.png"), "--size", "200x150"])
+    assert r.exit_code == 0, r.output
+    r = run(show, ["grasps", str(ds.path), str(t.scene), str(t.object), "--task", t.task, "--out", str(tmp_path / "g.png"),
+                   "--size", "200x150", "--backend", "auto"])
+    assert r.exit_code == 0, r.output
+    r = run(show, ["prediction", str(ds.path), str(files["both"]), t.id, "--out", str(tmp_path / "p.png"), "--size", "200x150"])
+    assert r.exit_code == 0, r.output
+    res = tmp_path / "result.json"
+    res.write_text(json.dumps(_result({t.task: 0.5})))
+    r = run(show, ["chart", str(res), "--out", str(tmp_path / "ch.png")])
+    assert r.exit_code == 0 and (tmp_path / "ch.png").is_file(), r.output
+    # errors: one line naming the problem, exit status 2
+    r = run(show, ["scene", str(ds.path), "99", "--out", str(tmp_path / "x.png")])
+    assert r.exit_code == 2 and "Error:" in r.output and "scene 99 out of range" in r.output
+    r = run(show, ["cloud", str(ds.path), "s000000-v0-o9-cut", "--out", str(tmp_path / "x.png")])
+    assert r.exit_code == 2 and "no triplet 's000000-v0-o9-cut'" in r.output
+    r = run(show, ["scene", str(ds.path), "0", "--out", str(tmp_path / "x.png"), "--size", "big"])
+    assert r.exit_code == 2 and "expected WxH" in r.output
