@@ -80,7 +80,9 @@ class SetAbstraction(nn.Module):
         idx = farthest_point_sample(xyz, self.npoint)
         new_xyz = gather(xyz, idx)
         nb = ball_query(self.radius, self.nsample, xyz, new_xyz)  # (B, S, K)
-        grouped = gather(xyz, nb) - new_xyz.unsqueeze(2)  # (B, S, K, 3) relative coordinates
+        # relative coordinates in units of the radius: O(1) inputs, as PointNet++ has on unit-sphere objects;
+        # in metres (about 0.01) the first layer's bias swamps the geometry after GroupNorm
+        grouped = (gather(xyz, nb) - new_xyz.unsqueeze(2)) / self.radius  # (B, S, K, 3)
         if features is not None:
             grouped = torch.cat([grouped, gather(features.transpose(1, 2), nb)], dim=-1)
         x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C', S, K)

@@ -44,7 +44,10 @@ def crops(points: "torch.Tensor", grasps: "torch.Tensor", k: int) -> "torch.Tens
     """
     R, t = grasps[:, :3, :3], grasps[:, :3, 3]
     centre = t + gripper.GRIPPER_DEPTH * R[:, :, 2]
-    idx = torch.cdist(centre, points, compute_mode="donot_use_mm_for_euclid_dist").topk(min(k, len(points)), largest=False).indices  # (G, k)
+    kk = min(k, len(points))
+    idx = torch.cdist(centre, points, compute_mode="donot_use_mm_for_euclid_dist").topk(kk, largest=False).indices
+    if kk < k:  # a small object: repeat its points up to k (max-pooling is unchanged by repeats)
+        idx = idx[:, torch.arange(k, device=idx.device) % kk]
     local = torch.einsum("gki,gij->gkj", points[idx] - t[:, None], R)  # into each gripper frame
     cp = _CP.to(points).expand(len(grasps), -1, -1)
     pts = torch.cat([local, cp], dim=1)
@@ -59,13 +62,19 @@ class TaskEvaluator(nn.Module):
         levels = [(n, r, k, list(m)) for n, r, k, m in cfg.levels]
         self.encoder = PointNet2(levels, [], in_channels=1)
         c = levels[-1][3][-1]
-        self.mlp = nn.Sequential(nn.Linear(c + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
+        # PointNet++'s "group all" stage: the coarsest centres' gripper-frame positions with their features,
+        # so the code knows where each local shape lies relative to the fingers
+        self.group_all = nn.Sequential(nn.Conv1d(c + 3, cfg.head, 1), nn.GroupNorm(min(8, cfg.head), cfg.head),
+                                       nn.ReLU(inplace=True))
+        self.mlp = nn.Sequential(nn.Linear(cfg.head + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
                                  nn.Linear(cfg.head, 1))
 
     def forward(self, crop: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
         """crop (G, K, 4), one-hots (C,), (T,) -> (G,) logits of 'task grasp'."""
-        f = self.encoder(crop[..., :3], crop[..., 3:].transpose(1, 2))  # (G, C, S): coarsest level
-        code = f.max(dim=-1).values
+        xyz, f = crop[..., :3], crop[..., 3:].transpose(1, 2)
+        for sa in self.encoder.sa:  # set abstraction levels, fine to coarse
+            xyz, f = sa(xyz, f)
+        code = self.group_all(torch.cat([xyz.transpose(1, 2) / 0.1, f], 1)).max(dim=-1).values
         g = len(crop)
         x = torch.cat([code, category_onehot.expand(g, -1), task_onehot.expand(g, -1)], dim=1)
         return self.mlp(x)[:, 0]
@@ -95,8 +104,15 @@ def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: "torch.Generator"
     return F.binary_cross_entropy_with_logits(logits, lab[pick])
 
 
+def object_points(points: "torch.Tensor", target: "torch.Tensor", min_points: int = 8) -> "torch.Tensor":
+    """The target's points (the segmented object cloud TaskGrasp's evaluator sees); the whole cloud when
+    the target has fewer than ``min_points``."""
+    sel = points[target > 0]
+    return sel if len(sel) >= min_points else points
+
+
 def _item(batch: dict, b: int) -> dict:
-    return {"points": batch["points"][b], "stable_grasps": batch["stable_grasps"][b], "gt_grasps": batch["gt_grasps"][b],
+    return {"points": object_points(batch["points"][b], batch["target"][b]), "stable_grasps": batch["stable_grasps"][b], "gt_grasps": batch["gt_grasps"][b],
             "category_onehot": batch["category_onehot"][b], "task_onehot": batch["task_onehot"][b]}
 
 
