@@ -5,7 +5,7 @@ from click.testing import CliRunner
 
 from sixdtg.baselines.random_baseline import predict, stable_grasps
 from sixdtg.benchmark.predictions import read_predictions
-from sixdtg.benchmark.scorer import _Context, ground_truth, score
+from sixdtg.benchmark.scorer import ScoringContext, ground_truth, score
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary
@@ -19,7 +19,7 @@ def test_random_baseline_is_reproducible_valid_and_in_between(small_dataset, tmp
     np.testing.assert_array_equal(pa.transforms, pb.transforms)
     assert pa.transforms.shape != pc.transforms.shape or not np.array_equal(pa.transforms, pc.transforms)
     ds = open_dataset(small_dataset)
-    ctx = _Context(ds)
+    ctx = ScoringContext(ds)
     voc = vocabulary()
     kept = total = 0
     for j, tid in enumerate(pa.triplet_ids):

@@ -53,3 +53,22 @@ def test_backbone_shapes_gradients_and_determinism():
     torch.manual_seed(0)
     net2 = PointNet2(levels=[(64, 0.2, 16, [16, 32]), (16, 0.4, 16, [32, 64])], fp=[[64], [32]], in_channels=1)
     assert torch.equal(net2(xyz, feat), net(xyz, feat))
+
+
+def test_set_abstraction_is_scale_equivariant():
+    """Grouped offsets are in units of the radius: scaling the cloud and the radius together gives the
+    same features (metre-sized offsets would otherwise be drowned by the first layer's bias)."""
+    import torch
+
+    from sixdtg.baselines.pointnet2 import SetAbstraction
+
+    torch.manual_seed(0)
+    xyz = torch.rand(2, 256, 3) * 0.3
+    a = SetAbstraction(32, 0.05, 16, 0, [16, 32])
+    b = SetAbstraction(32, 0.05 * 10, 16, 0, [16, 32])
+    b.load_state_dict(a.state_dict())
+    ca, fa = a(xyz)
+    cb, fb = b(xyz * 10)
+    assert torch.allclose(cb, ca * 10, atol=1e-5)
+    assert torch.allclose(fa, fb, atol=1e-4)
+    assert fa.std() > 0.1  # the geometry is not washed out

@@ -15,14 +15,14 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.benchmark.predictions import write_predictions
-from sixdtg.benchmark.scorer import _Context
+from sixdtg.benchmark.scorer import ScoringContext
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary
 
 NAME = "random"
 
 
-def stable_grasps(ctx: _Context, i: int) -> np.ndarray:
+def stable_grasps(ctx: ScoringContext, i: int) -> np.ndarray:
     """(S, 4, 4) T_cam_gripper: every scene-level grasp of triplet i's target object."""
     t = ctx.ds.table
     sc = ctx.scene(int(t["scene_index"][i]))
@@ -34,7 +34,7 @@ def predict(dataset, out, *, split: str = "test", seed: int = 0) -> Path:
     """Write the Random baseline's predictions for a split; returns the file."""
     ds = open_dataset(dataset)
     voc = vocabulary()
-    ctx = _Context(ds)
+    ctx = ScoringContext(ds)
     idx = ds.split_indices(split)
     order = idx[np.argsort(ds.table["scene_index"][idx], kind="stable")]  # read each scene shard once
     T, S = {}, {}

@@ -25,8 +25,10 @@ METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@1"
            "gt_coverage", "precision")
 
 
-class _Context:
-    """Per-shard caches of what scoring reads: scene objects and grasps, camera poses, task points."""
+class ScoringContext:
+    """Per-shard caches of what scoring reads: scene objects and grasps, camera poses, task points.
+
+    Public: the Random baseline and the figures read scene grasps and cameras through it too."""
 
     def __init__(self, ds: Dataset):
         self.ds = ds
@@ -77,7 +79,7 @@ def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
         return f["task_points/points"][()].astype(np.float64), f["task_points/mask"][()]
 
 
-def ground_truth_object_frame(ctx: _Context, i: int):
+def ground_truth_object_frame(ctx: ScoringContext, i: int):
     """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), T_obj_cam
     (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the task points
     are shared by all the views of the object (read once)."""
@@ -93,7 +95,7 @@ def ground_truth_object_frame(ctx: _Context, i: int):
     return gt, pts, T_ow @ ctx.camera(view)
 
 
-def ground_truth(ctx: _Context, i: int) -> tuple[np.ndarray, np.ndarray]:
+def ground_truth(ctx: ScoringContext, i: int) -> tuple[np.ndarray, np.ndarray]:
     """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
     gt, pts, T_oc = ground_truth_object_frame(ctx, i)
     T_co = np.linalg.inv(T_oc)
@@ -103,7 +105,7 @@ def ground_truth(ctx: _Context, i: int) -> tuple[np.ndarray, np.ndarray]:
 def _score_part(task) -> list:
     """Metrics of a run of triplets (module level: it runs in worker processes)."""
     path, index, transforms, scores = task
-    ctx = _Context(open_dataset(path))
+    ctx = ScoringContext(open_dataset(path))
     out = []
     for i, T, S in zip(index, transforms, scores):
         if len(T):
