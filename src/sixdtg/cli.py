@@ -370,7 +370,7 @@ def baseline():
 @click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
 @click.option("--seed", default=0, show_default=True)
 @click.option("--out", "out", type=click.Path(dir_okay=False), help="Predictions file [default: random-<split>.h5].")
-@click.option("--result", type=click.Path(dir_okay=False), help="Also write the score result JSON here.")
+@click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: next to the predictions, .json].")
 def baseline_random(dataset, split, seed, out, result):
     """Random (two-stage): ground-truth stable grasps of the target, each kept with probability 1 / n_tasks.
 
@@ -385,8 +385,9 @@ def baseline_random(dataset, split, seed, out, result):
     r = score(path, dataset)
     click.echo(f"predictions written to {path}")
     click.echo(format_table(r))
-    if result:
-        write_result(r, result)
+    result = result or path.with_suffix(".json")
+    write_result(r, result)
+    _print_leaderboard_rows(result)
 
 
 _DEFAULT_STEPS = {"ostg": 300, "cgn": 300, "two-stage": 300}
@@ -486,8 +487,19 @@ def _learned_command(name):
                + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
         (out / "run.json").write_text(json.dumps(run, indent=1) + "\n")
         click.echo(format_table(r))
+        _print_leaderboard_rows(out / f"result-{split}.json")
 
     return cmd
+
+
+def _print_leaderboard_rows(result_path) -> None:
+    """The leaderboard group of the result's dataset, with this run as a local row."""
+    from sixdtg.benchmark.leaderboard import load_entries, local_rows, render_markdown
+
+    local = local_rows([result_path])
+    same = [e for e in load_entries() if e["dataset"]["hash"] == local[0]["dataset"]["hash"]]
+    md = render_markdown(same + local)
+    click.echo("\n## " + md.split("\n## ", 1)[1])
 
 
 def _cuda_name() -> str:
