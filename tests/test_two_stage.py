@@ -57,3 +57,23 @@ def test_labels_find_every_ground_truth_grasp_among_the_stable_ones(small_datase
         it = ds[k]
         lab = labels_of(it["stable_grasps"], it["gt_grasps"])
         assert int(lab.sum()) == len(it["gt_grasps"]), it["id"]
+
+
+def test_argmax_rule_assigns_every_stable_grasp_to_exactly_one_task(item):
+    """Default prediction: each scored grasp goes to the category's task of highest probability, so the
+    kept sets of the category's tasks partition the candidates (as the Random baseline's draw does)."""
+    from sixdtg.baselines.common import collate
+    from sixdtg.baselines.two_stage import predict_one
+    from sixdtg.vocab import vocabulary
+
+    seed_everything(0)
+    model = TaskEvaluator(EvaluatorConfig.tiny()).eval()
+    voc = vocabulary()
+    cat = voc.categories[int(item["category_onehot"].argmax())]
+    kept = []
+    for t in voc.tasks_of(cat):
+        one = dict(item, task_onehot=torch.eye(len(voc.tasks))[voc.task_id(t)], id="x")
+        g, s = predict_one(model, collate([one]), 10**6, max_candidates=10**6)
+        kept.append({tuple(x) for x in g[:, :3, 3].tolist()})
+    everything = {tuple(x) for x in item["stable_grasps"][:, :3, 3].tolist()}
+    assert sum(len(k) for k in kept) == len(everything) == len(set().union(*kept))

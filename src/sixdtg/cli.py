@@ -418,7 +418,9 @@ def _predict_options(f):
     for opt in reversed([
         click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
         click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
-        click.option("--threshold", default=0.5, show_default=True, help="two-stage: keep grasps with probability >= this."),
+        click.option("--threshold", type=float, default=None,
+                     help="two-stage: keep grasps whose probability for the task is >= this [default: keep grasps whose "
+                          "most probable task of the category is the queried one]."),
         click.option("--max-candidates", default=512, show_default=True,
                      help="two-stage: score at most this many stable grasps per triplet (a seeded random subset)."),
         click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),

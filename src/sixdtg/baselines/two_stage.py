@@ -69,15 +69,20 @@ class TaskEvaluator(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(cfg.head + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
                                  nn.Linear(cfg.head, 1))
 
-    def forward(self, crop: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
-        """crop (G, K, 4), one-hots (C,), (T,) -> (G,) logits of 'task grasp'."""
+    def encode(self, crop: "torch.Tensor") -> "torch.Tensor":
+        """crop (G, K, 4) -> (G, head) codes (independent of the task, so shared by every task's query)."""
         xyz, f = crop[..., :3], crop[..., 3:].transpose(1, 2)
         for sa in self.encoder.sa:  # set abstraction levels, fine to coarse
             xyz, f = sa(xyz, f)
-        code = self.group_all(torch.cat([xyz.transpose(1, 2) / 0.1, f], 1)).max(dim=-1).values
-        g = len(crop)
-        x = torch.cat([code, category_onehot.expand(g, -1), task_onehot.expand(g, -1)], dim=1)
-        return self.mlp(x)[:, 0]
+        return self.group_all(torch.cat([xyz.transpose(1, 2) / 0.1, f], 1)).max(dim=-1).values
+
+    def classify(self, code: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
+        g = len(code)
+        return self.mlp(torch.cat([code, category_onehot.expand(g, -1), task_onehot.expand(g, -1)], dim=1))[:, 0]
+
+    def forward(self, crop: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
+        """crop (G, K, 4), one-hots (C,), (T,) -> (G,) logits of 'task grasp'."""
+        return self.classify(self.encode(crop), category_onehot, task_onehot)
 
 
 def labels_of(stable: "torch.Tensor", gt: "torch.Tensor") -> "torch.Tensor":
@@ -125,11 +130,18 @@ def losses(model: "TaskEvaluator", batch: dict, out=None, step: int = 0, n_grasp
 
 
 @torch.no_grad()
-def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float = 0.5, max_candidates: int = 512,
+def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float | None = None, max_candidates: int = 512,
                 chunk: int = 256, seed: int = 0):
-    """Score the target's ground-truth stable grasps of one triplet; keep those with probability >=
-    ``threshold``, the ``top_k`` most probable. Triplets with more than ``max_candidates`` stable grasps
-    are scored on a seeded random subset of that size."""
+    """Score the target's ground-truth stable grasps of one triplet and keep those assigned the queried task.
+
+    The evaluator is asked about every task of the object's category (one shared crop code per grasp); a
+    grasp is assigned the task of highest probability, as the Random baseline assigns a random one, and
+    kept when that is the queried task. With ``threshold`` set, a grasp is kept instead when the queried
+    task's probability is >= threshold. The ``top_k`` most probable are kept. Triplets with more than
+    ``max_candidates`` stable grasps are scored on a seeded random subset of that size.
+    """
+    from sixdtg.vocab import vocabulary
+
     it = _item(batch, 0)
     st = it["stable_grasps"]
     if len(st) > max_candidates:
@@ -137,8 +149,16 @@ def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: flo
         st = st[torch.randperm(len(st), generator=g)[:max_candidates].sort().values.to(st.device)]
     if len(st) == 0:
         return st, torch.zeros(0, device=st.device)
-    p = torch.cat([torch.sigmoid(model(crops(it["points"], st[i:i + chunk], model.cfg.crop), it["category_onehot"],
-                                       it["task_onehot"])) for i in range(0, len(st), chunk)])
-    keep = torch.nonzero(p >= threshold).flatten()
+    cat, task = it["category_onehot"], it["task_onehot"]
+    code = torch.cat([model.encode(crops(it["points"], st[i:i + chunk], model.cfg.crop)) for i in range(0, len(st), chunk)])
+    p = torch.sigmoid(model.classify(code, cat, task))
+    if threshold is not None:
+        keep = torch.nonzero(p >= threshold).flatten()
+    else:
+        voc = vocabulary()
+        tasks = [voc.task_id(t) for t in voc.tasks_of(voc.categories[int(cat.argmax())])]
+        eye = torch.eye(len(task), device=task.device)
+        best = torch.stack([model.classify(code, cat, eye[t]) for t in tasks]).argmax(0)
+        keep = torch.nonzero(torch.tensor(tasks, device=p.device)[best] == int(task.argmax())).flatten()
     keep = keep[p[keep].argsort(descending=True)[:top_k]]
     return st[keep], p[keep]
