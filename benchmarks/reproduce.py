@@ -43,7 +43,7 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
-def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str]) -> tuple[dict, dict, list[str]]:
+def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False) -> tuple[dict, dict, list[str]]:
     out = runs / f"{name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     if name == "random":
@@ -52,10 +52,15 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str]) -> tup
     else:
         cmd = ["sixdtg", "baseline", name, "--dataset", dataset, "--seed", str(seed), "--out-dir", str(out), "--no-progress",
                *extra]
-    t0 = time.perf_counter()
-    exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:]
-    subprocess.run(exe, check=True, stdout=open(out / "log.txt", "w"), stderr=subprocess.STDOUT)
-    wall = time.perf_counter() - t0
+    done = out / "wall.json"
+    if reuse and done.exists() and (out / "result-test.json").exists():  # a finished run of this command
+        wall = json.loads(done.read_text())["wall_seconds"]
+    else:
+        t0 = time.perf_counter()
+        exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:]
+        subprocess.run(exe, check=True, stdout=open(out / "log.txt", "w"), stderr=subprocess.STDOUT)
+        wall = time.perf_counter() - t0
+        done.write_text(json.dumps({"wall_seconds": wall}))
     result = json.loads((out / "result-test.json").read_text())
     info = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
     info["wall_seconds"] = wall
@@ -72,6 +77,7 @@ def main():
     ap.add_argument("--entries", type=Path, default=None)
     ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
     ap.add_argument("--note", default="", help="Appended to every entry's note.")
+    ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
     args = ap.parse_args()
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
@@ -82,7 +88,8 @@ def main():
         seeds = [int(s) for s in seeds.split(",")]
         results, infos, cmds = [], [], []
         for s in seeds:
-            r, info, cmd = run(name, s, args.dataset, args.runs / Path(args.dataset).name, shlex.split(args.extra))
+            r, info, cmd = run(name, s, args.dataset, args.runs / Path(args.dataset).name, shlex.split(args.extra),
+                               args.reuse)
             results.append(r)
             infos.append(info)
             cmds.append(cmd)
@@ -104,7 +111,7 @@ def main():
              "breakdowns": {"task": per_task}, "kind": "reproduced", "verification": "verified",
              "command": command, "seeds": seeds, "hardware": hw, "toolkit_version": __version__,
              "train_seconds": train_s, "predict_seconds": pred_s,
-             "wall_seconds": [round(i["wall_seconds"], 1) for i in infos],
+             "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
              "budget": ("no training" if name == "random" else
                         (infos[0]["train"] and f"{infos[0]['train']['steps']} steps, batch 4, 2048 points, Adam 1e-3")),
              "note": args.note}
