@@ -21,7 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sixdtg.benchmark import write_predictions
-from sixdtg.benchmark.scorer import _Context, ground_truth, score
+from sixdtg.benchmark.scorer import ScoringContext, ground_truth, score
 from sixdtg.dataset import open_dataset
 
 
@@ -32,7 +32,7 @@ def main():
     ap.add_argument("--grasps", type=int, default=100)
     args = ap.parse_args()
     ds = open_dataset(args.dataset)
-    ctx = _Context(ds)
+    ctx = ScoringContext(ds)
     idx = ds.split_indices("test")[: args.triplets]
     rng = np.random.default_rng(0)
     T, S, n_gt = [], [], []
