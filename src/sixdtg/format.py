@@ -186,3 +186,17 @@ PREDICTION_ARRAYS = (
 # --- leaderboard entries ---------------------------------------------------------------------------
 ENTRY_FORMAT = "sixdtg-leaderboard-entry"
 ENTRY_VERSION = 1
+
+# --- baseline checkpoints (torch.save of a dict; sixdtg.baselines.train) --------------------------
+CHECKPOINT_FORMAT = "sixdtg-checkpoint"
+CHECKPOINT_VERSION = 1
+"""Keys: format, format_version, method, state_dict, model_config, train_config, dataset_hash,
+loss_history, train_seconds."""
+
+# --- figures and pages (sixdtg.viz) ---------------------------------------------------------------
+FIGURE_FORMAT = "sixdtg-figure"
+"""PNG text chunks: ``sixdtg:format`` = "sixdtg-figure v1", ``sixdtg:figure`` (kind), ``sixdtg:camera``."""
+FIGURE_VERSION = 1
+PAGE_FORMAT = "sixdtg-page"
+"""HTML ``<meta name="sixdtg-format" content="sixdtg-page v1">`` in every generated page."""
+PAGE_VERSION = 1

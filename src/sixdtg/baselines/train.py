@@ -124,7 +124,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
             bar.update(1)
     seconds = time.perf_counter() - t0
     Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"format": "sixdtg-checkpoint", "format_version": 1, "method": m.name, "state_dict": model.state_dict(),
+    torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name, "state_dict": model.state_dict(),
                 "model_config": mcfg.to_dict(), "train_config": cfg.to_dict(), "dataset_hash": data.ds.content_hash,
                 "loss_history": hist, "train_seconds": seconds}, checkpoint)
     return {"method": m.name, "steps": cfg.steps, "seconds": seconds, "iterations_per_second": cfg.steps / max(seconds, 1e-9),
@@ -137,10 +137,11 @@ def load(checkpoint, dev="cpu", expect: str | None = None) -> tuple:
         ck = torch.load(checkpoint, map_location=dev, weights_only=True)
     except Exception as exc:  # torch raises several kinds on a file that is not a checkpoint
         raise InputError(f"{checkpoint}: not a sixdtg checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(ck, dict) or ck.get("format") != "sixdtg-checkpoint":
-        raise InputError(f"{checkpoint}: not a sixdtg checkpoint (field 'format' should be 'sixdtg-checkpoint')")
-    if ck.get("format_version") != 1:
-        raise InputError(f"{checkpoint}: checkpoint format_version {ck.get('format_version')!r}, this sixdtg reads 1")
+    if not isinstance(ck, dict) or ck.get("format") != fmt.CHECKPOINT_FORMAT:
+        raise InputError(f"{checkpoint}: not a sixdtg checkpoint (field 'format' should be '{fmt.CHECKPOINT_FORMAT}')")
+    if ck.get("format_version") != fmt.CHECKPOINT_VERSION:
+        raise InputError(f"{checkpoint}: checkpoint format_version {ck.get('format_version')!r}, "
+                         f"this sixdtg reads {fmt.CHECKPOINT_VERSION}")
     if expect is not None and ck.get("method") != expect:
         raise InputError(f"{checkpoint}: a checkpoint of {ck.get('method')!r}, expected {expect!r}")
     m = method(ck.get("method"))

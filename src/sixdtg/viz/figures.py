@@ -177,6 +177,7 @@ def _save(img, out, kind: str, camera: dict | None = None) -> Path:
     if out.parent and not out.parent.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
     info = PngInfo()
+    info.add_text("sixdtg:format", f"{fmt.FIGURE_FORMAT} v{fmt.FIGURE_VERSION}")
     info.add_text("sixdtg:figure", kind)
     if camera is not None:
         info.add_text("sixdtg:camera", json.dumps(camera))

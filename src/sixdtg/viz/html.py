@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg import gripper, store
 from sixdtg.errors import InputError
@@ -483,6 +484,8 @@ def render_html(data: dict) -> str:
 <html lang="en">
 <head>
 <meta charset="utf-8">
+<meta name="sixdtg-format" content="{fmt.PAGE_FORMAT} v{fmt.PAGE_VERSION}">
+<meta name="generator" content="sixdtg {__version__}">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>{title} - sixdtg</title>
 <style>{_CSS}</style>

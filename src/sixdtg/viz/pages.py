@@ -21,6 +21,8 @@ from pathlib import Path
 
 import click
 
+from sixdtg import __version__
+from sixdtg import format as fmt
 from sixdtg.benchmark.leaderboard import COLUMNS, NOT_COMPARABLE, check_entry, load_entries
 from sixdtg.errors import InputError
 
@@ -327,6 +329,8 @@ def render_leaderboard(entries_or_dir=None, *, title: str = "sixdtg leaderboard"
 <html lang="en">
 <head>
 <meta charset="utf-8">
+<meta name="sixdtg-format" content="{fmt.PAGE_FORMAT} v{fmt.PAGE_VERSION}">
+<meta name="generator" content="sixdtg {__version__}">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>{_e(title)}</title>
 <style>{_CSS}</style>
