@@ -3,24 +3,15 @@
 from __future__ import annotations
 
 import os
-import sys
 
 import click
 
 from sixdtg import __version__
-from sixdtg.errors import InputError, SixdtgError
+from sixdtg._click import ErrorGroup
+from sixdtg.errors import InputError
 
 
-class _Group(click.Group):
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except SixdtgError as exc:
-            click.echo(f"Error: {exc}", err=True)
-            sys.exit(2)
-
-
-@click.group(cls=_Group)
+@click.group(cls=ErrorGroup)
 @click.version_option(__version__, prog_name="sixdtg")
 def main():
     """sixdtg: build the 6DTG task-oriented grasp dataset and score methods on it."""

@@ -6,22 +6,10 @@ Thin click commands over :mod:`sixdtg.viz.figures`; registered in the main CLI w
 
 from __future__ import annotations
 
-import sys
 
 import click
 
-from sixdtg.errors import SixdtgError
-
-
-class _ShowGroup(click.Group):
-    """Turns a SixdtgError into one ``Error: ...`` line and exit status 2, like the main CLI."""
-
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except SixdtgError as exc:
-            click.echo(f"Error: {exc}", err=True)
-            sys.exit(2)
+from sixdtg._click import ErrorGroup
 
 
 _BACKENDS = click.Choice(["auto", "egl", "osmesa"])
@@ -41,7 +29,7 @@ def _backend(f):
                         help="Offscreen GL platform (auto: EGL, then OSMesa).")(f)
 
 
-@click.group("show", cls=_ShowGroup)
+@click.group("show", cls=ErrorGroup)
 def show():
     """Draw PNG figures: a scene, a view's point cloud, an object's task grasps, a submission's
     predictions against the ground truth, and a per-task bar chart of a score result."""
