@@ -381,7 +381,6 @@ def baseline_random(dataset, split, seed, out, result):
     _print_leaderboard_rows(result)
 
 
-_DEFAULT_STEPS = {"ostg": 300, "cgn": 300, "two-stage": 300}
 _METHOD_HELP = {
     "ostg": "OSTG (the paper's one-stage model): PointNet++, task-oriented point selection, task-guided grasp head.",
     "cgn": "Baseline 2, Contact-GraspNet-style one-stage: per-point grasps with task and object one-hots, no selection.",
@@ -423,7 +422,7 @@ def _predict_options(f):
 def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress):
     from sixdtg.baselines.train import TrainConfig, train
 
-    cfg = TrainConfig(method=name, steps=steps or _DEFAULT_STEPS[name], batch_size=batch_size, n_points=n_points, lr=lr,
+    cfg = TrainConfig(method=name, steps=steps or TrainConfig.steps, batch_size=batch_size, n_points=n_points, lr=lr,
                       seed=seed, device=device, tiny=tiny)
     st = train(dataset, checkpoint, cfg, progress=progress)
     click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s), "
@@ -491,8 +490,7 @@ def _print_leaderboard_rows(result_path) -> None:
 
     local = local_rows([result_path])
     same = [e for e in load_entries() if e["dataset"]["hash"] == local[0]["dataset"]["hash"]]
-    md = render_markdown(same + local)
-    click.echo("\n## " + md.split("\n## ", 1)[1])
+    click.echo("\n" + render_markdown(same + local, header=False))
 
 
 def _cuda_name() -> str:
