@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg import gripper, store
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
+from sixdtg.viz.pages import ERROR_HOOK, page_head
 from sixdtg.viz.figures import CUBE_COLOR, MATCHED_COLOR, TABLE_COLOR, TASK_COLORS, UNMATCHED_COLOR  # one palette
 
 MAX_TRIANGLES = 60000
@@ -439,14 +439,6 @@ def triplet_page(dataset, triplet_id, out, predictions=None, *, max_triangles: i
 
 # --- the HTML ------------------------------------------------------------------------------------
 
-ERROR_HOOK = """(function () {
-  var b = document.body;
-  function rec(m) { var e = b.getAttribute("data-errors"); b.setAttribute("data-errors", (e ? e + " | " : "") + String(m)); }
-  window.onerror = function (msg, src, line, col) { rec(msg + " (line " + line + ":" + col + ")"); };
-  window.addEventListener("unhandledrejection", function (ev) { rec("unhandled rejection: " + ev.reason); });
-  window.sixdtgError = rec;
-})();"""
-
 _CSS = """
 * { box-sizing: border-box; }
 html, body { margin: 0; height: 100%; font: 14px/1.4 system-ui, -apple-system, "Segoe UI", sans-serif; color: #222; }
@@ -479,18 +471,9 @@ def render_html(data: dict) -> str:
     e = html.escape
     info = "".join(f"<dt>{e(str(k))}</dt><dd>{e(str(v))}</dd>" for k, v in data.get("info", []))
     notes = "".join(f'<p class="note">{e(str(n))}</p>' for n in data.get("notes", []))
-    title = e(str(data.get("title", "sixdtg")))
-    return f"""<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="sixdtg-format" content="{fmt.PAGE_FORMAT} v{fmt.PAGE_VERSION}">
-<meta name="generator" content="sixdtg {__version__}">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{title} - sixdtg</title>
-<style>{_CSS}</style>
-</head>
-<body data-status="loading" data-errors="">
+    raw_title = str(data.get("title", "sixdtg"))
+    title = e(raw_title)
+    return page_head(f"{raw_title} - sixdtg", _CSS) + f"""<body data-status="loading" data-errors="">
 <script>{ERROR_HOOK}</script>
 <div id="app">
 <canvas id="view" aria-label="3-D view"></canvas>

@@ -312,6 +312,32 @@ svg .grid { stroke: #e4e4e4; stroke-width: 1; }
 """
 
 
+ERROR_HOOK = """(function () {
+  var b = document.body;
+  function rec(m) { var e = b.getAttribute("data-errors"); b.setAttribute("data-errors", (e ? e + " | " : "") + String(m)); }
+  window.onerror = function (msg, src, line, col) { rec(msg + " (line " + line + ":" + col + ")"); };
+  window.addEventListener("unhandledrejection", function (ev) { rec("unhandled rejection: " + ev.reason); });
+  window.sixdtgError = rec;
+})();"""
+"""Records uncaught errors in ``<body data-errors>``, where tests and users can read them."""
+
+
+def page_head(title: str, css: str) -> str:
+    """``<!DOCTYPE html>`` to ``</head>`` of every generated page, with its format version; ``title``
+    is escaped here."""
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="sixdtg-format" content="{fmt.PAGE_FORMAT} v{fmt.PAGE_VERSION}">
+<meta name="generator" content="sixdtg {__version__}">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{html.escape(title)}</title>
+<style>{css}</style>
+</head>
+"""
+
+
 def render_leaderboard(entries_or_dir=None, *, title: str = "sixdtg leaderboard") -> str:
     """The leaderboard page as a string (see :func:`leaderboard_page`)."""
     entries = _entries(entries_or_dir)
@@ -325,23 +351,8 @@ def render_leaderboard(entries_or_dir=None, *, title: str = "sixdtg leaderboard"
     sections = "\n".join(_group_section(i, k, es) for i, (k, es) in enumerate(groups))
     if not groups:
         sections = '<p class="meta">No entries.</p>'
-    return f"""<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="sixdtg-format" content="{fmt.PAGE_FORMAT} v{fmt.PAGE_VERSION}">
-<meta name="generator" content="sixdtg {__version__}">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{_e(title)}</title>
-<style>{_CSS}</style>
-</head>
-<body data-status="loading" data-errors="" data-groups="{len(groups)}" data-entries="{len(entries)}">
-<script>(function () {{
-  var b = document.body;
-  function rec(m) {{ var e = b.getAttribute("data-errors"); b.setAttribute("data-errors", (e ? e + " | " : "") + String(m)); }}
-  window.onerror = function (msg, src, line, col) {{ rec(msg + " (line " + line + ":" + col + ")"); }};
-  window.addEventListener("unhandledrejection", function (ev) {{ rec("unhandled rejection: " + ev.reason); }});
-}})();</script>
+    return page_head(title, _CSS) + f"""<body data-status="loading" data-errors="" data-groups="{len(groups)}" data-entries="{len(entries)}">
+<script>{ERROR_HOOK}</script>
 <h1>{_e(title)}</h1>
 <p class="meta">{len(entries)} entries in {len(groups)} group{"" if len(groups) == 1 else "s"}, one per dataset (content hash) and
 scorer version: numbers are comparable only inside a group. Kinds: <span class="badge kind-reference">reference</span>
