@@ -43,6 +43,11 @@ def _cpu() -> str:
     return platform.processor() or platform.machine()
 
 
+def _budget(train: dict) -> str:
+    c = train["config"]
+    return f"{c['steps']} steps, batch {c['batch_size']}, {c['n_points']} points, Adam {c['lr']:g}" + (", tiny" if c["tiny"] else "")
+
+
 def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False) -> tuple[dict, dict, list[str]]:
     out = runs / f"{name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
@@ -112,8 +117,7 @@ def main():
              "command": command, "seeds": seeds, "hardware": hw, "toolkit_version": __version__,
              "train_seconds": train_s, "predict_seconds": pred_s,
              "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
-             "budget": ("no training" if name == "random" else
-                        (infos[0]["train"] and f"{infos[0]['train']['steps']} steps, batch 4, 2048 points, Adam 1e-3")),
+             "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
              "note": args.note}
         check_entry(e)
         slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"

@@ -35,7 +35,7 @@ def _cgn_step(model, batch, step):
 
 
 def _two_stage_step(model, batch, step):
-    return two_stage.losses(model, batch, None, step)
+    return two_stage.losses(model, batch, step)
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name, "state_dict": model.state_dict(),
                 "model_config": mcfg.to_dict(), "train_config": cfg.to_dict(), "dataset_hash": data.ds.content_hash,
                 "loss_history": hist, "train_seconds": seconds}, checkpoint)
-    return {"method": m.name, "steps": cfg.steps, "seconds": seconds, "iterations_per_second": cfg.steps / max(seconds, 1e-9),
+    return {"method": m.name, "config": cfg.to_dict(), "steps": cfg.steps, "seconds": seconds, "iterations_per_second": cfg.steps / max(seconds, 1e-9),
             "first_loss": hist[0], "last_loss": hist[-1]}
 
 

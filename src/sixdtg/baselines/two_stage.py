@@ -121,7 +121,7 @@ def _item(batch: dict, b: int) -> dict:
             "category_onehot": batch["category_onehot"][b], "task_onehot": batch["task_onehot"][b]}
 
 
-def losses(model: "TaskEvaluator", batch: dict, out=None, step: int = 0, n_grasps: int = 32) -> dict:
+def losses(model: "TaskEvaluator", batch: dict, step: int = 0, n_grasps: int = 32) -> dict:
     """Mean evaluator BCE over the triplets of a batch (``n_grasps`` stable grasps each, half positives
     where possible, drawn with a generator seeded by the step)."""
     gen = torch.Generator().manual_seed(step)
