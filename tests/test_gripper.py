@@ -65,12 +65,39 @@ def test_graspnet_round_trip_and_frame():
     np.testing.assert_allclose(back["widths"], w)
     assert (back["object_ids"] == 3).all() and np.allclose(back["scores"], 0.7)
     R_gn = rows[:, 4:13].reshape(-1, 3, 3)
-    # GraspNet: x = approach (our z), y = closing (our x); translation is the grasp point
+    # GraspNet: x = approach (our z), y = closing (our x); the translation is 0.086 m along the
+    # approach (0.02 m ahead of the palm face), the fingertips depth = 0.0262 m ahead of it
     np.testing.assert_allclose(R_gn[:, :, 0], T[:, :3, 2], atol=1e-12)
     np.testing.assert_allclose(R_gn[:, :, 1], T[:, :3, 0], atol=1e-12)
-    np.testing.assert_allclose(rows[:, 13:16], gripper.to_grasp_point(T)[0], atol=1e-12)
+    np.testing.assert_allclose(rows[:, 13:16], (T @ np.array([0, 0, 0.086, 1.0]))[:, :3], atol=1e-12)
+    np.testing.assert_allclose(rows[:, 3], 0.0262)
+    tips = rows[:, 13:16] + rows[:, 3:4] * R_gn[:, :, 0]
+    np.testing.assert_allclose(tips, (T @ np.array([0, 0, gripper.FINGERTIP_Z, 1.0]))[:, :3], atol=1e-12)
     with pytest.raises(InputError, match=r"\(N, 17\)"):
         gripper.from_graspnet(np.zeros((3, 16)))
+
+
+def test_graspnet_constants_follow_the_two_grippers():
+    # graspnetAPI's palm box ends depth_base = 0.02 m behind the translation; the Panda's palm face is
+    # the top of its palm box, and the fingertips are where the depth ends
+    assert gripper.GRASPNET_TRANSLATION_Z == pytest.approx(gripper.PALM_BOUNDS[1, 2] + gripper.GRASPNET_DEPTH_BASE, abs=1e-12)
+    assert gripper.GRASPNET_TRANSLATION_Z + gripper.GRASPNET_DEPTH == pytest.approx(gripper.FINGERTIP_Z, abs=1e-12)
+
+
+def test_from_graspnet_keeps_the_fingertips_of_other_depths():
+    T = random_grasps(8, 6)
+    rows = gripper.to_graspnet(T, 0.08)
+    a = T[:, :3, 2]
+    for depth in (0.01, 0.02, 0.04):
+        r = rows.copy()
+        r[:, 3] = depth
+        got = gripper.from_graspnet(r)["transforms"]
+        np.testing.assert_allclose(got[:, :3, :3], T[:, :3, :3], atol=1e-12)
+        # the grasp point moves by (depth - 0.0262) along the approach; the fingertips stay at t + depth a
+        shift = gripper.to_grasp_point(got)[0] - gripper.to_grasp_point(T)[0]
+        np.testing.assert_allclose(shift, (depth - 0.0262) * a, atol=1e-12)
+        tips = (got @ np.array([0, 0, gripper.FINGERTIP_Z, 1.0]))[:, :3]
+        np.testing.assert_allclose(tips, r[:, 13:16] + depth * a, atol=1e-12)
 
 
 def test_flip_is_an_involution_and_keeps_grasp_point():

@@ -32,6 +32,13 @@ PREGRASP_MARGIN = 0.01
 """Object-level checks open the gripper to the contact width plus this margin (m) on each side."""
 GRASPNET_HEIGHT = 0.02
 """GraspNet-1Billion's default finger height (m), written into converted rows."""
+GRASPNET_DEPTH_BASE = 0.02
+"""graspnetAPI's ``depth_base`` (m): its palm (bottom) box ends this far behind the translation."""
+GRASPNET_TRANSLATION_Z = 0.086
+"""z (m) in our gripper frame of the point a GraspNet-1Billion translation denotes: the palm face
+(z = 0.066, top of ``PALM_BOUNDS``) plus ``GRASPNET_DEPTH_BASE``. Not our grasp point (0.1034)."""
+GRASPNET_DEPTH = 0.0262
+"""GraspNet depth (m) written by :func:`to_graspnet`: fingertip (0.1122) - ``GRASPNET_TRANSLATION_Z``."""
 
 CONTROL_POINTS = np.array(
     [
@@ -163,16 +170,28 @@ def to_contact(T, width) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return p - 0.5 * w * b, a, b
 
 
-# GraspNet-1Billion: x = approach, y = closing, z = x cross y; translation at the grasp centre, with the
-# fingertips ``depth`` ahead of it. R_ours = R_gn @ _GN_TO_OURS.
+# GraspNet-1Billion: x = approach, y = closing, z = x cross y. R_ours = R_gn @ _GN_TO_OURS.
+# graspnetAPI's gripper (eval_utils.collision_detection, utils.plot_gripper_pro_max), in its frame with
+# the translation t at the origin: fingers x in [-depth_base, depth], |y| in [w/2, w/2 + finger_width];
+# the palm ("bottom") x in [-(depth_base + finger_width), -depth_base]; depth_base = 0.02. Its palm
+# therefore stays 0.02 m behind t whatever the depth, and its fingertips are ``depth`` ahead of t.
+# Putting t at z = 0.086 with depth 0.0262 puts both where the Panda's are (palm face 0.066, fingertips
+# 0.1122). Putting t at our grasp point (depth 0.0088) kept the fingertips but drew GraspNet's palm at
+# z = 0.073-0.083, inside the space between the real fingers, so GraspNet's collision check flagged
+# about half of ACRONYM's successful mug grasps.
 _GN_TO_OURS = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def to_graspnet(T, width, score=None, object_id=-1) -> np.ndarray:
-    """GraspNet-1Billion rows (N, 17): [score, width, height, depth, R (9, row-major), t (3), object_id].
+    """GraspNet-1Billion rows (N, 17) float64: [score, width, height, depth, R (9, row-major), t (3), object_id].
 
-    The translation is our grasp point and ``depth`` = fingertip - pad centre (0.0088 m), so the
-    fingertips coincide in both conventions.
+    T (N,4,4) grasps in our convention; width scalar or (N,) (m), the opening GraspNet's fingers are
+    drawn at (pass 0.08, ACRONYM's constant opening, for ACRONYM grasps: a contact width puts its
+    finger boxes on the contacts); score scalar or (N,) (default 1.0); object_id scalar or (N,).
+
+    The translation is the point ``GRASPNET_TRANSLATION_Z`` = 0.086 m along our approach (0.02 m ahead
+    of the palm face), **not** our grasp point (0.1034 m), and ``depth`` is ``GRASPNET_DEPTH`` =
+    0.0262 m, so that both GraspNet's palm box and its fingertips sit on the Panda's.
     """
     T, _ = _as_stack(T)
     n = len(T)
@@ -180,17 +199,25 @@ def to_graspnet(T, width, score=None, object_id=-1) -> np.ndarray:
     rows[:, 0] = 1.0 if score is None else np.broadcast_to(np.asarray(score, dtype=np.float64), (n,))
     rows[:, 1] = np.broadcast_to(np.asarray(width, dtype=np.float64), (n,))
     rows[:, 2] = GRASPNET_HEIGHT
-    rows[:, 3] = FINGERTIP_Z - GRIPPER_DEPTH
+    rows[:, 3] = GRASPNET_DEPTH
     R_gn = T[:, :3, :3] @ _GN_TO_OURS.T
     rows[:, 4:13] = R_gn.reshape(n, 9)
-    p, _, _ = to_grasp_point(T)
-    rows[:, 13:16] = p
+    rows[:, 13:16] = T[:, :3, 3] + GRASPNET_TRANSLATION_Z * T[:, :3, 2]
     rows[:, 16] = np.broadcast_to(np.asarray(object_id, dtype=np.float64), (n,))
     return rows
 
 
 def from_graspnet(rows) -> dict[str, np.ndarray]:
-    """Parse GraspNet-1Billion rows (N, 17) into ``transforms`` (N,4,4), ``widths``, ``scores``, ``object_ids``."""
+    """Parse GraspNet-1Billion rows (N, 17) into ``transforms`` (N,4,4), ``widths``, ``scores``, ``object_ids``.
+
+    The Panda's fingertips (z = 0.1122) go where the row puts GraspNet's, ``depth`` ahead of the
+    translation t: the origin is ``t + (depth - 0.1122) a``. For rows written by :func:`to_graspnet`
+    (depth 0.0262) this is the exact inverse, palm included. Rows from a GraspNet-trained model carry
+    other depths (GraspNet-1Billion labels use 0.01-0.04 m): the Panda cannot lengthen its fingers, so
+    its grasp point, ``t + (depth - 0.0088) a``, is shifted by ``(depth - 0.0262)`` along the approach
+    a from the 0.0262 placement ``t + 0.0174 a``, and its palm moves by the same amount (forward of
+    GraspNet's palm box for deeper grasps).
+    """
     rows = np.asarray(rows, dtype=np.float64)
     if rows.ndim != 2 or rows.shape[1] != 17:
         raise InputError(f"GraspNet rows have shape {rows.shape}, expected (N, 17)")
