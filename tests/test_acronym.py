@@ -179,6 +179,7 @@ def test_whole_folder_counts(agd_library):
         assert {t: found[t] + unmatched[t] for t in expected} == expected, acr_cat
         assert not any("duplicate_task_grasps" in o.metadata for o in objects)
     assert report["ignored_sets"] == {"bottle": {"good_grasp": 0}}
+    assert report["without_task_sets"] == {}  # every AGD object file has good_* sets
     for o in objects:
         assert o.metadata["split"] in ("train", "test", "unknown")
         assert is_rigid(o.grasps).all()
@@ -495,3 +496,21 @@ def test_unparsed_name_needs_a_category(tmp_path):
         load_acronym_file(path, mesh_root=tmp_path)
     obj = load_acronym_file(path, mesh_root=tmp_path, category="bowl")
     assert obj.category == "bowl" and obj.metadata["scale"] == 0.25 and "split" not in obj.metadata
+
+
+def test_plain_acronym_files_are_counted_as_without_task_sets(tmp_path):
+    """A plain ACRONYM file (no good_* sets) loads as stable grasps only, and the report counts it."""
+    root = tmp_path / "data"
+    (root / "meshes" / "Mug").mkdir(parents=True)
+    trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(root / "meshes" / "Mug" / "box.obj")
+    T, success, _ = _synthetic(20)
+    write_acronym_file(root / "grasps" / "Mug_plain_1.0.h5", mesh_file="meshes/Mug/box.obj", scale=1.0,
+                       transforms=T, success=success)
+    rows = np.flatnonzero(success)
+    write_acronym_file(root / "grasps" / "Mug_agd_1.0.h5", mesh_file="meshes/Mug/box.obj", scale=1.0,
+                       transforms=T, success=success, extra={"grasps/good_grasp": T[rows[:2]]})
+    objs, rep = load_acronym_dir(root)
+    by_id = {o.asset_id: o for o in objs}
+    assert by_id["Mug_plain_1.0"].task_sets == {} and len(by_id["Mug_plain_1.0"].grasps) == len(rows)
+    assert len(by_id["Mug_agd_1.0"].task_sets["grasp"]) == 2
+    assert rep["without_task_sets"] == {"mug": 1} and rep["task_grasps"] == {"mug": {"grasp": 2}}

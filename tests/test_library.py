@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 
 import h5py
 import numpy as np
@@ -7,7 +8,8 @@ import pytest
 from click.testing import CliRunner
 
 from sixdtg import gripper
-from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library, read_asset
+from sixdtg.assets.acronym import write_acronym_file
+from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library, read_asset, summarize
 from sixdtg.cli import main
 from sixdtg.errors import ConfigError, FormatVersionError, InputError
 from sixdtg.vocab import vocabulary
@@ -125,8 +127,77 @@ def test_cli_assets_build_and_info(tmp_path, agd_root):
     assert "hat" in r.output and "wear 851" in r.output
     r = CliRunner().invoke(main, ["assets", "info", str(tmp_path / "l")])
     assert r.exit_code == 0 and "objects: 7" in r.output and "grasp 129" in r.output
+    # AGD's Table is not a 6DTG category: printed, not only listed in the manifest
+    table = next(p.name for p in (agd_root / "grasps").glob("Table_*.h5"))
+    assert "skipped 1 file (not in the library):" in r.output
+    assert f"  {table}: category 'Table' is not a 6DTG category" in r.output
+    # a few hat successes have no contacts: counted, with the reason
+    n = AssetLibrary(tmp_path / "l").summary()["n_no_contacts"]
+    assert 0 < n < 100 and f"stable grasps without contacts or width: {n} of " in r.output
+    assert "no task labels" not in r.output
     r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "Error: --source acronym needs PATH" in r.output
+
+
+def test_summary_counts_grasps_without_contacts(agd_small):
+    out, _, manifest = agd_small
+    lib = AssetLibrary(out)
+    s = lib.summary()
+    expected = {}
+    for aid in lib.ids():
+        a = lib[aid]
+        nan = ~np.isfinite(a.width)
+        # the NaN widths are exactly the grasps whose pad rays miss the mesh (full opening for AGD)
+        _, valid = gripper.contacts(a.grasps, a.mesh)
+        np.testing.assert_array_equal(nan, ~valid)
+        assert np.isnan(a.contacts[nan]).all()
+        expected[a.category] = expected.get(a.category, 0) + int(nan.sum())
+    assert s["no_contacts"] == expected and s["n_no_contacts"] == sum(expected.values())
+    assert expected["scissors"] > 0  # thin blades: AGD scissors grasps often miss the pad line
+    assert s["unlabelled"] == {} and s["source"] == "acronym"
+    # from the manifest alone the count is unknown, not 0
+    assert summarize(manifest)["n_no_contacts"] is None
+
+
+@pytest.fixture()
+def plain_acronym(agd_root, tmp_path):
+    """An ACRONYM folder without task sets: one real AGD mug written as a plain ACRONYM file (its
+    successes in the mesh frame, no good_* sets), a Table and a category outside 6DTG."""
+    src = next(p for p in sorted((agd_root / "grasps").glob("Mug_*.h5")))
+    with h5py.File(src, "r") as f:
+        T = f["grasps/transforms_adjust"][()]
+        success = f["grasps/qualities/flex/object_in_gripper"][()]
+        rel = f["object/file"][()].decode()
+        scale = float(src.stem.rsplit("_", 1)[1])
+    root = tmp_path / "plain"
+    (root / rel).parent.mkdir(parents=True)
+    shutil.copyfile(agd_root / rel, root / rel)
+    write_acronym_file(root / "grasps" / src.name, mesh_file=rel, scale=scale, transforms=T, success=success)
+    for name in ("Table_t1_0.01.h5", "Chair_c1_0.01.h5"):
+        write_acronym_file(root / "grasps" / name, mesh_file=rel, scale=scale, transforms=T[:4], success=success[:4])
+    return root, src
+
+
+def test_cli_plain_acronym_without_task_sets(plain_acronym, tmp_path):
+    root, src = plain_acronym
+    out = tmp_path / "lib"
+    r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    a = AssetLibrary(out)[src.stem]
+    assert not a.task_mask.any() and a.metadata["label_origin"] == "none"
+    n_nan = int((~np.isfinite(a.width)).sum())
+    assert 0 < n_nan < len(a.grasps)
+    for res in (r, CliRunner().invoke(main, ["assets", "info", str(out)])):
+        assert res.exit_code == 0, res.output
+        row = next(line for line in res.output.splitlines() if line.startswith("mug "))
+        assert row.endswith("no task labels (no good_* sets)") and "grasp 0" not in res.output, res.output
+        assert "1 object has no task labels (no good_* sets): stable grasps only." in res.output
+        pct = 100 * n_nan / len(a.grasps)
+        assert f"stable grasps without contacts or width: {n_nan} of {len(a.grasps)} ({pct:.1f}%; mug {n_nan})" in res.output
+        assert "why: the line joining the two finger-pad centres (z = 0.1034 m) misses the object" in res.output
+        assert "skipped 2 files (not in the library):" in res.output
+        assert "  Chair_c1_0.01.h5: category 'Chair' is not a 6DTG category" in res.output
+        assert "  Table_t1_0.01.h5: category 'Table' is not a 6DTG category" in res.output
 
 
 def test_missing_optional_dependency_names_the_extra():

@@ -675,7 +675,9 @@ def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjus
     ``train``/``test``/``unknown``. The report holds ``n_files``, ``n_loaded``, ``skipped``
     (``[{"file", "reason"}]``: unknown categories such as the Table, bad names, failed files),
     ``filtered`` (files of unrequested categories), ``objects_per_category``,
-    ``task_grasps``/``unmatched_task_grasps`` (category -> task -> count), ``ignored_sets``
+    ``task_grasps``/``unmatched_task_grasps`` (category -> task -> count), ``without_task_sets``
+    (category -> objects whose file has no mapped ``good_*`` set: plain ACRONYM files, stable grasps
+    only), ``ignored_sets``
     (category -> set -> rows), ``splits`` (counts), ``split_conflicts`` and ``seconds``.
     """
     if on_error not in ("raise", "skip"):
@@ -728,9 +730,12 @@ def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjus
     task_grasps: dict[str, dict[str, int]] = {}
     unmatched: dict[str, dict[str, int]] = {}
     ignored: dict[str, dict[str, int]] = {}
+    without: dict[str, int] = {}
     splits = {"train": 0, "test": 0, "unknown": 0}
     for o in objects:
         per_cat[o.category] = per_cat.get(o.category, 0) + 1
+        if not o.task_sets:
+            without[o.category] = without.get(o.category, 0) + 1
         tg = task_grasps.setdefault(o.category, {})
         um = unmatched.setdefault(o.category, {})
         for t, idx in o.task_sets.items():
@@ -751,6 +756,7 @@ def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjus
         "objects_per_category": per_cat,
         "task_grasps": task_grasps,
         "unmatched_task_grasps": unmatched,
+        "without_task_sets": without,
         "ignored_sets": ignored,
         "splits": splits,
         "split_conflicts": [c for c in conflicts if c["asset_id"] in loaded],

@@ -417,21 +417,56 @@ class AssetLibrary:
         return read_asset(self.path / self.entry(asset_id)["file"])
 
     def summary(self) -> dict:
-        return summarize(self.manifest)
+        """:func:`summarize` of the manifest, with the grasps without contacts counted from the object files."""
+        return summarize(self.manifest, self.path)
 
 
-def summarize(manifest: dict) -> dict:
-    """Objects per category and grasps per (category, task) from a manifest."""
+NO_CONTACTS_REASON = (
+    "the line joining the two finger-pad centres (z = 0.1034 m) misses the object, which the grasp holds "
+    "between the fingers but deeper (nearer the palm) or beside that line"
+)
+"""Why a stable grasp can have no contacts (and so a NaN width): see ``docs/assets.md``."""
+
+
+def summarize(manifest: dict, root=None) -> dict:
+    """Counts of a library from its manifest (and, with ``root``, from its object files).
+
+    Returns ``objects``, ``grasps`` (category -> count), ``task_grasps`` ("category/task" -> count),
+    ``n_objects``, ``n_grasps``, ``n_task_grasps``; ``source``; ``unlabelled`` (category -> objects
+    whose ``label_origin`` is ``"none"``: no task sets, part labels or affordance file, so stable grasps
+    only); ``skipped`` (the build report's ``[{"file", "reason"}]``, files left out of the library).
+    With ``root``, the library folder, also ``no_contacts`` (category -> stable grasps whose finger-pad
+    rays miss the object, so that they have no contacts and a NaN width; see
+    :data:`NO_CONTACTS_REASON`) and ``n_no_contacts``; without it these are None.
+    """
     objs = manifest["objects"]
     per_cat = Counter(o["category"] for o in objs)
     grasps = Counter()
     tasks = Counter()
+    unlabelled = Counter()
     for o in objs:
         grasps[o["category"]] += o["n_grasps"]
         for t, n in o["tasks"].items():
             tasks[(o["category"], t)] += n
+        if o.get("label_origin") == "none":
+            unlabelled[o["category"]] += 1
+    no_contacts = None
+    if root is not None:
+        no_contacts = Counter()
+        for o in objs:
+            path = Path(root) / o["file"]
+            try:
+                with h5py.File(path, "r") as f:
+                    width = f["grasps/width"][()]
+            except (OSError, KeyError) as exc:
+                raise InputError(f"{path}: cannot read /grasps/width ({exc}); rebuild the library") from None
+            no_contacts[o["category"]] += int(np.count_nonzero(~np.isfinite(width)))
     return {"objects": dict(per_cat), "grasps": dict(grasps), "task_grasps": {f"{c}/{t}": n for (c, t), n in sorted(tasks.items())},
-            "n_objects": len(objs), "n_grasps": sum(grasps.values()), "n_task_grasps": sum(tasks.values())}
+            "n_objects": len(objs), "n_grasps": sum(grasps.values()), "n_task_grasps": sum(tasks.values()),
+            "source": manifest.get("source"), "unlabelled": dict(unlabelled),
+            "skipped": list(manifest.get("report", {}).get("skipped", [])),
+            "no_contacts": None if no_contacts is None else dict(no_contacts),
+            "n_no_contacts": None if no_contacts is None else sum(no_contacts.values())}
 
 
 def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, seed: int = 0,
