@@ -23,17 +23,42 @@ def assets():
 
 
 def _print_summary(summary: dict, echo=click.echo):
+    """The summary of :func:`sixdtg.assets.library.summarize`: per-category counts, then the notes."""
+    from sixdtg.assets.library import NO_CONTACTS_REASON
     from sixdtg.vocab import vocabulary
 
     voc = vocabulary()
+    no_labels = "no task labels" + (" (no good_* sets)" if summary.get("source") == "acronym" else "")
+    unlabelled = summary.get("unlabelled", {})
     echo(f"objects: {summary['n_objects']}   stable grasps: {summary['n_grasps']}   task grasps: {summary['n_task_grasps']}")
     width = max(len(c) for c in voc.categories)
     echo(f"{'category':<{width}}  objects  grasps  task grasps")
     for c in voc.categories:
         if c not in summary["objects"]:
             continue
-        parts = ", ".join(f"{t} {summary['task_grasps'].get(f'{c}/{t}', 0)}" for t in voc.tasks_of(c))
-        echo(f"{c:<{width}}  {summary['objects'][c]:>7}  {summary['grasps'].get(c, 0):>6}  {parts}")
+        n_obj, n_un = summary["objects"][c], unlabelled.get(c, 0)
+        if n_un == n_obj:
+            parts = no_labels
+        else:
+            parts = ", ".join(f"{t} {summary['task_grasps'].get(f'{c}/{t}', 0)}" for t in voc.tasks_of(c))
+            if n_un:
+                parts += f"   ({n_un} of {n_obj} objects: {no_labels})"
+        echo(f"{c:<{width}}  {n_obj:>7}  {summary['grasps'].get(c, 0):>6}  {parts}")
+    n_un = sum(unlabelled.values())
+    if n_un:
+        echo(f"{n_un} object{' has' if n_un == 1 else 's have'} {no_labels}: stable grasps only.")
+    n_none = summary.get("n_no_contacts")
+    if n_none:
+        per = ", ".join(f"{c} {n}" for c, n in summary["no_contacts"].items() if n)
+        echo(f"stable grasps without contacts or width: {n_none} of {summary['n_grasps']} "
+             f"({100 * n_none / summary['n_grasps']:.1f}%; {per})")
+        echo(f"  why: {NO_CONTACTS_REASON}.")
+        echo("  They stay stable grasps, with a NaN width, and add no task-oriented points.")
+    skipped = summary.get("skipped") or []
+    if skipped:
+        echo(f"skipped {len(skipped)} file{'s' if len(skipped) != 1 else ''} (not in the library):")
+        for s in skipped:
+            echo(f"  {s['file']}: {s['reason']}")
 
 
 @assets.command("build")
@@ -68,7 +93,7 @@ def assets_build(source, path, out, per_category, categories, seed, workers, aff
                            seed=seed, affordance_dir=affordance_dir, verification=verification)
     manifest = build_library(out, cfg, workers=workers, progress=progress)
     click.echo(f"asset library written to {out}")
-    _print_summary(summarize(manifest))
+    _print_summary(summarize(manifest, out))
 
 
 @assets.command("info")
