@@ -1,47 +1,58 @@
-"""The Random baseline: reproducible, valid predictions, scores between the extremes."""
+"""The Random baseline (paper, two-stage track): reproducible, one uniform label per candidate, and a
+task precision at its stated expectation."""
 
 import numpy as np
 from click.testing import CliRunner
 
 from sixdtg.baselines.random_baseline import predict, stable_grasps
-from sixdtg.benchmark.predictions import read_predictions
-from sixdtg.benchmark.scorer import ScoringContext, ground_truth, score
+from sixdtg.benchmark.scorer import ScoringContext, score
+from sixdtg.benchmark.two_stage_track import random_expectation, read_two_stage
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
+from sixdtg.scenes import scene_grasps
 from sixdtg.vocab import vocabulary
 
 
-def test_random_baseline_is_reproducible_valid_and_in_between(small_dataset, tmp_path):
+def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_dataset, tmp_path):
     a = predict(small_dataset, tmp_path / "a.h5", seed=0)
     b = predict(small_dataset, tmp_path / "b.h5", seed=0)
     c = predict(small_dataset, tmp_path / "c.h5", seed=1)
-    pa, pb, pc = read_predictions(a), read_predictions(b), read_predictions(c)
-    np.testing.assert_array_equal(pa.transforms, pb.transforms)
-    assert pa.transforms.shape != pc.transforms.shape or not np.array_equal(pa.transforms, pc.transforms)
+    pa, pb, pc = read_two_stage(a), read_two_stage(b), read_two_stage(c)
+    np.testing.assert_array_equal(pa.labels, pb.labels)
+    assert not np.array_equal(pa.labels, pc.labels)
     ds = open_dataset(small_dataset)
     ctx = ScoringContext(ds)
-    voc = vocabulary()
-    kept = total = 0
+    n = len(vocabulary().tasks)
+    # one label per candidate (the target's scene-level grasps), drawn from all the tasks, never none
     for j, tid in enumerate(pa.triplet_ids):
-        i = ds.index_of(tid)
-        stable = stable_grasps(ctx, i)
-        gt, _ = ground_truth(ctx, i)
-        assert len(stable) >= len(gt)
-        mine = pa.transforms[pa.of(j)]
-        # every kept grasp is one of the target's stable grasps
-        d = np.abs(mine[:, None] - stable[None]).reshape(len(mine), len(stable), -1).max(-1) if len(mine) else np.zeros((0, 1))
-        assert (d.min(1) < 1e-5).all() if len(mine) else True
-        kept += len(mine)
-        total += len(stable) / len(voc.tasks_of(voc.categories[int(ds.table["category"][i])]))
-    assert 0.7 < kept / total < 1.3  # about 1 / n_tasks of the stable grasps
-    r = score(a, ds, bootstrap=0)
-    prec = r["metrics"]["precision"]["mean"]
-    assert 0.05 < prec < 0.95
+        assert pa.of(j).stop - pa.of(j).start == len(stable_grasps(ctx, ds.index_of(tid)))
+    assert pa.labels.min() >= 0 and pa.labels.max() < n
+    share = np.bincount(pa.labels, minlength=n) / len(pa.labels)
+    assert np.abs(share - 1 / n).max() < 0.03
+    # the expectation, counted independently from the scene store: mean number of true tasks / n
+    tasks = 0
+    pairs = 0
+    for i in ds.split_indices("test"):
+        g = scene_grasps(ds.path, int(ds.table["scene_index"][i]), ds.scene_cfg.scenes_per_shard)
+        m = g["task_mask"][g["object"] == ds.table["object"][i]]
+        tasks += sum(bin(int(x)).count("1") for x in m)
+        pairs += len(m)
+    exp = random_expectation(ds, "test")
+    assert abs(exp["precision"] - tasks / pairs / n) < 1e-12
+    r = score(a, ds, bootstrap=200)
+    prec = r["metrics"]["task_precision"]["mean"]
+    assert abs(prec - exp["precision"]) < 0.03  # the issue's bar: within 3 points of the expectation
+    lo, hi = r["metrics"]["task_precision"]["ci95"]
+    assert lo <= prec <= hi
+    assert r["random_expectation"]["task_precision"] == exp["precision"]
+    # Random never says none, so accuracy equals precision
+    assert r["metrics"]["task_accuracy"]["mean"] == prec
 
 
 def test_cli_baseline_random(small_dataset, tmp_path):
     r = CliRunner().invoke(main, ["baseline", "random", "--dataset", str(small_dataset), "--out", str(tmp_path / "r.h5"),
                                   "--result", str(tmp_path / "r.json")])
     assert r.exit_code == 0, r.output
-    assert "random (seed 0)" in r.output and "precision" in r.output
+    assert "random (seed 0)" in r.output and "task_precision" in r.output and "Random expects" in r.output
+    assert "## Two-stage track" in r.output and "One-stage track" not in r.output.split("## Two-stage track")[1][:200]
     assert (tmp_path / "r.json").is_file()

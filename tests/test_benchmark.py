@@ -34,7 +34,7 @@ def truth(ds):
 
 
 def _write(path, ds, ids, T, S, **kw):
-    args = dict(dataset_hash=ds.content_hash, split="test", method="t")
+    args = dict(dataset_hash=ds.benchmark_hash, split="test", method="t")
     args.update(kw)
     return write_predictions(path, triplet_ids=ids, transforms=T, scores=S, **args)
 
@@ -113,7 +113,22 @@ def test_other_task_ground_truth_scores_lower(tmp_path, ds, truth):
 
 def test_empty_submission_scores_zero(tmp_path, ds, truth):
     r = _score(tmp_path, ds, truth, lambda g: (np.zeros((0, 4, 4)), np.zeros(0)), "e.h5")
-    assert all(v["mean"] == 0.0 for v in r["metrics"].values())
+    # precision is not defined without predictions (None), every other metric is 0
+    assert r["metrics"]["precision"]["mean"] is None and r["metrics"]["strict_precision"]["mean"] is None
+    assert all(v["mean"] == 0.0 for k, v in r["metrics"].items() if not k.endswith("precision"))
+    assert r["grasps_per_triplet"] == {"mean": 0.0, "max": 0}
+
+
+def test_strict_tolerance_separates_what_the_loose_one_cannot(tmp_path, ds, truth):
+    one = [(t, g[:1], p) for t, g, p in truth]
+    r = _score(tmp_path, ds, one, lambda g: (_perturb(g, 0.02, 20.0), np.ones(1)), "s.h5")
+    m = r["metrics"]
+    assert m["success_rate@1"]["mean"] == 1.0 and m["precision"]["mean"] == 1.0
+    # 2 cm / 20 deg from its only ground-truth grasp: outside 1.5 cm / 15 deg (unless another grasp is near)
+    assert m["strict_success_rate@1"]["mean"] < 0.5 and m["strict_precision"]["mean"] < 0.5
+    r = _score(tmp_path, ds, one, lambda g: (_perturb(g, 0.014, 14.0), np.ones(1)), "s2.h5")
+    assert r["metrics"]["strict_success_rate@1"]["mean"] == 1.0
+    assert r["tolerances"]["strict"] == {"distance_m": 0.015, "angle_deg": pytest.approx(15.0)}
 
 
 def test_order_does_not_matter(tmp_path, ds, truth):
@@ -134,6 +149,38 @@ def test_order_does_not_matter(tmp_path, ds, truth):
 
     b = _score(tmp_path, ds, shuffled, make2, "o2.h5")
     assert a["metrics"] == b["metrics"]
+
+
+def test_fast_match_and_box_equal_the_dense_references(truth):
+    """The KD-tree paths (metrics.matched, closing_region_hits) against the dense (n, m) references, at
+    both tolerances, on real triplets with predictions near and far, and on poses at the thresholds."""
+    rng = np.random.default_rng(5)
+    for tid, g, pts in truth:
+        pred = np.concatenate([_perturb(g[:40], 0.012, 12.0), _perturb(g[:40], 0.028, 28.0), _perturb(g[:40], 0.06, 5.0)])
+        pred = pred[rng.permutation(len(pred))]
+        fast = M.matched(pred, g)
+        for p, (d, a) in M.TOLERANCES.items():
+            np.testing.assert_array_equal(fast[p], M.match_matrix(pred, g, d, a).any(1))
+        np.testing.assert_array_equal(M.closing_region_hits(pred, pts), M.closing_region_hits_dense(pred, pts))
+        assert fast[""].any() and (fast["strict_"] <= fast[""]).all()
+    g = truth[0][1][:1]
+    for dist, deg, want in ((0.03 - 1e-7, 30.0 - 1e-5, True), (0.031, 0.0, False), (0.0, 31.0, False)):
+        assert M.matched(_perturb(g, dist, deg), g)[""][0] == want
+        assert M.matched(gripper.flip(_perturb(g, dist, deg)), g)[""][0] == want
+
+
+def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, truth):
+    from sixdtg.benchmark.scorer import _parts
+
+    for n in (2, 3, 40, 926, 7000):
+        parts = _parts(np.arange(n), np.full(n, 101.0), 2)
+        assert len(parts) == min(4, n) and sum(len(p) for p in parts) == n
+        assert max(len(p) for p in parts) - min(len(p) for p in parts) <= 1
+    assert len(_parts(np.arange(10), np.r_[np.full(9, 1.0), 50.0], 2)) == 1  # one triplet has predictions
+    # one worker and two workers give the same result
+    ids = [t[0] for t in truth]
+    p = _write(tmp_path / "w.h5", ds, ids, [_perturb(g, 0.02, 20.0)[:30] for _, g, _ in truth], [np.arange(min(30, len(g)), dtype=float) for _, g, _ in truth])
+    assert score(p, ds, bootstrap=50, workers=1) == score(p, ds, bootstrap=50, workers=2)
 
 
 def test_vectorised_metrics_equal_naive_loops(truth):
@@ -157,7 +204,7 @@ def test_vectorised_metrics_equal_naive_loops(truth):
 def test_submission_round_trip_and_graspnet_converter(tmp_path, ds, truth):
     ids = [t[0] for t in truth]
     rows = [gripper.to_graspnet(g, 0.05, score=0.5) for _, g, _ in truth]
-    p = write_predictions(tmp_path / "gn.h5", **from_graspnet(rows, ids, dataset_hash=ds.content_hash, split="test", method="gn"))
+    p = write_predictions(tmp_path / "gn.h5", **from_graspnet(rows, ids, dataset_hash=ds.benchmark_hash, split="test", method="gn"))
     r = read_predictions(p)
     assert r.triplet_ids == ids and r.method == "gn"
     np.testing.assert_allclose(r.transforms[r.of(0)], truth[0][1], atol=1e-9)
@@ -255,13 +302,22 @@ def test_cli_validate_score_and_print_format(tmp_path, ds, truth, small_dataset)
     assert r.exit_code == 0, r.output
     assert "success_rate@1" in r.output and "100.00" in r.output
     assert (tmp_path / "r.csv").read_text().count("\n") == len(ids) + 1
+    # a triplet without predictions has a blank precision cell, not 0
+    import csv
+
+    p0 = _write(tmp_path / "c0.h5", ds, ids, [g if k else g[:0] for k, (_, g, _) in enumerate(truth)],
+                [np.ones(len(g) if k else 0) for k, (_, g, _) in enumerate(truth)])
+    score(p0, ds, bootstrap=0, per_triplet_csv=tmp_path / "c0.csv")
+    rows = {r["id"]: r for r in csv.DictReader(open(tmp_path / "c0.csv"))}
+    assert rows[ids[0]]["precision"] == "" and rows[ids[0]]["success_rate@1"] == "0.0" and rows[ids[1]]["precision"] == "1.0"
     import json
 
     res = json.loads((tmp_path / "r.json").read_text())
-    assert res["scorer_version"] and res["dataset_hash"] == ds.content_hash and len(res["submission_sha256"]) == 64
+    assert res["scorer_version"] and res["dataset_hash"] == ds.benchmark_hash and len(res["submission_sha256"]) == 64
     assert set(res["breakdowns"]) == {"task", "category", "split"}
     r = CliRunner().invoke(main, ["score", "--print-format"])
-    assert r.exit_code == 0 and "sixdtg-predictions version 1" in r.output
+    assert r.exit_code == 0 and "sixdtg-predictions version 1" in r.output and "sixdtg-two-stage version 1" in r.output
+    assert res["track"] == "one-stage" and res["grasps_per_triplet"]["max"] == max(len(g) for _, g, _ in truth)
     bad = _corrupt(tmp_path, ds, truth, "b.h5", CORPUS["E060"])
     r = CliRunner().invoke(main, ["validate", str(bad), "--dataset", str(small_dataset)])
     assert r.exit_code == 2 and "E060" in r.output
@@ -277,9 +333,12 @@ def test_committed_submission_scores_to_golden_numbers():
     golden = json.loads((data / "golden_metrics.json").read_text())
     for t, exp in enumerate(golden):
         got = M.triplet_metrics(z[f"pred{t}"], z[f"scores{t}"], z[f"gt{t}"], z[f"points{t}"])
-        assert got == pytest.approx(exp, abs=1e-12), t
+        assert set(got) == set(exp), t
+        for k, v in exp.items():
+            assert (got[k] is None and v is None) or got[k] == pytest.approx(v, abs=1e-12), (t, k)
     assert any(0 < g["success_rate@all"] for g in golden) and any(0 < g["coverage@all"] < 1 for g in golden)
-    assert golden[0]["n_pred"] == 0 and all(v == 0 for k, v in golden[0].items() if k not in ("n_gt",))
+    assert golden[0]["n_pred"] == 0 and golden[0]["precision"] is None and golden[0]["strict_precision"] is None
+    assert all(v == 0 for k, v in golden[0].items() if k not in ("n_gt",) and not k.endswith("precision"))
 
 
 def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
@@ -289,10 +348,11 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     from sixdtg.errors import InputError
 
     refs = load_entries()
-    assert {e["kind"] for e in refs} <= {"reference", "reproduced"}
+    assert {e["kind"] for e in refs} <= {"reference", "reproduced", "bracket"}
     assert sum(e["kind"] == "reference" for e in refs) >= 6
     ostg = next(e for e in refs if e["method"].startswith("OSTG"))
     assert ostg["metrics"]["success_rate@all"]["mean"] == 0.7213 and ostg["dataset"]["hash"] is None
+    assert ostg["track"] == "one-stage" and not ostg["uses_gt_grasps"]
     md = render_markdown(refs)
     assert "not comparable to this dataset" in md and "72.13" in md and "11.73" in md
     # add a scored result through the CLI
@@ -310,14 +370,14 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 2 and "exists" in r.output
     r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries)])
-    assert r.exit_code == 0 and "GT oracle" in r.output and ds.content_hash in r.output and "100.00" in r.output
+    assert r.exit_code == 0 and "GT oracle" in r.output and ds.benchmark_hash in r.output and "100.00" in r.output
     e = json.loads(next(entries.glob("*.json")).read_text())
     res = json.loads((tmp_path / "res.json").read_text())
     assert e["breakdowns"]["task"] == res["breakdowns"]["task"]  # per-task charts of the leaderboard page
     # a local result is shown in the group of its dataset, marked, and is not written as an entry
     r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries), "--result", str(tmp_path / "res.json")])
     assert r.exit_code == 0, r.output
-    group = r.output.split(ds.content_hash)[1]
+    group = r.output.split(ds.benchmark_hash)[1]
     assert "GT oracle" in group and "local run, not an entry" in group and len(list(entries.glob("*.json"))) == 1
     bad = dict(e, verification="trust me")
     with pytest.raises(InputError, match="verification"):
@@ -326,6 +386,60 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
         check_entry(dict(e, dataset={"name": "x", "hash": "abc"}))
     with pytest.raises(InputError, match="missing field 'command'"):
         check_entry({k: v for k, v in e.items() if k != "command"})
+    with pytest.raises(InputError, match="belongs to the two-stage track"):
+        check_entry(dict(e, uses_gt_grasps=True))
+    with pytest.raises(InputError, match="track is 'both'"):
+        check_entry(dict(e, track="both"))
+    with pytest.raises(InputError, match="no track"):
+        entry_from_result({k: v for k, v in res.items() if k != "track"}, method="m", paper="p", code="c", command="x",
+                          dataset_name="d")
     with pytest.raises(InputError, match="missing 'metrics'"):
         entry_from_result({"scorer_version": "1", "dataset_hash": "0" * 64, "split": "test"}, method="m", paper="p",
                           code="c", command="x", dataset_name="d")
+
+
+def test_committed_entries_migrate_to_two_tracks():
+    """Version 1 entries load as version 2: the paper's two-stage rows and the reproduced Random and
+    two-stage runs go to the two-stage track, and the one-stage tables list no method handed the
+    ground-truth stable grasps."""
+    import json
+
+    from sixdtg.benchmark.leaderboard import ENTRY_VERSION, entries_dir, load_entries, migrate_entry, render_markdown
+    from sixdtg.errors import FormatVersionError
+
+    es = load_entries()
+    assert all(e["format_version"] == ENTRY_VERSION for e in es)
+    by_file = {e["_file"]: e for e in es}
+    rnd = by_file["reference-random.json"]
+    assert rnd["track"] == "two-stage" and rnd["uses_gt_grasps"] and rnd["metrics"] == {"task_precision": {"mean": 0.1173}}
+    assert by_file["reference-baseline1-taskgrasp.json"]["metrics"]["task_precision"]["mean"] == 0.2532
+    for name, e in by_file.items():
+        two = name.startswith(("reproduced-random", "reproduced-two-stage", "reference-random", "reference-baseline1"))
+        assert e["track"] == ("two-stage" if two else "one-stage"), name
+        assert e["uses_gt_grasps"] == two
+        assert ("legacy" in e) == (two and name.startswith("reproduced")), name
+    md = render_markdown(es)
+    two, one = md.split("## One-stage track")
+    assert "## Two-stage track" in two and "11.73" in two and "25.32" in two
+    one_rows = [line for line in one.splitlines() if line.startswith("| ") and not line.startswith("| method")]
+    assert one_rows and len(one_rows) == sum(e["track"] == "one-stage" for e in es)
+    assert not any("Random" in r or "two-stage" in r.lower() for r in one_rows)
+    # the file on disk is untouched (migration happens on reading); an unknown version is refused
+    raw = json.loads((entries_dir() / "reference-random.json").read_text())
+    assert raw["format_version"] == 1 and migrate_entry(raw)["format_version"] == ENTRY_VERSION
+    with pytest.raises(FormatVersionError, match="format_version 3"):
+        migrate_entry(dict(raw, format_version=3))
+
+
+def test_over_100_grasps_is_flagged_beside_sr_all(tmp_path, ds, truth):
+    from sixdtg.benchmark.leaderboard import entry_from_result, render_markdown
+
+    ids = [t[0] for t in truth]
+    many = [np.concatenate([g] * (101 // len(g) + 1))[:101] for _, g, _ in truth]
+    r = score(_write(tmp_path / "m.h5", ds, ids, many, [np.ones(101)] * len(ids)), ds, bootstrap=0)
+    assert r["grasps_per_triplet"] == {"mean": 101.0, "max": 101}
+    e = entry_from_result(r, method="many", paper="p", code="c", command="x", dataset_name="d")
+    few = dict(e, method="few", grasps_per_triplet={"mean": 50.0, "max": 100})
+    md = render_markdown([e, few])
+    row = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith(("| many", "| few"))}
+    assert "100.00 (101 grasps, over 100)" in row["many"] and "100.00 (100 grasps)" in row["few"] and "over" not in row["few"]

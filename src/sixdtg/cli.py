@@ -282,17 +282,22 @@ def assets_sample_grasps(mesh, category, out_dir, scale, seed, max_grasps):
 @click.argument("predictions", type=click.Path(dir_okay=False))
 @click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
 def validate_cmd(predictions, dataset):
-    """Check a predictions file against a dataset and list every problem with its error code.
+    """Check a submission of either track against a dataset and list every problem with its error code.
+
+    A predictions file (one-stage track) or a two-stage file (a task label per candidate): the file's
+    'format' attribute says which.
 
     \b
-    Example:
+    Examples:
       sixdtg validate predictions.h5 --dataset data
+      sixdtg validate random-test.h5 --dataset data      # a two-stage file
     """
     from sixdtg.benchmark.scorer import validate
     from sixdtg.dataset import open_dataset
 
     p = validate(predictions, open_dataset(dataset))
-    click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {len(p.scores)} grasps, method {p.method!r}, split {p.split!r})")
+    what = f"{len(p.labels)} candidate labels, two-stage track" if hasattr(p, "labels") else f"{len(p.scores)} grasps, one-stage track"
+    click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {what}, method {p.method!r}, split {p.split!r})")
 
 
 @main.command("score")
@@ -300,16 +305,20 @@ def validate_cmd(predictions, dataset):
 @click.option("--dataset", type=click.Path(exists=True, file_okay=False), help="The dataset the predictions are for.")
 @click.option("--out", "out_json", type=click.Path(dir_okay=False), help="Write the JSON result here.")
 @click.option("--per-triplet", "per_triplet", type=click.Path(dir_okay=False), help="Write a per-triplet CSV here.")
-@click.option("--print-format", is_flag=True, help="Print the expected predictions format and exit.")
+@click.option("--print-format", is_flag=True, help="Print the expected formats of both tracks and exit.")
 def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
-    """Score a predictions file: Success Rate, Coverage, GT coverage and precision, with breakdowns.
+    """Score a submission of either track, with 95% bootstrap intervals and breakdowns.
+
+    One-stage track (a predictions file): SR@1, SR@10, precision, at 3 cm / 30 deg and strict 1.5 cm /
+    15 deg, SR@all, coverage, GT coverage. Two-stage track (a task label per candidate): task precision
+    (micro, macro, per class), accuracy, recall. The file's 'format' attribute picks the track.
 
     \b
     Examples:
       sixdtg score --print-format
-      sixdtg score predictions.h5 --dataset data --out result.json
+      sixdtg score predictions.h5 --dataset data --out result.json --per-triplet result.csv
     """
-    from sixdtg.benchmark.predictions import expected_input_format
+    from sixdtg.benchmark.scorer import expected_input_format
     from sixdtg.errors import InputError
 
     if print_format:
@@ -333,7 +342,8 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
               help="A local score result JSON to show beside the entries (repeatable).")
 @click.pass_context
 def leaderboard(ctx, entries, write_path, results):
-    """Print the leaderboard (Markdown) from the entries, grouped by dataset hash and scorer version.
+    """Print the leaderboard (Markdown) from the entries: the two-stage and the one-stage track, each
+    grouped by dataset hash, scorer version and split.
 
     \b
     Examples:
@@ -385,10 +395,13 @@ def baseline():
 @click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
 @click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
 @click.option("--seed", default=0, show_default=True)
-@click.option("--out", "out", type=click.Path(dir_okay=False), help="Predictions file [default: random-<split>.h5].")
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: random-<split>.h5].")
 @click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: next to the predictions, .json].")
 def baseline_random(dataset, split, seed, out, result):
-    """Random (two-stage): ground-truth stable grasps of the target, each kept with probability 1 / n_tasks.
+    """Random (paper, two-stage track): a task drawn uniformly from all tasks for every candidate.
+
+    The candidates are the target's ground-truth stable grasps; the table prints the expected task
+    precision (mean number of true tasks per candidate / number of tasks) beside the measured one.
 
     \b
     Example:
@@ -399,7 +412,7 @@ def baseline_random(dataset, split, seed, out, result):
 
     path = predict(dataset, out or f"random-{split}.h5", split=split, seed=seed)
     r = score(path, dataset)
-    click.echo(f"predictions written to {path}")
+    click.echo(f"two-stage submission written to {path}")
     click.echo(format_table(r))
     result = result or path.with_suffix(".json")
     write_result(r, result)
@@ -409,7 +422,8 @@ def baseline_random(dataset, split, seed, out, result):
 _METHOD_HELP = {
     "ostg": "OSTG (the paper's one-stage model): PointNet++, task-oriented point selection, task-guided grasp head.",
     "cgn": "Baseline 2, Contact-GraspNet-style one-stage: per-point grasps with task and object one-hots, no selection.",
-    "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator scores the ground-truth stable grasps.",
+    "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator labels the ground-truth stable grasps "
+                 "(two-stage track).",
 }
 
 
@@ -434,10 +448,11 @@ def _predict_options(f):
         click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
         click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
         click.option("--threshold", type=float, default=None,
-                     help="two-stage: keep grasps whose probability for the task is >= this [default: keep grasps whose "
-                          "most probable task of the category is the queried one]."),
+                     help="two-stage: label a candidate with its most probable task of the category only when that "
+                          "probability is >= this, else none [default: always its most probable task]."),
         click.option("--max-candidates", default=512, show_default=True,
-                     help="two-stage: score at most this many stable grasps per triplet (a seeded random subset)."),
+                     help="two-stage: classify at most this many candidates per triplet (a seeded random subset; the "
+                          "others get none)."),
         click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),
     ]):
         f = opt(f)
@@ -496,8 +511,15 @@ def _learned_command(name):
             st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress)
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
-        path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
-                            allow_other_dataset, n_points, seed, device, progress)
+        if name == "two-stage":  # the two-stage track: a task label for every candidate
+            from sixdtg.baselines.two_stage import predict_track
+
+            path, ps = predict_track(dataset, ck, out / f"two-stage-{split}.h5", split=split, threshold=threshold,
+                                     max_candidates=max_candidates, device=device, n_points=n_points, seed=seed,
+                                     allow_other_dataset=allow_other_dataset, progress=progress)
+        else:
+            path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
+                                allow_other_dataset, n_points, seed, device, progress)
         r = score(path, dataset)
         write_result(r, out / f"result-{split}.json")
         run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
@@ -509,11 +531,51 @@ def _learned_command(name):
     return cmd
 
 
-def _print_leaderboard_rows(result_path) -> None:
+@main.command("brackets")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
+@click.option("--grasps", default=100, show_default=True, help="Grasps per triplet of each row.")
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out-dir", type=click.Path(file_okay=False), default="runs/brackets", show_default=True,
+              help="Where the predictions files and results go (<kind>-<split>.h5 / .json).")
+@click.option("--entries", type=click.Path(exists=True, file_okay=False),
+              help="Also add the rows as leaderboard entries (kind 'bracket') to this folder.")
+@click.option("--dataset-name", help="With --entries: a readable name of the dataset.")
+def brackets_cmd(dataset, split, grasps, seed, out_dir, entries, dataset_name):
+    """The one-stage track's bracketing rows: ground truth (upper bound), random orientations at the
+    target's task points (what location alone earns) and uniform random poses (the floor).
+
+    \b
+    Examples:
+      sixdtg brackets --dataset data
+      sixdtg brackets --dataset data --entries benchmark/entries --dataset-name "procedural, configs/small.json"
+    """
+    from pathlib import Path
+
+    from sixdtg.benchmark.brackets import run_brackets
+    from sixdtg.benchmark.leaderboard import add_entry, entry_from_result
+
+    if entries and not dataset_name:
+        raise InputError("--entries needs --dataset-name (a readable name of the dataset)")
+    rows = run_brackets(dataset, out_dir, split=split, n=grasps, seed=seed)
+    for kind, path, r in rows:
+        m = r["metrics"]
+        click.echo(f"{r['method']:<48} SR@1 {100 * m['success_rate@1']['mean']:6.2f}  SR@10 {100 * m['success_rate@10']['mean']:6.2f}  "
+                   f"precision {100 * m['precision']['mean']:6.2f}  SR@all {100 * m['success_rate@all']['mean']:6.2f}  "
+                   f"coverage@all {100 * m['coverage@all']['mean']:6.2f}   ({path.with_suffix('.json')})")
+        if entries:
+            cmd = f"sixdtg brackets --dataset DATASET --split {split} --grasps {grasps} --seed {seed}"
+            e = entry_from_result(r, method=r["method"], paper="sixdtg bracketing row (docs/benchmark.md)", code="sixdtg brackets",
+                                  command=cmd, dataset_name=dataset_name, kind="bracket", verification="verified")
+            click.echo(f"entry written to {add_entry(e, entries)}")
+    _print_leaderboard_rows(Path(out_dir) / f"{rows[0][0]}-{split}.json", [Path(out_dir) / f"{k}-{split}.json" for k, _, _ in rows])
+
+
+def _print_leaderboard_rows(result_path, results=None) -> None:
     """The leaderboard group of the result's dataset, with this run as a local row."""
     from sixdtg.benchmark.leaderboard import load_entries, local_rows, render_markdown
 
-    local = local_rows([result_path])
+    local = local_rows(results or [result_path])
     same = [e for e in load_entries() if e["dataset"]["hash"] == local[0]["dataset"]["hash"]]
     click.echo("\n" + render_markdown(same + local, header=False))
 

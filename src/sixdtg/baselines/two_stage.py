@@ -162,3 +162,86 @@ def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: flo
         keep = torch.nonzero(torch.tensor(tasks, device=p.device)[best] == int(task.argmax())).flatten()
     keep = keep[p[keep].argsort(descending=True)[:top_k]]
     return st[keep], p[keep]
+
+
+# --- the two-stage track: a task label for every candidate ----------------------------------------
+
+@torch.no_grad()
+def classify_one(model: TaskEvaluator, item: dict, *, threshold: float | None = None, max_candidates: int | None = None,
+                 chunk: int = 256, seed: int = 0):
+    """Labels of the candidates of one triplet (``item``: a ``TripletDataset`` item; its
+    ``stable_grasps`` are the candidates in candidate order).
+
+    The evaluator is asked about every task of the object's category (one shared crop code per
+    candidate); a candidate gets its most probable task, as the paper's Random gets a random one; with
+    ``threshold`` set, only when that probability is >= threshold, else none (-1). With ``max_candidates`` set, only a seeded random subset of that size is classified and
+    the others get none. Returns (labels (S,) int64 task ids or -1, confidence (S,) float64).
+    """
+    from sixdtg.benchmark.metrics import NONE_LABEL
+    from sixdtg.vocab import vocabulary
+
+    it = {k: item[k] for k in ("stable_grasps", "category_onehot", "task_onehot")}
+    it["points"] = object_points(item["points"], item["target"])
+    st = it["stable_grasps"]
+    labels = torch.full((len(st),), NONE_LABEL, dtype=torch.int64)
+    conf = torch.zeros(len(st), dtype=torch.float64)
+    sel = torch.arange(len(st))
+    if max_candidates is not None and len(st) > max_candidates:
+        g = torch.Generator().manual_seed(seed)
+        sel = torch.randperm(len(st), generator=g)[:max_candidates].sort().values
+    if len(sel) == 0:
+        return labels.numpy(), conf.numpy()
+    cat, task = it["category_onehot"], it["task_onehot"]
+    sub = st[sel.to(st.device)]
+    code = torch.cat([model.encode(crops(it["points"], sub[i:i + chunk], model.cfg.crop)) for i in range(0, len(sub), chunk)])
+    voc = vocabulary()
+    tasks = [voc.task_id(t) for t in voc.tasks_of(voc.categories[int(cat.argmax())])]
+    eye = torch.eye(len(task), device=task.device)
+    p = torch.sigmoid(torch.stack([model.classify(code, cat, eye[t]) for t in tasks])).cpu().double()  # (n_tasks, S')
+    best_p, best = p.max(0)
+    lab = torch.tensor(tasks, dtype=torch.int64)[best]
+    labels[sel] = lab if threshold is None else torch.where(best_p >= threshold, lab, torch.full_like(lab, NONE_LABEL))
+    conf[sel] = best_p
+    return labels.numpy(), conf.numpy()
+
+
+def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: float | None = None,
+                  max_candidates: int | None = 512, device: str = "cpu", n_points: int = 2048, seed: int = 0,
+                  allow_other_dataset: bool = False, progress: bool = False):
+    """Write the evaluator's two-stage submission for a split (format ``sixdtg-two-stage``): a label for
+    every candidate of every triplet. The labels do not depend on the queried task, so the triplets of
+    one object in one view share one classification. Returns (path, statistics)."""
+    import time
+
+    from sixdtg.baselines.common import TripletDataset
+    from sixdtg.baselines.train import _device, _to, load
+    from sixdtg.benchmark.two_stage_track import write_two_stage
+    from sixdtg.errors import InputError
+    from sixdtg.parallel import progress_bar
+
+    dev = _device(device)
+    model, ck = load(checkpoint, dev, "two-stage")
+    data = TripletDataset(dataset, split, n_points=n_points, seed=seed)
+    ds = data.ds
+    if ck["dataset_hash"] not in (ds.content_hash, ds.benchmark_hash) and not allow_other_dataset:
+        raise InputError(f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {ds.benchmark_hash[:12]}; "
+                         "pass --allow-other-dataset to predict anyway")
+    done: dict = {}
+    ids, L, S = [], [], []
+    t0 = time.perf_counter()
+    with progress_bar(len(data), "predict two-stage", "triplet", progress) as bar:
+        for k in range(len(data)):
+            i = int(data.index[k])
+            key = (int(ds.table["view_index"][i]), int(ds.table["object"][i]))
+            if key not in done:
+                item = _to(data[k], dev)
+                done = {key: classify_one(model, item, threshold=threshold, max_candidates=max_candidates, seed=seed)}
+            lab, conf = done[key]
+            ids.append(ds.ids[i])
+            L.append(lab)
+            S.append(conf)
+            bar.update(1)
+    seconds = time.perf_counter() - t0
+    path = write_two_stage(out, triplet_ids=ids, labels=L, scores=S, dataset_hash=ds.benchmark_hash, split=split,
+                           method="two-stage")
+    return path, {"triplets": len(ids), "seconds": seconds, "seconds_per_triplet": seconds / max(1, len(ids))}

@@ -1,26 +1,49 @@
 """Benchmark metrics of 6DTG, as pure functions over arrays (units: metres, radians).
 
-All poses are ``T_cam_gripper`` (4, 4) in the ACRONYM convention. A grasp's position is its grasp
-point (finger-pad centre, :func:`sixdtg.gripper.to_grasp_point`), the counterpart of the grasp centre
-that GraspNet-1Billion's translation denotes.
+Two tracks, as in the paper's Table 3 (``docs/benchmark.md``):
+
+**One-stage track** (a method predicts 6-DoF grasps from the cloud). All poses are ``T_cam_gripper``
+(4, 4) in the ACRONYM convention. A grasp's position is its grasp point (finger-pad centre,
+:func:`sixdtg.gripper.to_grasp_point`), the counterpart of the grasp centre that GraspNet-1Billion's
+translation denotes.
 
 * **Match** (paper, after GraspNet-1Billion): a prediction matches a ground-truth grasp when
   ``||p1 - p2|| <= 0.03`` and ``arccos((trace(R1 R2^T) - 1) / 2) <= 30 deg``, both inclusive, with the
-  rotation distance taken as the minimum over the 180-degree flip of the gripper (facts.md section 2).
+  rotation distance taken as the minimum over the 180-degree flip of the gripper about its approach.
   GraspNet-1Billion does not handle the flip; we do, so that ground truth scores exactly 1.0.
-* **Success Rate@k** (paper): 1 for a triplet if one of its top-k predictions by score matches some
-  ground-truth task grasp of the triplet, else 0; averaged over triplets. k = 1, 10 and all.
+  The **strict** variant (our addition) uses 0.015 m and 15 deg, so that methods the paper's loose
+  tolerance cannot separate can still be told apart.
+* **Ranking**: predictions are ranked by score, highest first; ties keep the order of the file (a
+  stable sort), so the top-k of a file is always the same.
+* **Success Rate@k** (paper): 1 for a triplet if one of its top-k predictions matches some ground-truth
+  task grasp of the triplet, else 0; averaged over triplets (no prediction: 0). k = 1, 10 and all.
 * **Coverage@k**: the paper's wording ("grasp poses that grasp the task-oriented points, without
   requiring the grasp to be stable") is ambiguous. We define it as the fraction of the top-k
-  predictions whose closing region (the box between the fingers at full opening: |x| <= 0.04,
+  predictions whose closing region (the box between the fingers at full opening: |x| <= 0.0399,
   |y| <= 0.0105, 0.0585 <= z <= 0.1122 in the gripper frame) contains at least one task-oriented point
   of the target for the queried task; averaged over triplets (no prediction: 0). Read as a precision of
-  grasp locations, it fits the paper's numbers (facts.md section 1: a scene-wide predictor gets well
-  under 1%), whereas a recall reading does not.
+  grasp locations, it fits the paper's numbers (a scene-wide predictor gets well under 1%), whereas a
+  recall reading does not. The task-oriented points are the asset's surface sample (see the scorer).
 * **GT coverage** (Contact-GraspNet): the fraction of a triplet's ground-truth task grasps that have a
   prediction within 2 cm (grasp points, no rotation term), averaged over triplets.
-* **Precision** (the paper's two-stage Success Rate): the fraction of a triplet's predictions that
-  match a ground-truth task grasp, averaged over triplets with predictions.
+* **Precision**: the fraction of a triplet's predictions that match a ground-truth task grasp, averaged
+  over the triplets that have predictions (a triplet without predictions has no precision: ``None``).
+
+**Two-stage track** (a method is handed the target's ground-truth stable grasps, the *candidates*, and
+assigns each one task class of the vocabulary, or none). The paper's two-stage Success Rate is "the
+average grasp task classification precision"; we define, over all (triplet, candidate) pairs:
+
+* a pair assigned class c is **right** when c is one of the candidate's true tasks (a candidate with
+  several true tasks is right for any of them); a pair assigned "none" is right when the candidate
+  has no task;
+* **precision of class c** = right pairs assigned c / pairs assigned c (undefined when none is);
+* **micro precision** (the headline, the paper's Success Rate) = right pairs assigned a class / pairs
+  assigned a class; **macro precision** = mean of the defined per-class precisions;
+* **accuracy** = right pairs / all pairs; **recall** = right pairs assigned a class / pairs whose
+  candidate has at least one task.
+
+Every aggregate comes with a 95% bootstrap interval over triplets (ratios are recomputed on each
+resample, so a triplet with many candidates weighs more, as in the pooled value).
 """
 
 from __future__ import annotations
@@ -32,6 +55,10 @@ from sixdtg import gripper
 
 TH_DIST = 0.03
 TH_ANGLE = np.deg2rad(30.0)
+STRICT_DIST = 0.015
+STRICT_ANGLE = np.deg2rad(15.0)
+TOLERANCES = {"": (TH_DIST, TH_ANGLE), "strict_": (STRICT_DIST, STRICT_ANGLE)}
+"""Metric-name prefix -> (distance m, angle rad) of the match: the paper's, and the strict variant."""
 GT_COVERAGE_RADIUS = 0.02
 TOPK = (1, 10, None)
 _EPS = 1e-9
@@ -39,7 +66,13 @@ _FLIP = np.diag([-1.0, -1.0, 1.0])
 # the closing region of the gripper (between the finger inner faces at full opening), gripper frame
 CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
                         [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]]])
+_BOX_CENTRE = CLOSING_BOX.mean(0)
+_BOX_RADIUS = float(np.linalg.norm(CLOSING_BOX[1] - _BOX_CENTRE)) + 1e-6
+ONE_STAGE_METRICS = tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK) \
+    + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK) + ("gt_coverage", "precision", "strict_precision")
 
+
+# --- one-stage: reference (dense) implementations -----------------------------------------------
 
 def rotation_distance(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
     """(n, m) angle (rad) between rotations R1 (n,3,3) and R2 (m,3,3), minimum over R2's flip."""
@@ -51,7 +84,8 @@ def rotation_distance(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
 
 
 def match_matrix(pred: np.ndarray, gt: np.ndarray, th_d: float = TH_DIST, th_a: float = TH_ANGLE) -> np.ndarray:
-    """(n, m) bool: prediction i matches ground truth j (inclusive thresholds, flip-aware)."""
+    """(n, m) bool: prediction i matches ground truth j (inclusive thresholds, flip-aware). Dense: the
+    reference that :func:`matched` is tested against."""
     if len(pred) == 0 or len(gt) == 0:
         return np.zeros((len(pred), len(gt)), bool)
     pp = gripper.to_grasp_point(pred)[0]
@@ -66,12 +100,9 @@ def match_matrix(pred: np.ndarray, gt: np.ndarray, th_d: float = TH_DIST, th_a: 
     return out
 
 
-def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(n,) bool: some point (P, 3) lies in the closing region of prediction i.
-
-    The gripper-frame coordinates of every point for every prediction are three (P, n) products,
-    ``x = p . X_i - t_i . X_i`` (and y, z likewise), so the test is a few BLAS calls per triplet.
-    """
+def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n,) bool: some point (P, 3) lies in the closing region of prediction i. Dense (P, n) test: the
+    reference that :func:`closing_region_hits` is tested against."""
     out = np.zeros(len(pred), bool)
     if len(pred) == 0 or len(points) == 0:
         return out
@@ -86,34 +117,96 @@ def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
     return inside.any(axis=0)
 
 
+# --- one-stage: fast implementations ------------------------------------------------------------
+
+def _pairs(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i, j) with ||a_i - b_j|| <= r: a KD-tree join, so the cost follows the number of
+    close pairs, not n * m."""
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    sp = cKDTree(a).sparse_distance_matrix(cKDTree(b), r, output_type="ndarray")
+    return sp["i"].astype(np.int64), sp["j"].astype(np.int64)
+
+
+def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES) -> dict:
+    """``{prefix: (n,) bool}``: prediction i matches some ground-truth grasp under each tolerance
+    ``(distance m, angle rad)`` (inclusive, flip-aware). pred (n,4,4), gt (m,4,4) in one frame.
+
+    The close pairs of grasp points come from a KD-tree join at the largest distance; the angle of a
+    pair follows from the elementwise products of the two rotations: with ``a`` the sum over the first
+    two columns and ``c`` over the approach column, ``trace(R1 R2^T) = a + c`` and, for R2 flipped
+    about its approach, ``-a + c``; the smaller angle is ``arccos((|a| + c - 1) / 2)``.
+    """
+    out = {k: np.zeros(len(pred), bool) for k in tolerances}
+    if len(pred) == 0 or len(gt) == 0:
+        return out
+    pp = pred[:, :3, 3] + gripper.GRIPPER_DEPTH * pred[:, :3, 2]
+    pg = gt[:, :3, 3] + gripper.GRIPPER_DEPTH * gt[:, :3, 2]
+    i, j = _pairs(pp, pg, max(d for d, _ in tolerances.values()) + _EPS)
+    if len(i) == 0:
+        return out
+    d = np.linalg.norm(pp[i] - pg[j], axis=1)
+    prod = pred[i, :3, :3] * gt[j, :3, :3]
+    a = prod[:, :, :2].sum((1, 2))
+    c = prod[:, :, 2].sum(1)
+    ang = np.arccos(np.clip((np.abs(a) + c - 1.0) / 2.0, -1.0, 1.0))
+    for k, (th_d, th_a) in tolerances.items():
+        ok = (d <= th_d + _EPS) & (ang <= th_a + _EPS)
+        out[k][i[ok]] = True
+    return out
+
+
+def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n,) bool: some point (P, 3) lies in the closing region of prediction i (n, 4, 4).
+
+    Only points within the box's circumscribed sphere can be inside: a KD-tree join between the box
+    centres and the points gives those pairs, and only they are moved into the gripper frame.
+    """
+    out = np.zeros(len(pred), bool)
+    if len(pred) == 0 or len(points) == 0:
+        return out
+    R, t = pred[:, :3, :3], pred[:, :3, 3]
+    centres = t + R @ _BOX_CENTRE
+    i, j = _pairs(centres, points, _BOX_RADIUS)
+    if len(i) == 0:
+        return out
+    local = np.einsum("pk,pkl->pl", points[j] - t[i], R[i])  # (pairs, 3) = R^T (p - t)
+    ok = ((local >= CLOSING_BOX[0] - _EPS) & (local <= CLOSING_BOX[1] + _EPS)).all(1)
+    out[i[ok]] = True
+    return out
+
+
 def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray) -> dict:
-    """Every metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3), all in
-    one frame (every metric is invariant to the choice)."""
-    order = np.argsort(-scores, kind="stable")
-    pred = pred[order]
-    m = match_matrix(pred, gt)
-    matched = m.any(1)
+    """Every one-stage metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3),
+    all in one frame (every metric is invariant to the choice). ``precision`` and ``strict_precision``
+    are None when there is no prediction."""
+    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
+    pred = np.asarray(pred, np.float64)[order]
+    m = matched(pred, gt)
     cover = closing_region_hits(pred, task_points)
     out = {}
+    n = len(pred)
     for k in TOPK:
         name = "all" if k is None else str(k)
-        kk = len(pred) if k is None else min(k, len(pred))
-        out[f"success_rate@{name}"] = float(matched[:kk].any()) if kk else 0.0
+        kk = n if k is None else min(k, n)
+        for p in TOLERANCES:
+            out[f"{p}success_rate@{name}"] = float(m[p][:kk].any()) if kk else 0.0
         out[f"coverage@{name}"] = float(cover[:kk].mean()) if kk else 0.0
-    out["precision"] = float(matched.mean()) if len(pred) else 0.0
-    if len(gt) and len(pred):
+    for p in TOLERANCES:
+        out[f"{p}precision"] = float(m[p].mean()) if n else None
+    if len(gt) and n:
         pp = gripper.to_grasp_point(pred)[0]
         pg = gripper.to_grasp_point(gt)[0]
         d, _ = cKDTree(pp).query(pg)
         out["gt_coverage"] = float((d <= GT_COVERAGE_RADIUS + _EPS).mean())
     else:
         out["gt_coverage"] = 0.0
-    out["n_pred"] = int(len(pred))
+    out["n_pred"] = int(n)
     out["n_gt"] = int(len(gt))
     return out
 
 
-def naive_success(pred, scores, gt, k=None) -> float:
+def naive_success(pred, scores, gt, k=None, th_d: float = TH_DIST, th_a: float = TH_ANGLE) -> float:
     """Slow reference of Success Rate@k for one triplet: plain loops, explicit flip."""
     order = sorted(range(len(pred)), key=lambda i: -scores[i])
     if k is not None:
@@ -123,10 +216,66 @@ def naive_success(pred, scores, gt, k=None) -> float:
             for G in (g, gripper.flip(g)):
                 dp = np.linalg.norm(gripper.to_grasp_point(pred[i])[0][0] - gripper.to_grasp_point(G)[0][0])
                 c = (np.trace(pred[i][:3, :3] @ G[:3, :3].T) - 1) / 2
-                if dp <= TH_DIST + _EPS and np.arccos(np.clip(c, -1, 1)) <= TH_ANGLE + _EPS:
+                if dp <= th_d + _EPS and np.arccos(np.clip(c, -1, 1)) <= th_a + _EPS:
                     return 1.0
     return 0.0
 
+
+# --- two-stage: task classification of the given candidates --------------------------------------
+
+NONE_LABEL = -1
+"""The label of a candidate assigned no task."""
+
+
+def classification_counts(labels: np.ndarray, task_mask: np.ndarray, n_classes: int) -> np.ndarray:
+    """Counts of one triplet, (2 * n_classes + 4,) int64:
+    ``[assigned_c for c] + [right_c for c] + [n_pairs, n_labelled, right_none, assigned_none]``.
+
+    labels (S,) int, a class id in [0, n_classes) or NONE_LABEL; task_mask (S,) uint8 true task bits."""
+    labels = np.asarray(labels, np.int64)
+    mask = np.asarray(task_mask, np.int64)
+    cls = labels >= 0
+    right = cls & (((mask >> np.where(cls, labels, 0)) & 1) == 1)
+    out = np.zeros(2 * n_classes + 4, np.int64)
+    out[:n_classes] = np.bincount(labels[cls], minlength=n_classes)[:n_classes]
+    out[n_classes:2 * n_classes] = np.bincount(labels[right], minlength=n_classes)[:n_classes]
+    out[2 * n_classes:] = [len(labels), int((mask != 0).sum()), int((~cls & (mask == 0)).sum()), int((~cls).sum())]
+    return out
+
+
+def classification_metrics(counts: np.ndarray, n_classes: int) -> dict:
+    """Pooled two-stage metrics from summed counts (:func:`classification_counts`), (..., K) -> dict of
+    (...) float arrays; NaN where undefined (no pair assigned a class, no labelled candidate)."""
+    counts = np.asarray(counts, np.float64)
+    assigned, right = counts[..., :n_classes], counts[..., n_classes:2 * n_classes]
+    n, labelled, right_none = counts[..., 2 * n_classes], counts[..., 2 * n_classes + 1], counts[..., 2 * n_classes + 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_class = np.where(assigned > 0, right / assigned, np.nan)
+        tot_a, tot_r = assigned.sum(-1), right.sum(-1)
+        defined = (assigned > 0).sum(-1)
+        macro = np.where(defined > 0, np.nansum(per_class, axis=-1) / np.maximum(defined, 1), np.nan)
+        return {"precision": np.where(tot_a > 0, tot_r / tot_a, np.nan), "precision_macro": macro,
+                "accuracy": np.where(n > 0, (tot_r + right_none) / n, np.nan),
+                "recall": np.where(labelled > 0, tot_r / labelled, np.nan), "per_class": per_class}
+
+
+def random_classifier_expectation(task_masks: list, n_classes: int) -> dict:
+    """Expected two-stage metrics of a classifier that draws a class uniformly from all ``n_classes``
+    for every candidate (the paper's Random), from the candidates' true task masks (one (S_i,) array
+    per triplet). A pair is right with probability popcount(mask) / n_classes, so the expected micro
+    precision (and accuracy, since Random never says none) is the mean popcount over pairs / n_classes,
+    and class c's precision is the share of pairs whose candidate has task c."""
+    m = np.concatenate([np.asarray(x, np.int64) for x in task_masks]) if task_masks else np.zeros(0, np.int64)
+    if len(m) == 0:
+        return {"precision": float("nan"), "precision_macro": float("nan"), "labelled_share": float("nan")}
+    bits = (m[:, None] >> np.arange(n_classes)) & 1
+    share = bits.mean(0)
+    return {"precision": float(bits.sum(1).mean() / n_classes), "accuracy": float(bits.sum(1).mean() / n_classes),
+            "precision_macro": float(share.mean()), "labelled_share": float((m != 0).mean()),
+            "labelled_share_over_classes": float((m != 0).mean() / n_classes), "per_class": share.tolist()}
+
+
+# --- bootstrap ------------------------------------------------------------------------------------
 
 def bootstrap_ci(values: np.ndarray, n: int = 1000, seed: int = 0, index: np.ndarray | None = None) -> tuple[float, float]:
     """95% percentile interval of the mean over triplets (n resamples, seeded).
@@ -144,3 +293,12 @@ def bootstrap_ci(values: np.ndarray, n: int = 1000, seed: int = 0, index: np.nda
 def resample_index(n_items: int, n: int = 1000, seed: int = 0) -> np.ndarray:
     """(n, n_items) int32 bootstrap resamples of the items, from ``default_rng(seed)``."""
     return np.random.default_rng(seed).integers(0, n_items, size=(n, n_items), dtype=np.int32)
+
+
+def resample_weights(index: np.ndarray) -> np.ndarray:
+    """(n, n_items) float64: how often each item is drawn in each resample of ``index`` (n, n_items), so
+    that pooled sums over a resample are one matrix product ``weights @ per_item``."""
+    n, k = index.shape
+    w = np.zeros((n, k), np.float64)
+    np.add.at(w, (np.repeat(np.arange(n), k), index.ravel()), 1.0)
+    return w

@@ -2,7 +2,7 @@
 
 Format version 1 (:data:`sixdtg.format.PREDICTION_ARRAYS`, ``docs/benchmark.md``): an HDF5 file with
 root attributes ``format`` = "sixdtg-predictions", ``format_version`` = 1, ``dataset_hash`` (the
-dataset's content hash), ``split`` and ``method``, and flat arrays with offsets: ``triplet_ids``
+dataset's benchmark hash, ``Dataset.benchmark_hash``), ``split`` and ``method``, and flat arrays with offsets: ``triplet_ids``
 (T,), ``offsets`` (T+1,), ``transforms`` (M, 4, 4) T_cam_gripper, ``scores`` (M,), optional
 ``widths`` (M,).
 
@@ -38,7 +38,7 @@ CODES = {
     "E031": "non-rigid rotation (not orthonormal with det +1, or last row not [0, 0, 0, 1])",
     "E040": "offsets not monotone, not starting at 0, or not ending at M",
     "E050": "more grasps for a triplet than the cap",
-    "E060": "dataset hash differs from the dataset's content hash",
+    "E060": "dataset hash differs from the dataset's benchmark hash",
     "E061": "split is not one of the dataset's splits",
 }
 
@@ -67,7 +67,8 @@ class ValidationError(InputError):
 
 @dataclass(frozen=True)
 class Predictions:
-    """A read predictions file. transforms (M,4,4) f64, scores (M,) f64, widths (M,) or None."""
+    """A read predictions file. transforms (M,4,4) as stored (float32 or float64: a paper-scale file is
+    400 MB in float32; the scorer converts one triplet at a time), scores (M,) f64, widths (M,) or None."""
 
     path: str
     method: str
@@ -151,7 +152,7 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
     """Read and validate a predictions file; raises :class:`ValidationError` listing every problem.
 
     expected_ids : the triplet ids of the split (for missing/extra ids), or None to skip that check.
-    dataset_hash : the dataset's content hash, or None to skip that check.
+    dataset_hash : the dataset's benchmark hash, or None to skip that check.
     """
     path = Path(path)
     problems: list[Problem] = []
@@ -242,7 +243,10 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
                 problems.append(Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum())))
     if "transforms" in data:
         finite = np.isfinite(data["transforms"]).all(axis=(1, 2))
-        rigid = gripper.is_rigid(data["transforms"], atol=1e-3) | ~finite
+        # in blocks: is_rigid works in float64, and a paper-scale file has millions of rows
+        step = 1 << 18
+        rigid = np.concatenate([gripper.is_rigid(data["transforms"][s:s + step], atol=1e-3)
+                                for s in range(0, len(finite), step)] or [np.zeros(0, bool)]) | ~finite
         if not rigid.all():
             bad = np.nonzero(~rigid)[0]
             problems.append(Problem("E031", "/transforms rows are not rigid", bad[:5].tolist(), len(bad)))
@@ -266,7 +270,7 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return Predictions(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids, data["offsets"].astype(np.int64),
-                       data["transforms"].astype(np.float64), data["scores"].astype(np.float64),
+                       data["transforms"], data["scores"].astype(np.float64),
                        data["widths"].astype(np.float64) if "widths" in data else None, h.hexdigest())
 
 
@@ -280,6 +284,6 @@ def expected_input_format() -> str:
     lines += ["", f"at most {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet; every triplet of the split must be listed",
               "(with zero grasps if you predict none). Write one from Python with",
               "  sixdtg.benchmark.write_predictions(path, triplet_ids=..., transforms=[...], scores=[...],",
-              "                                     dataset_hash=ds.content_hash, split='test', method='mine')",
+              "                                     dataset_hash=ds.benchmark_hash, split='test', method='mine')",
               "", "error codes:"] + [f"  {k} {v}" for k, v in CODES.items()]
     return "\n".join(lines)

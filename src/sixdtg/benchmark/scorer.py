@@ -1,6 +1,10 @@
-"""Scoring a predictions file against a dataset: ``sixdtg score predictions.h5 --dataset D``.
+"""Scoring a submission against a dataset: ``sixdtg score FILE --dataset D``.
 
-Results carry :data:`SCORER_VERSION`; metric definitions are in :mod:`sixdtg.benchmark.metrics`.
+Two tracks (``docs/benchmark.md``): a predictions file (``sixdtg-predictions``, one-stage track) is
+scored here; a two-stage file (``sixdtg-two-stage``, task classification of the given candidates) by
+:mod:`sixdtg.benchmark.two_stage_track`. :func:`score` and :func:`validate` read the file's ``format``
+attribute and pick the track. Results carry :data:`SCORER_VERSION`; metric definitions are in
+:mod:`sixdtg.benchmark.metrics`.
 """
 
 from __future__ import annotations
@@ -20,15 +24,29 @@ from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.parallel import run_tasks
 from sixdtg.vocab import vocabulary
 
-SCORER_VERSION = "1.0"
-METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@1", "coverage@10", "coverage@all",
-           "gt_coverage", "precision")
+SCORER_VERSION = "2.0"
+"""2.0: two tracks; the strict tolerance; a triplet without predictions has no precision (it was 0 in
+the per-triplet CSV); results and submissions key on the dataset's benchmark hash."""
+METRICS = M.ONE_STAGE_METRICS
+HEADLINE = ("success_rate@1", "success_rate@10", "precision")
+"""The one-stage track's headline columns; success_rate@all is shown with the grasps behind it."""
+MANY_GRASPS = 100
+"""A one-stage submission with more grasps than this for some triplet is flagged on the leaderboard:
+success_rate@all rises with the number of grasps sent (random poses: 72% with 100, 92% with 1000)."""
+ONE_STAGE, TWO_STAGE = "one-stage", "two-stage"
+TRACKS = (ONE_STAGE, TWO_STAGE)
+
+
+def dataset_hash(ds: Dataset) -> str:
+    """The identity submissions, results and leaderboard entries key on: the dataset's benchmark hash
+    (independent of the machine and GL driver that rendered it)."""
+    return ds.benchmark_hash
 
 
 class ScoringContext:
     """Per-shard caches of what scoring reads: scene objects and grasps, camera poses, task points.
 
-    Public: the Random baseline and the figures read scene grasps and cameras through it too."""
+    Public: the baselines, the bracketing rows and the figures read scene grasps and cameras through it."""
 
     def __init__(self, ds: Dataset):
         self.ds = ds
@@ -40,17 +58,21 @@ class ScoringContext:
         self._raw: dict = {}
 
     def scene(self, scene: int) -> dict:
+        """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,
+        ``grasp_object``, ``grasp_task_mask``, ``grasp_source``) of one scene, in store order."""
         sps = self.ds.scene_cfg.scenes_per_shard
         s, k = divmod(scene, sps)
         if self._scene_shard[0] != s:
-            names = ["obj_offsets", "obj_asset", "obj_pose", "grasp_offsets", "grasp_pose", "grasp_object", "grasp_task_mask"]
+            names = ["obj_offsets", "obj_asset", "obj_pose", "grasp_offsets", "grasp_pose", "grasp_object", "grasp_task_mask",
+                     "grasp_source"]
             a, _ = store.read_group(self.ds.path / fmt.SCENES_GROUP / store.shard_name(s), names)
             self._scene_shard = (s, a)
         a = self._scene_shard[1]
         o0, o1 = a["obj_offsets"][k], a["obj_offsets"][k + 1]
         g0, g1 = a["grasp_offsets"][k], a["grasp_offsets"][k + 1]
         return {"asset": a["obj_asset"][o0:o1], "pose": a["obj_pose"][o0:o1], "grasp_pose": a["grasp_pose"][g0:g1],
-                "grasp_object": a["grasp_object"][g0:g1], "grasp_task_mask": a["grasp_task_mask"][g0:g1]}
+                "grasp_object": a["grasp_object"][g0:g1], "grasp_task_mask": a["grasp_task_mask"][g0:g1],
+                "grasp_source": a["grasp_source"][g0:g1]}
 
     def camera(self, view: int) -> np.ndarray:
         vps = self.ds.render_cfg.views_per_shard
@@ -61,7 +83,8 @@ class ScoringContext:
         return self._view_shard[1][r]
 
     def task_points(self, asset: int, task: int) -> np.ndarray:
-        """(P, 3) task-t points of an asset, object frame (read once per asset)."""
+        """(P, 3) task-t points of an asset, object frame (read once per asset): the asset's own surface
+        sample, not the rendered points, so that scoring does not depend on the renderer."""
         key = (asset, task)
         if key not in self._points:
             if asset not in self._raw:
@@ -102,16 +125,29 @@ def ground_truth(ctx: ScoringContext, i: int) -> tuple[np.ndarray, np.ndarray]:
     return T_co @ gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
 
 
+_SHARED: dict = {}
+"""The predictions being scored, set before the worker pool forks: forked workers read them from the
+inherited memory instead of receiving hundreds of MB through pickling. A spawned worker (no fork on the
+platform) finds it empty and reads the file itself."""
+
+
 def _score_part(task) -> list:
-    """Metrics of a run of triplets (module level: it runs in worker processes)."""
-    path, index, transforms, scores = task
+    """Metrics of a run of triplets (module level: it runs in worker processes). ``rows`` are the
+    triplets' positions in the predictions file, ``index`` their dataset indices."""
+    path, pred_path, index, rows = task
+    pred = _SHARED.get(pred_path)
+    if pred is None:
+        pred = read_predictions(pred_path)
+        _SHARED[pred_path] = pred
     ctx = ScoringContext(open_dataset(path))
     out = []
-    for i, T, S in zip(index, transforms, scores):
+    for i, j in zip(index, rows):
+        sl = pred.of(int(j))
+        T, S = pred.transforms[sl].astype(np.float64), pred.scores[sl]
         if len(T):
             gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
             r = M.triplet_metrics(T_oc @ T, S, gt, pts)
-        else:  # nothing predicted: every metric is 0 and the ground truth need not be read
+        else:  # nothing predicted: the ground truth need not be read
             r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
             r["n_gt"] = int(ctx.ds.table["n_gt"][i])
         r["index"] = int(i)
@@ -119,75 +155,130 @@ def _score_part(task) -> list:
     return out
 
 
-def validate(predictions, ds: Dataset):
-    """Read and validate a predictions file against a dataset (ids of its split, content hash)."""
+def submission_format(path) -> str | None:
+    """The ``format`` root attribute of a submission file (None when it is not readable HDF5)."""
     import h5py
 
-    expected = None
     try:
-        with h5py.File(predictions, "r") as f:  # the split names the expected ids; validated below
-            split = f.attrs.get("split")
-        split = split.decode() if isinstance(split, bytes) else split
-        if split in fmt.SPLITS:
-            ids = ds.ids
-            expected = [ids[i] for i in ds.split_indices(split)]
+        with h5py.File(path, "r") as f:
+            v = f.attrs.get("format")
     except OSError:
-        pass  # not readable: read_predictions reports it with its code
-    return read_predictions(predictions, expected_ids=expected, dataset_hash=ds.content_hash)
+        return None
+    return v.decode() if isinstance(v, bytes) else (str(v) if v is not None else None)
 
 
-def score(predictions, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
-    """Validate and score a predictions file. Returns the result dict (see ``docs/benchmark.md``)."""
+def _split_ids(path, ds: Dataset):
+    """The ids of the split a file names (None when it names no valid split: the reader reports it)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            split = f.attrs.get("split")
+    except OSError:
+        return None
+    split = split.decode() if isinstance(split, bytes) else split
+    if split not in fmt.SPLITS:
+        return None
+    ids = ds.ids
+    return [ids[i] for i in ds.split_indices(split)]
+
+
+def validate(submission, ds: Dataset):
+    """Read and validate a submission of either track against a dataset (ids of its split, benchmark
+    hash; two-stage: the candidate count of every triplet). Returns the read file."""
+    from sixdtg.benchmark import two_stage_track
+
+    if submission_format(submission) == two_stage_track.FORMAT:
+        return two_stage_track.validate(submission, ds)
+    return read_predictions(submission, expected_ids=_split_ids(submission, ds), dataset_hash=dataset_hash(ds))
+
+
+def _parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.ndarray]:
+    """Contiguous runs of ``order`` of about equal total ``cost``: ``2 * workers`` of them (so that a
+    run that costs more than estimated does not leave a core idle), fewer only when there are fewer
+    triplets with predictions."""
+    busy = int(np.count_nonzero(cost > 1))
+    n_parts = max(1, min(2 * workers if workers > 1 else 1, busy))
+    if n_parts == 1 or len(order) == 0:
+        return [order] if len(order) else []
+    c = np.cumsum(cost)
+    cuts = np.unique(np.clip(np.searchsorted(c, c[-1] * np.arange(1, n_parts) / n_parts, side="right"), 1, len(order) - 1))
+    return [p for p in np.split(order, cuts) if len(p)]
+
+
+def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
+    """Validate and score a submission of either track. Returns the result dict (``docs/benchmark.md``)."""
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
-    pred = validate(predictions, ds)
+    from sixdtg.benchmark import two_stage_track
+
+    if submission_format(submission) == two_stage_track.FORMAT:
+        return two_stage_track.score(submission, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap)
+    pred = validate(submission, ds)
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
     order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
-    # the work is split into contiguous runs (in scene order, so each scene shard is read by one
-    # worker) of about equal cost: a triplet costs its predictions (empty ones almost nothing)
-    n_parts = max(1, min(workers, len(order) // 500 or 1))
-    cost = np.cumsum(np.diff(pred.offsets)[order] + 1) if len(order) else np.zeros(0)
-    cuts = np.searchsorted(cost, cost[-1] * np.arange(1, n_parts) / n_parts) if len(order) else []
-    parts = [p for p in np.split(order, cuts) if len(p)]
-    tasks = [(str(ds.path), index[p], [pred.transforms[pred.of(int(j))] for j in p],
-              [pred.scores[pred.of(int(j))] for j in p]) for p in parts]
+    # a triplet costs about its predictions times (1 + its ground truth / 256); an empty one almost nothing
+    n_pred = np.diff(pred.offsets)
+    cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
+    parts = _parts(order, cost, workers)
+    key = str(Path(submission).resolve())
+    tasks = [(str(ds.path), key, index[p], p) for p in parts]
     rows = []
-    for _, part in run_tasks(_score_part, tasks, workers=len(tasks), start_method="fork"):
-        rows.extend(part)
+    _SHARED[key] = pred
+    try:
+        for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
+            rows.extend(part)
+    finally:
+        _SHARED.pop(key, None)
+    _label_rows(rows, ds)
+    result = {
+        "track": ONE_STAGE, "scorer_version": SCORER_VERSION, "format": fmt.PREDICTIONS_FORMAT,
+        "format_version": fmt.PREDICTIONS_VERSION, "dataset_hash": dataset_hash(ds), "submission_sha256": pred.sha256,
+        "method": pred.method, "split": pred.split, "n_triplets": len(rows),
+        "grasps_per_triplet": {"mean": float(n_pred.mean()) if len(n_pred) else 0.0,
+                               "max": int(n_pred.max()) if len(n_pred) else 0},
+        "tolerances": {("loose" if p == "" else p.rstrip("_")): {"distance_m": d, "angle_deg": float(np.rad2deg(a))}
+                       for p, (d, a) in M.TOLERANCES.items()},
+        "metrics": _aggregate(rows, bootstrap), "breakdowns": {},
+    }
+    for k in ("task", "category", "split"):
+        groups = sorted({r[k] for r in rows})
+        result["breakdowns"][k] = {g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[k] == g], 0).items()}
+                                   for g in groups}
+    if per_triplet_csv:
+        write_csv(per_triplet_csv, rows, ["id", "split", "category", "task", "n_pred", "n_gt", *METRICS])
+    return result
+
+
+def _label_rows(rows: list, ds: Dataset) -> None:
+    """Replace each row's dataset index by its id, task, category and split; sort by id, so that results
+    (bootstrap intervals included) do not depend on the order of the file."""
     ids = ds.ids
     voc = vocabulary()
     for r in rows:
         i = r.pop("index")
         r.update(id=ids[i], task=voc.tasks[int(ds.table["task"][i])], category=voc.categories[int(ds.table["category"][i])],
                  split=fmt.SPLITS[int(ds.table["split"][i])])
-    rows.sort(key=lambda r: r["id"])  # results (bootstrap intervals included) do not depend on file order
-    result = {
-        "scorer_version": SCORER_VERSION, "format": fmt.PREDICTIONS_FORMAT, "format_version": fmt.PREDICTIONS_VERSION,
-        "dataset_hash": ds.content_hash, "submission_sha256": pred.sha256, "method": pred.method, "split": pred.split,
-        "n_triplets": len(rows), "metrics": _aggregate(rows, bootstrap), "breakdowns": {},
-    }
-    for key in ("task", "category", "split"):
-        groups = sorted({r[key] for r in rows})
-        result["breakdowns"][key] = {g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[key] == g], 0).items()}
-                                     for g in groups}
-    if per_triplet_csv:
-        with open(per_triplet_csv, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=["id", "split", "category", "task", "n_pred", "n_gt", *METRICS])
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: r[k] for k in w.fieldnames})
-    return result
+    rows.sort(key=lambda r: r["id"])
+
+
+def write_csv(path, rows: list, fields: list) -> None:
+    """One row per triplet; an undefined value (None: e.g. the precision of a triplet without
+    predictions) is a blank cell, not 0."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in fields})
 
 
 def _aggregate(rows: list, bootstrap: int) -> dict:
+    """Mean of each metric over triplets (over the triplets where it is defined: precision skips those
+    without predictions), with a 95% bootstrap interval over the same resamples for every metric."""
     out = {}
     shared = M.resample_index(len(rows), bootstrap) if bootstrap and rows else None
     for m in METRICS:
-        if m == "precision":
-            v = np.array([r[m] for r in rows if r["n_pred"] > 0])
-        else:
-            v = np.array([r[m] for r in rows])
-        mean = float(v.mean()) if len(v) else 0.0
-        out[m] = {"mean": mean}
+        v = np.array([r[m] for r in rows if r[m] is not None], np.float64)
+        out[m] = {"mean": float(v.mean()) if len(v) else None}  # None: no triplet defines it (precision, no predictions)
         if bootstrap:
             same = shared is not None and len(v) == shared.shape[1]
             lo, hi = M.bootstrap_ci(v, bootstrap, index=shared if same else None)
@@ -196,21 +287,43 @@ def _aggregate(rows: list, bootstrap: int) -> dict:
 
 
 def format_table(result: dict) -> str:
-    """A readable terminal table of a result."""
-    lines = [f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), scorer {result['scorer_version']}, "
-             f"dataset {result['dataset_hash'][:12]}"]
-    lines.append(f"{'metric':<18} {'value':>7}  95% CI")
+    """A readable terminal table of a result of either track."""
+    if result.get("track") == TWO_STAGE:
+        from sixdtg.benchmark.two_stage_track import format_table as two
+
+        return two(result)
+    g = result.get("grasps_per_triplet", {})
+    lines = [f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), one-stage track, scorer "
+             f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}; grasps per triplet: mean "
+             f"{g.get('mean', 0):.1f}, max {g.get('max', 0)}"
+             + (f" (over {MANY_GRASPS}: success_rate@all is flagged on the leaderboard)" if g.get("max", 0) > MANY_GRASPS else "")]
+    lines.append(f"{'metric':<24} {'value':>7}  95% CI")
     for m, v in result["metrics"].items():
         ci = v.get("ci95")
-        lines.append(f"{m:<18} {100 * v['mean']:7.2f}  " + (f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]" if ci else ""))
+        if v["mean"] is None:
+            lines.append(f"{m:<24} {'-':>7}  (no triplet with predictions)")
+            continue
+        lines.append(f"{m:<24} {100 * v['mean']:7.2f}  " + (f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]" if ci else ""))
     lines.append("")
-    keys = ("success_rate@all", "coverage@all", "gt_coverage")
+    keys = ("success_rate@1", "success_rate@10", "precision", "coverage@all")
     lines.append(f"{'per task':<18} " + " ".join(f"{k:>16}" for k in keys))
-    for g, vals in result["breakdowns"]["task"].items():
-        lines.append(f"{g:<18} " + " ".join(f"{100 * vals[k]:16.2f}" for k in keys))
+    for t, vals in result["breakdowns"]["task"].items():
+        lines.append(f"{t:<18} " + " ".join(f"{'-':>16}" if vals[k] is None else f"{100 * vals[k]:16.2f}" for k in keys))
     return "\n".join(lines)
 
 
 def write_result(result: dict, path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(result, indent=1))
+
+
+def expected_input_format() -> str:
+    """Both tracks' submission formats, as printed by ``sixdtg score --print-format``."""
+    from sixdtg.benchmark.predictions import expected_input_format as one
+    from sixdtg.benchmark.two_stage_track import expected_input_format as two
+
+    rule = "=" * 78
+    return "\n".join([rule, "ONE-STAGE TRACK: grasp poses predicted from the cloud", rule, one(), "", rule,
+                      "TWO-STAGE TRACK: a task class for each given candidate (the target's stable grasps)", rule,
+                      two(), "", f"sixdtg score FILE --dataset D reads the file's 'format' attribute and scores its track "
+                      f"(scorer {SCORER_VERSION}; definitions: docs/benchmark.md)."])
