@@ -378,11 +378,22 @@ def test_leaderboard_page_reference_entries(tmp_path):
     _no_remote_resources(page.read_text())
     dom = _load(page, tmp_path, "#sort=coverage@all")
     assert dom.body["data-status"] == "ready"
-    groups = {(e["dataset"]["hash"], e["scorer_version"]) for e in entries}
+    groups = {(e["track"], e["dataset"]["hash"], e["scorer_version"], e["split"]) for e in entries}
     assert len(dom.tables) == len(groups) == int(dom.body["data-groups"])
     assert sum(len(t["rows"]) for t in dom.tables) == len(entries)
-    # the paper's reference entries form the last group
-    cov = {e["method"]: e["metrics"].get("coverage@all", {}).get("mean") for e in entries if e["dataset"]["hash"] is None}
+    # two tracks as separate parts, two-stage first (the paper's Table 3); no one-stage table lists a
+    # method handed the ground-truth stable grasps
+    tracks = [a["data-track"] for a in dom.find("section", **{"class": "track"})]
+    assert tracks == ["two-stage", "one-stage"]
+    sections = dom.find("section", **{"class": "group"})
+    assert [s["data-track"] for s in sections] == sorted((s["data-track"] for s in sections), key=["two-stage", "one-stage"].index)
+    gt_methods = {e["method"] for e in entries if e["uses_gt_grasps"]}
+    assert gt_methods and {"Random (two-stage, ground-truth stable grasps)"} <= gt_methods
+    for sec, table in zip(sections, dom.tables):
+        assert (set(table["rows"]) <= gt_methods) == (sec["data-track"] == "two-stage"), table["rows"]
+    # the paper's one-stage reference entries form the last group
+    cov = {e["method"]: e["metrics"].get("coverage@all", {}).get("mean") for e in entries
+           if e["dataset"]["hash"] is None and e["track"] == "one-stage"}
     with_cov = sorted((m for m in cov if cov[m] is not None), key=lambda m: -cov[m])
     rows = dom.tables[-1]["rows"]
     assert rows[:len(with_cov)] == with_cov and set(rows[len(with_cov):]) == {m for m in cov if cov[m] is None}
@@ -402,8 +413,9 @@ def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
     dom = _load(page, tmp_path, "#sort=success_rate@1&dir=asc")
     b = dom.body
     assert b["data-status"] == "ready" and int(b["data-groups"]) == 3 and int(b["data-entries"]) == 5
-    sections = dom.find("section")
+    sections = dom.find("section", **{"class": "group"})
     assert [s["data-hash"] for s in sections] == ["a" * 64, "b" * 64, "null"]
+    assert {s["data-track"] for s in sections} == {"one-stage"}  # version 1 entries, migrated on reading
     assert [int(s["data-entries"]) for s in sections] == [3, 1, 1]
     assert [len(t["rows"]) for t in dom.tables] == [3, 1, 1]
     assert dom.tables[0]["rows"] == ["gamma", "alpha", es[1]["method"]]  # ascending SR@1
@@ -448,3 +460,27 @@ def test_click_commands(small_dataset, tmp_path):
     assert res.exit_code == 0 and (tmp_path / "l.html").is_file()
     res = r.invoke(html_scene, [str(small_dataset), "1000", "--out", str(tmp_path / "s.html")])
     assert isinstance(res.exception, InputError) and "out of range" in str(res.exception)
+
+
+def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
+    from sixdtg.benchmark.leaderboard import migrate_entry
+    from sixdtg.viz.pages import leaderboard_page
+
+    h = "c" * 64
+    es = [migrate_entry(_entry(m, h, success_rate_at_1=v, success_rate_at_all=0.9)) for m, v in
+          (("many", 0.5), ("few", 0.1), ("bracket: ground truth (upper bound)", 1.0), ("bracket: uniform random poses (floor)", 0.0))]
+    es[0]["grasps_per_triplet"] = {"mean": 1000.0, "max": 1000}
+    es[1]["grasps_per_triplet"] = {"mean": 100.0, "max": 100}
+    for e in es[2:]:
+        e["kind"] = "bracket"
+    es.append(migrate_entry(_entry("two-stage thing", h, task_precision_is_not_parsed=0.2)))
+    es[-1].update(track="two-stage", uses_gt_grasps=True, metrics={"task_precision": {"mean": 0.2}})
+    page = leaderboard_page(es, tmp_path / "lb.html")
+    text = page.read_text()
+    assert "(1000 grasps, over 100)" in text and "(100 grasps)</span>" in text
+    dom = _load(page, tmp_path, "#sort=success_rate@1&dir=asc")
+    one = [t for t, s in zip(dom.tables, dom.find("section", **{"class": "group"})) if s["data-track"] == "one-stage"]
+    assert len(one) == 1 and len(dom.tables) == 2
+    # sorting moves the methods only: the bracketing rows stay below, in their own body
+    assert one[0]["rows"] == ["few", "many", "bracket: ground truth (upper bound)", "bracket: uniform random poses (floor)"]
+    assert len([a for t, a in dom.tags if t == "tbody" and a.get("class") == "brackets"]) == 1

@@ -1,11 +1,14 @@
 """The leaderboard as a static, self-contained web page, and the click commands of the HTML pages.
 
 ``leaderboard_page(entries, out)`` writes one HTML file from the leaderboard entries
-(:mod:`sixdtg.benchmark.leaderboard`): a section per (dataset hash, scorer version), reference entries
+(:mod:`sixdtg.benchmark.leaderboard`): the two tracks as separate parts, as in the paper's Table 3
+(two-stage first), and in each a section per (dataset hash, scorer version, split), reference entries
 with a null hash in their own section ("original 6DTG data, not comparable"), a table per section
 that sorts on a click on a column header (or from the URL: ``#sort=coverage@all``, ``&dir=asc``),
 the kind and verification of each entry as badges, and inline SVG bar charts: the overall metrics and,
-for entries that carry a per-task breakdown, each metric per task. Nothing is fetched from the network.
+for entries that carry a per-task breakdown, each metric per task. One-stage tables show the grasps
+behind success_rate@all (flagged over 100) and keep the bracketing rows in a second table body below
+the methods, which sorting leaves in place. Nothing is fetched from the network.
 
 A per-task breakdown is read from ``breakdowns.task`` (the form ``sixdtg score`` writes:
 ``{task: {metric: value}}``) or ``per_task`` (``{task: {metric: value or {"mean": value}}}``).
@@ -23,7 +26,9 @@ import click
 
 from sixdtg import __version__
 from sixdtg import format as fmt
-from sixdtg.benchmark.leaderboard import COLUMNS, NOT_COMPARABLE, check_entry, load_entries
+from sixdtg.benchmark.leaderboard import (COLUMNS, MANY_GRASPS, NOT_COMPARABLE, TRACK_COLUMNS, TRACK_LEGENDS, TRACK_TITLES,
+                                          TRACKS, check_entry, load_entries, migrate_entry, rank_key)
+from sixdtg.benchmark.leaderboard import group_entries as _group_entries
 from sixdtg.errors import InputError
 
 SERIES_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
@@ -40,17 +45,17 @@ def _entries(entries_or_dir) -> list[dict]:
         return load_entries(entries_or_dir)
     out = []
     for i, e in enumerate(entries_or_dir):
-        check_entry(e, str(e.get("_file", f"entry {i}")) if isinstance(e, dict) else f"entry {i}")
+        where = str(e.get("_file", f"entry {i}")) if isinstance(e, dict) else f"entry {i}"
+        e = migrate_entry(e, where)
+        check_entry(e, where)
         out.append(e)
     return out
 
 
 def group_entries(entries: list[dict]) -> list[tuple[tuple, list[dict]]]:
-    """``[((hash, scorer_version), entries), ...]``: hashed groups first, null hash (reference) last."""
-    groups: dict = {}
-    for e in entries:
-        groups.setdefault((e["dataset"]["hash"], str(e["scorer_version"])), []).append(e)
-    return sorted(groups.items(), key=lambda kv: (kv[0][0] is None, str(kv[0][0]), kv[0][1]))
+    """``[((track, hash, scorer_version, split), entries), ...]`` (:func:`sixdtg.benchmark.leaderboard.group_entries`):
+    two-stage track first; in a track hashed groups first, null hash (reference) last."""
+    return _group_entries(entries)
 
 
 def _mean(v):
@@ -77,15 +82,12 @@ def per_task(e: dict) -> dict:
     return out
 
 
-def _metric_order(keys) -> list[str]:
+def _metric_order(keys, track: str | None = None) -> list[str]:
+    """The track's columns first (in their order), then the other known metrics, then the rest."""
     keys = set(keys)
-    return [k for k in _KNOWN if k in keys] + sorted(k for k in keys if k not in _KNOWN)
-
-
-def _default_rank(e: dict) -> float:
-    m = e["metrics"]
-    v = m.get("success_rate@all", m.get("precision", {"mean": 0}))
-    return -float(v.get("mean", 0))
+    first = [c[0] for c in TRACK_COLUMNS[track]] if track else []
+    known = first + [k for k in _KNOWN if k not in first]
+    return [k for k in known if k in keys] + sorted(k for k in keys if k not in known)
 
 
 def _fmt(v: dict) -> str:
@@ -93,6 +95,17 @@ def _fmt(v: dict) -> str:
     if isinstance(v.get("std"), (int, float)):
         s += f' <span class="std">&plusmn; {100 * v["std"]:.2f}</span>'
     return s
+
+
+def _grasps_note(e: dict) -> str:
+    """The most grasps a one-stage entry sent for one triplet, flagged over MANY_GRASPS."""
+    g = e.get("grasps_per_triplet")
+    if not isinstance(g, dict):
+        return ""
+    n = int(g["max"])
+    if n > MANY_GRASPS:
+        return f' <span class="flag-many" title="more than {MANY_GRASPS} grasps per triplet">({n} grasps, over {MANY_GRASPS})</span>'
+    return f' <span class="grasps">({n} grasps)</span>'
 
 
 def _code_link(e: dict) -> str:
@@ -151,9 +164,9 @@ def bar_chart(title: str, categories: list[str], series: list[tuple[str, list]],
 
 
 def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
-    h, scorer = key
-    es = sorted(es, key=_default_rank)
-    metrics = _metric_order({m for e in es for m in e["metrics"]})
+    track, h, scorer, _split = key
+    es = sorted(es, key=rank_key)
+    metrics = _metric_order({m for e in es for m in e["metrics"]}, track)
     names = sorted({e["dataset"]["name"] for e in es})
     splits = sorted({e["split"] for e in es})
     if h is None:
@@ -163,9 +176,10 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
     else:
         heading = f"{', '.join(names)}, scorer {scorer}"
         sub = f'<p class="meta">dataset hash <code>{_e(h)}</code>, scorer version {_e(scorer)}</p>'
-    p = [f'<section class="group" id="group-{gi}" data-hash="{_e(str(h) if h else "null", quote=True)}" '
+    p = [f'<section class="group" id="group-{gi}" data-track="{_e(track, quote=True)}" '
+         f'data-hash="{_e(str(h) if h else "null", quote=True)}" '
          f'data-scorer="{_e(scorer, quote=True)}" data-entries="{len(es)}">',
-         f"<h2>{_e(heading)}</h2>", sub,
+         f"<h3>{_e(heading)}</h3>", sub,
          f'<p class="meta">{len(es)} entr{"y" if len(es) == 1 else "ies"}; split{"s" if len(splits) > 1 else ""} '
          f'{_e(", ".join(splits))}. Values in %, mean &plusmn; std over seeds where available. '
          f'Click a column header to sort.</p>']
@@ -176,9 +190,14 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         p.append(f'<th data-key="{_e(k, quote=True)}" data-type="{typ}" title="{_e(k, quote=True)}" tabindex="0">'
                  f'{_e(label)}<span class="arrow"></span></th>')
     p.append("</tr></thead><tbody>")
+    in_brackets = False
     for rank, e in enumerate(es):
-        note = e.get("note")
-        p.append(f'<tr data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
+        if e["kind"] == "bracket" and not in_brackets:  # a second body: sorting moves the methods only
+            p.append('</tbody><tbody class="brackets">')
+            in_brackets = True
+        note = e.get("note") if not e.get("legacy") else f'{e.get("note") or ""} [legacy: {e["legacy"]}]'.strip()
+        cls = ' class="bracket"' if e["kind"] == "bracket" else ""
+        p.append(f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
                  f'data-rank="{rank}">')
         extra = "".join(f'<div class="small">{_e(str(lbl))}: {_e(str(e[f]))}</div>'
                         for f, lbl in (("seeds", "seeds"), ("hardware", "hardware"), ("training_time", "training"))
@@ -192,7 +211,7 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
             if v is None:
                 p.append('<td class="num" data-value="">&ndash;</td>')
             else:
-                p.append(f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}</td>')
+                p.append(f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>')
         kind, ver = e["kind"], e["verification"]
         p.append(f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>')
         mark = "\u2713 " if ver == "verified" else ""
@@ -300,6 +319,13 @@ code { font-size: 12px; background: #f4f4f4; padding: 1px 3px; border-radius: 3p
 .kind-reference { background: #eceff3; color: #444; border-color: #ccd; }
 .kind-reproduced { background: #e0efff; color: #0b4f8a; border-color: #9cc6f0; }
 .kind-submitted { background: #fff1dc; color: #8a4b00; border-color: #f0c98c; }
+.kind-bracket { background: #f3eefa; color: #553377; border-color: #c9b4e6; }
+tbody.brackets tr td { font-style: italic; background: #fafafa; }
+tbody.brackets tr:first-child td { border-top: 2px solid #bbb; }
+.flag-many { color: #a40000; font-size: 11px; font-weight: 600; }
+.grasps { color: #777; font-size: 11px; }
+section.track > h2 { font-size: 20px; border-bottom: 2px solid #bbb; }
+h3 { font-size: 16px; margin: 22px 0 4px; }
 .ver-verified { background: #e3f6e5; color: #1c6b2a; border-color: #9fd6a7; }
 .ver-self-reported { background: #fff; color: #666; border-color: #bbb; border-style: dashed; }
 details summary { cursor: pointer; color: #555; font-size: 11px; }
@@ -342,22 +368,33 @@ def render_leaderboard(entries_or_dir=None, *, title: str = "sixdtg leaderboard"
     """The leaderboard page as a string (see :func:`leaderboard_page`)."""
     entries = _entries(entries_or_dir)
     groups = group_entries(entries)
-    toc = []
-    for i, ((h, scorer), es) in enumerate(groups):
-        name = "original 6DTG data, not comparable" if h is None else \
-            ", ".join(sorted({e["dataset"]["name"] for e in es})) + f", scorer {scorer}"
-        toc.append(f'<li><a href="#group-{i}">{_e(name)}</a> ({len(es)})</li>')
+    toc, parts, gi = [], [], 0
+    for track in TRACKS:
+        mine = [(k, es) for k, es in groups if k[0] == track]
+        if not mine:
+            continue
+        items, secs = [], []
+        for (tr, h, scorer, split), es in mine:
+            name = "original 6DTG data, not comparable" if h is None else \
+                ", ".join(sorted({e["dataset"]["name"] for e in es})) + f", split {split}, scorer {scorer}"
+            items.append(f'<li><a href="#group-{gi}">{_e(name)}</a> ({len(es)})</li>')
+            secs.append(_group_section(gi, (tr, h, scorer, split), es))
+            gi += 1
+        toc.append(f'<li><a href="#track-{track}">{_e(TRACK_TITLES[track])}</a><ul>{"".join(items)}</ul></li>')
+        parts.append(f'<section class="track" id="track-{track}" data-track="{track}"><h2>{_e(TRACK_TITLES[track])}</h2>'
+                     f'<p class="meta">{_e(TRACK_LEGENDS[track])}</p>\n' + "\n".join(secs) + "</section>")
     toc = "".join(toc)
-    sections = "\n".join(_group_section(i, k, es) for i, (k, es) in enumerate(groups))
+    sections = "\n".join(parts)
     if not groups:
         sections = '<p class="meta">No entries.</p>'
     return page_head(title, _CSS) + f"""<body data-status="loading" data-errors="" data-groups="{len(groups)}" data-entries="{len(entries)}">
 <script>{ERROR_HOOK}</script>
 <h1>{_e(title)}</h1>
-<p class="meta">{len(entries)} entries in {len(groups)} group{"" if len(groups) == 1 else "s"}, one per dataset (content hash) and
-scorer version: numbers are comparable only inside a group. Kinds: <span class="badge kind-reference">reference</span>
+<p class="meta">{len(entries)} entries in {len(groups)} group{"" if len(groups) == 1 else "s"}, in two tracks as in the paper's
+Table 3; a group per dataset (benchmark hash), scorer version and split: numbers are comparable only inside a group. Kinds: <span class="badge kind-reference">reference</span>
 numbers reported elsewhere, <span class="badge kind-reproduced">reproduced</span> run with this toolkit by its maintainers,
-<span class="badge kind-submitted">submitted</span>; <span class="badge ver-verified">&#x2713; verified</span> the maintainers reran
+<span class="badge kind-submitted">submitted</span>, <span class="badge kind-bracket">bracket</span> a bracketing row computed
+by the toolkit; <span class="badge ver-verified">&#x2713; verified</span> the maintainers reran
 the command, <span class="badge ver-self-reported">self-reported</span> not rerun. Metrics: <code>docs/benchmark.md</code>.</p>
 <ul class="toc">{toc}</ul>
 {sections}
