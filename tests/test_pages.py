@@ -429,9 +429,9 @@ def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
     assert not any(c.startswith("1-task") for c in charts)
     bars = [a for t, a in dom.tags if t == "rect" and a.get("class") == "bar"]
     assert len(bars) > 0
-    # default order without a hash: best success_rate@all first
+    # default order without a hash: the one-stage headline, best success_rate@1 first
     dom2 = _load(page, tmp_path)
-    assert dom2.tables[0]["rows"][0] == "alpha"
+    assert dom2.tables[0]["rows"] == [es[1]["method"], "alpha", "gamma"]
 
 
 def test_leaderboard_page_bad_entries(tmp_path):
