@@ -448,8 +448,9 @@ def _predict_options(f):
         click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
         click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
         click.option("--threshold", type=float, default=None,
-                     help="two-stage: label a candidate with its most probable task of the category only when that "
-                          "probability is >= this, else none [default: always its most probable task]."),
+                     help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the category "
+                          "only when that probability is >= this, else none [default: always]; 'baseline predict two-stage' "
+                          "keeps grasps whose probability for the queried task is >= this."),
         click.option("--max-candidates", default=512, show_default=True,
                      help="two-stage: classify at most this many candidates per triplet (a seeded random subset; the "
                           "others get none)."),
