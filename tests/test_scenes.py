@@ -233,7 +233,7 @@ def test_cli_build_scenes_and_info(proc_library, tmp_path):
     assert r.exit_code == 0, r.output
     assert "scenes: 2" in r.output and "grasps checked" in r.output
     r = CliRunner().invoke(main, ["info", str(tmp_path / "d")])
-    assert r.exit_code == 0 and "sixdtg-dataset v1" in r.output
+    assert r.exit_code == 0 and f"sixdtg-dataset v{fmt.DATASET_VERSION}" in r.output
     r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
                                   "--config", str(cfg), "--n-scenes", "2", "--seed", "1", "--no-progress"])
     assert r.exit_code == 0

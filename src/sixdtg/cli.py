@@ -166,14 +166,22 @@ def _print_scene_summary(s: dict, echo=click.echo):
 
 @main.command("info")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
-def info_cmd(dataset):
-    """Print what a dataset store holds: scenes, views, triplets per split, grasps per task and category.
+@click.option("--reference", "reference_file", type=click.Path(exists=True, dir_okay=False),
+              help="Compare with this reference build: a build config with a 'reference' section, or a "
+                   "NAME.reference.json file (default: the reference recorded by 'sixdtg build --config').")
+@click.option("--write-reference", "write_reference", type=click.Path(dir_okay=False),
+              help="Write this dataset's reference-build record (benchmark hash, versions, per-scene digests) "
+                   "to a new file, or over an earlier reference-build file.")
+def info_cmd(dataset, reference_file, write_reference):
+    """Print what a dataset store holds: scenes, views, triplets per split, grasps per task and category,
+    its benchmark hash and whether it matches its reference build.
 
     \b
-    Example:
+    Examples:
       sixdtg info data
+      sixdtg info data --reference configs/small.json
     """
-    from sixdtg import store
+    from sixdtg import identity, store
     from sixdtg.scenes import summarize_scenes
 
     attrs = store.root_attrs(dataset)
@@ -187,9 +195,41 @@ def info_cmd(dataset):
         click.echo("triplets per task: " + ", ".join(f"{t} {n}" for t, n in d["triplets_per_task"].items()))
         click.echo("scene-level task grasps per category: " + "; ".join(
             f"{c}: " + ", ".join(f"{t} {n}" for t, n in tasks.items()) for c, tasks in grasps_per_category_task(dataset).items()))
+        click.echo(f"benchmark hash: {d['benchmark_hash']}  (identity v{attrs.get('identity_version')})")
         click.echo(f"content hash: {d['content_hash']}  (rendered with {attrs.get('render_backend')})")
+        deps = attrs.get("dependencies") or {}
+        click.echo("built with: " + ", ".join(f"{k} {v}" for k, v in deps.items()))
+        ref = _reference_for_info(reference_file, attrs)
+        if ref is not None:
+            click.echo(identity.describe(identity.compare_stored(dataset, ref)))
+        if write_reference:
+            bench, digests = identity.stored_digests(dataset)
+            rec = identity.reference_record(bench, digests, attrs.get("toolkit_version"), deps)
+            identity.write_reference(write_reference, rec)
+            click.echo(f"reference build written to {write_reference}")
     else:
         click.echo("views: not rendered yet (sixdtg render DATASET)")
+        if write_reference:
+            raise click.UsageError("--write-reference needs a finished dataset (render it first)")
+
+
+def _reference_for_info(reference_file, attrs):
+    """The reference record to compare with: from --reference (a build config or a reference file), or
+    the one recorded in the store by 'sixdtg build --config'."""
+    from sixdtg import identity
+    from sixdtg.pipeline import load_config_reference
+
+    if reference_file is None:
+        return attrs.get("reference")
+    d = _load_config_file(reference_file)
+    if isinstance(d, dict) and d.get("format") == identity.REFERENCE_FORMAT:
+        rec = identity.load_reference(reference_file)
+        rec["name"] = os.path.basename(reference_file)
+        return rec
+    rec = load_config_reference(d, reference_file)
+    if rec is None:
+        raise click.UsageError(f"{reference_file}: neither a reference-build file nor a build config with a 'reference' section")
+    return rec
 
 
 def _render_cfg(config_file):
@@ -222,6 +262,7 @@ def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress)
                      dask_scheduler=dask_scheduler, progress=progress)
     click.echo(f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
                f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})")
+    click.echo(f"benchmark hash: {s['benchmark_hash']}")
     click.echo(f"content hash: {s['content_hash']}")
 
 
@@ -244,14 +285,19 @@ def build_cmd(config_file, out, workers, backend, progress):
     """
     from sixdtg.pipeline import build_all
 
+    from sixdtg.identity import describe
+
     cfg = _load_config_file(config_file) if config_file else {}
-    s = build_all(cfg, out, workers=workers, backend=backend, progress=progress)
+    s = build_all(cfg, out, workers=workers, backend=backend, progress=progress, config_path=config_file)
     click.echo(f"dataset written to {out}")
     _print_scene_summary(s["scenes"])
     r = s["render"]
     click.echo(f"views: {r['views']} ({r['backend']})  triplets: {r['triplets']} "
                f"({', '.join(f'{k} {v}' for k, v in r['triplets_per_split'].items())})")
+    click.echo(f"benchmark hash: {r['benchmark_hash']}")
     click.echo(f"content hash: {r['content_hash']}")
+    if "reference" in s:
+        click.echo(describe(s["reference"]))
 
 
 @assets.command("sample-grasps")

@@ -10,6 +10,7 @@ import fcl
 import numpy as np
 import trimesh
 
+from sixdtg import exact
 from sixdtg.gripper import MAX_WIDTH, collision_boxes
 
 
@@ -80,7 +81,8 @@ class GeometryCollider:
         for key in np.unique(keys):
             sel = keys == key
             cs = np.array([c for _, c in self._boxes(key)])
-            centres[sel] = np.einsum("nij,bj->nbi", transforms[sel, :3, :3], cs) + transforms[sel, None, :3, 3]
+            # elementwise (sixdtg.exact): a collision decision must not depend on the BLAS/SIMD kernel
+            centres[sel] = exact.rotate(transforms[sel, None, :3, :3], cs[None]) + transforms[sel, None, :3, 3]
         objs = self._objs
         collide = fcl.collide
         Transform = fcl.Transform

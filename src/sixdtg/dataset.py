@@ -31,13 +31,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sixdtg import exact, identity, store
 from sixdtg import format as fmt
-from sixdtg import store
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import run_tasks
 from sixdtg.render import CameraConfig, Intrinsics, Renderer, add_depth_noise, available_backend, depth_to_points, sample_camera_poses
 from sixdtg.scenes import SceneConfig, _load_assets, _table, load_scene, scene_grasps
 from sixdtg.util import build_lock
+from sixdtg.visibility import visible_ids
 from sixdtg.vocab import vocabulary
 
 _CAMERA_STREAM = 7001
@@ -54,14 +55,19 @@ class RenderConfig:
     noise_sigma: float = 0.001
     noise_clip: float = 0.005
     min_target_points: int = 100
-    """A visible object needs this many of the resampled points to be a triplet target."""
+    """A visible object is a triplet target when it is expected to hold this many of the ``n_points``
+    resampled points: its share of the surface rays of the visibility grid (:mod:`sixdtg.visibility`)
+    times ``n_points``. Decided from that machine-independent ray cast, never from the GL image."""
+    visibility_stride: int = 8
+    """The visibility grid casts a ray through every ``visibility_stride``-th pixel in each direction."""
     views_per_shard: int = 64
     point_encoding: str = "int16_mm"
     """``float32``, ``float16`` or ``int16_mm`` (the default, chosen by benchmarks/bench_dataset.py)."""
 
     def __post_init__(self):
-        if self.views_per_scene < 1 or self.n_points < 1 or self.views_per_shard < 1 or self.min_target_points < 1:
-            raise ConfigError("views_per_scene, n_points, views_per_shard and min_target_points must be >= 1")
+        if (self.views_per_scene < 1 or self.n_points < 1 or self.views_per_shard < 1 or self.min_target_points < 1
+                or self.visibility_stride < 1):
+            raise ConfigError("views_per_scene, n_points, views_per_shard, min_target_points and visibility_stride must be >= 1")
         if self.point_encoding not in fmt.POINT_ENCODINGS:
             raise ConfigError(f"unknown point_encoding {self.point_encoding!r}; valid: {', '.join(fmt.POINT_ENCODINGS)}")
         if self.noise_sigma < 0 or self.noise_clip < 0:
@@ -142,6 +148,9 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
         poses.append(T)
         ids.append(fmt.OBJECT_INSTANCE_BASE + k)
     depth, inst = _renderer(intr, backend).render(meshes, poses, ids, T_wc)
+    # which objects are visible enough to be targets: the machine-independent float64 ray cast
+    seen = visible_ids(meshes, poses, ids, T_wc, intr, cfg.visibility_stride)
+    n_seen = int(np.count_nonzero(seen >= 0))
     if cfg.depth_noise:
         depth = add_depth_noise(depth, np.random.default_rng([seed, scene_index, j, _NOISE_STREAM]), cfg.noise_sigma, cfg.noise_clip)
     pts, pix = depth_to_points(depth, intr)
@@ -165,18 +174,20 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
         pts, lab = pts[sel], lab[sel]
     category = np.full(N, fmt.NO_CATEGORY, np.int8)
     mask = np.zeros(N, np.uint8)
-    T_cw_points = pts.astype(np.float64) @ T_wc[:3, :3].T + T_wc[:3, 3]  # world frame
+    T_cw_points = exact.transform(T_wc, pts.astype(np.float64))  # world frame
     triplets = []
     for k, (ai, T_obj, *_r) in enumerate(sc.objects):
         on = lab == fmt.OBJECT_INSTANCE_BASE + k
         a = assets[ai]
         category[on] = a.category
         if on.any():
-            p_obj = (T_cw_points[on] - T_obj[:3, 3]) @ T_obj[:3, :3]
+            p_obj = exact.rotate(T_obj[:3, :3].T, T_cw_points[on] - T_obj[:3, 3])
             _, nn = _tree((lib_path, a.asset_id), a.point_xyz).query(p_obj)
             mask[on] = a.point_mask[nn]
         n_on = int(on.sum())
-        if n_on >= cfg.min_target_points:
+        n_vis = int(np.count_nonzero(seen == fmt.OBJECT_INSTANCE_BASE + k))
+        # expected resampled points n_points * n_vis / n_seen >= min_target_points, in integers
+        if n_vis > 0 and n_vis * cfg.n_points >= cfg.min_target_points * n_seen:
             split = sc.split  # a seen target in a test_novel scene belongs to test
             if fmt.SPLITS[split] == "test_novel" and not asset_arrays["held_out"][ai]:
                 split = fmt.SPLITS.index("test")
@@ -270,8 +281,10 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
         else:
             for _ in run_tasks(render_shard, tasks, workers=workers, progress=progress, desc="view shards", unit="shard"):
                 pass
-        content = finalize(path, n_shards)
-        store.update_root_attrs(path, render_complete=True, render_backend=used, content_hash=content)
+        content, bench = finalize(path, n_shards, scene_cfg, cfg)
+        store.update_root_attrs(path, render_complete=True, render_backend=used, content_hash=content,
+                                benchmark_hash=bench, identity_version=identity.IDENTITY_VERSION,
+                                dependencies=identity.dependency_versions())
     s = dataset_summary(path)
     s["seconds"] = time.perf_counter() - t0
     s["backend"] = used
@@ -279,8 +292,9 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
     return s
 
 
-def finalize(path: Path, n_shards: int) -> str:
-    """Write the triplet table from the view shards and return the dataset's content hash."""
+def finalize(path: Path, n_shards: int, scene_cfg: SceneConfig, cfg: RenderConfig) -> tuple[str, str]:
+    """Write the triplet table and the identity group from the shards; return the dataset's content
+    hash and its benchmark hash (:mod:`sixdtg.identity`)."""
     vdir = path / fmt.VIEWS_GROUP
     names = [a.path for a in fmt.TRIPLET_ARRAYS]
     parts = {n: [] for n in names}
@@ -299,7 +313,12 @@ def finalize(path: Path, n_shards: int) -> str:
     table = {n: np.concatenate(parts[n]) for n in names}
     store.write_group(path / fmt.TRIPLETS_GROUP, table, {"n_triplets": int(len(table["task"]))})
     h.update(_hash_arrays(table).encode())
-    return h.hexdigest()
+    digests = identity.scene_digests(path, scene_cfg.n_scenes, scene_cfg.scenes_per_shard, cfg.views_per_scene,
+                                     cfg.views_per_shard, table)
+    bench = identity.benchmark_hash(identity.assets_digest(path), digests)
+    store.write_group(path / fmt.IDENTITY_GROUP, {"scene_digest": digests},
+                      {"benchmark_hash": bench, "identity_version": identity.IDENTITY_VERSION})
+    return h.hexdigest(), bench
 
 
 def dataset_summary(path) -> dict:
@@ -308,7 +327,7 @@ def dataset_summary(path) -> dict:
     per_split = {s: int(np.count_nonzero(ds.table["split"] == i)) for i, s in enumerate(fmt.SPLITS)}
     per_task = {t: int(np.count_nonzero(ds.table["task"] == i)) for i, t in enumerate(voc.tasks)}
     return {"scenes": ds.n_scenes, "views": ds.n_views, "triplets": len(ds), "triplets_per_split": per_split,
-            "triplets_per_task": per_task, "content_hash": ds.content_hash}
+            "triplets_per_task": per_task, "content_hash": ds.content_hash, "benchmark_hash": ds.benchmark_hash}
 
 
 # --- reading ---------------------------------------------------------------------------------------
@@ -358,6 +377,8 @@ class Dataset:
             raise InputError(f"{self.path}: views are not rendered (or the render did not finish); run 'sixdtg render {self.path}'")
         self.attrs = attrs
         self.content_hash = attrs["content_hash"]
+        self.benchmark_hash = attrs["benchmark_hash"]
+        """The machine-independent identity (:mod:`sixdtg.identity`): predictions and results key on it."""
         self.scene_cfg = SceneConfig.from_dict(attrs["config"]["scenes"])
         self.render_cfg = RenderConfig.from_dict(attrs["render_config"])
         self.table, _ = store.read_group(self.path / fmt.TRIPLETS_GROUP)

@@ -67,7 +67,9 @@ def check_version(path, found_format, found_version, expected_format: str, expec
 
 # --- dataset store (zarr v3) ---------------------------------------------------------------------
 DATASET_FORMAT = "sixdtg-dataset"
-DATASET_VERSION = 1
+DATASET_VERSION = 2
+"""2: machine-independent benchmark identity (identity group, benchmark_hash, canonical stable poses,
+visibility-grid targets); version 1 stores are rebuilt."""
 SCENES_GROUP = "scenes"
 """``DATASET/scenes/shard-NNNNN``: one zarr group per shard of ``scenes_per_shard`` scenes."""
 ASSETS_GROUP = "assets"
@@ -121,6 +123,9 @@ VIEWS_GROUP = "views"
 """``DATASET/views/shard-NNNNN``: ``views_per_shard`` views, each array sharded with one chunk per view."""
 TRIPLETS_GROUP = "triplets"
 """``DATASET/triplets``: the triplet table, written when every view shard is complete."""
+IDENTITY_GROUP = "identity"
+"""``DATASET/identity``: ``scene_digest`` (K, 32) uint8, the sha256 of each scene's identity; attrs
+``benchmark_hash`` and ``identity_version`` (:mod:`sixdtg.identity`)."""
 POINT_ENCODINGS = ("float32", "float16", "int16_mm")
 """How ``points`` are stored: float32 metres, float16 metres, or int16 millimetres (chosen by measurement,
 see ``docs/dataset.md``)."""

@@ -37,6 +37,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import trimesh
 
+from sixdtg import exact
 from sixdtg.errors import ConfigError, InputError, MissingDependencyError
 
 log = logging.getLogger("sixdtg")
@@ -208,18 +209,19 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarr
     Image "up" (-y) is the projection of ``up`` (world +z): x = z x up (right), y = z x x (down).
     Raises InputError when the optical axis is parallel to ``up`` or ``eye == target``.
     """
+    # elementwise float64 (sixdtg.exact): camera poses are part of the benchmark identity
     eye = np.asarray(eye, dtype=np.float64)
     forward = np.asarray(target, dtype=np.float64) - eye
-    norm = np.linalg.norm(forward)
+    norm = float(exact.norm3(forward))
     if norm < 1e-12:
         raise InputError("look_at: the camera position equals the look-at point")
-    forward /= norm
-    right = np.cross(forward, np.asarray(up, dtype=np.float64))
-    rnorm = np.linalg.norm(right)
+    forward = forward / norm
+    right = exact.cross3(forward, np.asarray(up, dtype=np.float64))
+    rnorm = float(exact.norm3(right))
     if rnorm < 1e-9:
         raise InputError("look_at: the optical axis is parallel to the up vector")
-    right /= rnorm
-    down = np.cross(forward, right)
+    right = right / rnorm
+    down = exact.cross3(forward, right)
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, down, forward, eye
     return T
@@ -242,7 +244,10 @@ def sample_camera_poses(rng: np.random.Generator, cfg: CameraConfig, n: int = 2)
     dist = rng.uniform(*cfg.distance, size=n)
     el = np.deg2rad(rng.uniform(*cfg.elevation_deg, size=n))
     az = np.deg2rad(rng.uniform(*cfg.azimuth_deg, size=n))
-    offsets = dist[:, None] * np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+    # the C library's sin/cos per angle: numpy's AVX-512 loops round differently (sixdtg.exact)
+    ce, se = np.array([exact.cos(e) for e in el]), np.array([exact.sin(e) for e in el])
+    ca, sa = np.array([exact.cos(a) for a in az]), np.array([exact.sin(a) for a in az])
+    offsets = dist[:, None] * np.stack([ce * ca, ce * sa, se], axis=1)
     poses = np.empty((n, 4, 4))
     for i in range(n):
         poses[i] = look_at(targets[i] + offsets[i], targets[i])

@@ -38,7 +38,7 @@ import fcl
 import numpy as np
 import trimesh
 
-from sixdtg import __version__, gripper
+from sixdtg import __version__, exact, gripper
 from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetLibrary
@@ -141,8 +141,9 @@ class Table:
         for tri in self.top_triangles:
             a, b, c = tri
             v0, v1, v2 = c - a, b - a, xy - a
-            d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
-            d20, d21 = v2 @ v0, v2 @ v1
+            dot2 = lambda p, q: p[..., 0] * q[..., 0] + p[..., 1] * q[..., 1]  # noqa: E731  (no BLAS)
+            d00, d01, d11 = dot2(v0, v0), dot2(v0, v1), dot2(v1, v1)
+            d20, d21 = dot2(v2, v0), dot2(v2, v1)
             den = d00 * d11 - d01 * d01
             if abs(den) < 1e-18:
                 continue
@@ -175,7 +176,7 @@ def make_table(cfg: TableConfig) -> Table:
     # top face: upward-facing triangles grouped by height (5 mm bands); the top is the largest band
     # within TOP_WINDOW of the highest upward surface, so that a lower shelf (even a larger one) never
     # wins, nor a raised lip or a bump on the top
-    up = np.nonzero(m.face_normals[:, 2] > np.cos(np.radians(10)))[0]
+    up = np.nonzero(m.face_normals[:, 2] > exact.cos(np.radians(10)))[0]
     if len(up) == 0:
         raise InputError(f"{path}: table mesh has no upward-facing top face")
     zc = m.triangles_center[up, 2]
@@ -213,15 +214,39 @@ class SceneAsset:
     point_mask: np.ndarray  # (P,) their task masks
 
 
+STABLE_NORMAL_GRID = 1e-6
+"""Stable resting facets are identified by their outward normal (object frame) rounded to this grid."""
+STABLE_PROB_GRID = 1e-6
+"""Stable-pose probabilities are rounded to this grid before the threshold and the order."""
+
+
 def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, np.ndarray]:
-    """Stable resting poses (S,4,4) with probability > threshold (renormalised), deterministic."""
+    """Stable resting rotations (S, 4, 4) with probability > threshold (renormalised), machine-independent.
+
+    trimesh's quasi-static search (``compute_stable_poses`` with ``sigma = 0``) finds the resting facets
+    and their probabilities. It uses LAPACK and numpy reductions, so its last bits vary between
+    machines and its order of equally likely poses varies with them. Only the facets are kept from it:
+    each pose is rebuilt from its facet's outward normal ``n`` on a ``STABLE_NORMAL_GRID`` grid as the
+    rotation taking ``n`` to -z (:func:`sixdtg.exact.rotation_to_down`, no translation: the scene
+    builder places the object), probabilities are put on a ``STABLE_PROB_GRID`` grid, and the poses are
+    ordered by probability (highest first), then by normal.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate hull facets give NaN, then p = 0
         T, p = trimesh.poses.compute_stable_poses(mesh, sigma=0.0, n_samples=1, threshold=0.0)
-    p = np.nan_to_num(np.asarray(p, dtype=np.float64))
+    p = exact.quantize(np.nan_to_num(np.asarray(p, dtype=np.float64)), STABLE_PROB_GRID)
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    # the facet that rests on the table: R n = (0, 0, -1), so n = -(third row of R)
+    normals = exact.quantize(-T[:, 2, :3], STABLE_NORMAL_GRID)
+    normals = normals / exact.norm3(normals)[:, None]
+    order = np.lexsort((normals[:, 2], normals[:, 1], normals[:, 0], -p))
+    p, normals = p[order], normals[order]
     keep = p > threshold
     if not keep.any():
         keep = p >= p.max()
-    return np.asarray(T[keep]), np.asarray(p[keep] / p[keep].sum())
+    poses = np.tile(np.eye(4), (int(keep.sum()), 1, 1))
+    for i, n in enumerate(normals[keep]):
+        poses[i, :3, :3] = exact.rotation_to_down(n)
+    return poses, p[keep] / exact.fsum(p[keep])
 
 
 def _stable_task(task):
@@ -266,7 +291,8 @@ def _load_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset], dict
         a = lib[aid]
         s0, s1 = arrays["stable_offsets"][i], arrays["stable_offsets"][i + 1]
         hull = a.mesh.convex_hull.vertices if len(a.mesh.vertices) > 3 else a.mesh.vertices
-        out.append(SceneAsset(aid, int(arrays["category"][i]), a.mesh, np.asarray(hull), np.asarray(a.mesh.center_mass),
+        com = exact.center_mass(a.mesh.vertices, a.mesh.faces)
+        out.append(SceneAsset(aid, int(arrays["category"][i]), a.mesh, np.asarray(hull, dtype=np.float64), com,
                               bvh(a.mesh), arrays["stable_poses"][s0:s1], a.grasps, a.task_mask, a.width,
                               a.point_xyz, a.point_mask))
     return out, arrays
@@ -281,13 +307,6 @@ class Scene:
     objects: list  # (asset index, T_world_obj (4,4), stable index, support, cube index)
     cubes: list  # (T_world_cube (4,4), extents (3,))
     skipped: list  # asset indices
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.eye(4)
-    R[:2, :2] = [[c, -s], [s, c]]
-    return R
 
 
 def _fcl_obj(model, T):
@@ -336,10 +355,11 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
         ok = False
         for _ in range(cfg.max_tries):
             si = int(rng.integers(len(a.stable)))
-            R = _rz(rng.uniform(0, 2 * np.pi)) @ a.stable[si]
+            # all pose arithmetic elementwise (sixdtg.exact): placement decisions must not depend on BLAS
+            R = exact.matmul(exact.rot_z(rng.uniform(0, 2 * np.pi)), a.stable[si])
             xy = rng.normal(0.0, cfg.sigma, 2)
-            hull = a.hull @ R[:3, :3].T + R[:3, 3]
-            com = R[:3, :3] @ a.com + R[:3, 3]
+            hull = exact.transform(R, a.hull)
+            com = exact.transform(R, a.com)
             support = cfg.lift_height if lift else 0.0
             T = R.copy()
             T[:2, 3] += xy - com[:2]
@@ -427,7 +447,7 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
     poses = [g[3] for g in geo]
     aabbs = []
     for kind, _, mesh, T in geo:
-        v = (mesh.vertices if kind != "object" else assets[scene.objects[_][0]].hull) @ T[:3, :3].T + T[:3, 3]
+        v = exact.transform(T, mesh.vertices if kind != "object" else assets[scene.objects[_][0]].hull)
         aabbs.append((v.min(0), v.max(0)))
     out = {k: [] for k in ("pose", "object", "source", "task_mask", "width")}
     n_checked = 0
@@ -435,9 +455,9 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         a = assets[ai]
         if len(a.grasps) == 0:
             continue
-        Tw = T_obj @ a.grasps
+        Tw = exact.matmul(T_obj, a.grasps)
         n_checked += len(Tw)
-        cw = np.matmul(Tw[:, :3, :3], corners.T).transpose(0, 2, 1) + Tw[:, None, :3, 3]  # (N,24,3)
+        cw = exact.transform(Tw[:, None], corners)  # (N, 24, 3)
         lo, hi = cw.min(1), cw.max(1)
         below = cw[:, :, 2] < 1e-9
         any_below = below.any(1)
@@ -584,7 +604,7 @@ def _footprints(assets: list[SceneAsset]) -> dict:
     for a in assets:
         best = np.inf
         for T in a.stable:
-            h = a.hull @ T[:3, :3].T
+            h = exact.rotate(T[:3, :3], a.hull)
             ext = h[:, :2].max(0) - h[:, :2].min(0)
             best = min(best, float(ext.min()))
         out[a.asset_id] = (a.category, best)

@@ -1,0 +1,241 @@
+"""The benchmark identity: the same bytes whatever the BLAS kernel, numpy's SIMD level, the worker
+count and the render backend ("another machine" played on this one), rendered points within the
+stated tolerance, reference-build comparisons, and the exact arithmetic behind it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sixdtg import exact, identity
+
+HELPER = Path(__file__).parent / "helpers" / "identity_build.py"
+DISPATCH_GROUPS = ("X86_V3", "X86_V4", "AVX512_ICL", "AVX512_SPR")
+"""numpy 2.4's names of its dispatch targets above the x86-64 baseline (AVX2/FMA3, then AVX-512)."""
+
+
+def _enabled_dispatch_groups() -> list[str]:
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return [g for g in DISPATCH_GROUPS if __cpu_features__.get(g)]
+
+
+def _env(**extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+    env.update(OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0")
+    env.update(extra)
+    return env
+
+
+def _run(args, env) -> dict:
+    p = subprocess.run([sys.executable, str(HELPER), *args], env=env, capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _variants() -> dict:
+    groups = _enabled_dispatch_groups()
+    v = {
+        "default": ({}, ["--workers", "1", "--backend", "egl"]),
+        "blas-haswell": ({"OPENBLAS_CORETYPE": "Haswell"}, ["--backend", "egl"]),
+        "blas-sandybridge": ({"OPENBLAS_CORETYPE": "SandyBridge"}, ["--backend", "egl"]),
+        "two-workers": ({}, ["--workers", "2", "--backend", "egl"]),
+        "osmesa": ({}, ["--backend", "osmesa"]),
+        "raycast": ({}, ["--backend", "raycast"]),
+    }
+    if groups:
+        v["numpy-no-simd-dispatch"] = ({"NPY_DISABLE_CPU_FEATURES": " ".join(groups)}, ["--backend", "egl"])
+    return v
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    """One tiny build (assets -> scenes -> views) per numeric environment, two at a time."""
+    root = tmp_path_factory.mktemp("identity")
+    variants = _variants()
+
+    def one(item):
+        name, (extra, args) = item
+        return name, _run([str(root / name / "data"), *args], _env(**extra)), root / name / "data"
+
+    with ThreadPoolExecutor(2) as pool:
+        return {name: (res, path) for name, res, path in pool.map(one, variants.items())}
+
+
+def test_the_environments_take_effect():
+    """Each variant really changes what the process computes with (else the identity test proves nothing)."""
+    base = _run(["-", "--env-only"], _env())["env"]
+    if base["blas_architecture"] is None:
+        pytest.skip("threadpoolctl is not installed (pip install 'sixdtg[test]'), so the BLAS kernel cannot be read")
+    for core, name in (("Haswell", "haswell"), ("SandyBridge", "sandybridge")):
+        got = _run(["-", "--env-only"], _env(OPENBLAS_CORETYPE=core))["env"]["blas_architecture"]
+        assert got and got[0].lower() == name, (core, got)
+    groups = _enabled_dispatch_groups()
+    if groups:
+        got = _run(["-", "--env-only"], _env(NPY_DISABLE_CPU_FEATURES=" ".join(groups)))["env"]["cpu_features"]
+        assert not set(groups) & set(got), (groups, got)
+        assert set(groups) <= set(base["cpu_features"])
+
+
+@pytest.mark.slow
+def test_benchmark_hash_is_the_same_in_every_numeric_environment(builds):
+    hashes = {name: res["benchmark_hash"] for name, (res, _) in builds.items()}
+    assert len(set(hashes.values())) == 1, hashes
+    assert all(res["triplets"] > 0 for res, _ in builds.values())
+    if "numpy-no-simd-dispatch" not in builds:
+        pytest.skip("this CPU has no numpy dispatch group above the baseline to turn off; the other variants passed")
+
+
+def point_agreement(a: dict, b: dict) -> tuple[float, float]:
+    """Shares of view ``a``'s stored points that (1) are in view ``b`` too, as multisets of (x, y, z in
+    millimetres, instance, task mask) rows, and (2) lie within one millimetre step (each coordinate) of a
+    point of ``b`` with the same instance. As sets, because the points are stored in priority order: a
+    pixel valid in one backend only shifts every later point by one place."""
+    from collections import Counter
+
+    from scipy.spatial import cKDTree
+
+    ia, ib = np.round(a["points"] * 1000), np.round(b["points"] * 1000)
+    ra = Counter(map(tuple, np.column_stack([ia, a["instance"], a["task_mask"]]).astype(np.int64).tolist()))
+    rb = Counter(map(tuple, np.column_stack([ib, b["instance"], b["task_mask"]]).astype(np.int64).tolist()))
+    same = sum((ra & rb).values()) / len(ia)
+    dist, j = cKDTree(ib).query(ia, p=np.inf)
+    near = float(np.mean((dist <= 1) & (a["instance"] == b["instance"][j])))
+    return same, near
+
+
+@pytest.mark.slow
+def test_rendered_points_agree_across_backends_within_the_stated_bound(builds):
+    """The stated bound (docs/dataset.md): at least 99.5% of the stored points identical between EGL,
+    OSMesa and ray casting, and at least 99.99% within one millimetre step with the same instance."""
+    from sixdtg.dataset import open_dataset
+
+    ref = open_dataset(builds["default"][1])
+    for name in ("osmesa", "raycast"):
+        other = open_dataset(builds[name][1])
+        assert other.benchmark_hash == ref.benchmark_hash
+        shares = np.array([point_agreement(ref.view(v), other.view(v)) for v in range(ref.n_views)])
+        assert shares[:, 0].mean() >= 0.995, (name, shares)
+        assert shares[:, 1].mean() >= 0.9999, (name, shares)
+
+
+def test_reference_comparison_names_what_differs():
+    rng = np.random.default_rng(0)
+    digests = rng.integers(0, 256, (5, 32), dtype=np.uint8)
+    deps = {"numpy": "2.4.6", "trimesh": "5.2.5"}
+    ref = identity.reference_record("a" * 64, digests, "0.2.0", deps)
+    assert identity.compare_reference(ref, "a" * 64, digests, "0.2.0", deps) == {"matches": True, "differences": [], "first_scene": None}
+    other = digests.copy()
+    other[3, 0] ^= 1
+    other[4, 5] ^= 1
+    cmp = identity.compare_reference(ref, "b" * 64, other, "0.3.0", {"numpy": "2.5.0", "trimesh": "5.2.5"})
+    assert not cmp["matches"] and cmp["first_scene"] == 3
+    text = identity.describe(dict(cmp, name="small.json"))
+    assert "differs from the reference build (small.json)" in text
+    assert "toolkit version 0.3.0 (reference 0.2.0)" in text and "numpy 2.5.0 (reference 2.4.6)" in text
+    assert "scene 3 differs" in text and "trimesh" not in text
+    # same scenes, other hash: the assets differ
+    cmp = identity.compare_reference(ref, "c" * 64, digests, "0.2.0", deps)
+    assert not cmp["matches"] and any("assets differ" in d for d in cmp["differences"])
+
+
+def test_write_reference_never_overwrites_a_foreign_file(tmp_path):
+    rec = identity.reference_record("a" * 64, np.zeros((2, 32), np.uint8), "0.2.0", {})
+    mine = tmp_path / "small.reference.json"
+    identity.write_reference(mine, rec)
+    assert identity.load_reference(mine)["benchmark_hash"] == "a" * 64
+    identity.write_reference(mine, dict(rec, benchmark_hash="b" * 64))  # our own file: replaced
+    assert identity.load_reference(mine)["benchmark_hash"] == "b" * 64
+    foreign = tmp_path / "notes.json"
+    foreign.write_text('{"mine": 1}')
+    with pytest.raises(Exception, match="not a sixdtg reference-build file"):
+        identity.write_reference(foreign, rec)
+    assert foreign.read_text() == '{"mine": 1}'
+
+
+# --- the exact arithmetic ------------------------------------------------------------------------------
+
+def test_exact_products_match_blas_to_rounding():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    T = np.tile(np.eye(4), (50, 1, 1))
+    T[:, :3, :3] = Rotation.random(50, random_state=2).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(50, 3))
+    assert np.allclose(exact.matmul(T[0], T), T[0] @ T, atol=1e-14, rtol=0)
+    p = rng.normal(size=(7, 3))
+    assert np.allclose(exact.transform(T[:, None], p), np.einsum("nij,pj->npi", T[:, :3, :3], p) + T[:, None, :3, 3], atol=1e-14)
+    assert np.allclose(exact.inverse_rigid(T), np.linalg.inv(T), atol=1e-13)
+    # the fixed order: the same inputs give the same bits, also in another memory layout
+    assert exact.matmul(T[0], T).tobytes() == exact.matmul(np.asfortranarray(T[0]), T.copy()).tobytes()
+
+
+def test_rotation_to_down_and_center_mass():
+    import trimesh
+
+    rng = np.random.default_rng(3)
+    for n in list(rng.normal(size=(20, 3))) + [np.array([0, 0, 1.0]), np.array([0, 0, -1.0])]:
+        n = n / np.linalg.norm(n)
+        R = exact.rotation_to_down(n)
+        assert np.allclose(R @ n, [0, 0, -1], atol=1e-12)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(R), 1.0)
+    m = trimesh.creation.cylinder(0.03, 0.1)
+    m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+    m.apply_translation([0.1, -0.2, 0.3])
+    assert np.allclose(exact.center_mass(m.vertices, m.faces), m.center_mass, atol=1e-12)
+
+
+def test_stable_poses_are_canonical():
+    """Rebuilt from the facet normals on a grid: rotations only, unit-sum probabilities, sorted."""
+    import trimesh
+
+    from sixdtg.scenes import stable_poses
+
+    m = trimesh.creation.box(extents=[0.05, 0.08, 0.12])
+    T, p = stable_poses(m, 0.005)
+    assert len(T) == 6 and np.isclose(p.sum(), 1.0) and np.all(np.diff(p) <= 0)
+    assert np.all(T[:, :3, 3] == 0)
+    for R in T[:, :3, :3]:
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-12)
+        # the resting face is down: the box's lowest points lie on one face (4 corners at the minimum z)
+        z = (m.vertices @ R.T)[:, 2]
+        assert np.sum(np.isclose(z, z.min(), atol=1e-9)) == 4
+    T2, p2 = stable_poses(m.copy(), 0.005)
+    assert T.tobytes() == T2.tobytes() and p.tobytes() == p2.tobytes()
+
+
+def test_visibility_grid_matches_the_ray_caster_on_its_pixels():
+    """The float64 visibility ray cast sees what embree sees on the sampled pixels."""
+    import trimesh
+
+    from sixdtg.render import CameraConfig, Renderer, sample_camera_poses
+    from sixdtg.visibility import sample_grid, visible_ids
+
+    table = trimesh.creation.box(extents=[1.0, 1.2, 0.6])
+    table.apply_translation([0, 0, -0.3])
+    meshes = [table, trimesh.creation.icosphere(3, 0.05), trimesh.creation.box(extents=[0.1, 0.05, 0.2]),
+              trimesh.creation.cylinder(0.03, 0.15)]
+    poses = [np.eye(4)] + [np.eye(4) for _ in range(3)]
+    for T, xyz in zip(poses[1:], ([0.05, 0.0, 0.05], [-0.1, 0.1, 0.1], [0.0, -0.12, 0.075])):
+        T[:3, 3] = xyz
+    ids = [0, 16, 17, 18]
+    cfg = CameraConfig()
+    intr = cfg.resolved_intrinsics()
+    cols, rows = sample_grid(intr.width, intr.height, 4)
+    agree = total = 0
+    with Renderer(intr, "raycast") as r:
+        for T_wc in sample_camera_poses(np.random.default_rng(5), cfg, 3):
+            _, inst = r.render(meshes, poses, ids, T_wc)
+            vis = visible_ids(meshes, poses, ids, T_wc, intr, 4)
+            ref = inst[np.ix_(rows, cols)]
+            agree += int((vis == ref).sum())
+            total += vis.size
+            assert set(np.unique(vis)) >= {0, 16}
+    assert agree / total >= 0.999, agree / total
