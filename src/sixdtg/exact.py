@@ -86,13 +86,38 @@ def norm3(a: np.ndarray) -> np.ndarray:
     return np.sqrt(dot3(a, a))
 
 
-def cos(x: float) -> float:
-    """The C library's cosine of a Python float (numpy's AVX-512 loops round differently)."""
-    return math.cos(float(x))
+def _libm(fn, x):
+    """``fn`` of the C library (through :mod:`math`) on a float or on each element of an array."""
+    if np.ndim(x) == 0:
+        return fn(float(x))
+    a = np.asarray(x, dtype=np.float64)
+    return np.fromiter(map(fn, a.ravel().tolist()), np.float64, a.size).reshape(a.shape)
 
 
-def sin(x: float) -> float:
-    return math.sin(float(x))
+def cos(x):
+    """Cosine by the C library, of a float or elementwise (numpy's AVX-512 loops round differently)."""
+    return _libm(math.cos, x)
+
+
+def sin(x):
+    """Sine by the C library, of a float or elementwise."""
+    return _libm(math.sin, x)
+
+
+def arccos(x):
+    """Arc cosine by the C library, of a float or elementwise (inputs in [-1, 1])."""
+    return _libm(math.acos, x)
+
+
+def arctan(x):
+    """Arc tangent by the C library, of a float or elementwise."""
+    return _libm(math.atan, x)
+
+
+def power(x, y: float):
+    """``x ** y`` by the C library for a non-integer exponent ``y`` (x >= 0), elementwise."""
+    y = float(y)
+    return _libm(lambda v: math.pow(v, y), x)
 
 
 def rot_z(yaw: float) -> np.ndarray:
@@ -153,3 +178,19 @@ def center_mass(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         return np.array([fsum(v[:, i]) / len(v) for i in range(3)])
     s = (a + b) + c
     return np.array([fsum(vol6 * s[:, i]) / (4.0 * total) for i in range(3)])
+
+
+def ray_plane_points(triangles: np.ndarray, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """(H, 3) points where rays meet the planes of their hit triangles, in float64.
+
+    triangles (H, 3, 3), origins and directions (H, 3). A ray caster (embree: float32, with a kernel
+    per instruction set) says which triangle a ray hits; where on it is solved here, so that the stored
+    point depends only on that choice.
+    """
+    v0 = np.asarray(triangles[:, 0], dtype=np.float64)
+    n = cross3(triangles[:, 1] - v0, triangles[:, 2] - v0)
+    o = np.asarray(origins, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = dot3(n, v0 - o) / dot3(n, d)
+    return o + t[:, None] * d

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from sixdtg import exact
 from sixdtg.errors import InputError
 
 GRIPPER_DEPTH = 0.1034
@@ -265,7 +266,7 @@ def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_face
     pads = np.zeros((n, 2, 3))
     pads[:, 0, 0], pads[:, 1, 0] = half, -half
     pads[:, :, 2] = GRIPPER_DEPTH
-    origins = np.einsum("nij,npj->npi", T[:, :3, :3], pads) + T[:, None, :3, 3]
+    origins = exact.transform(T[:, None], pads)  # elementwise: contacts are part of the benchmark identity
     x = T[:, :3, 0]
     dirs = np.stack([-x, x], axis=1)
     pts = np.full((n, 2, 3), np.nan)
@@ -274,9 +275,11 @@ def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_face
         return (pts, np.zeros(0, bool), faces) if return_faces else (pts, np.zeros(0, bool))
     o = origins.reshape(-1, 3)
     d = dirs.reshape(-1, 3)
-    locs, ray_idx, tri_idx = mesh.ray.intersects_location(o, d, multiple_hits=False)
+    _, ray_idx, tri_idx = mesh.ray.intersects_location(o, d, multiple_hits=False)
     if len(ray_idx):
-        dist = np.linalg.norm(locs - o[ray_idx], axis=1)
+        # the ray caster picks the triangle; the point is solved in float64 on its plane (sixdtg.exact)
+        locs = exact.ray_plane_points(mesh.triangles[tri_idx], o[ray_idx], d[ray_idx])
+        dist = exact.norm3(locs - o[ray_idx])
         ok = dist <= max_width
         pts.reshape(-1, 3)[ray_idx[ok]] = locs[ok]
         faces.reshape(-1)[ray_idx[ok]] = tri_idx[ok]

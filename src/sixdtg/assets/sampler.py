@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import trimesh
 
-from sixdtg import gripper
+from sixdtg import exact, gripper
 from sixdtg.collision import GeometryCollider, naive_gripper_collides
 from sixdtg.errors import ConfigError
 
@@ -93,8 +93,9 @@ def _basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _pair_quality(n1, n2, axis, cone):
     """Angles of the two contact normals to the squeezing directions, and the quality in [0, 1]."""
-    a1 = np.arccos(np.clip((-n1 * axis).sum(-1), -1, 1))
-    a2 = np.arccos(np.clip((n2 * axis).sum(-1), -1, 1))
+    # the C library's acos (sixdtg.exact): numpy's AVX-512 loops round differently
+    a1 = exact.arccos(np.clip((-n1 * axis).sum(-1), -1, 1))
+    a2 = exact.arccos(np.clip((n2 * axis).sum(-1), -1, 1))
     worst = np.maximum(a1, a2)
     return worst, 1.0 - worst / cone
 
@@ -105,7 +106,7 @@ def _frames(p1, p2, phases, n_approaches):
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     u, v = _basis(axis)
     ang = phases[:, None] + 2 * np.pi * np.arange(n_approaches)[None] / n_approaches  # (P,K)
-    a = np.cos(ang)[..., None] * u[:, None] + np.sin(ang)[..., None] * v[:, None]
+    a = exact.cos(ang)[..., None] * u[:, None] + exact.sin(ang)[..., None] * v[:, None]
     mid = np.repeat(((p1 + p2) / 2)[:, None], n_approaches, 1)
     T = gripper.from_grasp_point(mid.reshape(-1, 3), a.reshape(-1, 3), np.repeat(axis[:, None], n_approaches, 1).reshape(-1, 3))
     return T, np.repeat(np.arange(len(p1)), n_approaches)
@@ -122,11 +123,12 @@ def surface_samples(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator, fac
 
 def _candidates_fast(mesh, pts, nrm, fid, cfg: SamplerConfig):
     origins = pts - cfg.surface_offset * nrm
-    locs, ray_idx, tri = mesh.ray.intersects_location(origins, -nrm, multiple_hits=True)
-    cone = np.arctan(cfg.friction_coef)
+    _, ray_idx, tri = mesh.ray.intersects_location(origins, -nrm, multiple_hits=True)
+    cone = exact.arctan(cfg.friction_coef)
     p1, n1, f1 = pts[ray_idx], nrm[ray_idx], fid[ray_idx]
-    p2, n2 = locs, mesh.face_normals[tri]
-    w = np.linalg.norm(p2 - p1, axis=1)
+    # embree picks the triangles; the points are solved in float64 on their planes (sixdtg.exact)
+    p2, n2 = exact.ray_plane_points(mesh.triangles[tri], origins[ray_idx], -nrm[ray_idx]), mesh.face_normals[tri]
+    w = exact.norm3(p2 - p1)
     # every exit of the ray from the material is a candidate opposite contact (a hollow mug gives
     # the wall pinch at its inner surface and the whole-body wrap at the far outer surface)
     order = np.lexsort((w, ray_idx))
@@ -166,7 +168,7 @@ def sample_antipodal_naive(mesh: trimesh.Trimesh, pts, nrm, fid, phases, cfg: Sa
     box-versus-mesh tests instead of fcl. Same outputs as :func:`sample_antipodal_from`."""
     tri = mesh.triangles
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    cone = np.arctan(cfg.friction_coef)
+    cone = exact.arctan(cfg.friction_coef)
     keep_src, P1, P2, W, Q, FF = [], [], [], [], [], []
     for i, (p, n) in enumerate(zip(pts, nrm)):
         o, d = p - cfg.surface_offset * n, -n
