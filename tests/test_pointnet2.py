@@ -72,3 +72,89 @@ def test_set_abstraction_is_scale_equivariant():
     assert torch.allclose(cb, ca * 10, atol=1e-5)
     assert torch.allclose(fa, fb, atol=1e-4)
     assert fa.std() > 0.1  # the geometry is not washed out
+
+
+# --- the neighbourhood plan: numpy fast path against the torch reference and naive loops -----------
+
+LEVELS = [(128, 0.15, 16), (32, 0.3, 8), (8, 0.6, 8)]
+
+
+def test_numpy_plan_equals_torch_plan_on_tie_free_clouds():
+    from sixdtg.baselines.pointnet2 import geometry_plan, plan_keys, torch_plan
+
+    rng = np.random.default_rng(3)
+    xyz = rng.random((2, 700, 3))  # float64: no ties, no float32 rounding at the radii
+    ref = torch_plan(torch.from_numpy(xyz), LEVELS, 3)
+    assert sorted(ref) == sorted(plan_keys(3, 3))
+    for b in range(2):
+        fast = geometry_plan(xyz[b], LEVELS, 3)
+        assert sorted(fast) == sorted(ref)
+        for k, v in fast.items():
+            r = ref[k][b].numpy()
+            assert v.shape == r.shape, k
+            if k.startswith("w"):
+                np.testing.assert_allclose(v, r, atol=1e-6)
+                np.testing.assert_allclose(v.sum(-1), 1.0, atol=1e-6)
+            else:
+                assert v.dtype == np.int64 and np.array_equal(v, r), k
+
+
+def test_fast_fps_is_a_farthest_point_sampling_on_quantised_clouds():
+    """Clouds stored to the millimetre repeat distances: any tied farthest point is a valid choice."""
+    from sixdtg.baselines.pointnet2 import fps_numpy
+
+    rng = np.random.default_rng(4)
+    xyz = (np.round(rng.random((600, 3)) * 300) / 1000).astype(np.float32)
+    xyz[50:80] = xyz[0:30]  # duplicates too
+    idx = fps_numpy(xyz, 100)
+    assert idx[0] == 0 and len(set(idx.tolist())) == 100
+    d = np.full(len(xyz), np.inf, np.float32)
+    for i in range(1, 100):
+        d = np.minimum(d, ((xyz - xyz[idx[i - 1]]) ** 2).sum(1))
+        assert d[idx[i]] == d.max(), f"step {i}: point {idx[i]} is not a farthest point"
+
+
+def test_numpy_ball_query_equals_the_naive_loop():
+    from sixdtg.baselines.pointnet2 import ball_query_numpy
+
+    rng = np.random.default_rng(5)
+    xyz = rng.random((400, 3))
+    centres = np.concatenate([xyz[:20], [[5.0, 5.0, 5.0]]])  # the last has no neighbour at all
+    idx = ball_query_numpy(0.2, 8, xyz, centres)
+    assert idx.shape == (21, 8)
+    for s, c in enumerate(centres):
+        within = np.nonzero(np.linalg.norm(xyz - c, axis=1) <= 0.2)[0].tolist()
+        expect = (within[:8] + [within[0]] * max(0, 8 - len(within))) if within else [0] * 8
+        assert idx[s].tolist() == expect
+
+
+def test_backbone_with_a_precomputed_plan_equals_computing_it():
+    from sixdtg.baselines.common import collate
+
+    torch.manual_seed(0)
+    net = PointNet2(levels=[(64, 0.2, 16, [16, 32]), (16, 0.4, 16, [32, 64])], fp=[[64], [32]])
+    xyz = torch.rand(2, 256, 3, dtype=torch.float64).float()
+    items = [{"plan": {k: torch.from_numpy(v) for k, v in net.plan(xyz[b].numpy()).items()}} for b in range(2)]
+    plan = collate(items)["plan"]
+    np.testing.assert_allclose(net(xyz, plan=plan).detach().numpy(), net(xyz).detach().numpy(), atol=1e-5)
+    with pytest.raises(ValueError, match="plan lacks"):
+        net(xyz, plan={k: v for k, v in plan.items() if k != "ball1"})
+    other = PointNet2(levels=[(32, 0.2, 16, [16, 32]), (16, 0.4, 16, [32, 64])], fp=[[64], [32]])
+    with pytest.raises(ValueError, match="32"):
+        other(xyz, plan=plan)
+
+
+def test_pointwise_convolutions_equal_torch_convolutions():
+    from sixdtg.baselines.pointnet2 import PointwiseConv1d, PointwiseConv2d
+
+    torch.manual_seed(1)
+    for fast, ref, shape in ((PointwiseConv2d(5, 7), torch.nn.Conv2d(5, 7, 1), (3, 5, 11, 4)),
+                             (PointwiseConv1d(5, 7), torch.nn.Conv1d(5, 7, 1), (3, 5, 13))):
+        ref.load_state_dict(fast.state_dict())  # the same parameters and state dict keys
+        x = torch.randn(*shape, requires_grad=True)
+        a, b = fast(x), ref(x)
+        assert a.shape == b.shape and torch.allclose(a, b, atol=1e-5)
+        ga = torch.autograd.grad(a.square().sum(), [x, fast.weight, fast.bias])
+        gb = torch.autograd.grad(b.square().sum(), [x, ref.weight, ref.bias])
+        for u, v in zip(ga, gb):
+            assert torch.allclose(u, v, atol=1e-4)

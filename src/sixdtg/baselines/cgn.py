@@ -55,10 +55,11 @@ class CGN(nn.Module):
         self.grasp = head_mlp(c + cfg.n_categories + cfg.n_tasks, cfg.head, 8)
         self.stable = head_mlp(c, cfg.head, 8)
 
-    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None) -> dict:
+    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
         """points (B, N, 3) -> per-point task grasps (B, N, 4, 4) and confidences (B, N), and the stable
-        head's. ``guide`` is accepted for a common training interface and not used (no selection)."""
-        f = self.backbone(points)
+        head's. ``guide`` is accepted for a common training interface and not used (no selection);
+        ``plan``: the batch's PointNet++ neighbourhoods, or None to compute them."""
+        f = self.backbone(points, plan=plan)
         n = f.shape[2]
         cond = torch.cat([category_onehot, task_onehot], 1)[:, :, None].expand(-1, -1, n)
         g_task, c_task = heads_to_grasps(points, self.grasp(torch.cat([f, cond], 1)))
@@ -87,7 +88,7 @@ def losses(model: CGN, batch: dict, out: dict, step: int = 0) -> dict:
 @torch.no_grad()
 def predict_one(model: CGN, batch: dict, top_k: int, *, seed: int = 0):
     """(top_k, 4, 4) grasps and scores of one triplet: the most confident points, no selection."""
-    o = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+    o = model(batch["points"], batch["category_onehot"], batch["task_onehot"], plan=batch.get("plan"))
     conf = torch.sigmoid(o["task_conf"][0])
     order = conf.argsort(descending=True)[:top_k]
     return o["task_grasps"][0, order], conf[order]

@@ -1,5 +1,6 @@
-"""Parts shared by the learned baselines: the torch dataset over triplets, grasp parametrisation and
-the control-point grasp loss. Needs the optional extra ``sixdtg[baselines]`` (torch).
+"""Parts shared by the learned baselines: the torch dataset over triplets (with each cloud's PointNet++
+neighbourhoods), the held-out validation triplets, grasp parametrisation and the control-point grasp
+loss. Needs the optional extra ``sixdtg[baselines]`` (torch, fpsample).
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ import numpy as np
 from sixdtg import format as fmt
 from sixdtg import gripper
 from sixdtg.dataset import open_dataset
-from sixdtg.errors import require
+from sixdtg.errors import InputError, require
 from sixdtg.vocab import vocabulary
 
 torch = require("torch", "baselines")
@@ -54,19 +55,42 @@ def grasps_from_heads(points: "torch.Tensor", approach, baseline, width) -> "tor
 def control_points(T: "torch.Tensor", flip: bool = False) -> "torch.Tensor":
     """(..., 5, 3) control points of grasps (..., 4, 4)."""
     cp = (_CONTROL_FLIP if flip else _CONTROL).to(T)
-    return torch.einsum("...ij,pj->...pi", T[..., :3, :3], cp) + T[..., None, :3, 3]
+    return cp @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
+
+
+_CHUNK = 1 << 22
+"""Entries of one (predictions x candidates) distance block in :func:`nearest_grasp` (16 MB in float32)."""
+
+
+def nearest_grasp(p: "torch.Tensor", cand: "torch.Tensor") -> "torch.Tensor":
+    """(P,) int64: for each grasp's control points p (P, 5, 3) the candidate (C, 5, 3) of least mean
+    control-point distance. Five exact ``cdist`` (no matrix-product shortcut) per block of predictions,
+    so the (P, C, 5, 3) differences are never formed."""
+    rows = max(1, _CHUNK // max(1, 5 * len(cand)))
+    c = cand.transpose(0, 1)  # (5, C, 3)
+    out = []
+    for i in range(0, len(p), rows):
+        d = torch.cdist(p[i:i + rows].transpose(0, 1), c, compute_mode="donot_use_mm_for_euclid_dist")  # (5, r, C)
+        out.append(d.sum(0).argmin(-1))
+    return torch.cat(out)
 
 
 def grasp_loss(pred: "torch.Tensor", gt: "torch.Tensor", confidence: "torch.Tensor | None" = None) -> "torch.Tensor":
     """Control-point loss (Contact-GraspNet, OSTG): for each predicted grasp (P, 4, 4) the mean distance
     of its 5 control points to those of the nearest ground-truth grasp (G, 4, 4), taking the minimum over
     each ground-truth grasp and its 180-degree flip; weighted by ``confidence`` (P,) when given.
+
+    The nearest candidate is found without gradient (:func:`nearest_grasp`) and the distance to it
+    recomputed with gradient: the minimum's gradient flows to that candidate only, so value and gradient
+    are those of the plain minimum over all candidates (tested against it), at a fraction of the cost.
     """
     if len(gt) == 0 or len(pred) == 0:
         return pred.sum() * 0.0
     p = control_points(pred)  # (P, 5, 3)
     cand = torch.cat([control_points(gt), control_points(gt, flip=True)])  # (2G, 5, 3)
-    per = (p[:, None] - cand[None]).norm(dim=-1).mean(-1).min(dim=1).values  # (P,)
+    with torch.no_grad():
+        near = nearest_grasp(p.detach(), cand)
+    per = (p - cand[near]).norm(dim=-1).mean(-1)  # (P,)
     if confidence is not None:
         return (per * confidence).sum() / confidence.sum().clamp_min(1e-8)
     return per.mean()
@@ -78,6 +102,35 @@ def sample_points(label: "torch.Tensor", k: int, gen: "torch.Generator") -> "tor
     return pos[torch.randperm(len(pos), generator=gen)[:k].to(pos.device)]
 
 
+VAL_SCENE_FRACTION = 0.1
+"""Share of the train split's scenes held out for validation while the dataset has no ``val`` split."""
+
+
+def validation_split(ds) -> tuple[np.ndarray, np.ndarray, str]:
+    """(train indices, validation indices, how the validation set was chosen) of a dataset.
+
+    The dataset's ``val`` split when it has a non-empty one. Otherwise the train split's scenes of
+    highest index, ``ceil(VAL_SCENE_FRACTION x`` the number of train scenes``)`` of them (none when the
+    split has a single scene), are held out whole: the validation triplets never share a scene, and so
+    an object placement, with a training triplet. Scenes are drawn independently, so the last ones are
+    as random as any.
+    """
+    train = ds.split_indices("train")
+    try:
+        val = ds.split_indices("val")
+    except InputError:  # a dataset format without a val split
+        val = np.zeros(0, np.int64)
+    if len(val):
+        return train, val, "the dataset's val split"
+    scene = np.asarray(ds.table["scene_index"])[train]
+    scenes = np.unique(scene)
+    n_val = int(np.ceil(VAL_SCENE_FRACTION * len(scenes))) if len(scenes) >= 2 else 0
+    held = scenes[len(scenes) - n_val:]
+    is_val = np.isin(scene, held)
+    how = f"train-split scenes held out: {', '.join(str(int(s)) for s in held)}" if n_val else "none (one train scene)"
+    return train[~is_val], train[is_val], how
+
+
 class TripletDataset(torch.utils.data.Dataset):
     """Triplets of a split as tensors: points, per-point labels, target/task one-hots, grasps.
 
@@ -85,19 +138,46 @@ class TripletDataset(torch.utils.data.Dataset):
     the target; ``taskness`` (N,) 1 on the target's task-t points; ``category_onehot`` (C,);
     ``task_onehot`` (T,); ``gt_grasps`` (K, 4, 4) and ``stable_grasps`` (S, 4, 4) T_cam_gripper;
     ``id`` (str). ``n_points`` subsamples the cloud with a per-item seed (None keeps all).
+
+    ``plan`` = (levels, n_fp) of a PointNet++ adds ``plan``, the cloud's neighbourhoods
+    (:func:`sixdtg.baselines.pointnet2.geometry_plan`), computed where the item is loaded (a data loader
+    worker). ``index`` (dataset triplet indices) replaces the split. ``cache`` keeps every item in
+    memory once loaded: the subsample is seeded by the triplet, so an item never changes.
     """
 
-    def __init__(self, path, split: str = "train", n_points: int | None = None, seed: int = 0):
+    def __init__(self, path, split: str = "train", n_points: int | None = None, seed: int = 0, *,
+                 index: np.ndarray | None = None, plan: tuple | None = None, cache: bool = False):
+        self.path = path
         self.ds = open_dataset(path)
-        self.index = self.ds.split_indices(split)
+        self.index = self.ds.split_indices(split) if index is None else np.asarray(index, np.int64)
         self.n_points, self.seed = n_points, seed
+        self.plan = plan
+        self._cache: dict | None = {} if cache else None
         voc = vocabulary()
         self.n_cat, self.n_task = len(voc.categories), len(voc.tasks)
 
     def __len__(self):
         return len(self.index)
 
+    def __getstate__(self) -> dict:
+        """For spawned loader workers: the dataset is reopened there (not its open zarr readers)."""
+        st = dict(self.__dict__, ds=None)
+        st["_cache"] = None if self._cache is None else {}
+        return st
+
+    def __setstate__(self, st: dict) -> None:
+        self.__dict__.update(st)
+        self.ds = open_dataset(self.path)
+
     def __getitem__(self, k: int) -> dict:
+        if self._cache is not None and k in self._cache:
+            return self._cache[k]
+        item = self._load(k)
+        if self._cache is not None:
+            self._cache[k] = item
+        return item
+
+    def _load(self, k: int) -> dict:
         t = self.ds[int(self.index[k])]
         voc = vocabulary()
         pts, inst, mask = t.points, t.instance_labels, t.task_mask
@@ -110,7 +190,7 @@ class TripletDataset(torch.utils.data.Dataset):
         cat[voc.category_id(t.category)] = 1
         task = np.zeros(self.n_task, np.float32)
         task[voc.task_id(t.task)] = 1
-        return {
+        item = {
             "id": t.id,
             "points": torch.from_numpy(np.ascontiguousarray(pts, dtype=np.float32)),
             "objectness": torch.from_numpy((inst >= fmt.OBJECT_INSTANCE_BASE).astype(np.float32)),
@@ -121,14 +201,22 @@ class TripletDataset(torch.utils.data.Dataset):
             "gt_grasps": torch.from_numpy(t.gt_grasps.astype(np.float32)),
             "stable_grasps": torch.from_numpy(t.stable_grasps.astype(np.float32)),
         }
+        if self.plan is not None:
+            from sixdtg.baselines.pointnet2 import geometry_plan
+
+            levels, n_fp = self.plan
+            item["plan"] = {k: torch.from_numpy(v) for k, v in geometry_plan(item["points"].numpy(), levels, n_fp).items()}
+        return item
 
 
 def collate(items: list[dict]) -> dict:
-    """Stack fixed-size fields; keep the ragged grasp sets as lists."""
+    """Stack fixed-size fields (and each array of the plans); keep the ragged grasp sets as lists."""
     out = {}
     for k in items[0]:
         if k in ("gt_grasps", "stable_grasps", "id"):
             out[k] = [it[k] for it in items]
+        elif k == "plan":
+            out[k] = {name: torch.stack([it[k][name] for it in items]) for name in items[0][k]}
         else:
             out[k] = torch.stack([it[k] for it in items])
     return out

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from sixdtg.baselines.common import grasp_loss, grasps_from_heads, sample_points, torch
-from sixdtg.baselines.pointnet2 import PointNet2, gather
+from sixdtg.baselines.pointnet2 import PointNet2, PointwiseConv1d, gather
 
 nn = torch.nn
 F = torch.nn.functional
@@ -53,8 +53,8 @@ class OSTGConfig:
 
 
 def head_mlp(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
-    return nn.Sequential(nn.Conv1d(c_in, c_hidden, 1), nn.GroupNorm(min(8, c_hidden), c_hidden), nn.ReLU(inplace=True),
-                         nn.Conv1d(c_hidden, c_out, 1))
+    return nn.Sequential(PointwiseConv1d(c_in, c_hidden), nn.GroupNorm(min(8, c_hidden), c_hidden), nn.ReLU(inplace=True),
+                         PointwiseConv1d(c_hidden, c_out))
 
 
 def heads_to_grasps(xyz, out):
@@ -83,15 +83,16 @@ class OSTG(nn.Module):
         self.grasp = head_mlp(c + cfg.n_tasks, cfg.head, 8)  # approach 3, baseline 3, width 1, confidence 1
         self.stable = head_mlp(c, cfg.head, 8)
 
-    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None) -> dict:
+    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
         """points (B, N, 3) -> heads' logits, the selected indices and the grasps of both grasp heads.
+        ``plan``: the batch's PointNet++ neighbourhoods (``TripletDataset(plan=...)``), or None to compute them.
 
         ``guide`` (training only): the point labels ``objectness``, ``target``, ``taskness`` (B, N). Each
         selection then ranks by label + probability, so that the labelled points are kept first and the
         later heads learn on the right points from the first step (teacher forcing); at inference the
         probabilities alone decide.
         """
-        f = self.backbone(points)  # (B, C, N)
+        f = self.backbone(points, plan=plan)  # (B, C, N)
         g = guide or {}
 
         def key(logit, name, idx=None):
@@ -143,7 +144,7 @@ def losses(model: OSTG, batch: dict, out: dict, step: int = 0) -> dict:
 @torch.no_grad()
 def predict_one(model: OSTG, batch: dict, top_k: int, *, seed: int = 0):
     """(top_k, 4, 4) grasps and scores of one triplet: the selected points ranked by confidence x taskness."""
-    o = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+    o = model(batch["points"], batch["category_onehot"], batch["task_onehot"], plan=batch.get("plan"))
     pos = (o["i2"].unsqueeze(1) == o["i3"].unsqueeze(2)).float().argmax(-1)  # i3 within the taskness input
     conf = torch.sigmoid(o["task_conf"][0]) * torch.sigmoid(torch.gather(o["taskness"], 1, pos)[0])
     order = conf.argsort(descending=True)[:top_k]

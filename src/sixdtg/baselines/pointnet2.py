@@ -2,22 +2,36 @@
 set abstraction and feature propagation, vectorised over the batch, with no compiled extension.
 
 Shapes: ``xyz`` (B, N, 3) float, features (B, C, N) float (channels first, as in the reference code).
-Needs the optional extra ``sixdtg[baselines]`` (torch).
+Needs the optional extra ``sixdtg[baselines]`` (torch, fpsample).
+
+The neighbourhoods (which points each level samples, groups and interpolates from) depend on the
+cloud only, never on the weights. :func:`geometry_plan` computes them once per cloud in numpy
+(``fpsample``'s compiled FPS, scipy's ``cKDTree`` for the ball query and the 3 nearest neighbours), in
+the data loader's workers, off the training step; :meth:`PointNet2.forward` takes that ``plan`` and
+then only gathers. Without a plan it computes the same neighbourhoods in torch
+(:func:`torch_plan`, also the slow reference twin of the tests and the path for tensors already on a
+GPU). The two agree exactly on clouds without distance ties; on ties (clouds quantised to millimetres
+repeat distances) each picks a valid farthest point but not always the same one.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from sixdtg.errors import require
 
 torch = require("torch", "baselines")
 nn = torch.nn
 
+_EXACT = "donot_use_mm_for_euclid_dist"
+"""cdist without the matrix-product shortcut, whose float32 rounding at camera distances (about 1 m)
+is about 0.3 mm, a tenth of the finest ball radius."""
+
 
 def farthest_point_sample(xyz: "torch.Tensor", npoint: int) -> "torch.Tensor":
     """(B, npoint) int64 indices of farthest point sampling, starting at point 0 of each cloud.
 
-    One vectorised step per sampled point over the whole batch (the naive loop over points is the
-    slow part of PointNet++ on CPU; facts.md section 5).
+    One vectorised step per sampled point over the whole batch; a tie goes to the lowest index.
     """
     B, N, _ = xyz.shape
     if npoint > N:
@@ -47,23 +61,155 @@ def ball_query(radius: float, nsample: int, xyz: "torch.Tensor", new_xyz: "torch
 
     Points are taken in index order; slots beyond the neighbours found repeat the first one (as the
     reference CUDA op). The centre itself is always within radius when new_xyz is a subset of xyz.
+    A centre with no neighbour at all gets point 0.
     """
-    d2 = torch.cdist(new_xyz, xyz) ** 2  # (B, S, N)
-    N = xyz.shape[1]
-    order = torch.arange(N, device=xyz.device).expand_as(d2)
-    key = torch.where(d2 <= radius * radius, order, torch.full_like(order, N))
-    idx = key.sort(-1).values[..., :nsample]
-    first = idx[..., :1].expand_as(idx)
-    idx = torch.where(idx == N, first, idx)
-    return torch.where(idx == N, torch.zeros_like(idx), idx)  # no neighbour at all: point 0
+    B, N = xyz.shape[:2]
+    within = torch.cdist(new_xyz, xyz, compute_mode=_EXACT) <= radius  # (B, S, N)
+    rank = within.cumsum(-1) - 1  # each neighbour's place in index order
+    slot = torch.where(within & (rank < nsample), rank, torch.full_like(rank, nsample))  # nsample: dropped
+    out = torch.full((*within.shape[:2], nsample + 1), N, dtype=torch.long, device=xyz.device)
+    out.scatter_(-1, slot, torch.arange(N, device=xyz.device).expand_as(slot))
+    idx = out[..., :nsample]
+    idx = torch.where(idx == N, idx[..., :1], idx)
+    return torch.where(idx == N, torch.zeros_like(idx), idx)
+
+
+def three_nn(xyz_fine: "torch.Tensor", xyz_coarse: "torch.Tensor") -> tuple["torch.Tensor", "torch.Tensor"]:
+    """(idx (B, N, k), w (B, N, k)): the k = min(3, S) nearest coarse points of each fine point and
+    their normalised inverse-distance weights (feature propagation's interpolation)."""
+    k = min(3, xyz_coarse.shape[1])
+    dist, idx = torch.cdist(xyz_fine, xyz_coarse, compute_mode=_EXACT).topk(k, dim=-1, largest=False)
+    w = 1.0 / (dist + 1e-8)
+    return idx, w / w.sum(-1, keepdim=True)
+
+
+# --- neighbourhoods computed once per cloud, off the training step ---------------------------------
+
+def plan_keys(n_levels: int, n_fp: int) -> list[str]:
+    """Names of a plan's arrays. Stage 0 is the input cloud, stage i > 0 the centres of set abstraction
+    level i - 1. ``fps{l}`` (S,) and ``ball{l}`` (S, K): level l's centres and neighbours, indices into
+    stage l; ``nn{i}`` (N_i, 3) and ``w{i}`` (N_i, 3): the propagation step onto stage i, indices into
+    stage i + 1 and their weights."""
+    keys = [f"{n}{lvl}" for lvl in range(n_levels) for n in ("fps", "ball")]
+    return keys + [f"{n}{n_levels - 1 - j}" for j in range(n_fp) for n in ("nn", "w")]
+
+
+def fps_numpy(xyz: np.ndarray, npoint: int) -> np.ndarray:
+    """(npoint,) int64 farthest point sampling of one cloud (N, 3) from point 0 (``fpsample``'s
+    vanilla FPS; equal to :func:`farthest_point_sample` up to the choice among tied points)."""
+    if npoint > len(xyz):
+        raise ValueError(f"fps_numpy: npoint {npoint} > N {len(xyz)}")
+    fpsample = require("fpsample", "baselines")
+    return fpsample.fps_sampling(np.ascontiguousarray(xyz), npoint, start_idx=0).astype(np.int64)
+
+
+def ball_query_numpy(radius: float, nsample: int, xyz: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(S, nsample) int64: :func:`ball_query` for one cloud (N, 3) and its centres (S, 3), from the
+    pairs within radius of a ``cKDTree`` (float64 distances), ranked in index order without a loop."""
+    from scipy.spatial import cKDTree
+
+    S = len(centres)
+    pairs = cKDTree(centres).sparse_distance_matrix(cKDTree(xyz), radius, output_type="ndarray")
+    i, j = pairs["i"], pairs["j"]
+    order = np.lexsort((j, i))
+    i, j = i[order], j[order]
+    rank = np.arange(len(i)) - np.searchsorted(i, np.arange(S))[i]
+    keep = rank < nsample
+    out = np.full((S, nsample), -1, np.int64)
+    out[i[keep], rank[keep]] = j[keep]
+    out = np.where(out < 0, out[:, :1], out)
+    return np.where(out < 0, 0, out)
+
+
+def three_nn_numpy(fine: np.ndarray, coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`three_nn` for one cloud: (idx (N, k) int64, w (N, k) float32) from a ``cKDTree``."""
+    from scipy.spatial import cKDTree
+
+    k = min(3, len(coarse))
+    d, idx = cKDTree(coarse).query(fine, k=k)
+    d, idx = d.reshape(len(fine), k), idx.reshape(len(fine), k)
+    w = 1.0 / (d + 1e-8)
+    return idx.astype(np.int64), (w / w.sum(-1, keepdims=True)).astype(np.float32)
+
+
+def geometry_plan(xyz: np.ndarray, levels, n_fp: int) -> dict[str, np.ndarray]:
+    """Every neighbourhood a :class:`PointNet2` of these ``levels`` ([(npoint, radius, nsample, mlp),
+    ...]) and ``n_fp`` propagation steps uses on one cloud (N, 3): ``{name: array}`` with the names of
+    :func:`plan_keys`. Deterministic for a cloud; stack the items' plans along a new first axis."""
+    pts = [np.asarray(xyz, np.float64)]
+    plan = {}
+    for lvl, (npoint, radius, nsample, *_m) in enumerate(levels):
+        idx = fps_numpy(pts[-1], npoint)
+        centres = pts[-1][idx]
+        plan[f"fps{lvl}"] = idx
+        plan[f"ball{lvl}"] = ball_query_numpy(radius, nsample, pts[-1], centres)
+        pts.append(centres)
+    L = len(levels)
+    for j in range(n_fp):
+        i = L - 1 - j  # onto stage i from stage i + 1
+        plan[f"nn{i}"], plan[f"w{i}"] = three_nn_numpy(pts[i], pts[i + 1])
+    return plan
+
+
+def torch_plan(xyz: "torch.Tensor", levels, n_fp: int) -> dict:
+    """:func:`geometry_plan` for a batch (B, N, 3) in torch (on the tensor's device): the reference."""
+    pts = [xyz]
+    plan = {}
+    for lvl, (npoint, radius, nsample, *_m) in enumerate(levels):
+        idx = farthest_point_sample(pts[-1], npoint)
+        centres = gather(pts[-1], idx)
+        plan[f"fps{lvl}"] = idx
+        plan[f"ball{lvl}"] = ball_query(radius, nsample, pts[-1], centres)
+        pts.append(centres)
+    L = len(levels)
+    for j in range(n_fp):
+        i = L - 1 - j
+        plan[f"nn{i}"], plan[f"w{i}"] = three_nn(pts[i], pts[i + 1])
+    return plan
+
+
+# --- layers ----------------------------------------------------------------------------------------
+
+def _pointwise(x: "torch.Tensor", weight: "torch.Tensor", bias: "torch.Tensor | None") -> "torch.Tensor":
+    """A 1x1 convolution of x (B, C, ...) as one batched matrix product (B, C', L) = W (C', C) @ x (B, C, L)
+    plus bias: on CPU several times faster than the convolution kernels, which fall back to a slow
+    im2col path with one thread and are slow on strided (channels-last) input."""
+    B = x.shape[0]
+    xf = x.reshape(B, x.shape[1], -1)
+    w = weight.reshape(weight.shape[0], -1).expand(B, -1, -1)
+    if bias is None:
+        y = torch.bmm(w, xf)
+    else:
+        y = torch.baddbmm(bias[None, :, None].expand(B, -1, xf.shape[-1]), w, xf)
+    return y.reshape(B, -1, *x.shape[2:])
+
+
+class PointwiseConv1d(nn.Conv1d):
+    """``nn.Conv1d`` with kernel 1 (same parameters and state dict) computed by :func:`_pointwise`."""
+
+    def __init__(self, c_in: int, c_out: int):
+        super().__init__(c_in, c_out, 1)
+
+    def forward(self, x):
+        return _pointwise(x, self.weight, self.bias)
+
+
+class PointwiseConv2d(nn.Conv2d):
+    """``nn.Conv2d`` with kernel 1x1 (same parameters and state dict) computed by :func:`_pointwise`."""
+
+    def __init__(self, c_in: int, c_out: int):
+        super().__init__(c_in, c_out, 1)
+
+    def forward(self, x):
+        return _pointwise(x, self.weight, self.bias)
 
 
 def _mlp(channels, dims=2) -> "nn.Sequential":
-    conv = nn.Conv2d if dims == 2 else nn.Conv1d
+    conv = PointwiseConv2d if dims == 2 else PointwiseConv1d
     norm = nn.GroupNorm
     layers = []
     for a, b in zip(channels[:-1], channels[1:]):
-        layers += [conv(a, b, 1), norm(min(8, b), b), nn.ReLU(inplace=True)]
+        layers += [conv(a, b), norm(min(8, b), b), nn.ReLU(inplace=True)]
     return nn.Sequential(*layers)
 
 
@@ -75,17 +221,26 @@ class SetAbstraction(nn.Module):
         self.npoint, self.radius, self.nsample = npoint, radius, nsample
         self.mlp = _mlp([in_channels + 3, *mlp])
 
-    def forward(self, xyz, features=None):
-        """xyz (B, N, 3), features (B, C, N) or None -> (new_xyz (B, S, 3), new_features (B, C', S))."""
-        idx = farthest_point_sample(xyz, self.npoint)
-        new_xyz = gather(xyz, idx)
-        nb = ball_query(self.radius, self.nsample, xyz, new_xyz)  # (B, S, K)
+    def forward(self, xyz, features=None, fps=None, ball=None):
+        """xyz (B, N, 3), features (B, C, N) or None -> (new_xyz (B, S, 3), new_features (B, C', S)).
+
+        ``fps`` (B, S) and ``ball`` (B, S, K): precomputed neighbourhoods (:func:`geometry_plan`);
+        computed here when None."""
+        if fps is None:
+            fps = farthest_point_sample(xyz, self.npoint)
+        if fps.shape[-1] != self.npoint:
+            raise ValueError(f"SetAbstraction: a plan of {fps.shape[-1]} centres for a level of {self.npoint}")
+        new_xyz = gather(xyz, fps)
+        if ball is None:
+            ball = ball_query(self.radius, self.nsample, xyz, new_xyz)  # (B, S, K)
+        if ball.shape[-1] != self.nsample:
+            raise ValueError(f"SetAbstraction: a plan of {ball.shape[-1]} neighbours for a level of {self.nsample}")
         # relative coordinates in units of the radius: O(1) inputs, as PointNet++ has on unit-sphere objects;
         # in metres (about 0.01) the first layer's bias swamps the geometry after GroupNorm
-        grouped = (gather(xyz, nb) - new_xyz.unsqueeze(2)) / self.radius  # (B, S, K, 3)
+        grouped = (gather(xyz, ball) - new_xyz.unsqueeze(2)) / self.radius  # (B, S, K, 3)
         if features is not None:
-            grouped = torch.cat([grouped, gather(features.transpose(1, 2), nb)], dim=-1)
-        x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C', S, K)
+            grouped = torch.cat([grouped, gather(features.transpose(1, 2), ball)], dim=-1)
+        x = self.mlp(grouped.permute(0, 3, 1, 2).contiguous())  # (B, C', S, K)
         return new_xyz, x.max(dim=-1).values
 
 
@@ -96,12 +251,10 @@ class FeaturePropagation(nn.Module):
         super().__init__()
         self.mlp = _mlp([in_channels, *mlp], dims=1)
 
-    def forward(self, xyz_fine, xyz_coarse, feat_fine, feat_coarse):
-        d = torch.cdist(xyz_fine, xyz_coarse)  # (B, N, S)
-        k = min(3, xyz_coarse.shape[1])
-        dist, idx = d.topk(k, dim=-1, largest=False)
-        w = 1.0 / (dist + 1e-8)
-        w = w / w.sum(-1, keepdim=True)
+    def forward(self, xyz_fine, xyz_coarse, feat_fine, feat_coarse, idx=None, w=None):
+        """``idx``, ``w`` (B, N, 3): precomputed neighbours and weights (:func:`three_nn`), or None."""
+        if idx is None:
+            idx, w = three_nn(xyz_fine, xyz_coarse)
         interp = (gather(feat_coarse.transpose(1, 2), idx) * w.unsqueeze(-1)).sum(2).transpose(1, 2)  # (B, C, N)
         x = interp if feat_fine is None else torch.cat([interp, feat_fine], dim=1)
         return self.mlp(x)
@@ -116,6 +269,7 @@ class PointNet2(nn.Module):
 
     def __init__(self, levels, fp, in_channels: int = 0):
         super().__init__()
+        self.levels = [tuple(lv[:3]) for lv in levels]
         self.sa = nn.ModuleList()
         ch = [in_channels]
         c = in_channels
@@ -130,14 +284,25 @@ class PointNet2(nn.Module):
             c = mlp[-1]
         self.out_channels = c
 
-    def forward(self, xyz, features=None):
+    def plan(self, xyz: np.ndarray) -> dict[str, np.ndarray]:
+        """The neighbourhoods of one cloud (N, 3) for this network (:func:`geometry_plan`)."""
+        return geometry_plan(xyz, self.levels, len(self.fp))
+
+    def forward(self, xyz, features=None, plan: dict | None = None):
+        """xyz (B, N, 3), features (B, C, N) or None -> (B, C', N). ``plan``: the batch's stacked
+        :func:`geometry_plan` (int64 indices, float32 weights on xyz's device), or None to compute it."""
+        if plan is None:
+            plan = torch_plan(xyz, self.levels, len(self.fp))
+        missing = [k for k in plan_keys(len(self.sa), len(self.fp)) if k not in plan]
+        if missing:
+            raise ValueError(f"PointNet2: the plan lacks {', '.join(missing)} (made for another network?)")
         xs, fs = [xyz], [features]
-        for sa in self.sa:
-            x, f = sa(xs[-1], fs[-1])
+        for lvl, sa in enumerate(self.sa):
+            x, f = sa(xs[-1], fs[-1], plan[f"fps{lvl}"], plan[f"ball{lvl}"])
             xs.append(x)
             fs.append(f)
         f = fs[-1]
         for j, fp in enumerate(self.fp):
             lvl = len(self.sa) - 1 - j
-            f = fp(xs[lvl], xs[lvl + 1], fs[lvl], f)
+            f = fp(xs[lvl], xs[lvl + 1], fs[lvl], f, plan[f"nn{lvl}"], plan[f"w{lvl}"])
         return f
