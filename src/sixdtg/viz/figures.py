@@ -780,7 +780,7 @@ def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAUL
     if not isinstance(triplet_id, str):
         raise InputError(f"triplet id must be a string like s000012-v1-o3-cut, got {triplet_id!r}")
     t = ds[ds.index_of(triplet_id)]
-    pred = read_predictions(predictions, dataset_hash=ds.content_hash)
+    pred = read_predictions(predictions, dataset_hash=ds.benchmark_hash)
     try:
         j = pred.triplet_ids.index(t.id)
     except ValueError:

@@ -316,7 +316,7 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
         name = ids[ai] if ids else f"asset {ai}"
         objs.append(f"o{k}: {name}")
     obj_pts = [np.asarray(T)[:3, 3][None] for _, T, *_r in sc.objects] + cloud_pts
-    info = [("dataset", str(ds.path)), ("content hash", ds.content_hash[:16]), ("scene", str(scene)),
+    info = [("dataset", str(ds.path)), ("benchmark hash", ds.benchmark_hash[:16]), ("scene", str(scene)),
             ("split", fmt.SPLITS[sc.split]), ("objects", ", ".join(objs)), ("lift cubes", str(len(sc.cubes))),
             ("scene grasps", str(len(pose)))]
     return {"title": f"scene {scene}", "subtitle": f"{ds.path.name}, split {fmt.SPLITS[sc.split]}",
@@ -328,7 +328,7 @@ def _load_predictions(predictions, ds, tid: str):
     from sixdtg.benchmark.predictions import Predictions, read_predictions
 
     if isinstance(predictions, (str, Path)):
-        pred = read_predictions(predictions, dataset_hash=ds.content_hash)
+        pred = read_predictions(predictions, dataset_hash=ds.benchmark_hash)
     elif isinstance(predictions, Predictions):
         pred = predictions
     elif isinstance(predictions, dict):
@@ -395,7 +395,7 @@ def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = 
         sp = _subsample(len(st), max_grasps)
         layers.append(lines_layer("grasps-stable", "grasps", f"all grasps of the target ({len(sp)} of {len(st)})",
                                   grasp_segments(T_wc @ st[sp], np.asarray(t.stable_widths)[sp]), STABLE_COLOR, visible=False))
-    info = [("dataset", str(ds.path)), ("content hash", ds.content_hash[:16]), ("triplet", t.id), ("index", str(t.index)),
+    info = [("dataset", str(ds.path)), ("benchmark hash", ds.benchmark_hash[:16]), ("triplet", t.id), ("index", str(t.index)),
             ("split", t.split), ("scene / view", f"{t.scene} / {t.view}"), ("target", f"object {t.object}, {t.category}"),
             ("task", t.task), ("target points", str(int(on.sum()))), ("task-oriented points", str(int(task_pts.sum()))),
             ("ground-truth grasps", str(len(gt)))]
