@@ -239,3 +239,56 @@ def test_visibility_grid_matches_the_ray_caster_on_its_pixels():
             total += vis.size
             assert set(np.unique(vis)) >= {0, 16}
     assert agree / total >= 0.999, agree / total
+
+
+@pytest.mark.slow
+def test_build_and_info_report_the_reference_build(builds, tmp_path):
+    """`sixdtg build --config` with a reference section says "matches"; `sixdtg info --reference` names
+    the dependency and the first scene that differ in a tampered reference."""
+    from click.testing import CliRunner
+
+    from sixdtg.cli import main
+
+    sys.path.insert(0, str(HELPER.parent))
+    from identity_build import CONFIG
+
+    src = builds["default"][1]
+    details = tmp_path / "tiny.reference.json"
+    r = CliRunner().invoke(main, ["info", str(src), "--write-reference", str(details)])
+    assert r.exit_code == 0, r.output
+    rec = json.loads(details.read_text())
+    assert rec["benchmark_hash"] == builds["default"][0]["benchmark_hash"] and len(rec["scene_digests"]) == 4
+    cfg = dict(CONFIG, assets={"library": str(src.parent / "data.library")},
+               reference={"benchmark_hash": rec["benchmark_hash"], "details": details.name})
+    (tmp_path / "tiny.json").write_text(json.dumps(cfg))
+    r = CliRunner().invoke(main, ["build", "--config", str(tmp_path / "tiny.json"), "--out", str(tmp_path / "again"),
+                                  "--no-progress", "--backend", "raycast"])
+    assert r.exit_code == 0, r.output
+    assert "matches the reference build (tiny.json)" in r.output
+    r = CliRunner().invoke(main, ["info", str(tmp_path / "again")])
+    assert "matches the reference build (tiny.json)" in r.output and f"benchmark hash: {rec['benchmark_hash']}" in r.output
+    # a reference from "another machine": other numpy, scene 2 different
+    rec["scene_digests"][2] = "0" * 16
+    rec["benchmark_hash"] = "f" * 64
+    rec["dependencies"]["numpy"] = "0.0.1"
+    (tmp_path / "other.reference.json").write_text(json.dumps(rec))
+    r = CliRunner().invoke(main, ["info", str(tmp_path / "again"), "--reference", str(tmp_path / "other.reference.json")])
+    assert r.exit_code == 0, r.output
+    line = [x for x in r.output.splitlines() if "reference build" in x][0]
+    assert line.startswith("differs from the reference build (other.reference.json)")
+    assert "(reference 0.0.1)" in line and "scene 2 differs" in line
+    # a config whose reference section disagrees with its details file is refused before any work
+    bad = dict(cfg, reference={"benchmark_hash": "e" * 64, "details": details.name})
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    r = CliRunner().invoke(main, ["build", "--config", str(tmp_path / "bad.json"), "--out", str(tmp_path / "bad")])
+    assert r.exit_code != 0 and "differs from the one in tiny.reference.json" in r.output
+    assert not (tmp_path / "bad").exists()
+
+
+def test_leaderboard_notice_names_the_missing_group(small_dataset):
+    from sixdtg.dataset import open_dataset
+
+    ds = open_dataset(small_dataset)
+    text = identity.leaderboard_notice(small_dataset, [{"dataset": {"hash": "0" * 64}}])
+    assert text is not None and ds.benchmark_hash[:12] in text and "cannot join" in text
+    assert identity.leaderboard_notice(small_dataset, [{"dataset": {"hash": ds.benchmark_hash}}]) is None

@@ -235,3 +235,20 @@ def write_reference(path, record: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(record, indent=1) + "\n")
     tmp.replace(path)
+
+
+def leaderboard_notice(path, entries: list) -> str | None:
+    """Why a result on the dataset at ``path`` cannot join a leaderboard group, or None when some entry
+    has its benchmark hash. Names how the dataset compares with its reference build when the store
+    records one (``sixdtg build --config``)."""
+    attrs = store.root_attrs(path)
+    bench = attrs.get("benchmark_hash")
+    if bench is None or any((e.get("dataset") or {}).get("hash") == bench for e in entries):
+        return None
+    text = (f"no leaderboard entry has this dataset's benchmark hash {bench[:12]}, so this result cannot join a "
+            "leaderboard group")
+    ref = attrs.get("reference")
+    if ref is None:
+        return text + ("; the reference entries are on the builds of configs/*.json: build with "
+                       "'sixdtg build --config configs/NAME.json' to compare with one")
+    return text + "; this dataset " + describe(compare_stored(path, ref))
