@@ -163,6 +163,20 @@ def test_fast_match_and_box_equal_the_dense_references(truth):
             np.testing.assert_array_equal(fast[p], M.match_matrix(pred, g, d, a).any(1))
         np.testing.assert_array_equal(M.closing_region_hits(pred, pts), M.closing_region_hits_dense(pred, pts))
         assert fast[""].any() and (fast["strict_"] <= fast[""]).all()
+    # points a hair inside and outside each face of the box, a metre from the origin: float32 cannot
+    # tell them apart, so the fast test must decide them again in float64
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.3, -0.5, 0.2]).as_matrix()
+    T[:3, 3] = [0.6, -0.4, 0.9]
+    for axis in range(3):
+        for face in (0, 1):
+            for off in (-3e-9, 3e-9, -1e-6, 1e-6):
+                q = M.CLOSING_BOX.mean(0).copy()
+                q[axis] = M.CLOSING_BOX[face, axis] + (off if face else -off)
+                world = q @ T[:3, :3].T + T[:3, 3]
+                assert M.closing_region_hits(T[None], world[None]) == M.closing_region_hits_dense(T[None], world[None])
     g = truth[0][1][:1]
     for dist, deg, want in ((0.03 - 1e-7, 30.0 - 1e-5, True), (0.031, 0.0, False), (0.0, 31.0, False)):
         assert M.matched(_perturb(g, dist, deg), g)[""][0] == want

@@ -67,7 +67,6 @@ _FLIP = np.diag([-1.0, -1.0, 1.0])
 CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
                         [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]]])
 _BOX_CENTRE = CLOSING_BOX.mean(0)
-_BOX_RADIUS = float(np.linalg.norm(CLOSING_BOX[1] - _BOX_CENTRE)) + 1e-6
 ONE_STAGE_METRICS = tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK) \
     + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK) + ("gt_coverage", "precision", "strict_precision")
 
@@ -145,10 +144,12 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES) -> 
     i, j = _pairs(pp, pg, max(d for d, _ in tolerances.values()) + _EPS)
     if len(i) == 0:
         return out
-    d = np.linalg.norm(pp[i] - pg[j], axis=1)
-    prod = pred[i, :3, :3] * gt[j, :3, :3]
-    a = prod[:, :, :2].sum((1, 2))
-    c = prod[:, :, 2].sum(1)
+    dv = pp[i] - pg[j]
+    d = np.sqrt(np.einsum("pk,pk->p", dv, dv))
+    rp, rg = pred[:, :3, :3].reshape(-1, 9), gt[:, :3, :3].reshape(-1, 9)
+    ab, ap = [0, 1, 3, 4, 6, 7], [2, 5, 8]  # row-major entries of the first two columns / of the approach
+    a = np.einsum("pk,pk->p", rp[:, ab][i], rg[:, ab][j])
+    c = np.einsum("pk,pk->p", rp[:, ap][i], rg[:, ap][j])
     ang = np.arccos(np.clip((np.abs(a) + c - 1.0) / 2.0, -1.0, 1.0))
     for k, (th_d, th_a) in tolerances.items():
         ok = (d <= th_d + _EPS) & (ang <= th_a + _EPS)
@@ -156,23 +157,50 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES) -> 
     return out
 
 
-def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(n,) bool: some point (P, 3) lies in the closing region of prediction i (n, 4, 4).
+_BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + _EPS
+_SURE_MARGIN = 2e-6
+"""Metres: float32 coordinates (about 1e-8 m off at object scale) decide every point farther than this
+from a face of the box; the rest are decided again in float64."""
 
-    Only points within the box's circumscribed sphere can be inside: a KD-tree join between the box
-    centres and the points gives those pairs, and only they are moved into the gripper frame.
+
+def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n,) bool: some point (P, 3) lies in the closing region of prediction i (n, 4, 4); the same
+    answer as :func:`closing_region_hits_dense`, faster.
+
+    The gripper-frame coordinates of every point for every prediction are three float32 (P, n)
+    products, thinnest axis first. A (point, prediction) pair inside the box shrunk by
+    ``_SURE_MARGIN`` is a hit; a pair inside the grown box but not the shrunk one (a point within a few
+    micrometres of a face) is decided again in float64, so float32 rounding never changes the result.
     """
     out = np.zeros(len(pred), bool)
     if len(pred) == 0 or len(points) == 0:
         return out
     R, t = pred[:, :3, :3], pred[:, :3, 3]
-    centres = t + R @ _BOX_CENTRE
-    i, j = _pairs(centres, points, _BOX_RADIUS)
-    if len(i) == 0:
-        return out
-    local = np.einsum("pk,pkl->pl", points[j] - t[i], R[i])  # (pairs, 3) = R^T (p - t)
-    ok = ((local >= CLOSING_BOX[0] - _EPS) & (local <= CLOSING_BOX[1] + _EPS)).all(1)
-    out[i[ok]] = True
+    p32 = points.astype(np.float32)
+    sure = maybe = None
+    for k in (1, 2, 0):  # y (2.1 cm), z (5.4 cm), x (8 cm)
+        a = R[:, :, k]
+        c = p32 @ a.T.astype(np.float32)
+        c -= ((t * a).sum(1) + _BOX_CENTRE[k]).astype(np.float32)
+        np.abs(c, out=c)
+        s = c <= np.float32(_BOX_HALF[k] - _SURE_MARGIN)
+        m = c <= np.float32(_BOX_HALF[k] + _SURE_MARGIN)
+        if sure is None:
+            sure, maybe = s, m
+        else:
+            sure &= s
+            maybe &= m
+    out = sure.any(0)
+    # a prediction without a sure hit whose grown box holds a point: its pairs in the grown box are the
+    # undecided ones (almost never any, so reduce first and look at those columns only)
+    cand = np.flatnonzero(maybe.any(0) & ~out)
+    if len(cand):
+        j, ic = np.nonzero(maybe[:, cand])
+        i = cand[ic]
+        d = points[j] - t[i]
+        local = np.stack([(d * R[i, :, k]).sum(1) for k in range(3)], axis=1)
+        ok = ((local >= CLOSING_BOX[0] - _EPS) & (local <= CLOSING_BOX[1] + _EPS)).all(1)
+        out[i[ok]] = True
     return out
 
 
