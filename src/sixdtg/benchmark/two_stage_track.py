@@ -360,11 +360,9 @@ def score(path, ds, *, per_triplet_csv=None, bootstrap: int = 1000) -> dict:
     voc = vocabulary()
     n = len(voc.tasks)
     mask_of = {ds.ids[i]: m for i, m in zip(idx, masks)}
-    counts = np.zeros((len(sub.triplet_ids), 2 * n + 4), np.int64)
     rows = []
     for j, tid in enumerate(sub.triplet_ids):
         c = M.classification_counts(sub.labels[sub.of(j)], mask_of[tid], n)
-        counts[j] = c
         m = M.classification_metrics(c, n)
         rows.append({"index": ds.index_of(tid), "_counts": c, "n_candidates": int(c[2 * n]), "n_labelled": int(c[2 * n + 1]),
                      "n_assigned": int(c[:n].sum()), "n_right": int(c[n:2 * n].sum()),
