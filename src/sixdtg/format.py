@@ -75,8 +75,9 @@ SCENES_GROUP = "scenes"
 ASSETS_GROUP = "assets"
 """``DATASET/assets``: the asset table used by the scenes (ids, categories, stable poses)."""
 SHARD_PREFIX = "shard-"
-SPLITS = ("train", "test", "test_novel")
-"""Scene splits: train/test scenes use only seen objects; test_novel scenes use held-out objects."""
+SPLITS = ("train", "test", "test_novel", "val")
+"""Scene splits: train/test scenes use only seen objects; test_novel scenes use held-out objects; val
+scenes (for model selection) are a seeded share of the would-be train scenes, also of seen objects."""
 SUPPORT_TABLE, SUPPORT_CUBE = 0, 1
 INSTANCE_TABLE = 0
 """Instance ids in a scene: 0 the table, 1..C the lift cubes, then the objects (see OBJECT_INSTANCE_BASE)."""

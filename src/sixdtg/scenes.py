@@ -87,6 +87,9 @@ class SceneConfig:
     """Footprint (m) of the lift cube; its height is lift_height."""
     train_fraction: float = 0.7
     novel_scene_fraction: float = 0.1
+    val_fraction: float = 0.1
+    """Share of the would-be train scenes that become ``val`` scenes (model selection), drawn from
+    ``default_rng([seed, scene, VAL_STREAM])`` so that it changes nothing else in the scene."""
     novel_object_fraction: float = 0.15
     """Procedural libraries: fraction of object instances per category held out of train. AGD
     libraries hold out the objects of AGD's own test split instead."""
@@ -102,6 +105,8 @@ class SceneConfig:
             raise ConfigError("novel_scene_fraction must be in [0, 1) and train_fraction in (0, 1)")
         if not 0 <= self.novel_object_fraction < 1:
             raise ConfigError("novel_object_fraction must be in [0, 1)")
+        if not 0 <= self.val_fraction < 1:
+            raise ConfigError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.scenes_per_shard < 1 or self.max_tries < 1 or self.sigma <= 0:
             raise ConfigError("scenes_per_shard, max_tries and sigma must be positive")
 
@@ -325,12 +330,18 @@ def _too_close(new_objs, placed, clearance: float) -> bool:
     return False
 
 
+VAL_STREAM = 7004
+"""Seed stream of the val draw of a scene (the other streams: sixdtg.dataset, 7001-7003)."""
+
+
 def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Table, cfg: SceneConfig) -> Scene:
     """Place the objects of scene ``index`` (randomness from ``default_rng([seed, index])``)."""
     voc = vocabulary()
     rng = np.random.default_rng([cfg.seed, index])
     u = rng.random()
     split = 2 if u < cfg.novel_scene_fraction else (0 if rng.random() < cfg.train_fraction else 1)
+    if split == 0 and np.random.default_rng([cfg.seed, index, VAL_STREAM]).random() < cfg.val_fraction:
+        split = fmt.SPLITS.index("val")  # seen objects, like train
     held = arrays["held_out"]
     cats = arrays["category"]
     by_cat = {}
