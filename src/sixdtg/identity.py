@@ -32,6 +32,7 @@ import numpy as np
 from sixdtg import __version__, store
 from sixdtg import format as fmt
 from sixdtg.errors import InputError
+from sixdtg.util import atomic_write_text, read_json
 
 IDENTITY_VERSION = 1
 
@@ -158,10 +159,7 @@ def reference_record(benchmark: str, digests: np.ndarray, toolkit_version: str, 
 def load_reference(path) -> dict:
     """Read and check a reference-build file."""
     path = Path(path)
-    try:
-        ref = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the reference-build file ({exc})") from None
+    ref = read_json(path, "reference-build file")
     if not isinstance(ref, dict):
         raise InputError(f"{path}: a reference-build file is a JSON object")
     fmt.check_version(path, ref.get("format"), ref.get("format_version"), REFERENCE_FORMAT, REFERENCE_VERSION)
@@ -232,9 +230,7 @@ def write_reference(path, record: dict) -> None:
             old = None
         if not isinstance(old, dict) or old.get("format") != REFERENCE_FORMAT:
             raise InputError(f"{path}: exists and is not a sixdtg reference-build file; choose a new file name")
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps(record, indent=1) + "\n")
 
 
 def leaderboard_notice(path, entries: list) -> str | None:

@@ -55,3 +55,14 @@ def build_lock(path: Path):
         yield
     finally:
         path.unlink(missing_ok=True)
+
+
+def read_json(path: Path, what: str):
+    """The JSON value in ``path``; an unreadable or malformed file raises InputError naming it and ``what``."""
+    import json
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the {what} ({exc})") from None
