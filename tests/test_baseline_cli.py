@@ -23,12 +23,20 @@ def test_train_predict_score(name, small_dataset, tmp_path):
     out = tmp_path / name
     r = CliRunner().invoke(main, ["baseline", name, "--dataset", str(small_dataset), "--out-dir", str(out), *TINY])
     assert r.exit_code == 0, r.output
-    assert f"trained {name} 4 steps" in r.output and "s per triplet" in r.output and "success_rate@1" in r.output
-    p = read_predictions(out / "predictions-test.h5")
-    assert p.method == name
-    validate(out / "predictions-test.h5", open_dataset(small_dataset))
+    assert f"trained {name} 4 steps" in r.output and "s per triplet" in r.output
     res = json.loads((out / "result-test.json").read_text())
-    assert res["metrics"]["success_rate@1"]["mean"] >= 0
+    if name == "two-stage":  # the two-stage track: a task label (or none) for every candidate
+        from sixdtg.benchmark.two_stage_track import read_two_stage
+
+        assert "task_precision" in r.output and res["track"] == "two-stage"
+        p = read_two_stage(out / "two-stage-test.h5")
+        assert 0 <= res["metrics"]["task_precision"]["mean"] <= 1
+    else:
+        assert "success_rate@1" in r.output
+        p = read_predictions(out / "predictions-test.h5")
+        validate(out / "predictions-test.h5", open_dataset(small_dataset))
+        assert res["metrics"]["success_rate@1"]["mean"] >= 0
+    assert p.method == name
     run = json.loads((out / "run.json").read_text())
     assert run["seed"] == 0 and run["train"]["steps"] == 4 and run["predict"]["triplets"] == len(p.triplet_ids)
 

@@ -524,9 +524,13 @@ def _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candid
     opts = {"threshold": threshold, "max_candidates": max_candidates} if name == "two-stage" else {}
     path, ps = predict(dataset, checkpoint, out, split=split, top_k=top_k, device=device, n_points=n_points, seed=seed,
                        allow_other_dataset=allow_other_dataset, expect=name, progress=progress, **opts)
+    _echo_predicted(ps, path)
+    return path, ps
+
+
+def _echo_predicted(ps: dict, path) -> None:
     click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
                f"predictions written to {path}")
-    return path, ps
 
 
 def _learned_command(name):
@@ -564,6 +568,7 @@ def _learned_command(name):
             path, ps = predict_track(dataset, ck, out / f"two-stage-{split}.h5", split=split, threshold=threshold,
                                      max_candidates=max_candidates, device=device, n_points=n_points, seed=seed,
                                      allow_other_dataset=allow_other_dataset, progress=progress)
+            _echo_predicted(ps, path)
         else:
             path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
                                 allow_other_dataset, n_points, seed, device, progress)

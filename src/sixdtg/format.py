@@ -189,9 +189,23 @@ PREDICTION_ARRAYS = (
     ArraySpec("widths", "float32 or float64", "(M,)", "optional: predicted opening, metres"),
 )
 
+# --- two-stage submissions (the paper's two-stage track) --------------------------------------------
+TWO_STAGE_FORMAT = "sixdtg-two-stage"
+TWO_STAGE_VERSION = 1
+TWO_STAGE_ATTRS = ("format", "format_version", "dataset_hash", "split", "method")
+TWO_STAGE_ARRAYS = (
+    ArraySpec("triplet_ids", "fixed-length ASCII bytes", "(T,)", "stable triplet ids (sixdtg.format.triplet_id), each triplet of the split once"),
+    ArraySpec("offsets", "integer", "(T+1,)", "labels of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M"),
+    ArraySpec("labels", "integer", "(M,)", "task id assigned to each candidate, in candidate order; -1 = none"),
+    ArraySpec("scores", "float", "(M,)", "optional: confidence of each label (not scored)"),
+)
+"""Arrays and attributes are read and checked by :mod:`sixdtg.benchmark.two_stage_track`."""
+
 # --- leaderboard entries ---------------------------------------------------------------------------
 ENTRY_FORMAT = "sixdtg-leaderboard-entry"
-ENTRY_VERSION = 1
+ENTRY_VERSION = 2
+"""Version 2 adds ``track``, ``uses_gt_grasps``, the kind ``bracket`` and ``grasps_per_triplet``;
+version 1 entries are migrated on reading (:func:`sixdtg.benchmark.leaderboard.migrate_entry`)."""
 
 # --- baseline checkpoints (torch.save of a dict; sixdtg.baselines.train) --------------------------
 CHECKPOINT_FORMAT = "sixdtg-checkpoint"

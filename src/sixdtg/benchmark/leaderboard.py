@@ -30,9 +30,7 @@ from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg.errors import FormatVersionError, InputError
 
-ENTRY_VERSION = 2
-"""Version 2 adds ``track``, ``uses_gt_grasps``, the kind ``bracket`` and ``grasps_per_triplet``;
-version 1 entries are migrated on reading (:func:`migrate_entry`)."""
+ENTRY_VERSION = fmt.ENTRY_VERSION
 TRACKS = ("two-stage", "one-stage")
 KINDS = ("reference", "reproduced", "submitted", "bracket")
 VERIFICATION = ("verified", "self-reported")

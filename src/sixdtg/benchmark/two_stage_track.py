@@ -38,15 +38,10 @@ from sixdtg.benchmark.predictions import Problem, ValidationError, _attr
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
 
-FORMAT = "sixdtg-two-stage"
-VERSION = 1
-ATTRS = ("format", "format_version", "dataset_hash", "split", "method")
-ARRAYS = (
-    fmt.ArraySpec("triplet_ids", "fixed-length ASCII bytes", "(T,)", "stable triplet ids (sixdtg.format.triplet_id), each triplet of the split once"),
-    fmt.ArraySpec("offsets", "integer", "(T+1,)", "labels of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M"),
-    fmt.ArraySpec("labels", "integer", "(M,)", "task id assigned to each candidate, in candidate order; -1 = none"),
-    fmt.ArraySpec("scores", "float", "(M,)", "optional: confidence of each label (not scored)"),
-)
+FORMAT = fmt.TWO_STAGE_FORMAT
+VERSION = fmt.TWO_STAGE_VERSION
+ATTRS = fmt.TWO_STAGE_ATTRS
+ARRAYS = fmt.TWO_STAGE_ARRAYS
 MAX_BYTES = 1024**3
 """Largest two-stage file read (a paper-scale file is a few MB)."""
 NONE = M.NONE_LABEL
