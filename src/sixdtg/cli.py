@@ -379,6 +379,12 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
     if out_json:
         write_result(r, out_json)
         click.echo(f"result written to {out_json}")
+    from sixdtg.benchmark.leaderboard import load_entries
+    from sixdtg.identity import leaderboard_notice
+
+    note = leaderboard_notice(dataset, load_entries())
+    if note:
+        click.echo(f"note: {note}")
 
 
 @main.group("leaderboard", invoke_without_command=True)

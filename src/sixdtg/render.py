@@ -3,7 +3,7 @@
 This module knows nothing of datasets or zarr: it takes meshes, poses and instance ids and returns
 arrays. ``docs/render.md`` explains the choices in prose.
 
-Conventions (facts.md section 5):
+Conventions (Contact-GraspNet's renderer, pyrender's OpenGL cameras):
 
 * Units are metres; angles are degrees, in config fields named ``*_deg`` only. A transform ``T_a_b`` (4, 4)
   float64 maps points in frame b into frame a. The world has z up and the table top at z = 0.
@@ -107,7 +107,7 @@ class Intrinsics:
 
 
 PRESETS: dict[str, Intrinsics] = {
-    # facts.md section 5 (Contact-GraspNet's cameras).
+    # Contact-GraspNet's cameras (RealSense and Kinect Azure).
     "realsense": Intrinsics(fx=616.37, fy=616.20, cx=310.26, cy=236.60, width=640, height=480),
     "kinect_azure": Intrinsics(fx=631.55, fy=631.21, cx=638.44, cy=366.50, width=1280, height=720),
 }
@@ -135,7 +135,7 @@ def _range(name: str, value, lo_bound: float | None = None, hi_bound: float | No
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """How cameras are placed around the table (defaults: facts.md section 5, Contact-GraspNet)."""
+    """How cameras are placed around the table (defaults: Contact-GraspNet's)."""
 
     distance: tuple[float, float] = (0.7, 1.3)
     """Range of the camera's distance from the (jittered) look-at point, metres."""
@@ -308,7 +308,7 @@ def add_depth_noise(depth: np.ndarray, rng: np.random.Generator, sigma: float = 
                     clip: float = 0.005) -> np.ndarray:
     """(H, W) float32 copy of ``depth`` with Gaussian noise on the valid (> 0) pixels.
 
-    Contact-GraspNet's recipe (facts.md section 5): noise ~ N(0, sigma^2) metres, clipped to
+    Contact-GraspNet's recipe: noise ~ N(0, sigma^2) metres, clipped to
     [-clip, clip], added along the optical axis. Pixels without a surface (0) stay 0.
     """
     depth = _check_depth(depth)

@@ -1,6 +1,6 @@
 """Cluttered tabletop scenes: object placement, lift cubes, and collision-free scene-level grasps.
 
-Recipe (paper, "following ACRONYM"; facts.md sections 1 and 5):
+Recipe (the paper's, "following ACRONYM", with Contact-GraspNet's table and stable-pose choice):
 
 * Scene i draws all its randomness from ``default_rng([seed, i])``, so any scene can be rebuilt alone
   and the result does not depend on the number of workers.
