@@ -7,7 +7,10 @@ seeds, the hardware and the training and prediction times.
 
 Usage:
   python benchmarks/reproduce.py --dataset out/dataset --dataset-name "procedural small (configs/small.json)" \\
-      --methods random:0,1,2 two-stage:0 cgn:0 ostg:0 [--runs runs/repro] [--entries benchmark/entries]
+      --methods random:0,1,2 two-stage:0 cgn:0 ostg:0 [--runs runs/repro] [--entries benchmark/entries] [--brackets]
+
+Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
+grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 
 from sixdtg import __version__
 from sixdtg import format as fmt
-from sixdtg.benchmark.leaderboard import check_entry, entries_dir
+from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
 NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
@@ -51,9 +54,9 @@ def _budget(train: dict) -> str:
 def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False) -> tuple[dict, dict, list[str]]:
     out = runs / f"{name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
-    if name == "random":
+    if name == "random":  # a two-stage submission (the paper's two-stage track)
         cmd = ["sixdtg", "baseline", "random", "--dataset", dataset, "--seed", str(seed), "--out",
-               str(out / "predictions-test.h5"), "--result", str(out / "result-test.json")]
+               str(out / "random-test.h5"), "--result", str(out / "result-test.json")]
     else:
         cmd = ["sixdtg", "baseline", name, "--dataset", dataset, "--seed", str(seed), "--out-dir", str(out), "--no-progress",
                *extra]
@@ -72,6 +75,17 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
     return result, info, cmd
 
 
+def _mean_std(rows: list[dict]) -> dict:
+    """``{name: {"mean", "std"?}}`` over the seeds' ``{name: value}`` rows (std with ddof 1 when 2 or more);
+    names missing or None in some seed are averaged over the others."""
+    out = {}
+    for k in rows[0]:
+        v = np.array([r[k] for r in rows if isinstance(r.get(k), (int, float))], dtype=np.float64)
+        if len(v):
+            out[k] = {"mean": float(v.mean())} | ({"std": float(v.std(ddof=1))} if len(v) > 1 else {})
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", required=True)
@@ -83,6 +97,7 @@ def main():
     ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
     ap.add_argument("--note", default="", help="Appended to every entry's note.")
     ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
+    ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
     args = ap.parse_args()
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
@@ -98,33 +113,37 @@ def main():
             results.append(r)
             infos.append(info)
             cmds.append(cmd)
-            print(f"{name} seed {s}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()), flush=True)
-        metrics = {}
-        for k in results[0]["metrics"]:
-            v = np.array([r["metrics"][k]["mean"] for r in results])
-            metrics[k] = {"mean": float(v.mean())} | ({"std": float(v.std(ddof=1))} if len(v) > 1 else {})
-        per_task = {}
-        for task in results[0]["breakdowns"]["task"]:
-            per_task[task] = {k: float(np.mean([r["breakdowns"]["task"][task][k] for r in results]))
-                              for k in results[0]["breakdowns"]["task"][task]}
+            print(f"{name} seed {s}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()
+                                                   if v.get("mean") is not None), flush=True)
         command = shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
         train_s = [i["train"]["seconds"] for i in infos if i.get("train")]
         pred_s = [i["predict"]["seconds"] for i in infos if i.get("predict")]
-        e = {"format": fmt.ENTRY_FORMAT, "format_version": fmt.ENTRY_VERSION, "method": NAMES[name], "paper": PAPER,
-             "code": "sixdtg " + ("baseline " + name), "dataset": {"name": args.dataset_name, "hash": results[0]["dataset_hash"]},
-             "scorer_version": results[0]["scorer_version"], "split": results[0]["split"], "metrics": metrics,
-             "breakdowns": {"task": per_task}, "kind": "reproduced", "verification": "verified",
-             "command": command, "seeds": seeds, "hardware": hw, "toolkit_version": __version__,
-             "train_seconds": train_s, "predict_seconds": pred_s,
-             "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
-             "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
-             "note": args.note}
+        # the entry of the first seed's result (track, grasps per triplet, ...), then means and stds over seeds
+        e = entry_from_result(results[0], method=NAMES[name], paper=PAPER, code="sixdtg baseline " + name,
+                              command=command, dataset_name=args.dataset_name, kind="reproduced", verification="verified")
+        e["metrics"] = _mean_std([{k: v["mean"] for k, v in r["metrics"].items() if v.get("mean") is not None}
+                                  for r in results])
+        if "breakdowns" in e:
+            e["breakdowns"] = {"task": {t: {m: v["mean"] for m, v in _mean_std(
+                [r["breakdowns"]["task"][t] for r in results]).items()} for t in e["breakdowns"]["task"]}}
+        if "per_class" in e:
+            e["per_class"] = {t: v["mean"] for t, v in _mean_std(
+                [{t: r["per_class"][t]["mean"] for t in e["per_class"]} for r in results]).items()}
+        e.update({"seeds": seeds, "hardware": hw, "train_seconds": train_s, "predict_seconds": pred_s,
+                  "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
+                  "budget": "no training" if name == "random" else _budget(infos[0]["train"]), "note": args.note})
+        metrics = e["metrics"]
         check_entry(e)
-        slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"
+        slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"  # replaces a rerun
         path = Path(entries) / slug
         path.write_text(json.dumps(e, indent=1) + "\n")
         summary.append((name, metrics))
         print(f"entry written to {path}", flush=True)
+    if args.brackets:  # the one-stage track's bracketing rows on the same dataset
+        cmd = [str(Path(sys.executable).parent / "sixdtg"), "brackets", "--dataset", args.dataset, "--out-dir",
+               str(args.runs / Path(args.dataset).name / "brackets"), "--entries", str(entries), "--dataset-name",
+               args.dataset_name]
+        subprocess.run(cmd, check=True)
     print(json.dumps({n: {k: round(100 * v["mean"], 2) for k, v in m.items()} for n, m in summary}, indent=1))
 
 

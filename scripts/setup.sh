@@ -30,7 +30,7 @@ if [ "${1:-}" != "--no-demo" ]; then
   .venv/bin/sixdtg info out/dataset
   # the quick baselines on it (a smoke budget of 50 training steps, not the reproduced 300), then the
   # leaderboard with these local results beside the reproduced entries of the same dataset
-  .venv/bin/sixdtg baseline random --dataset out/dataset --out runs/quick/random/predictions-test.h5 \
+  .venv/bin/sixdtg baseline random --dataset out/dataset --out runs/quick/random/random-test.h5 \
     --result runs/quick/random/result-test.json
   for m in ostg cgn; do
     .venv/bin/sixdtg baseline "$m" --dataset out/dataset --steps 50 --out-dir "runs/quick/$m" --no-progress
