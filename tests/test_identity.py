@@ -40,18 +40,26 @@ def _run(args, env) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def _backend_works(name: str) -> bool:
+    """Whether a render backend starts here (probed in a subprocess: a GL platform, once loaded, stays)."""
+    code = f"from sixdtg.render import available_backend; available_backend({name!r})"
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=300).returncode == 0
+
+
 def _variants() -> dict:
     groups = _enabled_dispatch_groups()
+    gl = "egl" if _backend_works("egl") else "raycast"  # the default build's backend
     v = {
-        "default": ({}, ["--workers", "1", "--backend", "egl"]),
-        "blas-haswell": ({"OPENBLAS_CORETYPE": "Haswell"}, ["--backend", "egl"]),
-        "blas-sandybridge": ({"OPENBLAS_CORETYPE": "SandyBridge"}, ["--backend", "egl"]),
-        "two-workers": ({}, ["--workers", "2", "--backend", "egl"]),
-        "osmesa": ({}, ["--backend", "osmesa"]),
+        "default": ({}, ["--workers", "1", "--backend", gl]),
+        "blas-haswell": ({"OPENBLAS_CORETYPE": "Haswell"}, ["--backend", gl]),
+        "blas-sandybridge": ({"OPENBLAS_CORETYPE": "SandyBridge"}, ["--backend", gl]),
+        "two-workers": ({}, ["--workers", "2", "--backend", gl]),
         "raycast": ({}, ["--backend", "raycast"]),
     }
+    if _backend_works("osmesa"):
+        v["osmesa"] = ({}, ["--backend", "osmesa"])
     if groups:
-        v["numpy-no-simd-dispatch"] = ({"NPY_DISABLE_CPU_FEATURES": " ".join(groups)}, ["--backend", "egl"])
+        v["numpy-no-simd-dispatch"] = ({"NPY_DISABLE_CPU_FEATURES": " ".join(groups)}, ["--backend", gl])
     return v
 
 
@@ -118,7 +126,10 @@ def test_rendered_points_agree_across_backends_within_the_stated_bound(builds):
     from sixdtg.dataset import open_dataset
 
     ref = open_dataset(builds["default"][1])
-    for name in ("osmesa", "raycast"):
+    others = [n for n in ("osmesa", "raycast") if n in builds and builds[n][0]["backend"] != builds["default"][0]["backend"]]
+    if not others:
+        pytest.skip("only one render backend works here (install libegl1 libegl-mesa0 libosmesa6)")
+    for name in others:
         other = open_dataset(builds[name][1])
         assert other.benchmark_hash == ref.benchmark_hash
         shares = np.array([point_agreement(ref.view(v), other.view(v)) for v in range(ref.n_views)])
