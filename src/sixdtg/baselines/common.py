@@ -9,11 +9,11 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg import gripper
+from sixdtg.baselines.pointnet2 import torch  # sets the OpenMP wait policy before torch loads
 from sixdtg.dataset import open_dataset
-from sixdtg.errors import InputError, require
+from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
 
-torch = require("torch", "baselines")
 
 _CONTROL = torch.tensor(gripper.CONTROL_POINTS, dtype=torch.float32)
 _CONTROL_FLIP = torch.tensor(gripper.CONTROL_POINTS @ np.diag([-1.0, -1.0, 1.0]), dtype=torch.float32)

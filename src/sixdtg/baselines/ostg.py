@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from sixdtg.baselines.common import grasp_loss, grasps_from_heads, sample_points, torch
-from sixdtg.baselines.pointnet2 import PointNet2, PointwiseConv1d, gather
+from sixdtg.baselines.pointnet2 import PointNet2, PointwiseConv1d, gather, gather_channels
 
 nn = torch.nn
 F = torch.nn.functional
@@ -104,16 +104,16 @@ class OSTG(nn.Module):
 
         lo = self.objectness(f)[:, 0]
         i1 = _select(key(lo, "objectness"), self.cfg.n_obj)
-        f1 = gather(f.transpose(1, 2), i1).transpose(1, 2)
+        f1 = gather_channels(f, i1)
         lt = self.target(torch.cat([f1, category_onehot[:, :, None].expand(-1, -1, f1.shape[2])], 1))[:, 0]
         j2 = _select(key(lt, "target", i1), self.cfg.n_target)
         i2 = torch.gather(i1, 1, j2)
-        f2 = gather(f1.transpose(1, 2), j2).transpose(1, 2)
+        f2 = gather_channels(f1, j2)
         task = task_onehot[:, :, None]
         lk = self.taskness(torch.cat([f2, task.expand(-1, -1, f2.shape[2])], 1))[:, 0]
         j3 = _select(key(lk, "taskness", i2), self.cfg.n_task)
         i3 = torch.gather(i2, 1, j3)
-        f3 = gather(f2.transpose(1, 2), j3).transpose(1, 2)
+        f3 = gather_channels(f2, j3)
         g_task, c_task = heads_to_grasps(gather(points, i3), self.grasp(torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1)))
         g_stable, c_stable = heads_to_grasps(points, self.stable(f))
         return {"objectness": lo, "target": lt, "taskness": lk, "i1": i1, "i2": i2, "i3": i3,

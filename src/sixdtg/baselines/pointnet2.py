@@ -16,10 +16,18 @@ repeat distances) each picks a valid farthest point but not always the same one.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from sixdtg.errors import require
 
+# OpenMP threads that wait for work sleep instead of spinning. Spinning threads of a 2-thread torch on a
+# 2-core machine that also runs a loader worker (or anything else) made each step 3 to 6 times slower
+# than one thread (measured in docs/baselines.md); passive waiting keeps both cores' gain when the machine
+# is free and costs nothing when it is not. libgomp reads it once, when torch is first imported, so this
+# only acts in a process that has not imported torch yet; a value the user set wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 torch = require("torch", "baselines")
 nn = torch.nn
 
@@ -54,6 +62,16 @@ def gather(points: "torch.Tensor", idx: "torch.Tensor") -> "torch.Tensor":
     flat = idx.reshape(B, -1)
     out = torch.gather(points, 1, flat.unsqueeze(-1).expand(-1, -1, points.shape[-1]))
     return out.reshape(*idx.shape, points.shape[-1])
+
+
+def gather_channels(features: "torch.Tensor", idx: "torch.Tensor") -> "torch.Tensor":
+    """features (B, C, N) channels first, idx (B, ...) -> (B, C, ...), still channels first.
+
+    Gathers along the contiguous last axis (and its gradient scatters back along it): several times
+    faster on CPU than :func:`gather` on the transposed (B, N, C) view, and no transposes around it."""
+    B, C = features.shape[:2]
+    flat = idx.reshape(B, 1, -1).expand(B, C, -1)
+    return torch.gather(features, 2, flat).reshape(B, C, *idx.shape[1:])
 
 
 def ball_query(radius: float, nsample: int, xyz: "torch.Tensor", new_xyz: "torch.Tensor") -> "torch.Tensor":
@@ -237,10 +255,9 @@ class SetAbstraction(nn.Module):
             raise ValueError(f"SetAbstraction: a plan of {ball.shape[-1]} neighbours for a level of {self.nsample}")
         # relative coordinates in units of the radius: O(1) inputs, as PointNet++ has on unit-sphere objects;
         # in metres (about 0.01) the first layer's bias swamps the geometry after GroupNorm
-        grouped = (gather(xyz, ball) - new_xyz.unsqueeze(2)) / self.radius  # (B, S, K, 3)
-        if features is not None:
-            grouped = torch.cat([grouped, gather(features.transpose(1, 2), ball)], dim=-1)
-        x = self.mlp(grouped.permute(0, 3, 1, 2).contiguous())  # (B, C', S, K)
+        rel = (gather_channels(xyz.transpose(1, 2).contiguous(), ball) - new_xyz.transpose(1, 2).unsqueeze(-1)) / self.radius
+        grouped = rel if features is None else torch.cat([rel, gather_channels(features, ball)], dim=1)  # (B, 3 + C, S, K)
+        x = self.mlp(grouped)  # (B, C', S, K)
         return new_xyz, x.max(dim=-1).values
 
 
@@ -255,7 +272,7 @@ class FeaturePropagation(nn.Module):
         """``idx``, ``w`` (B, N, 3): precomputed neighbours and weights (:func:`three_nn`), or None."""
         if idx is None:
             idx, w = three_nn(xyz_fine, xyz_coarse)
-        interp = (gather(feat_coarse.transpose(1, 2), idx) * w.unsqueeze(-1)).sum(2).transpose(1, 2)  # (B, C, N)
+        interp = (gather_channels(feat_coarse, idx) * w.unsqueeze(1)).sum(-1)  # (B, C, N)
         x = interp if feat_fine is None else torch.cat([interp, feat_fine], dim=1)
         return self.mlp(x)
 

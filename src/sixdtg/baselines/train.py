@@ -268,10 +268,12 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     t_start = time.perf_counter()
     with _pinned_workers(workers):
         it = iter(_loader(data, batches, workers, dev))  # workers start here
+    first = next(it, None)  # waits for the workers to start: timed apart from the steps
     t0 = time.perf_counter()
     with progress_bar(cfg.steps, f"train {m.name}", "step", progress) as bar:
         for step in range(cfg.steps):
-            batch = _to(next(it), dev)
+            batch = _to(first if step == 0 else next(it), dev)
+            first = None
             with torch.autocast(dev.type, dtype=amp or torch.float32, enabled=amp is not None):
                 L = m.step(model, batch, step)
             opt.zero_grad(set_to_none=True)
