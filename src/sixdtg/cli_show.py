@@ -32,7 +32,8 @@ def _backend(f):
 @click.group("show", cls=ErrorGroup)
 def show():
     """Draw PNG figures: a scene, a view's point cloud, an object's task grasps, a submission's
-    predictions against the ground truth, and a per-task bar chart of a score result."""
+    predictions against the ground truth, a per-task bar chart of a score result and a training run's
+    curves."""
 
 
 @show.command("scene")
@@ -108,3 +109,33 @@ def show_chart(result_json, metrics, out, size):
     from sixdtg.viz.figures import task_bar_chart
 
     click.echo(task_bar_chart(result_json, out, metrics=list(metrics) or None, size=size))
+
+
+@show.command("curve")
+@click.argument("run", type=click.Path(exists=True))
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="Output PNG [default: NAME.curve.png beside each NAME.history.json]; only for a single run.")
+@_size
+def show_curve(run, out, size):
+    """Loss and validation metrics against step of a training run: RUN is a run folder (one PNG for each
+    NAME.history.json in it) or a history file.
+
+    \b
+    Example:
+      sixdtg show curve runs/ostg-seed0
+    """
+    from pathlib import Path
+
+    from sixdtg.errors import InputError
+    from sixdtg.viz.figures import training_curve
+
+    run = Path(run)
+    histories = sorted(run.glob("*.history.json")) if run.is_dir() else [run]
+    if not histories:
+        raise InputError(f"{run}: no training history (NAME.history.json, written by 'sixdtg baseline train') in it")
+    if out is not None and len(histories) > 1:
+        raise InputError(f"{run}: --out names one PNG but the folder holds {len(histories)} training histories "
+                         f"({', '.join(h.name for h in histories)}); drop --out or pass one history file")
+    for h in histories:
+        png = Path(out) if out else h.with_name(h.name.removesuffix(".history.json") + ".curve.png")
+        click.echo(training_curve(h, png, size=size))

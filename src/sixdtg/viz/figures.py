@@ -1057,3 +1057,158 @@ def _scene_struct(st, scene: int):
     from sixdtg.scenes import load_scene
 
     return load_scene(st.path, scene, st.scene_cfg.scenes_per_shard)[0]
+
+
+# --- 6. training curves ----------------------------------------------------------------------------
+
+LOSS_COLOR = (40, 90, 200)
+"""Training loss per step (thin) and its moving average (thick)."""
+VAL_LOSS_COLOR = (230, 120, 0)
+"""Validation loss, one marker per validation."""
+CURVE_METRIC_COLORS: tuple[tuple[int, int, int], ...] = ((200, 30, 120), (20, 150, 90), (120, 60, 200), (150, 110, 20))
+"""Validation metrics (in the order the history lists them, loss excluded), cycled."""
+HISTORY_FORMAT = "sixdtg-train-history"
+"""The ``format`` of a training history (written by :func:`sixdtg.baselines.train.train`)."""
+
+
+def _load_history(history) -> tuple[dict, str]:
+    if isinstance(history, dict):
+        h, where = history, "history"
+    else:
+        path = Path(history)
+        if not path.is_file():
+            raise InputError(f"{path}: training history not found (training writes NAME.history.json beside NAME.pt)")
+        try:
+            h, where = json.loads(path.read_text()), str(path)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InputError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(h, dict) or h.get("format") != HISTORY_FORMAT:
+        raise InputError(f"{where}: not a training history (field 'format' should be '{HISTORY_FORMAT}')")
+    loss = h.get("loss")
+    if not isinstance(loss, dict) or not isinstance(loss.get("step"), list) or not isinstance(loss.get("total"), list) \
+            or len(loss["step"]) != len(loss["total"]):
+        raise InputError(f"{where}: field loss should hold equally long lists 'step' and 'total'")
+    if not isinstance(h.get("val", []), list):
+        raise InputError(f"{where}: field val should be a list of {{step, loss, metric: value}}")
+    return h, where
+
+
+def _polyline(d, xs, ys, to_px, rgb, width: int) -> None:
+    pts = [to_px(x, y) for x, y in zip(xs, ys) if y is not None and math.isfinite(y)]
+    if len(pts) >= 2:
+        d.line(pts, fill=rgb, width=width, joint="curve")
+    for p in pts if len(pts) < 2 else []:
+        d.ellipse([p[0] - width, p[1] - width, p[0] + width, p[1] + width], fill=rgb)
+
+
+def training_curve(history, out, *, size=DEFAULT_SIZE, legend: bool = True) -> Path:
+    """Loss and validation metrics of one training run against step, as a PNG.
+
+    ``history``: a ``NAME.history.json`` file (or its dict). Top panel: the training loss of every step
+    in ``LOSS_COLOR`` (thin) with its moving average (thick) and the validation loss as markers in
+    ``VAL_LOSS_COLOR``, on a log scale; bottom panel: each validation metric in percent, in
+    ``CURVE_METRIC_COLORS``. Both panels share the step axis.
+    """
+    from PIL import Image, ImageDraw
+
+    size = parse_size(size)
+    h, where = _load_history(history)
+    steps = [float(s) for s in h["loss"]["step"]]
+    total = [float(v) for v in h["loss"]["total"]]
+    val = [v for v in h.get("val", []) if isinstance(v, dict) and isinstance(v.get("step"), (int, float))]
+    names = [m for m in (h.get("validation", {}) or {}).get("metrics", []) if m != "loss"]
+    names = names or sorted({k for v in val for k in v if k not in ("step", "loss")})
+    if not steps and not val:
+        raise InputError(f"{where}: the history has no steps to draw")
+    W, H = size
+    s = min(W / 960, H / 720)
+    img = Image.new("RGB", size, BACKGROUND)
+    d = ImageDraw.Draw(img)
+    f_title, f_lab = _font(max(10, int(17 * s))), _font(max(9, int(13 * s)))
+    cfg = h.get("train_config", {}) or {}
+    title = f"{h.get('method', '?')}: seed {cfg.get('seed', '?')}, batch {cfg.get('batch_size', '?')}, {len(steps)} steps"
+    d.text((W / 2, 8 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
+    left, right = int(80 * s), W - int(24 * s)
+    top = int(8 * s + _text_size(d, title, f_title)[1] + 34 * s)
+    bottom = H - int(44 * s)
+    mid = (top + bottom) // 2
+    if bottom - top < 80 or right - left < 80:
+        raise InputError(f"size {W}x{H} is too small for the training curve")
+    panels = ((top, mid - int(14 * s)), (mid + int(14 * s), bottom))
+    x_max = max([steps[-1] if steps else 1.0] + [float(v["step"]) for v in val])
+
+    def xpx(x):
+        return left + (right - left) * x / max(x_max, 1.0)
+
+    for y0, y1 in panels:
+        d.line([(left, y0), (left, y1), (right, y1)], fill=TEXT_COLOR, width=max(1, int(s)))
+    for k in range(6):  # step ticks under the lower panel
+        x = x_max * k / 5
+        d.line([(xpx(x), bottom), (xpx(x), bottom + 5)], fill=TEXT_COLOR, width=1)
+        d.text((xpx(x), bottom + 8 * s), f"{x:.0f}", fill=TEXT_COLOR, font=f_lab, anchor="mt")
+    d.text((right, bottom + 24 * s), "step", fill=TEXT_COLOR, font=f_lab, anchor="rt")
+    # loss panel, log scale
+    y0, y1 = panels[0]
+    val_loss = [(float(v["step"]), float(v["loss"])) for v in val if isinstance(v.get("loss"), (int, float))]
+    pos = [v for v in total + [l for _, l in val_loss] if v > 0 and math.isfinite(v)]
+    if pos:
+        lo, hi = math.log10(min(pos)), math.log10(max(pos))
+        lo, hi = (lo - 0.05, hi + 0.05) if hi - lo > 1e-6 else (lo - 0.5, hi + 0.5)
+
+        def lpx(x, y):
+            return xpx(x), y1 - (y1 - y0) * (math.log10(y) - lo) / (hi - lo)
+
+        for k in range(math.floor(lo), math.ceil(hi) + 1):
+            for m in (1, 2, 5):
+                v = m * 10.0 ** k
+                if lo <= math.log10(v) <= hi:
+                    yy = lpx(0, v)[1]
+                    d.line([(left + 1, yy), (right, yy)], fill=(228, 228, 228), width=1)
+                    d.text((left - 6, yy), f"{v:g}", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+        ok = [(x, y) for x, y in zip(steps, total) if y > 0 and math.isfinite(y)]
+        _polyline(d, [x for x, _ in ok], [y for _, y in ok], lpx, LOSS_COLOR, 1)
+        win = max(1, len(ok) // 50)
+        ys = np.array([y for _, y in ok])
+        if len(ys):
+            smooth = np.convolve(ys, np.ones(win) / win, mode="valid")
+            _polyline(d, [ok[i + win - 1][0] for i in range(len(smooth))], list(smooth), lpx, LOSS_COLOR, max(2, int(3 * s)))
+        r = max(3, int(4 * s))
+        for x, y in val_loss:
+            if y > 0:
+                px, py = lpx(x, y)
+                d.ellipse([px - r, py - r, px + r, py + r], fill=VAL_LOSS_COLOR)
+    d.text((left + 8, y0 + 4), "loss (log scale)", fill=TEXT_COLOR, font=f_lab, anchor="lt")
+    # validation metrics panel, percent
+    y0, y1 = panels[1]
+    for pct in range(0, 101, 25):
+        yy = y1 - (y1 - y0) * pct / 100
+        if pct:
+            d.line([(left + 1, yy), (right, yy)], fill=(228, 228, 228), width=1)
+        d.text((left - 6, yy), f"{pct}%", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+
+    def mpx(x, y):
+        return xpx(x), y1 - (y1 - y0) * float(np.clip(y, 0, 1))
+
+    for i, name in enumerate(names):
+        pts = [(float(v["step"]), v.get(name)) for v in val]
+        pts = [(x, float(y)) for x, y in pts if isinstance(y, (int, float)) and not isinstance(y, bool)]
+        _polyline(d, [x for x, _ in pts], [y for _, y in pts], mpx, CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)],
+                  max(2, int(3 * s)))
+    if not val:
+        d.text(((left + right) / 2, (y0 + y1) / 2), "no validation recorded", fill=TEXT_COLOR, font=f_lab, anchor="mm")
+    how = (h.get("validation", {}) or {}).get("how")
+    d.text((left + 8, y0 + 4), "validation" + (f" ({how})" if how else ""), fill=TEXT_COLOR, font=f_lab, anchor="lt")
+    if not legend:
+        return _save(img, out, "curve")
+    # legend row under the title
+    items = [("train loss", LOSS_COLOR), ("val loss", VAL_LOSS_COLOR)]
+    items += [(n, CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)]) for i, n in enumerate(names)]
+    sw = max(8, int(12 * s))
+    widths = [sw + 6 + _text_size(d, lab, f_lab)[0] + int(16 * s) for lab, _ in items]
+    x = (W - sum(widths)) / 2
+    ly = 8 * s + _text_size(d, title, f_title)[1] + 10 * s
+    for (lab, rgb), w in zip(items, widths):
+        d.rectangle([x, ly, x + sw, ly + sw], fill=rgb)
+        d.text((x + sw + 6, ly + sw / 2), lab, fill=TEXT_COLOR, font=f_lab, anchor="lm")
+        x += w
+    return _save(img, out, "curve")
