@@ -483,12 +483,17 @@ def _train_options(f):
     for opt in reversed([
         click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
         click.option("--steps", type=int, help="Training steps [default: 300, the documented CPU budget]."),
-        click.option("--batch-size", default=4, show_default=True),
+        click.option("--batch-size", type=int, help="Clouds per step [default: 4 on cpu, 32 on cuda]."),
         click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
         click.option("--lr", default=1e-3, show_default=True),
         click.option("--seed", default=0, show_default=True),
         click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True),
         click.option("--tiny", is_flag=True, help="A tiny network (smoke runs and tests)."),
+        click.option("--amp/--no-amp", default=None,
+                     help="Mixed precision (float16 autocast and gradient scaling on cuda) [default: on for cuda only]."),
+        click.option("--workers", type=int, help="Data loader processes [default: 1 on cpu, up to 8 on cuda]."),
+        click.option("--val-every", type=int, default=100, show_default=True,
+                     help="Validate on held-out train scenes every this many steps (0: never); see the history file."),
         click.option("--progress/--no-progress", default=True, show_default=True),
     ]):
         f = opt(f)
@@ -512,14 +517,21 @@ def _predict_options(f):
     return f
 
 
-def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress):
+def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp=None, workers=None,
+           val_every=100):
     from sixdtg.baselines.train import TrainConfig, train
 
-    cfg = TrainConfig(method=name, steps=steps or TrainConfig.steps, batch_size=batch_size, n_points=n_points, lr=lr,
-                      seed=seed, device=device, tiny=tiny)
+    cfg = TrainConfig.for_device(device, method=name, steps=steps or TrainConfig.steps, batch_size=batch_size,
+                                 n_points=n_points, lr=lr, seed=seed, tiny=tiny, amp=amp, workers=workers, val_every=val_every)
     st = train(dataset, checkpoint, cfg, progress=progress)
-    click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s), "
+    click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s, "
+               f"batch {cfg.batch_size}, {st['device']}{', ' + st['amp'] if st['amp'] else ''}), "
                f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}")
+    v = st.get("validation")
+    if v:
+        click.echo(f"validation at step {v['step']}: loss {v['loss']:.3f}, "
+                   + ", ".join(f"{k} {100 * v[k]:.1f}%" for k in v if k not in ("step", "loss") and v[k] is not None)
+                   + f"; history {st['history']} (sixdtg show curve)")
     return st
 
 
@@ -553,7 +565,7 @@ def _learned_command(name):
     @_predict_options
     @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
     @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, progress, split, top_k, threshold,
+    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split, top_k, threshold,
             max_candidates, allow_other_dataset, out_dir, skip_train):
         import json
         import platform
@@ -565,7 +577,7 @@ def _learned_command(name):
         ck = out / f"{name}.pt"
         st = None
         if not skip_train:
-            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress)
+            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
         if name == "two-stage":  # the two-stage track: a task label for every candidate
@@ -652,14 +664,14 @@ for _name in ("two-stage", "cgn", "ostg"):
 @click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
 @_train_options
 @click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
-def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, progress, checkpoint):
+def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, checkpoint):
     """Train a learned baseline on the train split and write a checkpoint (state dict, configs, dataset hash).
 
     \b
     Example:
       sixdtg baseline train cgn --dataset data --steps 300 --checkpoint runs/cgn.pt
     """
-    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress)
+    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
 
 
 @baseline.command("predict")

@@ -1,0 +1,110 @@
+"""The fast training path: the loader (workers, precomputed neighbourhoods) changes nothing but the
+speed, a run is deterministic for a seed, and validation is recorded against step in the history."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
+
+from sixdtg.baselines import train as T  # noqa: E402
+from sixdtg.baselines.train import TrainConfig, history_path, train  # noqa: E402
+
+
+def _cfg(**kw):
+    base = dict(method="ostg", steps=3, batch_size=2, n_points=256, tiny=True, val_every=0)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_training_is_the_same_for_any_number_of_workers_and_deterministic(small_dataset, tmp_path):
+    runs = {}
+    for name, workers in (("a", 0), ("b", 0), ("w", 1)):
+        st = train(small_dataset, tmp_path / f"{name}.pt", _cfg(seed=3, workers=workers))
+        assert st["workers"] == workers
+        ck = torch.load(tmp_path / f"{name}.pt", weights_only=True)
+        runs[name] = (ck["loss_history"], ck["state_dict"])
+    for name in ("b", "w"):
+        assert runs[name][0] == runs["a"][0]
+        assert all(torch.equal(runs[name][1][k], v) for k, v in runs["a"][1].items())
+    train(small_dataset, tmp_path / "c.pt", _cfg(seed=4, workers=0))
+    assert torch.load(tmp_path / "c.pt", weights_only=True)["loss_history"] != runs["a"][0], "another seed, another run"
+
+
+def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_dataset):
+    """One OSTG step on a batch with the loader's plan gives the losses of the model computing it."""
+    from sixdtg.baselines.common import TripletDataset, collate, seed_everything
+    from sixdtg.baselines.ostg import OSTG, OSTGConfig
+
+    cfg = OSTGConfig.tiny()
+    plan = T._backbone_plan(cfg)
+    data = TripletDataset(small_dataset, "train", n_points=256, plan=plan)
+    batch = collate([data[0], data[len(data) - 1]])
+    seed_everything(0)
+    model = OSTG(cfg)
+    with_plan = T._ostg_step(model, batch, 0)
+    without = T._ostg_step(model, {k: v for k, v in batch.items() if k != "plan"}, 0)
+    for k in with_plan:
+        assert with_plan[k].item() == pytest.approx(without[k].item(), rel=1e-4, abs=1e-6), k
+
+
+def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, monkeypatch):
+    """With validation triplets (here: the test split, standing in for held-out train scenes, as the small
+    dataset has one train scene), the history holds the loss of every step and the validation loss
+    and metrics at every val_every steps and at the last."""
+    from sixdtg.dataset import open_dataset
+
+    ds = open_dataset(small_dataset)
+    test = ds.split_indices("test")
+    monkeypatch.setattr(T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test"))
+    st = train(small_dataset, tmp_path / "run" / "ostg.pt", _cfg(steps=5, val_every=2, val_triplets=4, workers=0))
+    h = json.loads(history_path(tmp_path / "run" / "ostg.pt").read_text())
+    assert h["format"] == T.HISTORY_FORMAT and h["method"] == "ostg" and h["dataset_hash"] == ds.benchmark_hash
+    assert h["loss"]["step"] == [1, 2, 3, 4, 5] and len(h["loss"]["total"]) == 5
+    assert set(h["loss"]) >= {"objectness", "task_grasp", "stable_grasp"}
+    assert [v["step"] for v in h["val"]] == [2, 4, 5]
+    assert h["validation"]["triplets"] == 4 and "test split" in h["validation"]["how"]
+    for v in h["val"]:
+        assert np.isfinite(v["loss"]) and v["loss"] > 0
+        for m in T.VAL_METRICS:
+            assert v[m] is None or 0.0 <= v[m] <= 1.0, (m, v[m])
+    assert st["validation"] == h["val"][-1] and st["validation_seconds"] > 0
+    # validation leaves training alone: the same losses as a run without it
+    plain = train(small_dataset, tmp_path / "plain.pt", _cfg(steps=5, workers=0))
+    assert json.loads(history_path(tmp_path / "plain.pt").read_text())["loss"]["total"] == h["loss"]["total"]
+    assert plain["validation"] is None
+    # the figure reads the same history
+    from sixdtg.viz.figures import HISTORY_FORMAT, training_curve
+
+    assert HISTORY_FORMAT == T.HISTORY_FORMAT
+    assert training_curve(history_path(tmp_path / "run" / "ostg.pt"), tmp_path / "c.png", size=(320, 240)).is_file()
+
+
+def test_validator_scores_like_the_benchmark(small_dataset):
+    """The validation metrics of a triplet are the benchmark's one-stage metrics of its predictions."""
+    from sixdtg.baselines.common import TripletDataset, collate, seed_everything
+    from sixdtg.benchmark import metrics as M
+    from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+    from sixdtg.dataset import open_dataset
+
+    ds = open_dataset(small_dataset)
+    idx = ds.split_indices("test")[:3]
+    m = T.method("cgn")
+    seed_everything(0)
+    mcfg = m.config.tiny()
+    model = m.model(mcfg)
+    cfg = _cfg(method="cgn", val_triplets=3)
+    v = T._Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
+    data = TripletDataset(small_dataset, n_points=cfg.n_points, seed=cfg.seed, index=idx)
+    ctx = ScoringContext(ds)
+    rows = []
+    for k, i in enumerate(idx):
+        g, s = m.predict_one(model.eval(), collate([data[k]]), 100)
+        gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
+        rows.append(M.triplet_metrics(T_oc @ g.double().numpy(), s.double().numpy(), gt, pts))
+    assert v["step"] == 7
+    for name in T.VAL_METRICS:
+        vals = [r[name] for r in rows if r[name] is not None]
+        assert v[name] == pytest.approx(float(np.mean(vals)) if vals else None, abs=1e-9), name
