@@ -34,10 +34,10 @@ from scipy.spatial import cKDTree
 from sixdtg import exact, identity, store
 from sixdtg import format as fmt
 from sixdtg.errors import ConfigError, InputError
-from sixdtg.parallel import run_tasks
+from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.render import CameraConfig, Intrinsics, Renderer, add_depth_noise, available_backend, depth_to_points, sample_camera_poses
 from sixdtg.scenes import SceneConfig, _load_assets, _table, load_scene, scene_grasps
-from sixdtg.util import build_lock
+from sixdtg.util import atomic_write_text, build_lock, read_json
 from sixdtg.visibility import visible_ids
 from sixdtg.vocab import vocabulary
 
@@ -258,13 +258,11 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
     fmt.check_version(path, attrs.get("format"), attrs.get("format_version"), fmt.DATASET_FORMAT, fmt.DATASET_VERSION)
     if not attrs.get("scenes_complete"):
         raise InputError(f"{path}: scenes are not complete; finish them first with 'sixdtg build-scenes' (same command)")
+    workers = check_workers(workers)
     t0 = time.perf_counter()
     used = available_backend(backend)
     with build_lock(path / fmt.LOCK):
-        old = attrs.get("render_config")
-        if old is not None and old != cfg.to_dict():
-            raise InputError(f"{path}: views were rendered with another render config; use a new dataset or the same config")
-        store.update_root_attrs(path, render_config=cfg.to_dict(), render_complete=False)
+        attrs = store.root_attrs(path)  # as it is under the lock
         scene_cfg = SceneConfig.from_dict(attrs["config"]["scenes"])
         lib_path = str(Path(attrs["library"]))
         n_views = scene_cfg.n_scenes * cfg.views_per_scene
@@ -273,8 +271,14 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
         store.remove_partial(vdir)
         done = set(store.complete_groups(vdir))
         todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
-        tasks = [(str(path), lib_path, attrs["seed"], scene_cfg.to_dict(), cfg.to_dict(), used, s) for s in todo]
-        if dask_scheduler:
+        used = _check_resume(path, attrs, cfg, used, bool(done), bool(todo))
+        pending = path / fmt.RENDER_PENDING
+        if todo:  # the config and backend of the views under way; the root takes them once complete
+            atomic_write_text(pending, json.dumps({"render_config": cfg.to_dict(), "render_backend": used}, sort_keys=True))
+            if "render_complete" in attrs:  # views are missing again (a damaged shard deleted): not complete now
+                store.update_root_attrs(path, render_complete=False)
+        tasks = [(str(path.resolve()), lib_path, attrs["seed"], scene_cfg.to_dict(), cfg.to_dict(), used, s) for s in todo]
+        if dask_scheduler and tasks:  # a complete store needs no scheduler
             from sixdtg.scenes import _run_dask
 
             _run_dask(tasks, dask_scheduler, progress, fn=render_shard, desc="view shards")
@@ -282,14 +286,41 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
             for _ in run_tasks(render_shard, tasks, workers=workers, progress=progress, desc="view shards", unit="shard"):
                 pass
         content, bench = finalize(path, n_shards, scene_cfg, cfg)
-        store.update_root_attrs(path, render_complete=True, render_backend=used, content_hash=content,
+        store.update_root_attrs(path, render_config=cfg.to_dict(), render_complete=True, render_backend=used, content_hash=content,
                                 benchmark_hash=bench, identity_version=identity.IDENTITY_VERSION,
                                 dependencies=identity.dependency_versions())
+        pending.unlink(missing_ok=True)
     s = dataset_summary(path)
     s["seconds"] = time.perf_counter() - t0
     s["backend"] = used
     s["built_shards"] = len(todo)
     return s
+
+
+def _check_resume(path: Path, attrs: dict, cfg: RenderConfig, used: str, have_views: bool, have_todo: bool) -> str:
+    """The backend to render with, after checking that the views already there were rendered with the same
+    config and backend (from the root attributes of a finished render, or the pending record of one under
+    way). Views of another config or backend are never mixed: that is refused. A run that stopped before
+    its first view shard leaves nothing to keep, so any config starts again."""
+    pending = path / fmt.RENDER_PENDING
+    rec = None
+    if attrs.get("render_complete"):
+        rec = {"render_config": attrs.get("render_config"), "render_backend": attrs.get("render_backend")}
+    elif pending.is_file():
+        rec = read_json(pending, "pending render record")
+        if not isinstance(rec, dict):
+            raise InputError(f"{pending}: not a pending render record; delete it and the views folder to render again")
+    if rec is None or not have_views:
+        return used
+    if rec.get("render_config") != cfg.to_dict():
+        raise InputError(f"{path}: views were rendered with another render config; use a new dataset or the same config")
+    old = rec.get("render_backend")
+    if old != used:
+        if not have_todo:  # nothing left to render: the views stay as they were rendered
+            return old
+        raise InputError(f"{path}: views were rendered with backend {old!r}; resuming with {used!r} would mix two backends "
+                         f"in one dataset; rerun with --backend {old}")
+    return used
 
 
 def finalize(path: Path, n_shards: int, scene_cfg: SceneConfig, cfg: RenderConfig) -> tuple[str, str]:

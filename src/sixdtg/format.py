@@ -127,6 +127,9 @@ TRIPLETS_GROUP = "triplets"
 IDENTITY_GROUP = "identity"
 """``DATASET/identity``: ``scene_digest`` (K, 32) uint8, the sha256 of each scene's identity; attrs
 ``benchmark_hash`` and ``identity_version`` (:mod:`sixdtg.identity`)."""
+RENDER_PENDING = ".render-pending.json"
+"""While a render is under way: its render config and backend (JSON), written when it starts and deleted
+when it completes (the root attributes then take them). A resumed render must match it."""
 POINT_ENCODINGS = ("float32", "float16", "int16_mm")
 """How ``points`` are stored: float32 metres, float16 metres, or int16 millimetres (chosen by measurement,
 see ``docs/dataset.md``)."""

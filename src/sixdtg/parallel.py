@@ -63,3 +63,27 @@ def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc
                 yield futs[f], f.result()
     finally:
         bar.close()
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the platform tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def check_workers(workers) -> int:
+    """The worker count to use: an integer >= 1 (else ConfigError), capped at the available cores with a
+    notice on stderr (more processes than cores only cost memory)."""
+    from sixdtg.errors import ConfigError
+
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}")
+    cores = available_cores()
+    if workers > cores:
+        print(f"note: --workers {workers} is more than the {cores} available cores; using {cores}", file=sys.stderr)
+        return cores
+    return workers

@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -44,8 +45,8 @@ from sixdtg import store
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.collision import GeometryCollider, bvh
 from sixdtg.errors import ConfigError, InputError
-from sixdtg.parallel import run_tasks
-from sixdtg.util import build_lock
+from sixdtg.parallel import check_workers, run_tasks
+from sixdtg.util import build_lock, check_output
 from sixdtg.vocab import vocabulary
 
 
@@ -631,37 +632,78 @@ def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_sched
     """Build (or resume) the scenes of a dataset store. Returns a summary dict."""
     lib = AssetLibrary(library)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    workers = check_workers(workers)
+    check_output(out, own=store.DATASET_ENTRIES, inputs={"asset library": lib.path},
+                 marker=("zarr.json", store.is_dataset_root), what="dataset")
+    existed = out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the dataset folder ({exc.strerror or exc})") from None
     t0 = time.perf_counter()
-    with build_lock(out / fmt.LOCK):
-        attrs = {"format": fmt.DATASET_FORMAT, "format_version": fmt.DATASET_VERSION, "toolkit_version": __version__,
-                 "config": {"scenes": cfg.to_dict()}, "seed": cfg.seed, "library": str(lib.path.resolve()),
-                 "library_digest": _library_digest(lib)}
-        store.create_or_open_root(out, attrs, compare_keys=("format", "format_version", "config", "library_digest"))
-        agroup = out / fmt.ASSETS_GROUP
-        if not (agroup / "zarr.json").is_file():
-            arrays, aattrs = asset_table(lib, cfg, workers=workers, progress=progress)
-            store.write_group(agroup, arrays, aattrs)
-        _load_assets.cache_clear()
-        assets, arrays = _load_assets(str(lib.path), str(out))
-        table = make_table(cfg.table)
-        check_config(cfg, arrays, _footprints(assets), table)
-        sdir = out / fmt.SCENES_GROUP
-        store.remove_partial(sdir)
-        n_shards = -(-cfg.n_scenes // cfg.scenes_per_shard)
-        done = set(store.complete_groups(sdir))
-        todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
-        tasks = [(str(lib.path), str(out), cfg.to_dict(), s) for s in todo]
-        stats = []
-        if dask_scheduler:
-            stats = _run_dask(tasks, dask_scheduler, progress)
-        else:
-            for _, r in run_tasks(build_shard, tasks, workers=workers, progress=progress, desc="scene shards", unit="shard"):
-                stats.append(r)
-        summary = summarize_scenes(out)
-        summary["built_shards"] = len(todo)
-        summary["seconds"] = time.perf_counter() - t0
-        store.update_root_attrs(out, scenes_complete=True, scenes_summary={k: v for k, v in summary.items() if k != "seconds"})
+    created = False
+    try:
+        with build_lock(out / fmt.LOCK):
+            created = not (out / "zarr.json").is_file()
+            attrs = {"format": fmt.DATASET_FORMAT, "format_version": fmt.DATASET_VERSION, "toolkit_version": __version__,
+                     "config": {"scenes": cfg.to_dict()}, "seed": cfg.seed, "library": str(lib.path.resolve()),
+                     "library_digest": _library_digest(lib)}
+            store.create_or_open_root(out, attrs, compare_keys=("format", "format_version", "config", "library_digest"),
+                                      reset_entries=_unfinished_scene_entries(out))
+            agroup = out / fmt.ASSETS_GROUP
+            if not (agroup / "zarr.json").is_file():
+                arrays, aattrs = asset_table(lib, cfg, workers=workers, progress=progress)
+                store.write_group(agroup, arrays, aattrs)
+            _load_assets.cache_clear()
+            assets, arrays = _load_assets(str(lib.path), str(out))
+            table = make_table(cfg.table)
+            check_config(cfg, arrays, _footprints(assets), table)
+            created = False  # from here on, shards are work worth keeping
+            return _build_scene_shards(lib, out, cfg, workers, dask_scheduler, progress, t0)
+    except BaseException:
+        if created:  # a store this run started and that holds no scenes: leave nothing behind
+            for n in ("zarr.json", fmt.ASSETS_GROUP, fmt.SCENES_GROUP):
+                p = out / n
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+            if not existed and out.is_dir() and not any(out.iterdir()):
+                out.rmdir()
+        raise
+
+
+def _unfinished_scene_entries(out: Path):
+    """For :func:`sixdtg.store.create_or_open_root`: a store of another config that holds no complete
+    scene shard (a run refused or stopped before its first shard) is started again; one with shards is
+    refused."""
+    def reset(old: dict):
+        if old.get("format") != fmt.DATASET_FORMAT or old.get("scenes_complete"):
+            return None
+        if store.complete_groups(out / fmt.SCENES_GROUP):
+            return None
+        return [fmt.ASSETS_GROUP, fmt.SCENES_GROUP]
+    return reset
+
+
+def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_scheduler, progress: bool, t0: float) -> dict:
+    """The scene shards still to build, then the summary (under the build lock)."""
+    sdir = out / fmt.SCENES_GROUP
+    store.remove_partial(sdir)
+    n_shards = -(-cfg.n_scenes // cfg.scenes_per_shard)
+    done = set(store.complete_groups(sdir))
+    todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
+    tasks = [(str(lib.path.resolve()), str(out.resolve()), cfg.to_dict(), s) for s in todo]
+    stats = []
+    if dask_scheduler and tasks:  # a complete store needs no scheduler
+        stats = _run_dask(tasks, dask_scheduler, progress)
+    else:
+        for _, r in run_tasks(build_shard, tasks, workers=workers, progress=progress, desc="scene shards", unit="shard"):
+            stats.append(r)
+    summary = summarize_scenes(out)
+    summary["built_shards"] = len(todo)
+    summary["seconds"] = time.perf_counter() - t0
+    store.update_root_attrs(out, scenes_complete=True, scenes_summary={k: v for k, v in summary.items() if k != "seconds"})
     return summary
 
 
@@ -672,7 +714,12 @@ def _run_dask(tasks, address: str, progress: bool, fn=None, desc: str = "scene s
     distributed = require("distributed", "dask")
     from sixdtg.parallel import progress_bar
 
-    with distributed.Client(address) as client:
+    try:
+        client = distributed.Client(address, timeout=DASK_CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler {address!r} within {DASK_CONNECT_TIMEOUT} s "
+                         f"({type(exc).__name__}: {exc})") from None
+    with client:
         futs = client.map(fn or build_shard, tasks, pure=False)
         out = []
         with progress_bar(len(futs), desc, "shard", progress) as bar:
@@ -680,6 +727,10 @@ def _run_dask(tasks, address: str, progress: bool, fn=None, desc: str = "scene s
                 out.append(f.result())
                 bar.update(1)
     return out
+
+
+DASK_CONNECT_TIMEOUT = 10
+"""Seconds to wait for a Dask scheduler before the build stops with an error."""
 
 
 # --- reading scenes --------------------------------------------------------------------------------

@@ -30,22 +30,54 @@ def _clean(obj):
     return json.loads(json.dumps(obj, default=lambda o: o.item() if isinstance(o, np.generic) else o.tolist()))
 
 
-def create_or_open_root(path: Path, attrs: dict, *, compare_keys=("format", "format_version", "config")) -> dict:
+DATASET_ENTRIES = ("zarr.json", fmt.LOCK, fmt.ASSETS_GROUP, fmt.SCENES_GROUP, fmt.VIEWS_GROUP, fmt.TRIPLETS_GROUP,
+                   fmt.IDENTITY_GROUP, fmt.RENDER_PENDING)
+"""The entries a dataset store holds at its top: nothing else is ever written there, and an output
+folder that holds anything else is refused (:func:`sixdtg.util.check_output`)."""
+
+
+def is_dataset_root(zarr_json: Path) -> bool:
+    """``zarr_json`` is the root metadata of a sixdtg dataset store (format attribute)."""
+    try:
+        meta = json.loads(Path(zarr_json).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return (isinstance(meta, dict) and meta.get("node_type") == "group"
+            and isinstance(meta.get("attributes"), dict) and meta["attributes"].get("format") == fmt.DATASET_FORMAT)
+
+
+def create_or_open_root(path: Path, attrs: dict, *, compare_keys=("format", "format_version", "config"),
+                        reset_entries=None) -> dict:
     """Create the store's root group with ``attrs``, or check that an existing root matches them.
 
-    Returns the root attributes. A store built with another config is refused (name the keys).
+    Returns the root attributes. A store built with another config is refused (name the keys), unless
+    ``reset_entries(old_attrs)`` returns the names of this stage's own entries to delete so that the
+    store starts again (a store that holds no finished work of the old config). The root is created
+    without deleting anything in the folder (the caller has checked that it holds only the store's
+    own entries).
     """
     path = Path(path)
     attrs = _clean(attrs)
     if (path / "zarr.json").is_file():
+        if not is_dataset_root(path / "zarr.json"):
+            raise InputError(f"{path}: zarr.json there is not a sixdtg dataset store; choose a new or empty --out")
         g = zarr.open_group(str(path), mode="r+")
         old = dict(g.attrs)
-        for k in compare_keys:
-            if old.get(k) != attrs.get(k):
-                raise InputError(f"{path}: existing dataset store has another {k}; use a new output folder or the same config")
-        return old
+        differs = [k for k in compare_keys if old.get(k) != attrs.get(k)]
+        if not differs:
+            return old
+        names = reset_entries(old) if reset_entries is not None else None
+        if names is None:
+            raise InputError(f"{path}: existing dataset store has another {differs[0]}; use a new output folder or the same config")
+        for n in names:
+            p = path / n
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+        (path / "zarr.json").unlink()
     path.mkdir(parents=True, exist_ok=True)
-    g = zarr.open_group(str(path), mode="w", zarr_format=3)
+    g = zarr.open_group(str(path), mode="a", zarr_format=3)
     g.attrs.update(attrs)
     return attrs
 

@@ -27,34 +27,111 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _read_pid(fd: int) -> int:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        return int(os.read(fd, 32).decode("ascii", "replace").strip() or 0)
+    except (OSError, ValueError):
+        return 0
+
+
 @contextlib.contextmanager
 def build_lock(path: Path):
     """Hold an exclusive lock file for a build output; refuse if another live process holds it.
 
-    A lock left by a killed process (its pid is gone) is taken over, so ``kill -9`` then rerun works.
+    The lock is an ``flock`` on ``path`` (taken from the first byte: the file is created and locked in
+    one step, so two builds into a new folder cannot both get it), and the file holds the owner's pid
+    for the message. The kernel drops the lock when its process dies, so ``kill -9`` then rerun works;
+    a file that names a live process that holds no lock (written by an older sixdtg) is still refused.
     """
+    import fcntl
+
     path = Path(path)
-    for _ in range(2):
+    while True:
         try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(path.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _pid_alive(pid):
-                raise InputError(
-                    f"{path.parent}: another build (pid {pid}) is writing here; wait for it or remove {path.name} if it is gone"
-                ) from None
-            path.unlink(missing_ok=True)
+            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError as exc:
+            raise InputError(f"{path.parent}: cannot create the lock file {path.name} ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            pid = _read_pid(fd)
+            os.close(fd)
+            who = f" (pid {pid})" if pid else ""
+            raise InputError(
+                f"{path.parent}: another build{who} is writing here; wait for it or remove {path.name} if it is gone"
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:  # the holder removed the file as we locked it: lock the new one
+            os.close(fd)
             continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(str(os.getpid()))
+        pid = _read_pid(fd)
+        if pid and pid != os.getpid() and _pid_alive(pid):
+            os.close(fd)
+            raise InputError(
+                f"{path.parent}: another build (pid {pid}) is writing here; wait for it or remove {path.name} if it is gone"
+            )
+        os.ftruncate(fd, 0)
+        os.lseek(fd, 0, os.SEEK_SET)
+        os.write(fd, str(os.getpid()).encode())
         break
     try:
         yield
     finally:
-        path.unlink(missing_ok=True)
+        try:
+            path.unlink(missing_ok=True)
+        finally:
+            os.close(fd)
+
+
+def _inside(a: Path, b: Path) -> bool:
+    """``a`` is ``b`` or lies inside it (both resolved)."""
+    return a == b or b in a.parents
+
+
+def check_output(out: Path, *, own: tuple, inputs: dict | None = None, marker=None, what: str = "output") -> None:
+    """Refuse an output folder that is one of the stage's inputs, lies inside one or holds one, or that
+    holds anything the stage did not write.
+
+    own : names of the entries the stage writes at the top of ``out`` (its own store); temporary names
+        ``.tmp-*`` and ``*.tmp`` of those are its own too.
+    inputs : ``{description: path}`` of what the stage reads.
+    marker : ``(file name, check)``: when the file exists, ``check(path)`` says whether it is this
+        stage's own (else the folder is someone else's).
+    """
+    out = Path(out)
+    ro = out.resolve()
+    for name, inp in (inputs or {}).items():
+        if inp is None:
+            continue
+        ri = Path(inp).resolve()
+        if _inside(ro, ri):
+            raise InputError(f"{out}: the {what} folder is the {name} {inp} or lies inside it; a stage never writes "
+                             f"into its own input; choose another --out")
+        if _inside(ri, ro):
+            raise InputError(f"{out}: the {what} folder holds the {name} {inp}; a stage never writes over its own "
+                             f"input; choose another --out")
+    if not out.exists() and not out.is_symlink():
+        return
+    if not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
+    try:
+        entries = sorted(os.listdir(out))
+    except OSError as exc:
+        raise InputError(f"{out}: cannot list the {what} folder ({exc.strerror or exc})") from None
+    if marker is not None and marker[0] in entries and not marker[1](out / marker[0]):
+        raise InputError(f"{out}: {marker[0]} there was not written by this stage of sixdtg; refusing to write into "
+                         f"this folder; choose a new or empty --out")
+    own = set(own)
+    foreign = [e for e in entries if e not in own and not e.startswith(".tmp-")
+               and not (e.endswith(".tmp") and e[:-4] in own)]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise InputError(f"{out}: the {what} folder holds entries this stage did not write ({shown}); refusing to "
+                         f"touch them; choose a new or empty --out")
 
 
 def read_json(path: Path, what: str):

@@ -31,8 +31,8 @@ from sixdtg.assets import acronym, labels
 from sixdtg.assets.sampler import SamplerConfig, sample_antipodal, select_grasps
 from sixdtg.assets.source import SourceObject
 from sixdtg.errors import ConfigError, InputError
-from sixdtg.parallel import run_tasks
-from sixdtg.util import atomic_write_text, build_lock
+from sixdtg.parallel import check_workers, run_tasks
+from sixdtg.util import atomic_write_text, build_lock, check_output, read_json
 from sixdtg.vocab import agd_task_map, load_verification, vocabulary
 
 SOURCES = ("procedural", "acronym")
@@ -345,17 +345,35 @@ def _scan_acronym(root: Path, categories) -> tuple[list[Path], dict]:
 
 # --- the build -------------------------------------------------------------------------------------
 
+LIBRARY_ENTRIES = (fmt.MANIFEST, fmt.OBJECTS_DIR, fmt.SOURCE_DIR, fmt.LOCK)
+"""The entries an asset library holds at its top; an output folder holding anything else is refused."""
+
+
+def _is_manifest(path: Path) -> bool:
+    try:
+        m = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(m, dict) and m.get("format") == fmt.ASSET_LIBRARY_FORMAT
+
+
 def build_library(out, cfg: AssetBuildConfig, *, workers: int = 1, progress: bool = False) -> dict:
     """Build (or resume) the asset library in ``out``; returns the manifest dict."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / fmt.OBJECTS_DIR).mkdir(exist_ok=True)
+    workers = check_workers(workers)
     _verification(cfg)  # fail early on a bad verification list
+    check_output(out, own=LIBRARY_ENTRIES, inputs={"asset source folder": cfg.path, "affordance folder": cfg.affordance_dir},
+                 marker=(fmt.MANIFEST, _is_manifest), what="asset library")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the asset library folder ({exc.strerror or exc})") from None
     with build_lock(out / fmt.LOCK):
+        (out / fmt.OBJECTS_DIR).mkdir(exist_ok=True)
         old = out / fmt.MANIFEST
         if old.is_file():
-            prev = json.loads(old.read_text())
-            if prev.get("config") != cfg.to_dict():
+            prev = read_json(old, "asset library manifest")
+            if not isinstance(prev, dict) or prev.get("config") != cfg.to_dict():
                 raise InputError(f"{out}: holds an asset library built with another config; choose a new --out")
         report: dict = {}
         cats = cfg.categories or vocabulary().categories

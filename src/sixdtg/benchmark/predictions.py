@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -23,6 +23,8 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg import gripper
+from sixdtg.benchmark import untrusted
+from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 
 CODES = {
@@ -41,28 +43,12 @@ CODES = {
     "E060": "dataset hash differs from the dataset's benchmark hash",
     "E061": "split is not one of the dataset's splits",
 }
-
-
-@dataclass
-class Problem:
-    code: str
-    message: str
-    examples: list = field(default_factory=list)
-    count: int = 1
-
-    def __str__(self):
-        ex = f" (e.g. {', '.join(map(str, self.examples[:5]))})" if self.examples else ""
-        n = f" [{self.count}]" if self.count > 1 else ""
-        return f"{self.code} {self.message}{n}{ex}"
-
-
-class ValidationError(InputError):
-    """A predictions file with problems; ``.problems`` lists them all."""
-
-    def __init__(self, path, problems: list[Problem]):
-        self.problems = problems
-        lines = "\n".join(f"  {p}" for p in problems)
-        super().__init__(f"{path}: {len(problems)} problem(s) in the predictions file:\n{lines}")
+CODES.update(untrusted.CODES)
+CODES.update({
+    "E013": f"triplet ids longer than {untrusted.MAX_ID_BYTES} bytes",
+    "E051": f"more rows than the split allows (one per triplet; {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet)",
+})
+CODES = dict(sorted(CODES.items()))
 
 
 @dataclass(frozen=True)
@@ -148,93 +134,163 @@ def _attr(f, name):
     return v
 
 
-def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS) -> Predictions:
+def read_checked(path, names: tuple, checks_of, *, max_bytes: int, max_rows=None, problems: list, header: dict,
+                 min_itemsize: int = 1) -> tuple[dict, dict]:
+    """The shared, checked read of a submission file (both tracks): ``(root attributes, arrays)``.
+
+    names : the datasets of the format, in order; the last ones may be optional (``checks_of`` says).
+    checks_of(found) : ``{name: (shape with None for any, dtype kinds, required)}`` from the found datasets.
+    max_rows : ``{name: largest first dimension}``, checked on the declared shapes before any data is read.
+    header : keyword arguments of :func:`check_root_attrs` (format name, version, splits, dataset hash).
+    min_itemsize : bytes per element counted for the size limit (what the reader converts to).
+    Problems are appended to ``problems``; datasets with a problem are left out of the arrays.
+    """
+    f, size = untrusted.open_file(Path(path), max_bytes)
+    with f:
+        members = untrusted.root_members(f, problems)
+        datasets = {k: v for k, v in members.items() if isinstance(v, h5py.Dataset)}
+        attrs = untrusted.read_attrs(f, fmt.PREDICTION_ATTRS, size, datasets, problems)
+        check_root_attrs(attrs, problems, **header)
+        found = {}
+        for name in names:
+            if name in members and not isinstance(members[name], h5py.Dataset):
+                problems.append(Problem("E020", f"/{name} is a group, expected a dataset"))
+            elif name in datasets:
+                found[name] = datasets[name]
+        refused = {n for n in names if any(p.message.startswith(f"/{n} ") for p in problems)}
+        checks = checks_of(found)
+        for name in names:
+            if name not in found and name not in refused and checks[name][2]:
+                problems.append(Problem("E020", f"/{name} is missing"))
+        ok = {}
+        for name, d in found.items():
+            shape, kinds, _ = checks[name]
+            exp = "(" + ", ".join("N" if x is None else str(x) for x in shape) + ("," if len(shape) == 1 else "") + ")"
+            if d.ndim != len(shape) or any(x is not None and x != a for x, a in zip(shape, d.shape)):
+                problems.append(Problem("E020", f"/{name} has shape {d.shape}, expected {exp}"))
+                continue
+            dt = d.dtype
+            if dt.kind not in kinds or dt.fields is not None or dt.subdtype is not None:
+                want = {"S": "fixed-length ASCII bytes", "iu": "integer", "f": "float"}[kinds]
+                problems.append(Problem("E021", f"/{name} has dtype {dt}, expected {want}"))
+                continue
+            if kinds == "S" and dt.itemsize > untrusted.MAX_ID_BYTES:
+                problems.append(Problem("E013", f"/{name} holds ids of {dt.itemsize} bytes, the limit is {untrusted.MAX_ID_BYTES}"))
+                continue
+            cap = (max_rows or {}).get(name)
+            if cap is not None and d.ndim and d.shape[0] > cap:
+                problems.append(Problem("E051", f"/{name} has {d.shape[0]} rows, the split allows at most {cap}"))
+                continue
+            bad = untrusted.storage_problem(name, d)
+            if bad is not None:
+                problems.append(bad)
+                continue
+            ok[name] = d
+        # compressed data can expand: bound what reading would allocate, before reading it
+        declared = sum(int(d.size) * max(min_itemsize, d.dtype.itemsize) for d in ok.values())
+        if declared > max_bytes:
+            problems.append(Problem("E003", f"datasets would take {declared} bytes once read, the limit is {max_bytes}"))
+            ok = {}
+        if any(p.code in ("E003", "E051") for p in problems):
+            ok = {}  # refused on its sizes: read nothing
+        data = {}
+        for name, d in ok.items():
+            v = untrusted.read_data(name, d, problems)
+            if v is not None:
+                data[name] = v
+    return attrs, data
+
+
+def row_caps(n_triplets: int | None, rows: tuple) -> dict | None:
+    """Largest first dimensions the format allows for a split of ``n_triplets``: the id and offset
+    arrays one row per triplet (plus one), the grasp arrays MAX_GRASPS_PER_TRIPLET per triplet."""
+    if n_triplets is None:
+        return None
+    n = max(int(n_triplets), 1)
+    caps = {"triplet_ids": n, "offsets": n + 1}
+    caps.update({r: n * fmt.MAX_GRASPS_PER_TRIPLET for r in rows})
+    return caps
+
+
+def check_root_attrs(attrs: dict, problems: list, *, fmt_name: str, version: int, splits, dataset_hash) -> None:
+    """E002 / E060 / E061 checks of the root attributes (both tracks)."""
+    if attrs["format"] != fmt_name:
+        problems.append(Problem("E002", f"attribute format is {_short(attrs['format'])}, expected {fmt_name!r}"))
+    if attrs["format_version"] != version:
+        problems.append(Problem("E002", f"attribute format_version is {_short(attrs['format_version'])}, expected {version}"))
+    for k in ("dataset_hash", "split", "method"):
+        if not isinstance(attrs[k], str) or not attrs[k]:
+            if not any(p.message.startswith(f"attribute {k} ") for p in problems):
+                problems.append(Problem("E002", f"attribute {k} is missing or not a string"))
+    if isinstance(attrs["split"], str) and attrs["split"] and attrs["split"] not in splits:
+        problems.append(Problem("E061", f"split {_short(attrs['split'])} is not one of {', '.join(splits)}"))
+    if dataset_hash is not None and isinstance(attrs["dataset_hash"], str) and attrs["dataset_hash"] != dataset_hash:
+        problems.append(Problem("E060", f"dataset_hash {attrs['dataset_hash'][:16]!r}... was made for another dataset "
+                                        f"(this one is {dataset_hash[:16]}...)"))
+
+
+def _short(v, n: int = 64) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+def check_ids(data: dict, attrs: dict, problems: list, expected_ids, known_ids) -> list | None:
+    """The ids as str, after E012 (duplicates), E010/E011 against the split's ids, or, when the file names
+    no valid split, E011 against every id of the dataset (``known_ids``)."""
+    if "triplet_ids" not in data:
+        return None
+    ids = [b.decode("ascii", "replace") for b in data["triplet_ids"].tolist()]
+    u, c = np.unique(np.array(ids, dtype=object), return_counts=True)
+    dup = u[c > 1].tolist()
+    if dup:
+        problems.append(Problem("E012", "duplicate triplet ids", [_short(d) for d in dup[:5]], len(dup)))
+    if expected_ids is not None:
+        exp = set(expected_ids)
+        got = set(ids)
+        missing = sorted(exp - got)
+        extra = sorted(got - exp)
+        if missing:
+            problems.append(Problem("E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)))
+        if extra:
+            problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", [_short(e) for e in extra[:5]], len(extra)))
+    elif known_ids is not None:
+        extra = sorted(set(ids) - set(known_ids))
+        if extra:
+            problems.append(Problem("E011", "triplet ids not in the dataset (the file names no valid split)",
+                                    [_short(e) for e in extra[:5]], len(extra)))
+    return ids
+
+
+def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS,
+                     known_ids=None) -> Predictions:
     """Read and validate a predictions file; raises :class:`ValidationError` listing every problem.
 
     expected_ids : the triplet ids of the split (for missing/extra ids), or None to skip that check.
     dataset_hash : the dataset's benchmark hash, or None to skip that check.
+    known_ids : every triplet id of the dataset: when ``expected_ids`` is None (the file names no valid
+        split), ids are still checked against them, and row counts are capped by their number.
     """
     path = Path(path)
     problems: list[Problem] = []
-    if not path.is_file():
-        raise ValidationError(path, [Problem("E001", "file not found")])
-    size = path.stat().st_size
-    if size > fmt.MAX_PREDICTIONS_BYTES:
-        raise ValidationError(path, [Problem("E003", f"file is {size} bytes, the limit is {fmt.MAX_PREDICTIONS_BYTES}")])
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValidationError(path, [Problem("E001", f"not an HDF5 file ({exc})")]) from None
-    with f:
-        attrs = {k: _attr(f, k) for k in fmt.PREDICTION_ATTRS}
-        if attrs["format"] != fmt.PREDICTIONS_FORMAT:
-            problems.append(Problem("E002", f"attribute format is {attrs['format']!r}, expected {fmt.PREDICTIONS_FORMAT!r}"))
-        if attrs["format_version"] != fmt.PREDICTIONS_VERSION:
-            problems.append(Problem("E002", f"attribute format_version is {attrs['format_version']!r}, expected {fmt.PREDICTIONS_VERSION}"))
-        for k in ("dataset_hash", "split", "method"):
-            if not isinstance(attrs[k], str) or not attrs[k]:
-                problems.append(Problem("E002", f"attribute {k} is missing or not a string"))
-        if isinstance(attrs["split"], str) and attrs["split"] and attrs["split"] not in splits:
-            problems.append(Problem("E061", f"split {attrs['split']!r} is not one of {', '.join(splits)}"))
-        if dataset_hash is not None and isinstance(attrs["dataset_hash"], str) and attrs["dataset_hash"] != dataset_hash:
-            problems.append(Problem("E060", f"dataset_hash {attrs['dataset_hash'][:16]}... was made for another dataset "
-                                            f"(this one is {dataset_hash[:16]}...)"))
-        ds = {}
-        for name in ("triplet_ids", "offsets", "transforms", "scores", "widths"):
-            obj = f.get(name, getclass=True)
-            if obj is None:
-                if name != "widths":
-                    problems.append(Problem("E020", f"/{name} is missing"))
-                continue
-            d = f[name]
-            if not isinstance(d, h5py.Dataset):
-                problems.append(Problem("E020", f"/{name} is a group, expected a dataset"))
-                continue
-            ds[name] = d
-        T_n = ds["triplet_ids"].shape[0] if "triplet_ids" in ds and ds["triplet_ids"].ndim == 1 else None
-        M = ds["scores"].shape[0] if "scores" in ds and ds["scores"].ndim == 1 else None
-        checks = {
-            "triplet_ids": ((T_n,), "S"), "offsets": (((T_n + 1) if T_n is not None else None,), "iu"),
-            "transforms": ((M, 4, 4), "f"), "scores": ((M,), "f"), "widths": ((M,), "f"),
-        }
-        ok = {}
-        for name, d in ds.items():
-            shape, kinds = checks[name]
-            exp = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-            if d.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, d.shape)):
-                problems.append(Problem("E020", f"/{name} has shape {d.shape}, expected {exp}"))
-                continue
-            if d.dtype.kind not in kinds:
-                want = {"S": "fixed-length ASCII bytes", "iu": "integer", "f": "float"}[kinds]
-                problems.append(Problem("E021", f"/{name} has dtype {d.dtype}, expected {want}"))
-                continue
-            ok[name] = d
-        if "scores" not in ds and "transforms" in ds and ds["transforms"].ndim == 3:
-            M = ds["transforms"].shape[0]
-        if len(ok) < 4 and not problems:
-            problems.append(Problem("E020", "required datasets are missing"))
-        # compressed data can expand: bound what reading would allocate, before reading it
-        declared = sum(int(d.size) * d.dtype.itemsize for d in ok.values())
-        if declared > fmt.MAX_PREDICTIONS_BYTES:
-            problems.append(Problem("E003", f"datasets would take {declared} bytes once read, the limit is {fmt.MAX_PREDICTIONS_BYTES}"))
-            ok = {}
-        data = {name: d[()] for name, d in ok.items()}
-    ids = None
-    if "triplet_ids" in data:
-        ids = [b.decode("ascii", "replace") for b in data["triplet_ids"].tolist()]
-        u, c = np.unique(np.array(ids, dtype=object), return_counts=True)
-        dup = u[c > 1].tolist()
-        if dup:
-            problems.append(Problem("E012", "duplicate triplet ids", dup[:5], len(dup)))
-        if expected_ids is not None:
-            exp = set(expected_ids)
-            got = set(ids)
-            missing = sorted(exp - got)
-            extra = sorted(got - exp)
-            if missing:
-                problems.append(Problem("E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)))
-            if extra:
-                problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", extra[:5], len(extra)))
+    n_cap = len(expected_ids) if expected_ids is not None else (len(known_ids) if known_ids is not None else None)
+
+    def checks_of(found):
+        T_n = found["triplet_ids"].shape[0] if "triplet_ids" in found and found["triplet_ids"].ndim == 1 else None
+        M = found["scores"].shape[0] if "scores" in found and found["scores"].ndim == 1 else None
+        if M is None and "transforms" in found and found["transforms"].ndim == 3:
+            M = found["transforms"].shape[0]
+        return {"triplet_ids": ((T_n,), "S", True), "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
+                "transforms": ((M, 4, 4), "f", True), "scores": ((M,), "f", True), "widths": ((M,), "f", False)}
+
+    names = ("triplet_ids", "offsets", "transforms", "scores", "widths")
+    attrs, data = read_checked(path, names, checks_of, max_bytes=fmt.MAX_PREDICTIONS_BYTES,
+                               max_rows=row_caps(n_cap, ("transforms", "scores", "widths")), problems=problems,
+                               header=dict(fmt_name=fmt.PREDICTIONS_FORMAT, version=fmt.PREDICTIONS_VERSION, splits=splits,
+                                           dataset_hash=dataset_hash))
+    M = len(data["scores"]) if "scores" in data else (len(data["transforms"]) if "transforms" in data else None)
+    if len([n for n in names[:4] if n in data]) < 4 and not problems:
+        problems.append(Problem("E020", "required datasets are missing"))
+    ids = check_ids(data, attrs, problems, expected_ids, known_ids)
     for name in ("transforms", "scores", "widths"):
         if name in data:
             a = data[name]

@@ -156,28 +156,20 @@ def _score_part(task) -> list:
 
 
 def submission_format(path) -> str | None:
-    """The ``format`` root attribute of a submission file (None when it is not readable HDF5)."""
-    import h5py
+    """The ``format`` root attribute of a submission file (None when it is not readable HDF5, or the file
+    or the attribute does not pass the untrusted-file checks: the reader then reports why)."""
+    from sixdtg.benchmark import untrusted
 
-    try:
-        with h5py.File(path, "r") as f:
-            v = f.attrs.get("format")
-    except OSError:
-        return None
-    return v.decode() if isinstance(v, bytes) else (str(v) if v is not None else None)
+    v = untrusted.peek_attr(path, "format", fmt.MAX_PREDICTIONS_BYTES)
+    return v if isinstance(v, str) else None
 
 
 def _split_ids(path, ds: Dataset):
     """The ids of the split a file names (None when it names no valid split: the reader reports it)."""
-    import h5py
+    from sixdtg.benchmark import untrusted
 
-    try:
-        with h5py.File(path, "r") as f:
-            split = f.attrs.get("split")
-    except OSError:
-        return None
-    split = split.decode() if isinstance(split, bytes) else split
-    if split not in fmt.SPLITS:
+    split = untrusted.peek_attr(path, "split", fmt.MAX_PREDICTIONS_BYTES)
+    if not isinstance(split, str) or split not in fmt.SPLITS:
         return None
     ids = ds.ids
     return [ids[i] for i in ds.split_indices(split)]
@@ -185,12 +177,14 @@ def _split_ids(path, ds: Dataset):
 
 def validate(submission, ds: Dataset):
     """Read and validate a submission of either track against a dataset (ids of its split, benchmark
-    hash; two-stage: the candidate count of every triplet). Returns the read file."""
+    hash; two-stage: the candidate count of every triplet). Returns the read file. A file that names
+    no valid split still has its ids checked against the whole dataset."""
     from sixdtg.benchmark import two_stage_track
 
     if submission_format(submission) == two_stage_track.FORMAT:
         return two_stage_track.validate(submission, ds)
-    return read_predictions(submission, expected_ids=_split_ids(submission, ds), dataset_hash=dataset_hash(ds))
+    return read_predictions(submission, expected_ids=_split_ids(submission, ds), dataset_hash=dataset_hash(ds),
+                            known_ids=ds.ids)
 
 
 def _parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.ndarray]:

@@ -34,7 +34,9 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.benchmark import metrics as M
-from sixdtg.benchmark.predictions import Problem, ValidationError, _attr
+from sixdtg.benchmark import untrusted
+from sixdtg.benchmark.predictions import check_ids, read_checked
+from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
 
@@ -62,6 +64,12 @@ CODES = {
     "E060": "dataset hash differs from the dataset's benchmark hash",
     "E061": "split is not one of the dataset's splits",
 }
+CODES.update(untrusted.CODES)
+CODES.update({
+    "E013": f"triplet ids longer than {untrusted.MAX_ID_BYTES} bytes",
+    "E051": "more rows than the split allows (one per triplet; labels at most the split's candidates)",
+})
+CODES = dict(sorted(CODES.items()))
 
 
 # --- candidates -----------------------------------------------------------------------------------
@@ -171,85 +179,41 @@ def write_two_stage(path, *, triplet_ids, labels, dataset_hash: str, split: str,
 
 
 def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | None = None, n_classes: int | None = None,
-                   splits=fmt.SPLITS) -> TwoStageSubmission:
+                   splits=fmt.SPLITS, known_ids=None, max_candidates: int | None = None) -> TwoStageSubmission:
     """Read and validate a two-stage file; raises :class:`ValidationError` listing every problem.
 
     expected : ``{triplet id: number of candidates}`` of the split (missing/extra ids and label counts),
         or None to skip those checks.
     dataset_hash : the dataset's benchmark hash, or None to skip that check.
     n_classes : labels must lie in [-1, n_classes) (default: the vocabulary's task count).
+    known_ids : every triplet id of the dataset: when ``expected`` is None (the file names no valid split),
+        ids are still checked against them, and the id rows are capped by their number.
+    max_candidates : with ``known_ids``, the most candidate rows the dataset can have (caps the labels).
+    The file goes through the same untrusted-file checks as a predictions file
+    (:func:`sixdtg.benchmark.predictions.read_checked`).
     """
     path = Path(path)
     n_classes = len(vocabulary().tasks) if n_classes is None else n_classes
     problems: list[Problem] = []
-    if not path.is_file():
-        raise ValidationError(path, [Problem("E001", "file not found")])
-    size = path.stat().st_size
-    if size > MAX_BYTES:
-        raise ValidationError(path, [Problem("E003", f"file is {size} bytes, the limit is {MAX_BYTES}")])
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValidationError(path, [Problem("E001", f"not an HDF5 file ({exc})")]) from None
-    with f:
-        attrs = {k: _attr(f, k) for k in ATTRS}
-        if attrs["format"] != FORMAT:
-            problems.append(Problem("E002", f"attribute format is {attrs['format']!r}, expected {FORMAT!r}"))
-        if attrs["format_version"] != VERSION:
-            problems.append(Problem("E002", f"attribute format_version is {attrs['format_version']!r}, expected {VERSION}"))
-        for k in ("dataset_hash", "split", "method"):
-            if not isinstance(attrs[k], str) or not attrs[k]:
-                problems.append(Problem("E002", f"attribute {k} is missing or not a string"))
-        if isinstance(attrs["split"], str) and attrs["split"] and attrs["split"] not in splits:
-            problems.append(Problem("E061", f"split {attrs['split']!r} is not one of {', '.join(splits)}"))
-        if dataset_hash is not None and isinstance(attrs["dataset_hash"], str) and attrs["dataset_hash"] != dataset_hash:
-            problems.append(Problem("E060", f"dataset_hash {attrs['dataset_hash'][:16]}... was made for another dataset "
-                                            f"(this one is {dataset_hash[:16]}...)"))
-        found = {}
-        for name in ("triplet_ids", "offsets", "labels", "scores"):
-            if f.get(name, getclass=True) is None:
-                if name != "scores":
-                    problems.append(Problem("E020", f"/{name} is missing"))
-                continue
-            if not isinstance(f[name], h5py.Dataset):
-                problems.append(Problem("E020", f"/{name} is a group, expected a dataset"))
-                continue
-            found[name] = f[name]
+    caps = None
+    if expected is not None or known_ids is not None:  # one row per triplet; labels: at most the candidates
+        n = max(len(expected if expected is not None else known_ids), 1)
+        total = int(sum(expected.values())) if expected is not None else max_candidates
+        caps = {"triplet_ids": n, "offsets": n + 1}
+        if total is not None:
+            caps.update(labels=max(total, 1), scores=max(total, 1))
+
+    def checks_of(found):
         T_n = found["triplet_ids"].shape[0] if "triplet_ids" in found and found["triplet_ids"].ndim == 1 else None
         M_n = found["labels"].shape[0] if "labels" in found and found["labels"].ndim == 1 else None
-        checks = {"triplet_ids": ((T_n,), "S"), "offsets": (((T_n + 1) if T_n is not None else None,), "iu"),
-                  "labels": ((M_n,), "iu"), "scores": ((M_n,), "f")}
-        ok = {}
-        for name, d in found.items():
-            exp, kinds = checks[name]
-            if d.ndim != len(exp) or any(e is not None and s != e for s, e in zip(d.shape, exp)):
-                problems.append(Problem("E020", f"/{name} has shape {d.shape}, expected "
-                                                f"({', '.join('?' if e is None else str(e) for e in exp)},)"))
-                continue
-            if d.dtype.kind not in kinds:
-                want = {"S": "fixed-length ASCII bytes", "iu": "integer", "f": "float"}[kinds]
-                problems.append(Problem("E021", f"/{name} has dtype {d.dtype}, expected {want}"))
-                continue
-            ok[name] = d
-        declared = sum(int(d.size) * max(8, d.dtype.itemsize) for d in ok.values())
-        if declared > MAX_BYTES:
-            problems.append(Problem("E003", f"datasets would take {declared} bytes once read, the limit is {MAX_BYTES}"))
-            ok = {}
-        data = {name: d[()] for name, d in ok.items()}
-    ids = None
-    if "triplet_ids" in data:
-        ids = [b.decode("ascii", "replace") for b in data["triplet_ids"].tolist()]
-        u, c = np.unique(np.array(ids, dtype=object), return_counts=True)
-        if (c > 1).any():
-            dup = u[c > 1].tolist()
-            problems.append(Problem("E012", "duplicate triplet ids", dup[:5], len(dup)))
-        if expected is not None:
-            missing = sorted(set(expected) - set(ids))
-            extra = sorted(set(ids) - set(expected))
-            if missing:
-                problems.append(Problem("E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)))
-            if extra:
-                problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", extra[:5], len(extra)))
+        return {"triplet_ids": ((T_n,), "S", True), "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
+                "labels": ((M_n,), "iu", True), "scores": ((M_n,), "f", False)}
+
+    attrs, data = read_checked(path, ("triplet_ids", "offsets", "labels", "scores"), checks_of, max_bytes=MAX_BYTES,
+                               max_rows=caps, problems=problems, min_itemsize=8,
+                               header=dict(fmt_name=FORMAT, version=VERSION, splits=splits, dataset_hash=dataset_hash))
+    M_n = len(data["labels"]) if "labels" in data else None
+    ids = check_ids(data, attrs, problems, list(expected) if expected is not None else None, known_ids)
     if "labels" in data:
         lab = data["labels"].astype(np.int64)
         bad = np.nonzero((lab < NONE) | (lab >= n_classes))[0]
@@ -283,20 +247,27 @@ def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | No
 
 
 def _expected(ds, path) -> tuple[dict | None, np.ndarray | None, list | None]:
-    """(``{id: n candidates}``, dataset indices, candidate masks) of the split the file names."""
+    """(``{id: n candidates}``, dataset indices, candidate masks) of the split the file names (all None when
+    it names no valid split: the reader reports it)."""
     from sixdtg.benchmark.scorer import ScoringContext
 
-    try:
-        with h5py.File(path, "r") as f:
-            split = _attr(f, "split")
-    except OSError:
-        return None, None, None
-    if split not in fmt.SPLITS:
+    split = untrusted.peek_attr(path, "split", MAX_BYTES)
+    if not isinstance(split, str) or split not in fmt.SPLITS:
         return None, None, None
     idx = ds.split_indices(split)
     masks = candidate_masks(ScoringContext(ds), idx)
     ids = ds.ids
     return {ids[i]: len(m) for i, m in zip(idx, masks)}, idx, masks
+
+
+def _whole_dataset(ds) -> dict:
+    """``known_ids`` and ``max_candidates`` of :func:`read_two_stage` for a file that names no valid split:
+    every id, and a bound on the candidate rows from the scene summary (every kept grasp, in every view,
+    once per task), so that nothing is read per triplet."""
+    summ = ds.attrs.get("scenes_summary") or {}
+    kept = summ.get("grasps_kept")
+    bound = int(kept) * ds.render_cfg.views_per_scene * len(vocabulary().tasks) if isinstance(kept, int) else None
+    return {"known_ids": ds.ids, "max_candidates": bound}
 
 
 def validate(path, ds) -> TwoStageSubmission:
@@ -305,7 +276,8 @@ def validate(path, ds) -> TwoStageSubmission:
     from sixdtg.benchmark.scorer import dataset_hash
 
     expected, _, _ = _expected(ds, path)
-    return read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds))
+    return read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds),
+                          **(_whole_dataset(ds) if expected is None else {}))
 
 
 # --- scoring ----------------------------------------------------------------------------------------
@@ -351,7 +323,8 @@ def score(path, ds, *, per_triplet_csv=None, bootstrap: int = 1000) -> dict:
     from sixdtg.benchmark.scorer import SCORER_VERSION, TWO_STAGE, _label_rows, dataset_hash, write_csv
 
     expected, idx, masks = _expected(ds, path)
-    sub = read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds))
+    sub = read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds),
+                         **(_whole_dataset(ds) if expected is None else {}))
     voc = vocabulary()
     n = len(voc.tasks)
     mask_of = {ds.ids[i]: m for i, m in zip(idx, masks)}
