@@ -86,6 +86,11 @@ def grasp_loss(pred: "torch.Tensor", gt: "torch.Tensor", confidence: "torch.Tens
     """
     if len(gt) == 0 or len(pred) == 0:
         return pred.sum() * 0.0
+    with torch.autocast(pred.device.type, enabled=False):  # float32 under mixed precision (metre-scale positions)
+        return _grasp_loss(pred.float(), gt.float(), None if confidence is None else confidence.float())
+
+
+def _grasp_loss(pred, gt, confidence):
     p = control_points(pred)  # (P, 5, 3)
     cand = torch.cat([control_points(gt), control_points(gt, flip=True)])  # (2G, 5, 3)
     with torch.no_grad():

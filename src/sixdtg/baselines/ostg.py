@@ -59,7 +59,9 @@ def head_mlp(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
 
 def heads_to_grasps(xyz, out):
     """Head output (B, 8, P) at points xyz (B, P, 3) -> grasps (B, P, 4, 4) and confidence logits (B, P):
-    channels approach 0:3, baseline 3:6, width 6 (sigmoid x 8 cm), confidence 7."""
+    channels approach 0:3, baseline 3:6, width 6 (sigmoid x 8 cm), confidence 7. In float32 under mixed
+    precision too: grasp positions are about 1 m from the camera, where float16 resolves 0.5 mm."""
+    out = out.float()
     a, b = out[:, 0:3].transpose(1, 2), out[:, 3:6].transpose(1, 2)
     w = torch.sigmoid(out[:, 6]) * 0.08
     return grasps_from_heads(xyz, a, b, w), out[:, 7]
