@@ -103,13 +103,16 @@ def main():
     entries = args.entries or entries_dir()
     hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
     summary = []
+    # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
+    from sixdtg.dataset import open_dataset
+
+    runs = args.runs / f"{Path(args.dataset).name}-{open_dataset(args.dataset).benchmark_hash[:12]}"
     for spec in args.methods:
         name, seeds = spec.split(":")
         seeds = [int(s) for s in seeds.split(",")]
         results, infos, cmds = [], [], []
         for s in seeds:
-            r, info, cmd = run(name, s, args.dataset, args.runs / Path(args.dataset).name, shlex.split(args.extra),
-                               args.reuse)
+            r, info, cmd = run(name, s, args.dataset, runs, shlex.split(args.extra), args.reuse)
             results.append(r)
             infos.append(info)
             cmds.append(cmd)
@@ -141,7 +144,7 @@ def main():
         print(f"entry written to {path}", flush=True)
     if args.brackets:  # the one-stage track's bracketing rows on the same dataset
         cmd = [str(Path(sys.executable).parent / "sixdtg"), "brackets", "--dataset", args.dataset, "--out-dir",
-               str(args.runs / Path(args.dataset).name / "brackets"), "--entries", str(entries), "--dataset-name",
+               str(runs / "brackets"), "--entries", str(entries), "--dataset-name",
                args.dataset_name]
         subprocess.run(cmd, check=True)
     print(json.dumps({n: {k: round(100 * v["mean"], 2) for k, v in m.items()} for n, m in summary}, indent=1))
