@@ -195,6 +195,12 @@ def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -
                 continue
         if isinstance(v, np.generic):
             v = v.item()
+        if isinstance(v, str):
+            try:
+                v.encode("utf-8")  # h5py decodes invalid UTF-8 to surrogates
+            except UnicodeEncodeError:
+                problems.append(Problem("E002", f"attribute {k} is not valid UTF-8"))
+                continue
         if isinstance(v, str) and len(v.encode("utf-8", "surrogatepass")) > MAX_ATTR_BYTES:
             problems.append(Problem("E025", f"attribute {k} is {len(v)} characters, the limit is {MAX_ATTR_BYTES} bytes"))
             continue
