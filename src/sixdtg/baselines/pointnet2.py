@@ -25,7 +25,7 @@ from sixdtg.errors import require
 # OpenMP threads that wait for work sleep instead of spinning. Spinning threads of a 2-thread torch on a
 # 2-core machine that also runs a loader worker (or anything else) made each step 3 to 6 times slower
 # than one thread (measured in docs/baselines.md); passive waiting keeps both cores' gain when the machine
-# is free and costs nothing when it is not. libgomp reads it once, when torch is first imported, so this
+# is free and costs little when it is not. libgomp reads it once, when torch is first imported, so this
 # only acts in a process that has not imported torch yet; a value the user set wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 torch = require("torch", "baselines")
