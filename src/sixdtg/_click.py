@@ -16,3 +16,9 @@ class ErrorGroup(click.Group):
         except SixdtgError as exc:
             click.echo(f"Error: {exc}", err=True)
             sys.exit(2)
+        except OSError as exc:  # read-only or full disk, permission, a folder gone: one line, no traceback
+            where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+            why = exc.strerror or str(exc) or type(exc).__name__
+            click.echo(f"Error: {where}{why} ({type(exc).__name__}); the output is left as it was and a rerun "
+                       f"of the same command resumes", err=True)
+            sys.exit(2)

@@ -119,9 +119,12 @@ def _load_config_file(path) -> dict:
     from sixdtg.errors import InputError
 
     try:
-        return json.loads(open(path).read())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: cannot read config JSON ({exc})") from exc
+        d = json.loads(open(path).read())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read config JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: a config must be a JSON object (of fields, or of sections), got {type(d).__name__}")
+    return d
 
 
 @main.command("build-scenes")

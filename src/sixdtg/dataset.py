@@ -33,6 +33,7 @@ from scipy.spatial import cKDTree
 
 from sixdtg import exact, identity, store
 from sixdtg import format as fmt
+from sixdtg.config_check import check_fields, check_keys
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.render import CameraConfig, Intrinsics, Renderer, add_depth_noise, available_backend, depth_to_points, sample_camera_poses
@@ -65,6 +66,9 @@ class RenderConfig:
     """``float32``, ``float16`` or ``int16_mm`` (the default, chosen by benchmarks/bench_dataset.py)."""
 
     def __post_init__(self):
+        check_fields(self, "render", {
+            "views_per_scene": (1, 1000), "n_points": (1, 10**7), "noise_sigma": (0, 1), "noise_clip": (0, 1),
+            "min_target_points": (1, 10**7), "visibility_stride": (1, 1000), "views_per_shard": (1, 10**5)})
         if (self.views_per_scene < 1 or self.n_points < 1 or self.views_per_shard < 1 or self.min_target_points < 1
                 or self.visibility_stride < 1):
             raise ConfigError("views_per_scene, n_points, views_per_shard, min_target_points and visibility_stride must be >= 1")
@@ -78,10 +82,10 @@ class RenderConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "RenderConfig":
-        d = dict(d)
-        cam = dict(d.pop("camera", {}) or {})
+        d = check_keys(RenderConfig, d, "render")
+        cam = check_keys(CameraConfig, d.pop("camera", None) or {}, "render.camera")
         for k in ("distance", "elevation_deg", "azimuth_deg", "lookat"):
-            if k in cam:
+            if k in cam and isinstance(cam[k], (list, tuple)):
                 cam[k] = tuple(cam[k])
         return RenderConfig(camera=CameraConfig(**cam), **d)
 

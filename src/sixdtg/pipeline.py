@@ -6,9 +6,10 @@ from pathlib import Path
 
 from sixdtg import identity, store
 from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library
-from sixdtg.assets.sampler import SamplerConfig
 from sixdtg.dataset import RenderConfig, build_render
+from sixdtg.config_check import check_keys
 from sixdtg.errors import ConfigError
+from sixdtg.parallel import check_workers
 from sixdtg.scenes import SceneConfig, build_scenes
 
 SECTIONS = ("assets", "scenes", "render", "reference")
@@ -38,6 +39,15 @@ def load_config_reference(cfg: dict, config_path=None) -> dict | None:
     return rec
 
 
+def _section(cfg: dict, name: str) -> dict:
+    v = cfg.get(name)
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ConfigError(f"build config section {name!r} must be a JSON object, got {v!r:.80}")
+    return dict(v)
+
+
 def build_all(cfg: dict, out, *, workers: int = 1, backend: str = "auto", progress: bool = False,
               config_path=None) -> dict:
     """Build every stage into ``out``; ``cfg`` has optional sections ``assets``, ``scenes``, ``render``
@@ -48,24 +58,29 @@ def build_all(cfg: dict, out, *, workers: int = 1, backend: str = "auto", progre
     how the build compares with it (:func:`sixdtg.identity.compare_reference`); the reference is also
     recorded in the store, for ``sixdtg info``.
     """
+    if not isinstance(cfg, dict):
+        raise ConfigError(f"{config_path or 'build config'}: must be a JSON object with sections {', '.join(SECTIONS)}")
     unknown = set(cfg) - set(SECTIONS)
     if unknown:
         raise ConfigError(f"unknown build config sections {sorted(unknown)}; valid: {', '.join(SECTIONS)}")
     ref = load_config_reference(cfg, config_path)
     out = Path(out)
-    a = dict(cfg.get("assets", {}))
+    # every section is checked before any stage starts, so that a wrong config writes nothing
+    a = _section(cfg, "assets")
     lib_path = a.pop("library", None)
+    if lib_path is not None and not isinstance(lib_path, str):
+        raise ConfigError(f"assets.library must be a folder name (a string), got {lib_path!r:.80}")
+    check_keys(AssetBuildConfig, a, "assets")
+    asset_cfg = AssetBuildConfig.from_dict(a) if lib_path is None else None
+    scene_cfg = SceneConfig.from_dict(_section(cfg, "scenes"))
+    render_cfg = RenderConfig.from_dict(_section(cfg, "render"))
+    workers = check_workers(workers)
     if lib_path is None:
         lib_path = out.parent / f"{out.name}.library"
-        if "sampler" in a:
-            a["sampler"] = SamplerConfig(**a["sampler"])
-        if "categories" in a and a["categories"] is not None:
-            a["categories"] = tuple(a["categories"])
-        build_library(lib_path, AssetBuildConfig(**a), workers=workers, progress=progress)
+        build_library(lib_path, asset_cfg, workers=workers, progress=progress)
     lib = AssetLibrary(lib_path)
-    scenes = build_scenes(lib.path, out, SceneConfig.from_dict(cfg.get("scenes", {})), workers=workers, progress=progress)
-    render = build_render(out, RenderConfig.from_dict(cfg.get("render", {})), backend=backend, workers=workers,
-                          progress=progress)
+    scenes = build_scenes(lib.path, out, scene_cfg, workers=workers, progress=progress)
+    render = build_render(out, render_cfg, backend=backend, workers=workers, progress=progress)
     result = {"library": str(lib.path), "scenes": scenes, "render": render}
     if ref is not None:
         store.update_root_attrs(out, reference=ref)

@@ -158,6 +158,9 @@ class CameraConfig:
     """Explicit overrides of the preset's intrinsics (None keeps the preset's value)."""
 
     def __post_init__(self):
+        from sixdtg.config_check import check_fields
+
+        check_fields(self, "render.camera", {"lookat_jitter": (0, 10)})
         object.__setattr__(self, "distance", _range("distance", self.distance, 0.0, open_bounds=True))
         if self.distance[1] >= ZFAR:
             raise ConfigError(f"camera config: distance must be < {ZFAR} m (the far clipping plane), "

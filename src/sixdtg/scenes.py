@@ -44,6 +44,7 @@ from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.collision import GeometryCollider, bvh
+from sixdtg.config_check import MAX_SEED, check_fields, check_keys, check_range
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.util import build_lock, check_output
@@ -63,6 +64,9 @@ class TableConfig:
     """Objects keep this distance (m) from the edge of the top."""
 
     def __post_init__(self):
+        check_fields(self, "scenes.table", {"mesh_scale": (0, 1e6, "lo_open"), "margin": (0, 10)})
+        for i, v in enumerate(self.size):
+            check_range(v, f"scenes.table.size[{i}]", 0, 1000, "lo_open")
         if len(self.size) != 3 or min(self.size) <= 0:
             raise ConfigError(f"table size must be 3 positive lengths, got {self.size}")
         if self.mesh_up not in ("z", "y"):
@@ -98,6 +102,12 @@ class SceneConfig:
     table: TableConfig = field(default_factory=TableConfig)
 
     def __post_init__(self):
+        check_fields(self, "scenes", {
+            "n_scenes": (1, 10**8), "seed": (0, MAX_SEED), "min_objects": (1, 64), "max_objects": (1, 64),
+            "sigma": (0, 100, "lo_open"), "max_tries": (1, 10**6), "clearance": (0, 1), "support_gap": (0, 1),
+            "stable_threshold": (0, 1, "hi_open"), "lift_height": (0, 10, "lo_open"), "cube_xy": (0, 10, "lo_open"),
+            "train_fraction": (0, 1, "open"), "novel_scene_fraction": (0, 1, "hi_open"), "val_fraction": (0, 1, "hi_open"),
+            "novel_object_fraction": (0, 1, "hi_open"), "scenes_per_shard": (1, 10**6)})
         if self.n_scenes < 1:
             raise ConfigError(f"n_scenes must be >= 1, got {self.n_scenes}")
         if not 1 <= self.min_objects <= self.max_objects:
@@ -117,9 +127,10 @@ class SceneConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "SceneConfig":
-        d = dict(d)
-        t = d.pop("table", {}) or {}
-        t["size"] = tuple(t.get("size", TableConfig.size))
+        d = check_keys(SceneConfig, d, "scenes")
+        t = check_keys(TableConfig, d.pop("table", None) or {}, "scenes.table")
+        size = t.get("size", TableConfig.size)
+        t["size"] = tuple(size) if isinstance(size, (list, tuple)) else size
         return SceneConfig(table=TableConfig(**t), **d)
 
 

@@ -39,6 +39,11 @@ class LabelConfig:
     contact_radius: float = 0.01
     """A surface point within this distance (m) of a task-t grasp contact is a task-t point."""
 
+    def __post_init__(self):
+        from sixdtg.config_check import check_fields
+
+        check_fields(self, "assets.labels", {"n_task_points": (1, 10**7), "contact_radius": (0, 1, "lo_open")})
+
     def to_dict(self) -> dict:
         return asdict(self)
 

@@ -32,6 +32,7 @@ from sixdtg.assets.sampler import SamplerConfig, sample_antipodal, select_grasps
 from sixdtg.assets.source import SourceObject
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_tasks
+from sixdtg.config_check import MAX_SEED, check_fields, check_keys
 from sixdtg.util import atomic_write_text, build_lock, check_output, read_json
 from sixdtg.vocab import agd_task_map, load_verification, vocabulary
 
@@ -60,6 +61,7 @@ class AssetBuildConfig:
     """Verification list; None uses ``annotations/verification.csv``."""
 
     def __post_init__(self):
+        check_fields(self, "assets", {"per_category": (1, 10**5), "seed": (0, MAX_SEED), "min_task_grasps": (0, 10**7)})
         if self.source not in SOURCES:
             raise ConfigError(f"unknown asset source {self.source!r}; valid sources: {', '.join(SOURCES)}")
         if self.source == "acronym" and not self.path:
@@ -74,6 +76,18 @@ class AssetBuildConfig:
         d = asdict(self)
         d["categories"] = list(self.categories) if self.categories else None
         return d
+
+    @staticmethod
+    def from_dict(d: dict) -> "AssetBuildConfig":
+        """From a build config's ``assets`` section (without ``library``): unknown keys are refused."""
+        d = check_keys(AssetBuildConfig, d, "assets")
+        if "sampler" in d:
+            d["sampler"] = SamplerConfig(**check_keys(SamplerConfig, d["sampler"], "assets.sampler"))
+        if "labels" in d:
+            d["labels"] = labels.LabelConfig(**check_keys(labels.LabelConfig, d["labels"], "assets.labels"))
+        if isinstance(d.get("categories"), list):
+            d["categories"] = tuple(d["categories"])
+        return AssetBuildConfig(**d)
 
     def digest(self) -> str:
         """Hash of the config and of the verification list's content: an object file from an earlier
