@@ -34,7 +34,7 @@ CASES = {
     "scene_unknown_key": ("scenes", {"n_scene": 4}, "known keys: n_scenes"),
     "scene_table_int": ("scenes", {"table": 5}, "scenes.table"),
     "scene_table_unknown_key": ("scenes", {"table": {"height": 1}}, "known keys: size"),
-    "scene_table_size_two": ("scenes", {"table": {"size": [1, 1]}}, "scenes.table.size"),
+    "scene_table_size_two": ("scenes", {"table": {"size": [1, 1]}}, "scenes.table.size must be 3"),
     "scene_table_size_nan": ("scenes", {"table": {"size": [1, math.nan, 1]}}, "scenes.table.size[1]"),
     "scene_table_size_string": ("scenes", {"table": {"size": "1x1x1"}}, "scenes.table.size"),
     "scene_table_margin_string": ("scenes", {"table": {"margin": "a"}}, "scenes.table.margin"),

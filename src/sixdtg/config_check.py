@@ -54,7 +54,8 @@ def _check_value(v, t, name: str) -> None:
                 _check_value(x, args[0], f"{name}[{i}]")
             return
         if len(v) != len(args):
-            raise ConfigError(f"{name} must be a list of {len(args)} values, got {v!r:.80}")
+            what = "a pair (min, max) of numbers" if len(args) == 2 else f"{len(args)} finite numbers"
+            raise ConfigError(f"{name} must be {what}, got {v!r:.80}")
         for i, (x, a) in enumerate(zip(v, args)):
             _check_value(x, a, f"{name}[{i}]")
         return

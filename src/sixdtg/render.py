@@ -160,7 +160,7 @@ class CameraConfig:
     def __post_init__(self):
         from sixdtg.config_check import check_fields
 
-        check_fields(self, "render.camera", {"lookat_jitter": (0, 10)})
+        check_fields(self, "render.camera")  # types first; the ranges below
         object.__setattr__(self, "distance", _range("distance", self.distance, 0.0, open_bounds=True))
         if self.distance[1] >= ZFAR:
             raise ConfigError(f"camera config: distance must be < {ZFAR} m (the far clipping plane), "

@@ -55,9 +55,9 @@ class SamplerConfig:
 
     def __post_init__(self):
         check_fields(self, "assets.sampler", {
-            "n_points": (1, 10**7), "n_approaches": (1, 10**4), "friction_coef": (0, 100, "lo_open"),
-            "min_width": (0, None, "lo_open"), "max_grasps": (1, 10**7), "oversample": (1, 1000),
-            "max_rounds": (1, 10**5), "surface_offset": (0, 0.01)})
+            "n_points": (None, 10**7), "n_approaches": (None, 10**4), "friction_coef": (None, 100),
+            "max_grasps": (1, 10**7), "oversample": (None, 1000), "max_rounds": (None, 10**5),
+            "surface_offset": (0, 0.01)})  # lower bounds: below, with their own messages
         if self.n_points <= 0 or self.n_approaches <= 0 or self.max_rounds <= 0 or self.oversample < 1:
             raise ConfigError("sampler n_points, n_approaches and max_rounds must be positive, oversample >= 1")
         if not 0 < self.min_width < self.max_width <= gripper.MAX_WIDTH:
