@@ -10,17 +10,17 @@ from sixdtg.baselines.common import TripletDataset, collate, seed_everything  # 
 
 @pytest.fixture(scope="module")
 def batch(small_dataset):
-    """The two triplets of the small dataset (any split: this overfits, it does not evaluate) with the
-    most task points in their clouds. Chosen by that property, not by a count that one machine's build
-    happens to give: a per-point grasp head can only reach a task grasp from a task point near its
-    contacts, and the overfit test below needs some."""
+    """Two triplets of the small dataset (any split: this overfits, it does not evaluate): among those with
+    at least 15 task points in their 1024-point clouds, the two with the most ground-truth task grasps (a
+    per-point grasp head can only reach a task grasp from a task point near its contacts). Chosen by these
+    properties over every split, not by a count that one machine's build of one split happens to give."""
     items = []
-    for split in ("train", "test", "test_novel"):
+    for split in ("train", "val", "test", "test_novel"):
         ds = TripletDataset(small_dataset, split, n_points=1024)
         items += [ds[k] for k in range(len(ds))]
-    items.sort(key=lambda it: (-float(it["taskness"].sum()), -len(it["gt_grasps"])))
-    assert len(items) >= 2 and float(items[1]["taskness"].sum()) >= 10, \
-        "the small dataset should have two triplets with at least 10 task points in their 1024-point clouds"
+    items = [it for it in items if float(it["taskness"].sum()) >= 15]
+    assert len(items) >= 2, "the small dataset should have two triplets with at least 15 task points"
+    items.sort(key=lambda it: (-len(it["gt_grasps"]), -float(it["taskness"].sum())))
     return collate(items[:2])
 
 
