@@ -118,7 +118,7 @@ def test_iterating_a_split_streams_every_triplet_once(dataset):
         got = [t.index for t in ds.iter_split(split)]
         assert sorted(got) == sorted(ds.split_indices(split).tolist())
     with pytest.raises(InputError, match="valid splits"):
-        ds.split_indices("val")
+        ds.split_indices("validation")
     with pytest.raises(InputError, match="no triplet"):
         ds["s999999-v0-o0-cut"]
     with pytest.raises(InputError, match="form"):

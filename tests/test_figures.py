@@ -185,7 +185,7 @@ def prediction_case(ds, tmp_path_factory):
     files = {}
     for name, T in (("good", good), ("bad", bad), ("both", np.concatenate([good, bad]))):
         files[name] = write_predictions(d / f"{name}.h5", triplet_ids=[t.id], transforms=[T],
-                                        scores=[np.linspace(1, 0.5, len(T))], dataset_hash=ds.content_hash,
+                                        scores=[np.linspace(1, 0.5, len(T))], dataset_hash=ds.benchmark_hash,
                                         split=t.split, method="test")
     return t, files
 

@@ -254,7 +254,7 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
     far = t.gt_grasps[:3].copy()
     far[:, :3, 3] += 0.3
     pred = write_predictions(tmp_path / "p.h5", triplet_ids=[t.id], transforms=[np.concatenate([t.gt_grasps[:3], far])],
-                             scores=[np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4])], dataset_hash=ds.content_hash,
+                             scores=[np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4])], dataset_hash=ds.benchmark_hash,
                              split=t.split, method="unit <test>")
     page = triplet_page(small_dataset, t.id, tmp_path / "t.html", predictions=pred)
     text = page.read_text()

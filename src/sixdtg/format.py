@@ -213,8 +213,12 @@ version 1 entries are migrated on reading (:func:`sixdtg.benchmark.leaderboard.m
 # --- baseline checkpoints (torch.save of a dict; sixdtg.baselines.train) --------------------------
 CHECKPOINT_FORMAT = "sixdtg-checkpoint"
 CHECKPOINT_VERSION = 1
-"""Keys: format, format_version, method, state_dict, model_config, train_config, dataset_hash,
-loss_history, train_seconds."""
+"""Keys: format, format_version, method, state_dict, model_config, train_config, dataset_hash (the
+training dataset's benchmark hash), loss_history, train_seconds (training only, validation excluded)."""
+HISTORY_FORMAT = "sixdtg-train-history"
+HISTORY_VERSION = 1
+"""The training history written beside a checkpoint (``NAME.history.json``): loss per step and the
+validation metrics against step (:mod:`sixdtg.baselines.train`; drawn by ``sixdtg show curve``)."""
 
 # --- figures and pages (sixdtg.viz) ---------------------------------------------------------------
 FIGURE_FORMAT = "sixdtg-figure"

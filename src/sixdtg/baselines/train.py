@@ -77,8 +77,7 @@ GPU_BATCH_SIZE = 32
 """The batch size of ``--device cuda`` unless one is given (CPU: 4)."""
 VAL_METRICS = ("success_rate@1", "success_rate@10", "precision", "coverage@all")
 """Validation metrics recorded against step (the benchmark's one-stage definitions), besides the loss."""
-HISTORY_FORMAT, HISTORY_VERSION = "sixdtg-train-history", 1
-"""The training history written beside a checkpoint (``NAME.history.json``; see :func:`history_path`)."""
+HISTORY_FORMAT, HISTORY_VERSION = fmt.HISTORY_FORMAT, fmt.HISTORY_VERSION
 
 
 @dataclass(frozen=True)
@@ -188,9 +187,8 @@ def _loader(data, batches, workers: int, dev):
 
 
 def _identity(ds) -> str:
-    """The hash a checkpoint and a predictions file record: the dataset's machine-independent benchmark
-    hash (a store that predates it: its content hash)."""
-    return getattr(ds, "benchmark_hash", None) or ds.content_hash
+    """The hash a checkpoint and a predictions file record: the dataset's machine-independent benchmark hash."""
+    return ds.benchmark_hash
 
 
 def history_path(checkpoint) -> Path:
@@ -351,7 +349,7 @@ def predict(dataset, checkpoint, out, *, split: str = "test", top_k: int = 100, 
     model, ck = load(checkpoint, dev, expect)
     m = method(ck["method"])
     data = TripletDataset(dataset, split, n_points=n_points, seed=seed, plan=m.plan(model.cfg) if m.plan else None)
-    if ck["dataset_hash"] not in (_identity(data.ds), data.ds.content_hash) and not allow_other_dataset:
+    if ck["dataset_hash"] != _identity(data.ds) and not allow_other_dataset:
         raise InputError(f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {_identity(data.ds)[:12]}; "
                          "pass --allow-other-dataset to predict anyway (e.g. AGD -> procedural)")
     top_k = min(top_k, fmt.MAX_GRASPS_PER_TRIPLET)

@@ -223,7 +223,7 @@ def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: f
     model, ck = load(checkpoint, dev, "two-stage")
     data = TripletDataset(dataset, split, n_points=n_points, seed=seed)
     ds = data.ds
-    if ck["dataset_hash"] not in (ds.content_hash, ds.benchmark_hash) and not allow_other_dataset:
+    if ck["dataset_hash"] != ds.benchmark_hash and not allow_other_dataset:
         raise InputError(f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {ds.benchmark_hash[:12]}; "
                          "pass --allow-other-dataset to predict anyway")
     done: dict = {}

@@ -1067,7 +1067,7 @@ VAL_LOSS_COLOR = (230, 120, 0)
 """Validation loss, one marker per validation."""
 CURVE_METRIC_COLORS: tuple[tuple[int, int, int], ...] = ((200, 30, 120), (20, 150, 90), (120, 60, 200), (150, 110, 20))
 """Validation metrics (in the order the history lists them, loss excluded), cycled."""
-HISTORY_FORMAT = "sixdtg-train-history"
+HISTORY_FORMAT = fmt.HISTORY_FORMAT
 """The ``format`` of a training history (written by :func:`sixdtg.baselines.train.train`)."""
 
 
