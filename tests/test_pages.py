@@ -298,7 +298,7 @@ def test_page_errors(small_dataset, tmp_path):
     with pytest.raises(InputError, match="E060"):
         triplet_page(small_dataset, t.id, tmp_path / "x.html", predictions=other)
     elsewhere = write_predictions(tmp_path / "e.h5", triplet_ids=[ds.ids[-1]], transforms=[t.gt_grasps[:1]],
-                                  scores=[[1.0]], dataset_hash=ds.content_hash, split=t.split, method="m")
+                                  scores=[[1.0]], dataset_hash=ds.benchmark_hash, split=t.split, method="m")
     if ds.ids[-1] != t.id:
         with pytest.raises(InputError, match="triplet_ids"):
             triplet_page(small_dataset, t.id, tmp_path / "x.html", predictions=elsewhere)
