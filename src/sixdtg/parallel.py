@@ -19,7 +19,8 @@ PINNED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS"
 
 
 @contextlib.contextmanager
-def _pinned_env():
+def pinned_env():
+    """Set ``PINNED`` (one BLAS/OpenMP thread) while worker processes start, so that they inherit it."""
     old = {k: os.environ.get(k) for k in PINNED}
     os.environ.update(PINNED)
     try:
@@ -56,7 +57,7 @@ def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc
                 yield i, r
             return
         # Workers spawn lazily while tasks are submitted, so the environment stays pinned throughout.
-        with _pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method)) as pool:
+        with pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method)) as pool:
             futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for f in as_completed(futs):
                 bar.update(1)

@@ -158,23 +158,9 @@ def _pinned_workers(n: int):
     """Keep BLAS/OpenMP at one thread in spawned loader workers (set before they import numpy)."""
     import contextlib
 
-    from sixdtg.parallel import PINNED
+    from sixdtg.parallel import pinned_env
 
-    @contextlib.contextmanager
-    def ctx():
-        old = {k: os.environ.get(k) for k in PINNED}
-        if n:
-            os.environ.update(PINNED)
-        try:
-            yield
-        finally:
-            for k, v in old.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-
-    return ctx()
+    return pinned_env() if n else contextlib.nullcontext()
 
 
 def _loader(data, batches, workers: int, dev):
