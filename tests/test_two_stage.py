@@ -11,16 +11,18 @@ from sixdtg.baselines.two_stage import EvaluatorConfig, TaskEvaluator, crops, la
 
 @pytest.fixture(scope="module")
 def item(small_dataset):
-    ds = TripletDataset(small_dataset, "train", n_points=1024)
+    """The triplet of any split (this overfits, it does not evaluate) with the most task and other stable
+    grasps: grasp counts are part of the benchmark identity, so the choice is the same on every machine."""
     best, score = None, 0
-    for k in range(len(ds)):  # the triplet with the most task and other stable grasps
-        it = ds[k]
-        lab = labels_of(it["stable_grasps"], it["gt_grasps"])
-        s = min(float(lab.sum()), float(len(lab) - lab.sum()))
-        if s > score:
-            best, score = it, s
-    if score < 16:
-        pytest.skip("no train triplet with 16 task and 16 other stable grasps")
+    for split in ("train", "val", "test", "test_novel"):
+        ds = TripletDataset(small_dataset, split, n_points=1024)
+        for k in range(len(ds)):
+            it = ds[k]
+            lab = labels_of(it["stable_grasps"], it["gt_grasps"])
+            s = min(float(lab.sum()), float(len(lab) - lab.sum()))
+            if s > score:
+                best, score = it, s
+    assert score >= 16, "the small dataset should have a triplet with 16 task and 16 other stable grasps"
     return best
 
 
