@@ -431,7 +431,9 @@ def test_committed_entries_migrate_to_two_tracks():
         two = name.startswith(("reproduced-random", "reproduced-two-stage", "reference-random", "reference-baseline1"))
         assert e["track"] == ("two-stage" if two else "one-stage"), name
         assert e["uses_gt_grasps"] == two
-        assert ("legacy" in e) == (two and name.startswith("reproduced")), name
+        # a v1 reproduced two-stage-track entry was scored under the old protocol: marked legacy when migrated
+        legacy = two and name.startswith("reproduced") and e.get("migrated_from_version") == 1
+        assert ("legacy" in e) == legacy, name
     md = render_markdown(es)
     two, one = md.split("## One-stage track")
     assert "## Two-stage track" in two and "11.73" in two and "25.32" in two
