@@ -843,6 +843,16 @@ def _load_result(result) -> tuple[dict, str]:
         raise InputError(f"{path}: not valid JSON ({exc})") from None
 
 
+def _legend_row(d, items, W: int, ly: float, sw: int, s: float, font) -> None:
+    """One centred row of (label, colour) swatches at height ``ly`` (swatch ``sw`` px, scale ``s``)."""
+    widths = [sw + 6 + _text_size(d, lab, font)[0] + int(16 * s) for lab, _ in items]
+    x = (W - sum(widths)) / 2
+    for (lab, rgb), w in zip(items, widths):
+        d.rectangle([x, ly, x + sw, ly + sw], fill=rgb)
+        d.text((x + sw + 6, ly + sw / 2), lab, fill=TEXT_COLOR, font=font, anchor="lm")
+        x += w
+
+
 def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     """Per-task bar chart of a score result (``sixdtg score --out result.json``, or its dict).
 
@@ -894,13 +904,8 @@ def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     # legend row under the title
     labels = [(t, task_color(t)) for t in tasks] + [("all tasks", OVERALL_COLOR)]
     sw = max(8, int(12 * s))
-    widths = [sw + 6 + _text_size(d, lab, f_lab)[0] + int(16 * s) for lab, _ in labels]
-    x = (W - sum(widths)) / 2
     ly = 10 * s + _text_size(d, title, f_title)[1] + 12 * s
-    for (lab, rgb), w in zip(labels, widths):
-        d.rectangle([x, ly, x + sw, ly + sw], fill=rgb)
-        d.text((x + sw + 6, ly + sw / 2), lab, fill=TEXT_COLOR, font=f_lab, anchor="lm")
-        x += w
+    _legend_row(d, labels, W, ly, sw, s, f_lab)
     # axes
     left, right = int(70 * s), W - int(20 * s)
     top, bottom = int(ly + sw + 24 * s), H - int(60 * s)
@@ -1203,12 +1208,5 @@ def training_curve(history, out, *, size=DEFAULT_SIZE, legend: bool = True) -> P
     # legend row under the title
     items = [("train loss", LOSS_COLOR), ("val loss", VAL_LOSS_COLOR)]
     items += [(n, CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)]) for i, n in enumerate(names)]
-    sw = max(8, int(12 * s))
-    widths = [sw + 6 + _text_size(d, lab, f_lab)[0] + int(16 * s) for lab, _ in items]
-    x = (W - sum(widths)) / 2
-    ly = 8 * s + _text_size(d, title, f_title)[1] + 10 * s
-    for (lab, rgb), w in zip(items, widths):
-        d.rectangle([x, ly, x + sw, ly + sw], fill=rgb)
-        d.text((x + sw + 6, ly + sw / 2), lab, fill=TEXT_COLOR, font=f_lab, anchor="lm")
-        x += w
+    _legend_row(d, items, W, 8 * s + _text_size(d, title, f_title)[1] + 10 * s, max(8, int(12 * s)), s, f_lab)
     return _save(img, out, "curve")
