@@ -303,3 +303,44 @@ def test_leaderboard_notice_names_the_missing_group(small_dataset):
     text = identity.leaderboard_notice(small_dataset, [{"dataset": {"hash": "0" * 64}}])
     assert text is not None and ds.benchmark_hash[:12] in text and "cannot join" in text
     assert identity.leaderboard_notice(small_dataset, [{"dataset": {"hash": ds.benchmark_hash}}]) is None
+
+
+# --- the reference builds shipped in configs/ ------------------------------------------------------------
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def _configs_with_reference():
+    out = {}
+    for p in sorted(CONFIGS.glob("*.json")):
+        cfg = json.loads(p.read_text())
+        if isinstance(cfg, dict) and "reference" in cfg:
+            out[p.name] = cfg
+    return out
+
+
+def test_every_shipped_reference_build_is_consistent_with_its_config():
+    from sixdtg import __version__
+
+    refs = _configs_with_reference()
+    assert {"small.json", "paper.json"} <= set(refs)
+    for name, cfg in refs.items():
+        rec = identity.load_reference(CONFIGS / cfg["reference"]["details"])
+        assert rec["benchmark_hash"] == cfg["reference"]["benchmark_hash"], name
+        assert rec["toolkit_version"] == __version__, f"{name}: reference built by another toolkit version"
+        assert rec["identity_version"] == identity.IDENTITY_VERSION, name
+        n = cfg.get("scenes", {}).get("n_scenes")
+        if n is not None:
+            assert len(rec["scene_digests"]) == n, name
+
+
+def test_scene_digests_agree_between_configs_that_share_assets_and_seed():
+    """Scene i depends on the library and the seed only: the small build is the paper build's first 200
+    scenes. Two reference files written at different times and scales cross-check each other."""
+    refs = _configs_with_reference()
+    small = identity.load_reference(CONFIGS / refs["small.json"]["reference"]["details"])
+    paper = identity.load_reference(CONFIGS / refs["paper.json"]["reference"]["details"])
+    assert refs["small.json"]["assets"] == refs["paper.json"]["assets"]
+    assert refs["small.json"]["scenes"]["seed"] == refs["paper.json"]["scenes"]["seed"]
+    n = len(small["scene_digests"])
+    assert n == 200 and paper["scene_digests"][:n] == small["scene_digests"]
