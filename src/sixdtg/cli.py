@@ -412,7 +412,9 @@ def leaderboard(ctx, entries, write_path, results):
     md = render_markdown(load_entries(entries) + local_rows(results))
     click.echo(md)
     if write_path:
-        open(write_path, "w").write(md + "\n")
+        from sixdtg.util import atomic_write_text
+
+        atomic_write_text(Path(write_path), md + "\n")
 
 
 @leaderboard.command("add")
@@ -597,7 +599,9 @@ def _learned_command(name):
         write_result(r, out / f"result-{split}.json")
         run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
                + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
-        (out / "run.json").write_text(json.dumps(run, indent=1) + "\n")
+        from sixdtg.util import atomic_write_text
+
+        atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
         click.echo(format_table(r))
         _print_leaderboard_rows(out / f"result-{split}.json")
 

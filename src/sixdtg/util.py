@@ -1,20 +1,87 @@
-"""Small file-system helpers shared by the stages: atomic writes and a build lock."""
+"""Small file-system helpers shared by the stages: atomic writes, HDF5 writes that fail cleanly, a build lock."""
 
 from __future__ import annotations
 
 import contextlib
+import errno as _errno
 import os
+import re
 from pathlib import Path
 
 from sixdtg.errors import InputError
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename, so readers never see half a file."""
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: str = "w", **open_kw):
+    """A file handle on ``path + ".tmp"``, renamed onto ``path`` when the block ends without error.
+
+    Readers never see half a file; a failed write (a full disk) removes the temp file and leaves
+    ``path`` as it was. ``mode="wb"`` for bytes; with mode ``None`` the block gets the temp path itself
+    (for writers that take a file name, such as ``torch.save``).
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        if mode is None:
+            yield tmp
+        else:
+            with open(tmp, mode, **open_kw) as fh:
+                yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename, so readers never see half a file."""
+    with atomic_write(path) as fh:
+        fh.write(text)
+
+
+def _h5_os_error(exc: Exception, path: Path) -> OSError:
+    """The OSError behind an HDF5 write failure (HDF5 reports a full disk as ``errno = 28, error message = ...``)."""
+    text = str(exc)
+    m = re.search(r"errno = (\d+)", text)
+    code = int(m.group(1)) if m else (getattr(exc, "errno", None) or _errno.EIO)
+    m = re.search(r"error message = '([^']*)'", text)
+    return OSError(code, m.group(1) if m else os.strerror(code), str(path))
+
+
+@contextlib.contextmanager
+def h5_writing(tmp: Path):
+    """An HDF5 file created at ``tmp`` for writing; yields the open file.
+
+    A failed write (a full disk, a file size limit, a folder gone) ends as one OSError naming the file,
+    not as h5py's RuntimeError from ``close``, and the half-written temp file is removed. The caller
+    renames ``tmp`` into place afterwards, so the final path never holds half a file.
+    """
+    import h5py
+
+    tmp = Path(tmp)
+    try:
+        f = h5py.File(tmp, "w")
+    except (OSError, RuntimeError) as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise _h5_os_error(exc, tmp) from None
+    try:
+        yield f
+    except BaseException as exc:
+        with contextlib.suppress(Exception):
+            f.close()
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if isinstance(exc, OSError) or (isinstance(exc, RuntimeError) and "errno" in str(exc)):
+            raise _h5_os_error(exc, tmp) from None
+        raise
+    try:
+        f.close()
+    except (OSError, RuntimeError) as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise _h5_os_error(exc, tmp) from None
 
 
 def _pid_alive(pid: int) -> bool:

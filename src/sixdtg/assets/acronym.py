@@ -29,6 +29,7 @@ from sixdtg.errors import FormatVersionError, InputError
 from sixdtg.gripper import MAX_WIDTH as GRIPPER_WIDTH
 from sixdtg.gripper import is_rigid
 from sixdtg.vocab import agd_task_map, vocabulary
+from sixdtg.util import h5_writing
 
 FORMAT = "acronym"
 FORMAT_VERSION = 1
@@ -66,8 +67,21 @@ _STANDARD_KEYS = {
 }
 
 
+MIN_EXTENT = 1e-3
+MAX_EXTENT = 10.0
+"""Accepted size (m) of a scaled mesh: its largest bounding-box side must lie in [MIN_EXTENT, MAX_EXTENT].
+
+The scale itself is not bounded (AGD meshes are stored in many units; one file's scale is 5e-10): the
+check is on what the scale makes of the mesh, so ``1e-300`` (a mesh of no size) and ``1e300`` (one that
+overflows) are refused while every real object is kept."""
+
+
 class UnknownCategoryError(InputError):
     """The file's ACRONYM category has no 6DTG category (e.g. ``Table``)."""
+
+
+class ScaleError(InputError):
+    """The ``<scale>`` part of a grasp file name, or ``object/scale``, is not a positive finite number."""
 
 
 # --------------------------------------------------------------------------------------------- names
@@ -88,9 +102,9 @@ def parse_grasp_filename(name) -> tuple[str, str, float]:
     try:
         scale = float(s)
     except ValueError:
-        raise InputError(f"{name}: file name scale {s!r} is not a number") from None
+        raise ScaleError(f"{name}: file name scale {s!r} is not a number; expected a positive finite number") from None
     if not np.isfinite(scale) or scale <= 0:
-        raise InputError(f"{name}: file name scale {s!r} is not a positive finite number")
+        raise ScaleError(f"{name}: file name scale {s!r} is not a positive finite number")
     return cat, sid, scale
 
 
@@ -256,8 +270,10 @@ class _Reader:
 
 
 def _open(path: Path, label: str) -> h5py.File:
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"{label}: file not found")
+    if not path.is_file():
+        raise InputError(f"{label}: not a regular file (a folder, FIFO or device); expected an HDF5 grasp file")
     try:
         return h5py.File(path, "r")
     except OSError as exc:
@@ -299,23 +315,66 @@ def _mesh_path(r: _Reader, mesh_root: Path) -> tuple[str, Path]:
     return rel, mesh_root / norm
 
 
-def _load_mesh(mesh_file: Path, rel: str, label: str, scale: float, cache: dict | None) -> trimesh.Trimesh:
-    if not mesh_file.is_file():
+def check_mesh_file(mesh_file: Path, mesh_root: Path, rel: str, label: str) -> Path:
+    """The mesh file's real path, after checking that it is a regular file inside the mesh root.
+
+    A link (the file or a folder on its way) that leads out of the mesh root is refused: a grasp file
+    must not make the toolkit read what its folder does not hold.
+    """
+    if not mesh_file.exists():
         raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh not found under the mesh root ({mesh_file})")
-    raw = cache.get(mesh_file) if cache is not None else None
+    real, root = mesh_file.resolve(), Path(mesh_root).resolve()
+    if not real.is_relative_to(root):
+        raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh {mesh_file} resolves outside the mesh root "
+                         f"{mesh_root} (through a link); only files inside the asset folder are read")
+    if not real.is_file():
+        raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh {mesh_file} is not a regular file")
+    return real
+
+
+def parse_mesh(mesh_file: Path, label: str, rel: str | None = None) -> trimesh.Trimesh:
+    """The unscaled mesh as stored (no vertex merging), or InputError "cannot parse mesh FILE (why)".
+
+    The one mesh loader of the toolkit: ACRONYM/AGD files and user meshes both come through it.
+    """
+    where = f"{label}: /{K_FILE} = {rel!r}: " if rel is not None else ""
+    what = f"{where}cannot parse mesh {mesh_file}"
+    try:
+        raw = trimesh.load(mesh_file, force="mesh", process=False)
+    except ImportError:  # trimesh guessing a text encoding of random bytes
+        raise InputError(f"{what} (not a mesh in a format trimesh reads)") from None
+    except Exception as exc:  # trimesh raises many types on malformed meshes
+        raise InputError(f"{what} ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
+        raise InputError(f"{what} (no triangles)")
+    if len(raw.faces) > MAX_FACES:
+        raise InputError(f"{what} ({len(raw.faces)} faces, more than {MAX_FACES})")
+    if not np.isfinite(raw.vertices).all():
+        raise InputError(f"{what} (non-finite vertices)")
+    return raw
+
+
+def check_scaled_extent(mesh: trimesh.Trimesh, scale: float, label: str, mesh_name) -> None:
+    """Refuse a scale that makes the unscaled ``mesh`` non-finite or outside [MIN_EXTENT, MAX_EXTENT] m across."""
+    v = mesh.vertices
+    ext = float(np.max(v.max(0) - v.min(0))) * float(scale)  # a Python float: overflow gives inf, no warning
+    if not np.isfinite(ext):
+        raise ScaleError(f"{label}: scale {scale!r} makes mesh {mesh_name} non-finite (overflow); "
+                         f"expected a scale that gives an object {MIN_EXTENT} to {MAX_EXTENT} m across")
+    if not MIN_EXTENT <= ext <= MAX_EXTENT:
+        raise ScaleError(f"{label}: scale {scale!r} makes mesh {mesh_name} {ext:.3g} m across; expected "
+                         f"{MIN_EXTENT} to {MAX_EXTENT} m (is the scale in the file name right?)")
+
+
+def _load_mesh(mesh_file: Path, rel: str, label: str, scale: float, cache: dict | None,
+               mesh_root: Path | None = None) -> trimesh.Trimesh:
+    real = check_mesh_file(mesh_file, mesh_root if mesh_root is not None else mesh_file.parent, rel, label)
+    raw = cache.get(real) if cache is not None else None
     if raw is None:
-        try:
-            raw = trimesh.load(mesh_file, force="mesh", process=False)
-        except Exception as exc:  # trimesh raises many types on malformed meshes
-            raise InputError(f"{label}: /{K_FILE} = {rel!r}: cannot load mesh: {exc}") from None
-        if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
-            raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh has no triangles")
-        if len(raw.faces) > MAX_FACES:
-            raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh has {len(raw.faces)} faces, more than {MAX_FACES}")
-        if not np.isfinite(raw.vertices).all():
-            raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh has non-finite vertices")
+        raw = parse_mesh(real, label, rel)
         if cache is not None:
-            cache[mesh_file] = raw
+            cache[real] = raw
+    check_scaled_extent(raw, scale, label, mesh_file)
     mesh = raw.copy()
     mesh.apply_scale(scale)
     return mesh
@@ -384,6 +443,8 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
     name = h5_path.name
     try:
         acr_cat, shapenet_id, name_scale = parse_grasp_filename(name)
+    except ScaleError:
+        raise
     except InputError:
         if category is None:
             raise InputError(f"{label}: file name does not follow <Category>_<id>_<scale>.h5; "
@@ -542,7 +603,7 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
         meta_obj = {k: r.scalar(f"object/{k}", required=False) for k in _OBJECT_FLOATS}
         com = r.vector("object/com", (3,))
 
-    mesh = _load_mesh(mesh_file, rel, label, scale, mesh_cache)
+    mesh = _load_mesh(mesh_file, rel, label, scale, mesh_cache, mesh_root)
     if face_parts is not None and len(face_parts) != len(mesh.faces):
         raise InputError(f"{label}: /{K_FACE_PARTS} has {len(face_parts)} entries but the mesh "
                          f"{rel!r} has {len(mesh.faces)} faces")
@@ -620,10 +681,31 @@ def scan_acronym_dir(root) -> list[tuple[Path, str | None]]:
     for p in sorted(gdir.glob("*.h5")):
         try:
             cat = parse_grasp_filename(p.name)[0]
+        except ScaleError:  # the name has its three parts: the category is known, the scale is refused later
+            cat = p.name[:-3].rsplit("_", 2)[0]
         except InputError:
             cat = None
         out.append((p, cat))
     return out
+
+
+def preflight_file(h5_path, mesh_root) -> None:
+    """The cheap checks of one grasp file, run on every file before a build writes anything.
+
+    The name's scale, that it is a readable HDF5 file of this layout with the required keys, and that
+    ``object/file`` names a regular file inside ``mesh_root``. The mesh itself is parsed by the build.
+    """
+    h5_path = Path(h5_path)
+    label = str(h5_path)
+    _, _, name_scale = parse_grasp_filename(h5_path.name)
+    with _open(h5_path, label) as f:
+        r = _Reader(f, label)
+        _check_format_attrs(r)
+        missing = [k for k in (K_TRANSFORMS, K_SUCCESS, K_GRIPPER_TYPE, K_FILE) if r.node(k) is None]
+        if missing:
+            raise InputError(f"{label}: missing key(s) {', '.join('/' + k for k in missing)}")
+        rel, mesh_file = _mesh_path(r, Path(mesh_root))
+    check_mesh_file(mesh_file, Path(mesh_root), rel, label)
 
 
 def read_agd_splits(root) -> tuple[dict[str, str], list[dict]]:
@@ -780,7 +862,7 @@ def load_table_mesh(root) -> trimesh.Trimesh | None:
         r = _Reader(f, label)
         _check_format_attrs(r)
         rel, mesh_file = _mesh_path(r, mesh_root)
-    return _load_mesh(mesh_file, rel, label, name_scale, None)
+    return _load_mesh(mesh_file, rel, label, name_scale, None, mesh_root)
 
 
 # -------------------------------------------------------------------------------------------- writing
@@ -870,7 +952,7 @@ def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, succes
     os.close(fd)
     str_dt = h5py.string_dtype("utf-8")
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5_writing(tmp) as f:
             f.attrs["sixdtg_format"] = FORMAT
             f.attrs["sixdtg_format_version"] = FORMAT_VERSION
             f.create_dataset(K_TRANSFORMS, data=T)

@@ -33,7 +33,7 @@ from sixdtg.assets.source import SourceObject
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.config_check import MAX_SEED, check_fields, check_keys
-from sixdtg.util import atomic_write_text, build_lock, check_output, read_json
+from sixdtg.util import atomic_write_text, build_lock, check_output, h5_writing, read_json
 from sixdtg.vocab import agd_task_map, load_verification, vocabulary
 
 SOURCES = ("procedural", "acronym")
@@ -171,7 +171,7 @@ def write_asset(path: Path, obj: SourceObject, lab: dict, source: str, config_di
     tmp = path.with_suffix(".h5.tmp")
     meta = dict(obj.metadata, label_origin=lab["label_origin"], n_verified=lab["n_verified"],
                 watertight=bool(obj.mesh.is_watertight), config_digest=config_digest)
-    with h5py.File(tmp, "w") as f:
+    with h5_writing(tmp) as f:
         f.attrs["format"] = fmt.ASSET_LIBRARY_FORMAT
         f.attrs["format_version"] = fmt.ASSET_LIBRARY_VERSION
         f.attrs["asset_id"] = obj.asset_id
@@ -353,6 +353,8 @@ def _scan_acronym(root: Path, categories) -> tuple[list[Path], dict]:
         elif names[acr] in categories:
             keep.append(path)
     data_root = root if (root / "grasps").is_dir() else root.parent
+    for path in keep:  # every file's name, keys and mesh path, before anything is written
+        acronym.preflight_file(path, data_root)
     split_of, conflicts = acronym.read_agd_splits(data_root)
     return keep, {"skipped": skipped, "split_conflicts": conflicts, "_split_of": split_of}
 
@@ -378,6 +380,11 @@ def build_library(out, cfg: AssetBuildConfig, *, workers: int = 1, progress: boo
     _verification(cfg)  # fail early on a bad verification list
     check_output(out, own=LIBRARY_ENTRIES, inputs={"asset source folder": cfg.path, "affordance folder": cfg.affordance_dir},
                  marker=(fmt.MANIFEST, _is_manifest), what="asset library")
+    cats = cfg.categories or vocabulary().categories
+    if cfg.source != "procedural":
+        files, report = _scan_acronym(Path(cfg.path), cats)
+        if not files:
+            raise InputError(f"{cfg.path}: no grasp files of the wanted categories ({', '.join(cats)})")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -389,13 +396,11 @@ def build_library(out, cfg: AssetBuildConfig, *, workers: int = 1, progress: boo
             prev = read_json(old, "asset library manifest")
             if not isinstance(prev, dict) or prev.get("config") != cfg.to_dict():
                 raise InputError(f"{out}: holds an asset library built with another config; choose a new --out")
-        report: dict = {}
-        cats = cfg.categories or vocabulary().categories
         if cfg.source == "procedural":
+            report: dict = {}
             tasks = [(str(out), c, i, cfg) for c in cats for i in range(cfg.per_category)]
             fn = _build_procedural_one
         else:
-            files, report = _scan_acronym(Path(cfg.path), cats)
             split_of = report.pop("_split_of")
             tasks = [(str(out), str(p), split_of, cfg) for p in files]
             fn = _build_acronym_one
@@ -510,14 +515,13 @@ def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, s
     """
     mesh_path = Path(mesh_path)
     vocabulary().category_id(category)
-    try:
-        mesh = trimesh.load(mesh_path, force="mesh")
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise InputError(f"{mesh_path}: cannot read mesh ({exc})") from exc
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InputError(f"{mesh_path}: no triangles")
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale must be a positive number, got {scale}")
+    if not mesh_path.is_file():
+        raise InputError(f"{mesh_path}: not a regular file; expected a mesh")
+    mesh = acronym.parse_mesh(mesh_path, str(mesh_path))
+    mesh.merge_vertices()  # files that repeat a vertex per face (STL) are closed surfaces once merged
+    acronym.check_scaled_extent(mesh, scale, "--scale", mesh_path)
     mesh.apply_scale(scale)
     if not mesh.is_watertight:
         raise InputError(f"{mesh_path}: mesh is not watertight; antipodal sampling needs a closed surface")

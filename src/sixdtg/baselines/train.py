@@ -27,6 +27,7 @@ from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg.parallel import progress_bar
+from sixdtg.util import atomic_write, atomic_write_text
 
 
 def _ostg_step(model, batch, step):
@@ -276,9 +277,10 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     seconds = time.perf_counter() - t0
     train_seconds = seconds - val_seconds
     Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name, "state_dict": model.state_dict(),
-                "model_config": mcfg.to_dict(), "train_config": cfg.to_dict(), "dataset_hash": _identity(ds),
-                "loss_history": hist, "train_seconds": train_seconds}, checkpoint)
+    with atomic_write(checkpoint, None) as tmp:
+        torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name,
+                    "state_dict": model.state_dict(), "model_config": mcfg.to_dict(), "train_config": cfg.to_dict(),
+                    "dataset_hash": _identity(ds), "loss_history": hist, "train_seconds": train_seconds}, tmp)
     stats = {"method": m.name, "config": cfg.to_dict(), "steps": cfg.steps, "seconds": train_seconds,
              "iterations_per_second": cfg.steps / max(train_seconds, 1e-9), "startup_seconds": t0 - t_start,
              "validation_seconds": val_seconds, "first_loss": hist[0] if hist else None,
@@ -290,7 +292,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
                "validation": {"how": val_how, "triplets": len(validate) if validate else 0, "metrics": ["loss", *VAL_METRICS]},
                "loss": {"step": list(range(1, len(hist) + 1)), "total": hist, **terms}, "val": val,
                "stats": {k: v for k, v in stats.items() if k != "config"}}
-    history_path(checkpoint).write_text(json.dumps(history) + "\n")
+    atomic_write_text(history_path(checkpoint), json.dumps(history) + "\n")
     stats["history"] = str(history_path(checkpoint))
     stats["validation"] = val[-1] if val else None
     return stats

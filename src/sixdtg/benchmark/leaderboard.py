@@ -29,6 +29,7 @@ from pathlib import Path
 from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg.errors import FormatVersionError, InputError
+from sixdtg.util import atomic_write_text
 
 ENTRY_VERSION = fmt.ENTRY_VERSION
 TRACKS = ("two-stage", "one-stage")
@@ -220,7 +221,7 @@ def add_entry(entry: dict, directory=None) -> Path:
     path = directory / f"{slug}-{h}-{entry['split']}.json"
     if path.exists():
         raise InputError(f"{path}: an entry for this method, dataset and split exists; remove it first to replace it")
-    path.write_text(json.dumps(entry, indent=1) + "\n")
+    atomic_write_text(path, json.dumps(entry, indent=1) + "\n")
     return path
 
 

@@ -26,6 +26,7 @@ from sixdtg import gripper
 from sixdtg.benchmark import untrusted
 from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
+from sixdtg.util import h5_writing
 
 CODES = {
     "E001": "file cannot be read as HDF5",
@@ -92,7 +93,7 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     width = max([len(i) for i in ids] + [1])
-    with h5py.File(tmp, "w") as f:
+    with h5_writing(tmp) as f:
         f.attrs["format"] = fmt.PREDICTIONS_FORMAT
         f.attrs["format_version"] = fmt.PREDICTIONS_VERSION
         f.attrs["dataset_hash"] = dataset_hash

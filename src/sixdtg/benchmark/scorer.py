@@ -23,6 +23,7 @@ from sixdtg.benchmark.predictions import read_predictions
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.parallel import run_tasks
 from sixdtg.vocab import vocabulary
+from sixdtg.util import atomic_write, atomic_write_text
 
 SCORER_VERSION = "2.0"
 """2.0: two tracks; the strict tolerance; a triplet without predictions has no precision (it was 0 in
@@ -258,7 +259,7 @@ def _label_rows(rows: list, ds: Dataset) -> None:
 def write_csv(path, rows: list, fields: list) -> None:
     """One row per triplet; an undefined value (None: e.g. the precision of a triplet without
     predictions) is a blank cell, not 0."""
-    with open(path, "w", newline="") as fh:
+    with atomic_write(path, newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for r in rows:
@@ -308,7 +309,7 @@ def format_table(result: dict) -> str:
 
 def write_result(result: dict, path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps(result, indent=1))
+    atomic_write_text(Path(path), json.dumps(result, indent=1))
 
 
 def expected_input_format() -> str:

@@ -39,6 +39,7 @@ from sixdtg.benchmark.predictions import check_ids, read_checked
 from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
+from sixdtg.util import h5_writing
 
 FORMAT = fmt.TWO_STAGE_FORMAT
 VERSION = fmt.TWO_STAGE_VERSION
@@ -162,7 +163,7 @@ def write_two_stage(path, *, triplet_ids, labels, dataset_hash: str, split: str,
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     width = max([len(i) for i in ids] + [1])
-    with h5py.File(tmp, "w") as f:
+    with h5_writing(tmp) as f:
         for k, v in (("format", FORMAT), ("format_version", VERSION), ("dataset_hash", dataset_hash), ("split", split),
                      ("method", method)):
             f.attrs[k] = v

@@ -32,6 +32,7 @@ from sixdtg import format as fmt
 from sixdtg import gripper, store
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.vocab import vocabulary
+from sixdtg.util import atomic_write
 
 # --- palette ---------------------------------------------------------------------------------------
 
@@ -181,7 +182,8 @@ def _save(img, out, kind: str, camera: dict | None = None) -> Path:
     info.add_text("sixdtg:figure", kind)
     if camera is not None:
         info.add_text("sixdtg:camera", json.dumps(camera))
-    img.save(out, format="PNG", pnginfo=info)
+    with atomic_write(out, "wb") as fh:
+        img.save(fh, format="PNG", pnginfo=info)
     return out
 
 
