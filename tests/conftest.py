@@ -69,7 +69,7 @@ def agd_assets(agd_root, tmp_path_factory):
 @pytest.fixture(scope="session")
 def small_dataset(proc_library, tmp_path_factory):
     """A rendered dataset of 6 scenes (12 views) from the procedural library (built once per session)."""
-    from sixdtg.dataset import RenderConfig, build_render
+    from sixdtg.render.views import RenderConfig, build_render
     from sixdtg.scenes import SceneConfig, build_scenes
 
     out = tmp_path_factory.mktemp("small") / "data"

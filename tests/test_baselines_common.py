@@ -84,7 +84,7 @@ def test_grasp_loss_value_and_gradient_equal_the_plain_minimum(chunk, monkeypatc
     from sixdtg.baselines import common
 
     if chunk is not None:  # several blocks of predictions in nearest_grasp
-        monkeypatch.setattr(common, "_CHUNK", chunk)
+        monkeypatch.setattr(common, "LABEL_CHUNK", chunk)
     rng = np.random.default_rng(6)
     gt = np.tile(np.eye(4), (40, 1, 1))
     gt[:, :3, :3] = Rotation.random(40, random_state=6).as_matrix()

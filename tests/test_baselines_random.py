@@ -9,7 +9,7 @@ from sixdtg.benchmark.scorer import ScoringContext, score
 from sixdtg.benchmark.two_stage_track import random_expectation, read_two_stage
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
-from sixdtg.scenes import scene_grasps
+from sixdtg.reader import StoreReader
 from sixdtg.vocab import vocabulary
 
 
@@ -33,7 +33,7 @@ def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_da
     tasks = 0
     pairs = 0
     for i in ds.split_indices("test"):
-        g = scene_grasps(ds.path, int(ds.table["scene_index"][i]), ds.scene_cfg.scenes_per_shard)
+        g = StoreReader(ds.path).grasps(int(ds.table["scene_index"][i]))
         m = g["task_mask"][g["object"] == ds.table["object"][i]]
         tasks += sum(bin(int(x)).count("1") for x in m)
         pairs += len(m)

@@ -184,13 +184,13 @@ def test_fast_match_and_box_equal_the_dense_references(truth):
 
 
 def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, truth):
-    from sixdtg.benchmark.scorer import _parts
+    from sixdtg.benchmark.scorer import split_parts
 
     for n in (2, 3, 40, 926, 7000):
-        parts = _parts(np.arange(n), np.full(n, 101.0), 2)
+        parts = split_parts(np.arange(n), np.full(n, 101.0), 2)
         assert len(parts) == min(4, n) and sum(len(p) for p in parts) == n
         assert max(len(p) for p in parts) - min(len(p) for p in parts) <= 1
-    assert len(_parts(np.arange(10), np.r_[np.full(9, 1.0), 50.0], 2)) == 1  # one triplet has predictions
+    assert len(split_parts(np.arange(10), np.r_[np.full(9, 1.0), 50.0], 2)) == 1  # one triplet has predictions
     # one worker and two workers give the same result
     ids = [t[0] for t in truth]
     p = _write(tmp_path / "w.h5", ds, ids, [_perturb(g, 0.02, 20.0)[:30] for _, g, _ in truth], [np.arange(min(30, len(g)), dtype=float) for _, g, _ in truth])

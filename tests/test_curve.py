@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 from PIL import Image
 
-from sixdtg.cli_show import show
+from sixdtg.cli.show import show
 from sixdtg.errors import InputError
 from sixdtg.viz import figures as F
 

@@ -15,9 +15,11 @@ from click.testing import CliRunner
 from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.cli import main
-from sixdtg.dataset import RenderConfig, build_render, camera_poses, open_dataset
+from sixdtg.dataset import open_dataset
+from sixdtg.render.views import RenderConfig, build_render, camera_poses
 from sixdtg.errors import ConfigError, InputError
-from sixdtg.scenes import SceneConfig, _load_assets, build_scenes, load_scene
+from sixdtg.reader import StoreReader
+from sixdtg.scenes import SceneConfig, build_scenes, load_scene_assets
 from sixdtg.vocab import vocabulary
 
 VOC = vocabulary()
@@ -60,11 +62,11 @@ def test_views_and_arrays(dataset):
 def test_points_lie_on_the_surfaces_their_labels_name(dataset, proc_library):
     path, _ = dataset
     ds = open_dataset(path)
-    assets, _ = _load_assets(str(proc_library), str(path))
+    assets, _ = load_scene_assets(str(proc_library), str(path))
     checked = 0
     for view in (0, 5):
         v = ds.view(view)
-        sc, _ = load_scene(path, view // 2, SCFG.scenes_per_shard)
+        sc = StoreReader(path).scene(view // 2)
         pw = v["points"] @ v["T_world_cam"][:3, :3].T + v["T_world_cam"][:3, 3]
         table = v["instance"] == fmt.INSTANCE_TABLE
         inside = table & (np.abs(pw[:, 0]) < 0.49) & (np.abs(pw[:, 1]) < 0.59)  # not the box's sides
@@ -98,7 +100,7 @@ def test_triplets_and_ground_truth(dataset, proc_library):
         assert t.task in VOC.tasks_of(t.category)
         assert len(t.gt_grasps) == ds.table["n_gt"][i] > 0
         assert len(t.stable_grasps) >= len(t.gt_grasps)
-        sc, g = load_scene(path, t.scene, SCFG.scenes_per_shard)
+        sc, g = StoreReader(path).scene(t.scene), StoreReader(path).grasps(t.scene)
         world = t.T_world_cam @ t.gt_grasps
         sel = (g["object"] == t.object) & ((g["task_mask"] & (1 << VOC.task_id(t.task))) != 0)
         np.testing.assert_allclose(world, g["pose"][sel], atol=1e-5)

@@ -1,4 +1,4 @@
-"""PNG figures of ``sixdtg show`` (sixdtg.viz.figures, sixdtg.cli_show) on the small rendered dataset.
+"""PNG figures of ``sixdtg show`` (sixdtg.viz.figures, sixdtg.cli.show) on the small rendered dataset.
 
 The checks read pixels: palette colours must appear where the figure draws them (the figure's camera
 is in its PNG text chunk, so grasps can be projected onto it) and must be absent where nothing of
@@ -18,10 +18,10 @@ from PIL import Image
 from sixdtg import gripper, store
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import write_predictions
-from sixdtg.cli_show import show
+from sixdtg.cli.show import show
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
-from sixdtg.scenes import load_scene
+from sixdtg.reader import StoreReader
 from sixdtg.viz import figures as F
 from sixdtg.vocab import vocabulary
 
@@ -49,7 +49,7 @@ def rich_object(ds):
     """(scene, object, {task id: n grasps}) of the object with the most tasks that have >= 5 grasps."""
     best = None
     for s in range(ds.n_scenes):
-        _, g = load_scene(ds.path, s)
+        g = StoreReader(ds.path).grasps(s)
         for k in np.unique(g["object"]):
             m = g["task_mask"][g["object"] == k].astype(np.int64)
             counts = {t: int(np.count_nonzero(m & (1 << t))) for t in range(len(vocabulary().tasks))}
@@ -62,7 +62,7 @@ def rich_object(ds):
 
 def _grasp_box(ds, scene, obj, cam_png, pad=8):
     """Pixel bounding box of the object's grasp markers (base, grasp point, fingertips) in a figure."""
-    _, g = load_scene(ds.path, scene)
+    g = StoreReader(ds.path).grasps(scene)
     T = g["pose"][g["object"] == obj].astype(np.float64)
     pts = [T[:, :3, 3], gripper.to_grasp_point(T)[0]]
     for x in (-gripper.MAX_WIDTH / 2, gripper.MAX_WIDTH / 2):

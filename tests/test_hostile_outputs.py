@@ -4,7 +4,6 @@ error line, does not let a failed run block the next, and never mixes two render
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
 import shutil
@@ -17,7 +16,7 @@ from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetBuildConfig, build_library
 from sixdtg.cli import main
-from sixdtg.dataset import RenderConfig, build_render
+from sixdtg.render.views import RenderConfig, build_render
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.scenes import SceneConfig, build_scenes
 from sixdtg.util import build_lock

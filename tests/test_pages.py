@@ -141,10 +141,10 @@ def test_scene_page_is_self_contained_and_small(scene_html, small_dataset):
     groups = {L["group"] for L in data["layers"]}
     assert {"meshes", "cloud", "grasps"} <= groups
     from sixdtg.dataset import open_dataset
-    from sixdtg.scenes import load_scene
+    from sixdtg.reader import StoreReader
 
     ds = open_dataset(small_dataset)
-    sc, g = load_scene(small_dataset, 0)
+    sc = StoreReader(small_dataset).scene(0)
     ids = {L["id"] for L in data["layers"]}
     assert "mesh-objects" in ids and "mesh-table" in ids and ("mesh-cubes" in ids) == bool(sc.cubes)
     clouds = [L for L in data["layers"] if L["group"] == "cloud"]
@@ -448,7 +448,7 @@ def test_leaderboard_page_bad_entries(tmp_path):
 def test_click_commands(small_dataset, tmp_path):
     from click.testing import CliRunner
 
-    from sixdtg.viz.pages import html_scene, html_triplet, leaderboard_html
+    from sixdtg.cli.pages import html_scene, html_triplet, leaderboard_html
 
     r = CliRunner()
     res = r.invoke(html_scene, [str(small_dataset), "2", "--out", str(tmp_path / "s.html"), "--max-grasps", "10"])

@@ -58,7 +58,7 @@ def part_faces(o, name):
 
 
 def test_every_category_has_families():
-    assert set(CATEGORIES) == set(P._FAMILIES)
+    assert set(CATEGORIES) == set(P.FAMILIES)
     for cat in CATEGORIES:
         fams = P.families(cat)
         assert len(fams) >= 3 and len(set(fams)) == len(fams)
@@ -264,12 +264,12 @@ def test_part_names_checked_against_annotations(monkeypatch):
     parts["renamed_" + next(iter(parts))] = parts.pop(next(iter(parts)))
     fake[cat] = {"parts": parts, "precedence": real[cat]["precedence"]}
     monkeypatch.setattr(P, "procedural_parts", lambda: fake)
-    P._catalog.cache_clear()
+    P.catalog.cache_clear()
     try:
         with pytest.raises(ConfigError):
             P.make_object(cat, 0)
     finally:
-        P._catalog.cache_clear()
+        P.catalog.cache_clear()
 
 
 def test_split_keeps_mesh_closed():
@@ -277,7 +277,7 @@ def test_split_keeps_mesh_closed():
     V, F = box.vertices.copy(), box.faces.copy()
     g = np.arange(len(F))
     for z in (-0.25, 0.0, 0.3):
-        V, F, g = P._split_z(V, F, g, z)
+        V, F, g = P.split_z(V, F, g, z)
     m = trimesh.Trimesh(V, F, process=False)
     assert m.is_watertight and m.is_volume
     assert abs(m.volume - 1.0) < 1e-12

@@ -17,6 +17,7 @@ import pytest
 import trimesh
 
 from sixdtg import render
+from sixdtg.render import renderer
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.format import INSTANCE_TABLE, OBJECT_INSTANCE_BASE
 from sixdtg.render import (
@@ -325,16 +326,16 @@ def test_gl_samples_pixel_centres(gl):
 
 def test_backend_resolution_rules(monkeypatch):
     """auto falls back to ray casting; explicit GL backends explain why they cannot work."""
-    monkeypatch.setattr(render, "_gl_platform_in_process", lambda: "glx")
+    monkeypatch.setattr(renderer, "gl_platform_in_process", lambda: "glx")
     assert available_backend("auto") == "raycast"
     with pytest.raises(ConfigError, match="already initialised PyOpenGL with 'glx'"):
         available_backend("egl")
-    monkeypatch.setattr(render, "_gl_platform_in_process", lambda: None)
-    monkeypatch.setattr(render, "_probe_cache", {"egl": (False, "no libEGL"), "osmesa": (False, "no libOSMesa")})
+    monkeypatch.setattr(renderer, "gl_platform_in_process", lambda: None)
+    monkeypatch.setattr(renderer, "probe_cache", {"egl": (False, "no libEGL"), "osmesa": (False, "no libOSMesa")})
     assert available_backend("auto") == "raycast"
     with pytest.raises(ConfigError, match="render backend 'osmesa' does not work here: no libOSMesa"):
         available_backend("osmesa")
-    monkeypatch.setattr(render, "_probe_cache", {"egl": (False, "no libEGL"), "osmesa": (True, "ok")})
+    monkeypatch.setattr(renderer, "probe_cache", {"egl": (False, "no libEGL"), "osmesa": (True, "ok")})
     assert available_backend("auto") == "osmesa"
 
 

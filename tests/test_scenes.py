@@ -17,7 +17,8 @@ from sixdtg import store
 from sixdtg.cli import main
 from sixdtg.collision import naive_gripper_collides
 from sixdtg.errors import ConfigError, InputError
-from sixdtg.scenes import SceneConfig, TableConfig, build_scenes, iter_shards, load_scene, make_table
+from sixdtg.reader import StoreReader
+from sixdtg.scenes import SceneConfig, TableConfig, build_scenes, load_scene_assets, make_table
 from sixdtg.vocab import vocabulary
 
 VOC = vocabulary()
@@ -32,10 +33,9 @@ def built(proc_library, tmp_path_factory):
 
 
 def _scenes(out):
-    from sixdtg.scenes import _load_assets
-
-    assets, _ = _load_assets(str(store.root_attrs(out)["library"]), str(out))
-    return [load_scene(out, i) for i in range(CFG.n_scenes)], assets
+    assets, _ = load_scene_assets(str(store.root_attrs(out)["library"]), str(out))
+    r = StoreReader(out)
+    return [(r.scene(i), r.grasps(i)) for i in range(CFG.n_scenes)], assets
 
 
 def _world(mesh, T):
@@ -49,7 +49,8 @@ def test_summary_and_root_attrs(built):
     assert s["scenes"] == 12 and s["grasps_kept"] > 0 and s["task_grasps"] > 0
     attrs = store.root_attrs(out)
     assert attrs["format"] == fmt.DATASET_FORMAT and attrs["format_version"] == fmt.DATASET_VERSION
-    assert attrs["config"]["scenes"] == CFG.to_dict() and attrs["seed"] == 3 and attrs["toolkit_version"]
+    assert attrs["config"]["scenes"] == CFG.to_dict() and attrs["config"]["scenes"]["seed"] == 3 and attrs["toolkit_version"]
+    assert "seed" not in attrs, "the seed is stored once, in the config"
     assert attrs["scenes_complete"] is True
     assert sum(s["scenes_per_split"].values()) == 12
 
@@ -143,7 +144,7 @@ def test_same_config_same_scenes_whatever_the_workers(built, proc_library, tmp_p
 
 
 def _assert_same(a, b):
-    sa, sb = dict(iter_shards(a)), dict(iter_shards(b))
+    sa, sb = dict(StoreReader(a).iter_scene_shards()), dict(StoreReader(b).iter_scene_shards())
     assert sa.keys() == sb.keys() and len(sa) == 3
     for name in sa:
         for k in sa[name]:
@@ -192,7 +193,7 @@ def test_novel_scenes_use_held_out_objects_only_there(built):
     arrays, _ = store.read_group(out / fmt.ASSETS_GROUP)
     held = arrays["held_out"]
     assert held.any() and (~held).any()
-    for _, a in iter_shards(out):
+    for _, a in StoreReader(out).iter_scene_shards():
         for k in range(len(a["scene_index"])):
             objs = a["obj_asset"][a["obj_offsets"][k]:a["obj_offsets"][k + 1]]
             if fmt.SPLITS[a["scene_split"][k]] != "test_novel":
@@ -268,13 +269,11 @@ def test_scenes_on_a_table_mesh_with_a_lip_and_a_shelf(proc_library, tmp_path):
     assert t.mesh.bounds[1, 2] == pytest.approx(0.03, abs=1e-6)  # the lip stands 3 cm above the top
     cfg = SceneConfig(n_scenes=3, scenes_per_shard=3, novel_object_fraction=0.5, sigma=0.3, table=tcfg)
     build_scenes(proc_library, tmp_path / "d", cfg)
-    from sixdtg.scenes import _load_assets
-
-    assets, _ = _load_assets(str(proc_library), str(tmp_path / "d"))
+    assets, _ = load_scene_assets(str(proc_library), str(tmp_path / "d"))
     table_man = m3.Manifold(m3.Mesh(np.asarray(t.mesh.vertices, np.float32), np.asarray(t.mesh.faces, np.uint32)))
     assert table_man.volume() > 0.05  # a valid solid, so the intersection test below can fail
     for i in range(3):
-        sc, g = load_scene(tmp_path / "d", i)
+        sc, g = StoreReader(tmp_path / "d").scene(i), StoreReader(tmp_path / "d").grasps(i)
         assert len(sc.objects) >= 2 and len(g["pose"]) > 0
         for ai, T, _si, support, _ci in sc.objects:
             w = _world(assets[ai].mesh, T)

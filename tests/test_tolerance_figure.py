@@ -35,7 +35,7 @@ def test_tolerance_figure(small_dataset, tmp_path):
     # the moved copies are the scorer's verdicts (the figure refuses to draw otherwise)
     g = gt[0]
     for d, a, loose, strict in ((0.029, 29.0, True, False), (0.014, 14.0, True, True), (0.031, 0.0, False, False)):
-        m = F._moved(g, d, a, [1.0, 0, 0], [0, 0, 1.0])
+        m = F.moved_grasp(g, d, a, [1.0, 0, 0], [0, 0, 1.0])
         from sixdtg.benchmark.metrics import matched
 
         hit = matched(m[None], g[None])

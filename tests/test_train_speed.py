@@ -39,13 +39,13 @@ def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_data
     from sixdtg.baselines.ostg import OSTG, OSTGConfig
 
     cfg = OSTGConfig.tiny()
-    plan = T._backbone_plan(cfg)
+    plan = T.backbone_plan(cfg)
     data = TripletDataset(small_dataset, "train", n_points=256, plan=plan)
     batch = collate([data[0], data[len(data) - 1]])
     seed_everything(0)
     model = OSTG(cfg)
-    with_plan = T._ostg_step(model, batch, 0)
-    without = T._ostg_step(model, {k: v for k, v in batch.items() if k != "plan"}, 0)
+    with_plan = T.ostg_step(model, batch, 0)
+    without = T.ostg_step(model, {k: v for k, v in batch.items() if k != "plan"}, 0)
     for k in with_plan:
         assert with_plan[k].item() == pytest.approx(without[k].item(), rel=1e-4, abs=1e-6), k
 
@@ -96,7 +96,7 @@ def test_validator_scores_like_the_benchmark(small_dataset):
     mcfg = m.config.tiny()
     model = m.model(mcfg)
     cfg = _cfg(method="cgn", val_triplets=3)
-    v = T._Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
+    v = T.Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
     data = TripletDataset(small_dataset, n_points=cfg.n_points, seed=cfg.seed, index=idx)
     ctx = ScoringContext(ds)
     rows = []

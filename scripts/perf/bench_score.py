@@ -1,0 +1,114 @@
+"""Benchmark of the one-stage scorer on a maximum-size submission: every triplet of a split with
+``--grasps`` (1000, the cap) predictions each.
+
+Usage:  python scripts/perf/bench_score.py --dataset D [--split test] [--grasps 1000] [--triplets N] [--workers 2]
+
+For each triplet the predictions are ground-truth grasps perturbed by about 2 cm / 20 deg (so matching
+and coverage do real work), at the triplet's real ground-truth set size. It reports the scoring time
+(validation included), the throughput in grasps per second, the time extrapolated to the paper-scale
+test split (6841 triplets x 1000 grasps, linear in the number of grasps), the CPU time of the workers
+against the wall time (both cores busy: utilisation near 1.0), and peak memory, as one JSON line.
+
+Target (issue 12): a maximum-size paper-scale submission scores in <= 60 s on 2 cores, both cores busy
+whatever the triplet count.
+
+Measured on the 2-core development machine while three other developers used it (load average 5-7:
+this process got about 0.7 of the 2 cores, so wall times are those of a loaded machine), procedural
+default library, 200 scenes (configs/small.json scale), 948 test triplets x 1000 grasps = 948000 grasps,
+ground-truth sets of 254 grasps on average (at most 1867). Same file, same session, identical metrics:
+
+* before (scorer 1.0, commit 8bd13f2: dense match matrix, dense float64 box test, one worker below
+  1000 triplets): 48.7 s (19.5k grasps/s; 33.8 s in a quieter minute).
+* after (scorer 2.0, which also computes the strict tolerance: KD-tree match, float32 box test with a
+  float64 recheck near the faces, 2 workers over 4 runs): 18.6-22.8 s (42-51k grasps/s; 20.7 s in the
+  quieter minute). The workers used 11.9 CPU seconds and the parent 0.9: 13.4 us of CPU per grasp.
+  The train split (1693 triplets x 1000) took 32.3 s at the same rate.
+* paper scale (6841 x 1000 = 6.8 M grasps) was not run: no paper-scale dataset was built here. At the
+  measured CPU cost it needs about 92 CPU seconds: about 46 s with both cores free, 130 s on the loaded
+  machine (extrapolated_paper_scale_seconds, from the wall-clock rate).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sixdtg.benchmark import write_predictions
+from sixdtg.benchmark.scorer import ScoringContext, dataset_hash, ground_truth, score
+from sixdtg.dataset import open_dataset
+
+PAPER_TEST_TRIPLETS = 6841
+
+
+def make_submission(ds, split: str, n_triplets: int | None, grasps: int, path: Path, seed: int = 0) -> dict:
+    """Write the benchmark's submission; returns its statistics."""
+    ctx = ScoringContext(ds)
+    all_idx = ds.split_indices(split)
+    idx = all_idx[: n_triplets] if n_triplets is not None else all_idx
+    rng = np.random.default_rng(seed)
+    T, S, n_gt = [], [], []
+    for i in idx:
+        gt, _ = ground_truth(ctx, int(i))
+        n_gt.append(len(gt))
+        base = gt[rng.integers(0, len(gt), grasps)] if len(gt) else np.tile(np.eye(4), (grasps, 1, 1))
+        R = Rotation.from_rotvec(rng.normal(size=(grasps, 3)) * np.deg2rad(20)).as_matrix()
+        P = base.copy()
+        P[:, :3, :3] = R @ base[:, :3, :3]
+        P[:, :3, 3] += rng.normal(scale=0.02, size=(grasps, 3))
+        T.append(P)
+        S.append(rng.random(grasps))
+    rest = all_idx[len(idx):]  # the rest of the split gets no grasps, so the file is a complete submission
+    ids = [ds.ids[i] for i in idx] + [ds.ids[i] for i in rest]
+    T += [np.zeros((0, 4, 4))] * len(rest)
+    S += [np.zeros(0)] * len(rest)
+    write_predictions(path, triplet_ids=ids, transforms=T, scores=S, dataset_hash=dataset_hash(ds), split=split, method="bench")
+    return {"triplets_with_grasps": len(idx), "split_triplets": len(ids), "grasps_per_triplet": grasps,
+            "gt_per_triplet_mean": float(np.mean(n_gt)) if n_gt else 0.0, "gt_per_triplet_max": int(np.max(n_gt)) if n_gt else 0,
+            "file_mib": round(path.stat().st_size / 2**20, 1)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", required=True, type=Path)
+    ap.add_argument("--split", default="test")
+    ap.add_argument("--triplets", type=int, default=None, help="Triplets with grasps [default: all of the split].")
+    ap.add_argument("--grasps", type=int, default=1000)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    ds = open_dataset(args.dataset)
+    path = Path(tempfile.mkdtemp()) / "bench_predictions.h5"
+    stats = make_submission(ds, args.split, args.triplets, args.grasps, path)
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    self0 = resource.getrusage(resource.RUSAGE_SELF)
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = score(path, ds, workers=args.workers)
+    dt = time.perf_counter() - t0
+    self1 = resource.getrusage(resource.RUSAGE_SELF)
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_kids = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
+    cpu_self = (self1.ru_utime + self1.ru_stime) - (self0.ru_utime + self0.ru_stime)
+    n = stats["triplets_with_grasps"] * args.grasps
+    with open("/proc/loadavg") as fh:
+        load = fh.read().split()[:3]
+    print(json.dumps({
+        **stats, "workers": args.workers, "score_seconds": round(dt, 2), "grasps_per_second": round(n / dt),
+        "extrapolated_paper_scale_seconds": round(PAPER_TEST_TRIPLETS * args.grasps / (n / dt), 1),
+        "worker_cpu_seconds": round(cpu_kids, 2), "parent_cpu_seconds": round(cpu_self, 2),
+        "cores_busy": round((cpu_kids + cpu_self) / dt, 2), "load_average": load,
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+        "peak_rss_mib_before_scoring": round(rss0 / 1024),
+        "peak_rss_mib_worker": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024),
+        "success_rate@1": r["metrics"]["success_rate@1"]["mean"], "precision": r["metrics"]["precision"]["mean"],
+    }))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,152 @@
+"""Reproduce the paper's Table 3 methods on a sixdtg dataset and record ``reproduced`` leaderboard entries.
+
+Runs ``sixdtg baseline NAME`` for each method and seed (train on the train split with the documented
+default budget, predict the test split, score), then writes one entry per method into the entries folder
+with the mean and standard deviation over the seeds, the per-task breakdown, the exact command, the
+seeds, the hardware and the training and prediction times.
+
+Usage:
+  python scripts/perf/reproduce.py --dataset out/dataset --dataset-name "procedural small (configs/small.json)" \\
+      --methods random:0,1,2 two-stage:0 cgn:0 ostg:0 [--runs runs/repro] [--entries benchmark/entries] [--brackets]
+
+Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
+grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result
+
+PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
+NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
+         "cgn": "Baseline 2: Contact-GraspNet-style + one-hots", "ostg": "OSTG"}
+
+
+def _cpu() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _budget(train: dict) -> str:
+    c = train["config"]
+    return f"{c['steps']} steps, batch {c['batch_size']}, {c['n_points']} points, Adam {c['lr']:g}" + (", tiny" if c["tiny"] else "")
+
+
+def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False) -> tuple[dict, dict, list[str]]:
+    out = runs / f"{name}-seed{seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    if name == "random":  # a two-stage submission (the paper's two-stage track)
+        cmd = ["sixdtg", "baseline", "random", "--dataset", dataset, "--seed", str(seed), "--out",
+               str(out / "random-test.h5"), "--result", str(out / "result-test.json")]
+    else:
+        cmd = ["sixdtg", "baseline", name, "--dataset", dataset, "--seed", str(seed), "--out-dir", str(out), "--no-progress",
+               *extra]
+    done = out / "wall.json"
+    if reuse and done.exists() and (out / "result-test.json").exists():  # a finished run of this command
+        wall = json.loads(done.read_text())["wall_seconds"]
+    else:
+        t0 = time.perf_counter()
+        exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:]
+        subprocess.run(exe, check=True, stdout=open(out / "log.txt", "w"), stderr=subprocess.STDOUT)
+        wall = time.perf_counter() - t0
+        done.write_text(json.dumps({"wall_seconds": wall}))
+    result = json.loads((out / "result-test.json").read_text())
+    info = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+    info["wall_seconds"] = wall
+    return result, info, cmd
+
+
+def _mean_std(rows: list[dict]) -> dict:
+    """``{name: {"mean", "std"?}}`` over the seeds' ``{name: value}`` rows (std with ddof 1 when 2 or more);
+    names missing or None in some seed are averaged over the others."""
+    out = {}
+    for k in rows[0]:
+        v = np.array([r[k] for r in rows if isinstance(r.get(k), (int, float))], dtype=np.float64)
+        if len(v):
+            out[k] = {"mean": float(v.mean())} | ({"std": float(v.std(ddof=1))} if len(v) > 1 else {})
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--dataset-name", required=True)
+    ap.add_argument("--methods", nargs="+", default=["random:0,1,2", "two-stage:0", "cgn:0", "ostg:0"],
+                    help="NAME:SEED,SEED,...")
+    ap.add_argument("--runs", type=Path, default=Path("runs/repro"))
+    ap.add_argument("--entries", type=Path, default=None)
+    ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
+    ap.add_argument("--note", default="", help="Appended to every entry's note.")
+    ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
+    ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
+    args = ap.parse_args()
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    entries = args.entries or entries_dir()
+    hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
+    summary = []
+    # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
+    from sixdtg.dataset import open_dataset
+
+    runs = args.runs / f"{Path(args.dataset).name}-{open_dataset(args.dataset).benchmark_hash[:12]}"
+    for spec in args.methods:
+        name, seeds = spec.split(":")
+        seeds = [int(s) for s in seeds.split(",")]
+        results, infos, cmds = [], [], []
+        for s in seeds:
+            r, info, cmd = run(name, s, args.dataset, runs, shlex.split(args.extra), args.reuse)
+            results.append(r)
+            infos.append(info)
+            cmds.append(cmd)
+            print(f"{name} seed {s}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()
+                                                   if v.get("mean") is not None), flush=True)
+        command = shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
+        train_s = [i["train"]["seconds"] for i in infos if i.get("train")]
+        pred_s = [i["predict"]["seconds"] for i in infos if i.get("predict")]
+        # the entry of the first seed's result (track, grasps per triplet, ...), then means and stds over seeds
+        e = entry_from_result(results[0], method=NAMES[name], paper=PAPER, code="sixdtg baseline " + name,
+                              command=command, dataset_name=args.dataset_name, kind="reproduced", verification="verified")
+        e["metrics"] = _mean_std([{k: v["mean"] for k, v in r["metrics"].items() if v.get("mean") is not None}
+                                  for r in results])
+        if "breakdowns" in e:
+            e["breakdowns"] = {"task": {t: {m: v["mean"] for m, v in _mean_std(
+                [r["breakdowns"]["task"][t] for r in results]).items()} for t in e["breakdowns"]["task"]}}
+        if "per_class" in e:
+            e["per_class"] = {t: v["mean"] for t, v in _mean_std(
+                [{t: r["per_class"][t]["mean"] for t in e["per_class"]} for r in results]).items()}
+        e.update({"seeds": seeds, "hardware": hw, "train_seconds": train_s, "predict_seconds": pred_s,
+                  "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
+                  "budget": "no training" if name == "random" else _budget(infos[0]["train"]), "note": args.note})
+        metrics = e["metrics"]
+        check_entry(e)
+        slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"  # replaces a rerun
+        path = Path(entries) / slug
+        path.write_text(json.dumps(e, indent=1) + "\n")
+        summary.append((name, metrics))
+        print(f"entry written to {path}", flush=True)
+    if args.brackets:  # the one-stage track's bracketing rows on the same dataset
+        cmd = [str(Path(sys.executable).parent / "sixdtg"), "brackets", "--dataset", args.dataset, "--out-dir",
+               str(runs / "brackets"), "--entries", str(entries), "--dataset-name",
+               args.dataset_name]
+        subprocess.run(cmd, check=True)
+    print(json.dumps({n: {k: round(100 * v["mean"], 2) for k, v in m.items()} for n, m in summary}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""Bracketing rows of the one-stage track, computed by the toolkit on any dataset: what a submission of
+each kind scores, so that every learned result can be read against them.
+
+* ``ground-truth`` (the upper bound): each triplet's ground-truth task grasps (a seeded subset of
+  ``n`` when it has more).
+* ``task-points`` (what location alone earns): ``n`` grasps per triplet whose grasp points are drawn
+  (with replacement) from the target's task-oriented points for the queried task (the asset's surface
+  sample), each with a uniformly random rotation.
+* ``uniform`` (the floor): ``n`` grasps per triplet with uniformly random rotations and grasp points
+  uniform in the axis-aligned box (world frame) of the grasp points of every stable grasp of the scene,
+  the region where grasps of any object of the scene lie.
+
+Rotations are uniform on SO(3) (``scipy.spatial.transform.Rotation.random``). The generator of triplet
+i is ``default_rng([seed, i, stream])`` with one stream per kind, so rows are reproducible and
+independent of the order of the triplets. Scores are uniform random (the order of the top-k is random).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sixdtg import gripper
+from sixdtg.benchmark.predictions import write_predictions
+from sixdtg.benchmark.scorer import ScoringContext, dataset_hash, ground_truth
+from sixdtg.dataset import open_dataset
+from sixdtg.errors import InputError
+from sixdtg import seeds
+
+KINDS = ("ground-truth", "task-points", "uniform")
+METHOD_NAMES = {
+    "ground-truth": "bracket: ground truth (upper bound)",
+    "task-points": "bracket: random orientation at the task points",
+    "uniform": "bracket: uniform random poses (floor)",
+}
+N_GRASPS = 100
+"""Grasps per triplet: the one-stage board flags submissions with more."""
+
+
+def _poses(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(n, 4, 4) grasps with uniformly random rotations whose grasp points are ``points`` (n, 3)."""
+    R = Rotation.random(len(points), random_state=rng).as_matrix() if len(points) else np.zeros((0, 3, 3))
+    T = np.tile(np.eye(4), (len(points), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = points - gripper.GRIPPER_DEPTH * R[:, :, 2]
+    return T
+
+
+def triplet_grasps(ctx: ScoringContext, i: int, kind: str, n: int = N_GRASPS, seed: int = 0) -> np.ndarray:
+    """(<= n, 4, 4) T_cam_gripper: the bracketing grasps of one kind for triplet i."""
+    if kind not in KINDS:
+        raise InputError(f"unknown bracketing row {kind!r}; valid: {', '.join(KINDS)}")
+    rng = np.random.default_rng([seed, i, seeds.BRACKET_STREAMS[kind]])
+    gt, pts = ground_truth(ctx, i)
+    if kind == "ground-truth":
+        return gt[np.sort(rng.choice(len(gt), n, replace=False))] if len(gt) > n else gt
+    if kind == "task-points":
+        return _poses(pts[rng.integers(0, len(pts), n)], rng) if len(pts) else np.zeros((0, 4, 4))
+    t = ctx.ds.table
+    sc = ctx.scene(int(t["scene_index"][i]))
+    gp = gripper.to_grasp_point(sc["grasp_pose"].astype(np.float64))[0] if len(sc["grasp_pose"]) else np.zeros((1, 3))
+    lo, hi = gp.min(0), gp.max(0)
+    T_cw = np.linalg.inv(ctx.camera(int(t["view_index"][i])))
+    return T_cw @ _poses(lo + (hi - lo) * rng.random((n, 3)), rng)
+
+
+def write_bracket(dataset, kind: str, out, *, split: str = "test", n: int = N_GRASPS, seed: int = 0) -> Path:
+    """Write one bracketing row's predictions file (format ``sixdtg-predictions``) for a split."""
+    ds = open_dataset(dataset) if not hasattr(dataset, "table") else dataset
+    ctx = ScoringContext(ds)
+    idx = ds.split_indices(split)
+    T, S = {}, {}
+    for i in idx[np.argsort(ds.table["scene_index"][idx], kind="stable")]:  # each scene shard read once
+        g = triplet_grasps(ctx, int(i), kind, n, seed)
+        T[int(i)] = g
+        S[int(i)] = np.random.default_rng([seed, int(i), seeds.BRACKET_STREAMS[kind], 1]).random(len(g))
+    ids = ds.ids
+    return write_predictions(out, triplet_ids=[ids[i] for i in idx], transforms=[T[int(i)] for i in idx],
+                             scores=[S[int(i)] for i in idx], dataset_hash=dataset_hash(ds), split=split,
+                             method=METHOD_NAMES[kind])
+
+
+def run_brackets(dataset, out_dir, *, split: str = "test", n: int = N_GRASPS, seed: int = 0, kinds=KINDS,
+                 bootstrap: int = 1000) -> list[tuple[str, Path, dict]]:
+    """Write and score every bracketing row: ``[(kind, predictions path, result), ...]``; the files are
+    ``<out_dir>/<kind>-<split>.h5`` and the results ``<kind>-<split>.json`` beside them."""
+    from sixdtg.benchmark.scorer import score, write_result
+
+    ds = open_dataset(dataset)
+    out_dir = Path(out_dir)
+    rows = []
+    for kind in kinds:
+        path = write_bracket(ds, kind, out_dir / f"{kind}-{split}.h5", split=split, n=n, seed=seed)
+        r = score(path, ds, bootstrap=bootstrap)
+        write_result(r, path.with_suffix(".json"))
+        rows.append((kind, path, r))
+    return rows

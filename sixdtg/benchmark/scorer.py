@@ -1,0 +1,312 @@
+"""Scoring a submission against a dataset: ``sixdtg score FILE --dataset D``.
+
+Two tracks (``docs/benchmark.md``): a predictions file (``sixdtg-predictions``, one-stage track) is
+scored here; a two-stage file (``sixdtg-two-stage``, task classification of the given candidates) by
+:mod:`sixdtg.benchmark.two_stage_track`. :func:`score` and :func:`validate` read the file's ``format``
+attribute and pick the track. Results carry :data:`SCORER_VERSION`; metric definitions are in
+:mod:`sixdtg.benchmark.metrics`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from sixdtg import format as fmt
+from sixdtg.assets.library import AssetLibrary
+from sixdtg.benchmark import metrics as M
+from sixdtg.benchmark.predictions import read_predictions
+from sixdtg.dataset import Dataset, open_dataset
+from sixdtg.parallel import run_tasks
+from sixdtg.reader import select_grasps
+from sixdtg.vocab import has_task, vocabulary
+from sixdtg.util import atomic_write, atomic_write_text
+
+SCORER_VERSION = "2.0"
+"""2.0: two tracks; the strict tolerance; a triplet without predictions has no precision (it was 0 in
+the per-triplet CSV); results and submissions key on the dataset's benchmark hash."""
+METRICS = M.ONE_STAGE_METRICS
+HEADLINE = ("success_rate@1", "success_rate@10", "precision")
+"""The one-stage track's headline columns; success_rate@all is shown with the grasps behind it."""
+MANY_GRASPS = 100
+"""A one-stage submission with more grasps than this for some triplet is flagged on the leaderboard:
+success_rate@all rises with the number of grasps sent (random poses: 72% with 100, 92% with 1000)."""
+ONE_STAGE, TWO_STAGE = "one-stage", "two-stage"
+TRACKS = (ONE_STAGE, TWO_STAGE)
+
+
+def dataset_hash(ds: Dataset) -> str:
+    """The identity submissions, results and leaderboard entries key on: the dataset's benchmark hash
+    (independent of the machine and GL driver that rendered it)."""
+    return ds.benchmark_hash
+
+
+class ScoringContext:
+    """What scoring reads, through the dataset's one reader (:class:`sixdtg.reader.StoreReader`): scene
+    objects and grasps (whole-shard reads, cached by the reader), camera poses, and the task points of
+    each asset (the scorer's own cache, read once per asset).
+
+    Public: the baselines, the bracketing rows and the figures read scene grasps and cameras through it."""
+
+    SCENE_NAMES = ("obj_asset", "obj_pose", "grasp_pose", "grasp_object", "grasp_task_mask", "grasp_source")
+
+    def __init__(self, ds: Dataset):
+        self.ds = ds
+        self.reader = ds.reader
+        self.lib = AssetLibrary(ds.attrs["library"])
+        self.asset_ids = self.reader.assets.ids
+        self._points: dict = {}
+        self._raw: dict = {}
+
+    def scene(self, scene: int) -> dict:
+        """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,
+        ``grasp_object``, ``grasp_task_mask``, ``grasp_source``) of one scene, in store order."""
+        rows = self.reader.scene_rows(scene, self.SCENE_NAMES)
+        rows["asset"], rows["pose"] = rows.pop("obj_asset"), rows.pop("obj_pose")
+        return rows
+
+    def camera(self, view: int) -> np.ndarray:
+        return self.ds.camera(view)
+
+    def task_points(self, asset: int, task: int) -> np.ndarray:
+        """(P, 3) task-t points of an asset, object frame (read once per asset): the asset's own surface
+        sample, not the rendered points, so that scoring does not depend on the renderer."""
+        key = (asset, task)
+        if key not in self._points:
+            if asset not in self._raw:
+                self._raw[asset] = _read_task_points(self.lib.path / self.lib.entry(self.asset_ids[asset])["file"])
+            xyz, mask = self._raw[asset]
+            self._points[key] = xyz[has_task(mask, task)]
+        return self._points[key]
+
+
+def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
+    """Only the task-oriented points of an asset file (not its mesh and grasps)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return f["task_points/points"][()].astype(np.float64), f["task_points/mask"][()]
+
+
+def ground_truth_object_frame(ctx: ScoringContext, i: int):
+    """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), T_obj_cam
+    (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the task points
+    are shared by all the views of the object (read once)."""
+    t = ctx.ds.table
+    scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
+    sc = ctx.scene(scene)
+    T_wo = sc["pose"][k]
+    T_ow = np.linalg.inv(T_wo)
+    sel = select_grasps(sc["grasp_object"], sc["grasp_task_mask"], k, task)
+    gt = T_ow @ sc["grasp_pose"][sel].astype(np.float64)
+    asset = int(sc["asset"][k])
+    pts = ctx.task_points(asset, task)
+    return gt, pts, T_ow @ ctx.camera(view)
+
+
+def ground_truth(ctx: ScoringContext, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
+    gt, pts, T_oc = ground_truth_object_frame(ctx, i)
+    T_co = np.linalg.inv(T_oc)
+    return T_co @ gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
+
+
+_SHARED: dict = {}
+"""The predictions being scored, set before the worker pool forks: forked workers read them from the
+inherited memory instead of receiving hundreds of MB through pickling. A spawned worker (no fork on the
+platform) finds it empty and reads the file itself."""
+
+
+def _score_part(task) -> list:
+    """Metrics of a run of triplets (module level: it runs in worker processes). ``rows`` are the
+    triplets' positions in the predictions file, ``index`` their dataset indices."""
+    path, pred_path, index, rows = task
+    pred = _SHARED.get(pred_path)
+    if pred is None:
+        pred = read_predictions(pred_path)
+        _SHARED[pred_path] = pred
+    ctx = ScoringContext(open_dataset(path))
+    out = []
+    for i, j in zip(index, rows):
+        sl = pred.of(int(j))
+        T, S = pred.transforms[sl].astype(np.float64), pred.scores[sl]
+        if len(T):
+            gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
+            r = M.triplet_metrics(T_oc @ T, S, gt, pts)
+        else:  # nothing predicted: the ground truth need not be read
+            r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
+            r["n_gt"] = int(ctx.ds.table["n_gt"][i])
+        r["index"] = int(i)
+        out.append(r)
+    return out
+
+
+def submission_format(path) -> str | None:
+    """The ``format`` root attribute of a submission file (None when it is not readable HDF5, or the file
+    or the attribute does not pass the untrusted-file checks: the reader then reports why)."""
+    from sixdtg.benchmark import untrusted
+
+    v = untrusted.peek_attr(path, "format", fmt.MAX_PREDICTIONS_BYTES)
+    return v if isinstance(v, str) else None
+
+
+def _split_ids(path, ds: Dataset):
+    """The ids of the split a file names (None when it names no valid split: the reader reports it)."""
+    from sixdtg.benchmark import untrusted
+
+    split = untrusted.peek_attr(path, "split", fmt.MAX_PREDICTIONS_BYTES)
+    if not isinstance(split, str) or split not in fmt.SPLITS:
+        return None
+    ids = ds.ids
+    return [ids[i] for i in ds.split_indices(split)]
+
+
+def validate(submission, ds: Dataset):
+    """Read and validate a submission of either track against a dataset (ids of its split, benchmark
+    hash; two-stage: the candidate count of every triplet). Returns the read file. A file that names
+    no valid split still has its ids checked against the whole dataset."""
+    from sixdtg.benchmark import two_stage_track
+
+    if submission_format(submission) == two_stage_track.FORMAT:
+        return two_stage_track.validate(submission, ds)
+    return read_predictions(submission, expected_ids=_split_ids(submission, ds), dataset_hash=dataset_hash(ds),
+                            known_ids=ds.ids)
+
+
+def split_parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.ndarray]:
+    """Contiguous runs of ``order`` of about equal total ``cost``: ``2 * workers`` of them (so that a
+    run that costs more than estimated does not leave a core idle), fewer only when there are fewer
+    triplets with predictions."""
+    busy = int(np.count_nonzero(cost > 1))
+    n_parts = max(1, min(2 * workers if workers > 1 else 1, busy))
+    if n_parts == 1 or len(order) == 0:
+        return [order] if len(order) else []
+    c = np.cumsum(cost)
+    cuts = np.unique(np.clip(np.searchsorted(c, c[-1] * np.arange(1, n_parts) / n_parts, side="right"), 1, len(order) - 1))
+    return [p for p in np.split(order, cuts) if len(p)]
+
+
+def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
+    """Validate and score a submission of either track. Returns the result dict (``docs/benchmark.md``)."""
+    ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
+    from sixdtg.benchmark import two_stage_track
+
+    if submission_format(submission) == two_stage_track.FORMAT:
+        return two_stage_track.score(submission, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap)
+    pred = validate(submission, ds)
+    index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
+    order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
+    # a triplet costs about its predictions times (1 + its ground truth / 256); an empty one almost nothing
+    n_pred = np.diff(pred.offsets)
+    cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
+    parts = split_parts(order, cost, workers)
+    key = str(Path(submission).resolve())
+    tasks = [(str(ds.path), key, index[p], p) for p in parts]
+    rows = []
+    _SHARED[key] = pred
+    try:
+        for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
+            rows.extend(part)
+    finally:
+        _SHARED.pop(key, None)
+    label_rows(rows, ds)
+    result = {
+        "track": ONE_STAGE, "scorer_version": SCORER_VERSION, "format": fmt.PREDICTIONS_FORMAT,
+        "format_version": fmt.PREDICTIONS_VERSION, "dataset_hash": dataset_hash(ds), "submission_sha256": pred.sha256,
+        "method": pred.method, "split": pred.split, "n_triplets": len(rows),
+        "grasps_per_triplet": {"mean": float(n_pred.mean()) if len(n_pred) else 0.0,
+                               "max": int(n_pred.max()) if len(n_pred) else 0},
+        "tolerances": {("loose" if p == "" else p.rstrip("_")): {"distance_m": d, "angle_deg": float(np.rad2deg(a))}
+                       for p, (d, a) in M.TOLERANCES.items()},
+        "metrics": _aggregate(rows, bootstrap), "breakdowns": {},
+    }
+    for k in ("task", "category", "split"):
+        groups = sorted({r[k] for r in rows})
+        result["breakdowns"][k] = {g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[k] == g], 0).items()}
+                                   for g in groups}
+    if per_triplet_csv:
+        write_csv(per_triplet_csv, rows, ["id", "split", "category", "task", "n_pred", "n_gt", *METRICS])
+    return result
+
+
+def label_rows(rows: list, ds: Dataset) -> None:
+    """Replace each row's dataset index by its id, task, category and split; sort by id, so that results
+    (bootstrap intervals included) do not depend on the order of the file."""
+    ids = ds.ids
+    voc = vocabulary()
+    for r in rows:
+        i = r.pop("index")
+        r.update(id=ids[i], task=voc.tasks[int(ds.table["task"][i])], category=voc.categories[int(ds.table["category"][i])],
+                 split=fmt.SPLITS[int(ds.table["split"][i])])
+    rows.sort(key=lambda r: r["id"])
+
+
+def write_csv(path, rows: list, fields: list) -> None:
+    """One row per triplet; an undefined value (None: e.g. the precision of a triplet without
+    predictions) is a blank cell, not 0."""
+    with atomic_write(path, newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in fields})
+
+
+def _aggregate(rows: list, bootstrap: int) -> dict:
+    """Mean of each metric over triplets (over the triplets where it is defined: precision skips those
+    without predictions), with a 95% bootstrap interval over the same resamples for every metric."""
+    out = {}
+    shared = M.resample_index(len(rows), bootstrap) if bootstrap and rows else None
+    for m in METRICS:
+        v = np.array([r[m] for r in rows if r[m] is not None], np.float64)
+        out[m] = {"mean": float(v.mean()) if len(v) else None}  # None: no triplet defines it (precision, no predictions)
+        if bootstrap:
+            same = shared is not None and len(v) == shared.shape[1]
+            lo, hi = M.bootstrap_ci(v, bootstrap, index=shared if same else None)
+            out[m]["ci95"] = [lo, hi]
+    return out
+
+
+def format_table(result: dict) -> str:
+    """A readable terminal table of a result of either track."""
+    if result.get("track") == TWO_STAGE:
+        from sixdtg.benchmark.two_stage_track import format_table as two
+
+        return two(result)
+    g = result.get("grasps_per_triplet", {})
+    lines = [f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), one-stage track, scorer "
+             f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}; grasps per triplet: mean "
+             f"{g.get('mean', 0):.1f}, max {g.get('max', 0)}"
+             + (f" (over {MANY_GRASPS}: success_rate@all is flagged on the leaderboard)" if g.get("max", 0) > MANY_GRASPS else "")]
+    lines.append(f"{'metric':<24} {'value':>7}  95% CI")
+    for m, v in result["metrics"].items():
+        ci = v.get("ci95")
+        if v["mean"] is None:
+            lines.append(f"{m:<24} {'-':>7}  (no triplet with predictions)")
+            continue
+        lines.append(f"{m:<24} {100 * v['mean']:7.2f}  " + (f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]" if ci else ""))
+    lines.append("")
+    keys = ("success_rate@1", "success_rate@10", "precision", "coverage@all")
+    lines.append(f"{'per task':<18} " + " ".join(f"{k:>16}" for k in keys))
+    for t, vals in result["breakdowns"]["task"].items():
+        lines.append(f"{t:<18} " + " ".join(f"{'-':>16}" if vals[k] is None else f"{100 * vals[k]:16.2f}" for k in keys))
+    return "\n".join(lines)
+
+
+def write_result(result: dict, path) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(Path(path), json.dumps(result, indent=1))
+
+
+def expected_input_format() -> str:
+    """Both tracks' submission formats, as printed by ``sixdtg score --print-format``."""
+    from sixdtg.benchmark.predictions import expected_input_format as one
+    from sixdtg.benchmark.two_stage_track import expected_input_format as two
+
+    rule = "=" * 78
+    return "\n".join([rule, "ONE-STAGE TRACK: grasp poses predicted from the cloud", rule, one(), "", rule,
+                      "TWO-STAGE TRACK: a task class for each given candidate (the target's stable grasps)", rule,
+                      two(), "", f"sixdtg score FILE --dataset D reads the file's 'format' attribute and scores its track "
+                      f"(scorer {SCORER_VERSION}; definitions: docs/benchmark.md)."])

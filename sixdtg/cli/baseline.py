@@ -1,0 +1,222 @@
+"""``sixdtg baseline ...``: the paper's baselines (random, two-stage, cgn, ostg): train, predict, score."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import click
+
+from sixdtg.cli.app import main
+from sixdtg.errors import InputError
+from sixdtg.cli.score import print_leaderboard_rows
+
+
+@main.group("baseline")
+def baseline():
+    """Run the paper's baselines on a dataset: predict, score and print the leaderboard row."""
+
+
+@baseline.command("random")
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: random-<split>.h5].")
+@click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: next to the predictions, .json].")
+def baseline_random(dataset, split, seed, out, result):
+    """Random (paper, two-stage track): a task drawn uniformly from all tasks for every candidate.
+
+    The candidates are the target's ground-truth stable grasps; the table prints the expected task
+    precision (mean number of true tasks per candidate / number of tasks) beside the measured one.
+
+    \b
+    Example:
+      sixdtg baseline random --dataset data --seed 0
+    """
+    from sixdtg.baselines.random_baseline import predict
+    from sixdtg.benchmark.scorer import format_table, score, write_result
+
+    path = predict(dataset, out or f"random-{split}.h5", split=split, seed=seed)
+    r = score(path, dataset)
+    click.echo(f"two-stage submission written to {path}")
+    click.echo(format_table(r))
+    result = result or path.with_suffix(".json")
+    write_result(r, result)
+    print_leaderboard_rows(result)
+
+
+_METHOD_HELP = {
+    "ostg": "OSTG (the paper's one-stage model): PointNet++, task-oriented point selection, task-guided grasp head.",
+    "cgn": "Baseline 2, Contact-GraspNet-style one-stage: per-point grasps with task and object one-hots, no selection.",
+    "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator labels the ground-truth stable grasps "
+                 "(two-stage track).",
+}
+
+
+def _train_options(f):
+    for opt in reversed([
+        click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
+        click.option("--steps", type=int, help="Training steps [default: 300, the documented CPU budget]."),
+        click.option("--batch-size", type=int, help="Clouds per step [default: 4 on cpu, 32 on cuda]."),
+        click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
+        click.option("--lr", default=1e-3, show_default=True),
+        click.option("--seed", default=0, show_default=True),
+        click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True),
+        click.option("--tiny", is_flag=True, help="A tiny network (smoke runs and tests)."),
+        click.option("--amp/--no-amp", default=None,
+                     help="Mixed precision (float16 autocast and gradient scaling on cuda) [default: on for cuda only]."),
+        click.option("--workers", type=int, help="Data loader processes [default: 1 on cpu, up to 8 on cuda]."),
+        click.option("--val-every", type=int, default=100, show_default=True,
+                     help="Validate on held-out train scenes every this many steps (0: never); see the history file."),
+        click.option("--progress/--no-progress", default=True, show_default=True),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _predict_options(f):
+    for opt in reversed([
+        click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
+        click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
+        click.option("--threshold", type=float, default=None,
+                     help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the category "
+                          "only when that probability is >= this, else none [default: always]; 'baseline predict two-stage' "
+                          "keeps grasps whose probability for the queried task is >= this."),
+        click.option("--max-candidates", default=512, show_default=True,
+                     help="two-stage: classify at most this many candidates per triplet (a seeded random subset; the "
+                          "others get none)."),
+        click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp=None, workers=None,
+           val_every=100):
+    from sixdtg.baselines.train import TrainConfig, train
+
+    cfg = TrainConfig.for_device(device, method=name, steps=steps or TrainConfig.steps, batch_size=batch_size,
+                                 n_points=n_points, lr=lr, seed=seed, tiny=tiny, amp=amp, workers=workers, val_every=val_every)
+    st = train(dataset, checkpoint, cfg, progress=progress)
+    click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s, "
+               f"batch {cfg.batch_size}, {st['device']}{', ' + st['amp'] if st['amp'] else ''}), "
+               f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}")
+    v = st.get("validation")
+    if v:
+        click.echo(f"validation at step {v['step']}: loss {v['loss']:.3f}, "
+                   + ", ".join(f"{k} {100 * v[k]:.1f}%" for k in v if k not in ("step", "loss") and v[k] is not None)
+                   + f"; history {st['history']} (sixdtg show curve)")
+    return st
+
+
+def _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed, device,
+             progress):
+    from sixdtg.baselines.train import predict
+
+    opts = {"threshold": threshold, "max_candidates": max_candidates} if name == "two-stage" else {}
+    path, ps = predict(dataset, checkpoint, out, split=split, top_k=top_k, device=device, n_points=n_points, seed=seed,
+                       allow_other_dataset=allow_other_dataset, expect=name, progress=progress, **opts)
+    _echo_predicted(ps, path)
+    return path, ps
+
+
+def _echo_predicted(ps: dict, path) -> None:
+    click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
+               f"predictions written to {path}")
+
+
+def _learned_command(name):
+    @baseline.command(name, help=_METHOD_HELP[name] + f"""
+
+    Trains on the train split, predicts the test split, scores and prints the result; writes
+    {name}.pt, predictions-SPLIT.h5, result-SPLIT.json and run.json into --out-dir.
+
+    \b
+    Example:
+      sixdtg baseline {name} --dataset data --seed 0
+    """)
+    @_train_options
+    @_predict_options
+    @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
+    @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
+    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split, top_k, threshold,
+            max_candidates, allow_other_dataset, out_dir, skip_train):
+        import json
+        import platform
+
+        from sixdtg.benchmark.scorer import format_table, score, write_result
+
+        out = Path(out_dir or f"runs/{name}-seed{seed}")
+        ck = out / f"{name}.pt"
+        st = None
+        if not skip_train:
+            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
+        elif not ck.is_file():
+            raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
+        if name == "two-stage":  # the two-stage track: a task label for every candidate
+            from sixdtg.baselines.two_stage import predict_track
+
+            path, ps = predict_track(dataset, ck, out / f"two-stage-{split}.h5", split=split, threshold=threshold,
+                                     max_candidates=max_candidates, device=device, n_points=n_points, seed=seed,
+                                     allow_other_dataset=allow_other_dataset, progress=progress)
+            _echo_predicted(ps, path)
+        else:
+            path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
+                                allow_other_dataset, n_points, seed, device, progress)
+        r = score(path, dataset)
+        write_result(r, out / f"result-{split}.json")
+        run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
+               + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
+        from sixdtg.util import atomic_write_text
+
+        atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
+        click.echo(format_table(r))
+        print_leaderboard_rows(out / f"result-{split}.json")
+
+    return cmd
+
+
+def _cuda_name() -> str:
+    import torch
+
+    return torch.cuda.get_device_name(0)
+
+
+for _name in ("two-stage", "cgn", "ostg"):
+    _learned_command(_name)
+
+
+@baseline.command("train")
+@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@_train_options
+@click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
+def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, checkpoint):
+    """Train a learned baseline on the train split and write a checkpoint (state dict, configs, dataset hash).
+
+    \b
+    Example:
+      sixdtg baseline train cgn --dataset data --steps 300 --checkpoint runs/cgn.pt
+    """
+    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
+
+
+@baseline.command("predict")
+@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--checkpoint", required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Predictions file to write.")
+@_predict_options
+@click.option("--n-points", default=2048, show_default=True)
+@click.option("--seed", default=0, show_default=True)
+@click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--progress/--no-progress", default=True, show_default=True)
+def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points,
+                     seed, device, progress):
+    """Write a benchmark predictions file for a split with a trained checkpoint (score it with 'sixdtg score').
+
+    \b
+    Example:
+      sixdtg baseline predict cgn --dataset data --checkpoint runs/cgn.pt --out cgn-test.h5
+    """
+    _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed,
+             device, progress)
