@@ -12,4 +12,13 @@ def open_dataset(path):
     return _open(path)
 
 
-__all__ = ["__version__", "SixdtgError", "open_dataset"]
+def __getattr__(name):
+    """``sixdtg.Evaluator`` (the in-memory one-stage evaluator), imported on first use."""
+    if name == "Evaluator":
+        from sixdtg.benchmark.evaluator import Evaluator
+
+        return Evaluator
+    raise AttributeError(f"module 'sixdtg' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "Evaluator", "SixdtgError", "open_dataset"]

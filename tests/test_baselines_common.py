@@ -6,7 +6,8 @@ import pytest
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
 from sixdtg import gripper  # noqa: E402
-from sixdtg.baselines.common import TripletDataset, collate, grasp_loss, grasps_from_heads, gram_schmidt  # noqa: E402
+from sixdtg.baselines.common import grasp_loss, grasps_from_heads, gram_schmidt  # noqa: E402
+from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
 def test_gram_schmidt_gives_orthonormal_rotations():

@@ -5,7 +5,8 @@ import pytest
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
 from sixdtg.baselines.cgn import CGN, CGNConfig, losses, predict_one  # noqa: E402
-from sixdtg.baselines.common import TripletDataset, collate, seed_everything  # noqa: E402
+from sixdtg.baselines.common import seed_everything  # noqa: E402
+from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
 @pytest.fixture(scope="module")

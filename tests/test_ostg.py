@@ -4,7 +4,8 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
-from sixdtg.baselines.common import TripletDataset, collate, seed_everything  # noqa: E402
+from sixdtg.baselines.common import seed_everything  # noqa: E402
+from sixdtg.torch import TripletDataset, collate  # noqa: E402
 from sixdtg.baselines.ostg import OSTG, OSTGConfig, losses  # noqa: E402
 
 

@@ -129,7 +129,7 @@ def test_numpy_ball_query_equals_the_naive_loop():
 
 
 def test_backbone_with_a_precomputed_plan_equals_computing_it():
-    from sixdtg.baselines.common import collate
+    from sixdtg.torch import collate
 
     torch.manual_seed(0)
     net = PointNet2(levels=[(64, 0.2, 16, [16, 32]), (16, 0.4, 16, [32, 64])], fp=[[64], [32]])

@@ -35,7 +35,8 @@ def test_training_is_the_same_for_any_number_of_workers_and_deterministic(small_
 
 def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_dataset):
     """One OSTG step on a batch with the loader's plan gives the losses of the model computing it."""
-    from sixdtg.baselines.common import TripletDataset, collate, seed_everything
+    from sixdtg.baselines.common import seed_everything
+    from sixdtg.torch import TripletDataset, collate
     from sixdtg.baselines.ostg import OSTG, OSTGConfig
 
     cfg = OSTGConfig.tiny()
@@ -84,7 +85,8 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
 
 def test_validator_scores_like_the_benchmark(small_dataset):
     """The validation metrics of a triplet are the benchmark's one-stage metrics of its predictions."""
-    from sixdtg.baselines.common import TripletDataset, collate, seed_everything
+    from sixdtg.baselines.common import seed_everything
+    from sixdtg.torch import TripletDataset, collate
     from sixdtg.benchmark import metrics as M
     from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
     from sixdtg.dataset import open_dataset

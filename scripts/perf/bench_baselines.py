@@ -19,7 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sixdtg.baselines.common import TripletDataset, collate, torch
+from sixdtg.baselines.common import torch
+from sixdtg.torch import TripletDataset, collate
 from sixdtg.baselines.train import TrainConfig, to_device, load, method, train
 
 

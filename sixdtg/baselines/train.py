@@ -22,7 +22,8 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.baselines import cgn, ostg, two_stage
-from sixdtg.baselines.common import TripletDataset, collate, seed_everything, torch, validation_split
+from sixdtg.baselines.common import seed_everything, torch, validation_split
+from sixdtg.torch import TripletDataset, collate
 from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError

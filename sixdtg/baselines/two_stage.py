@@ -214,7 +214,7 @@ def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: f
     one object in one view share one classification. Returns (path, statistics)."""
     import time
 
-    from sixdtg.baselines.common import TripletDataset
+    from sixdtg.torch import TripletDataset
     from sixdtg.baselines.train import resolve_device, to_device, load
     from sixdtg.benchmark.two_stage_track import write_two_stage
     from sixdtg.errors import InputError

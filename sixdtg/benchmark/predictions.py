@@ -292,6 +292,21 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
     if len([n for n in names[:4] if n in data]) < 4 and not problems:
         problems.append(Problem("E020", "required datasets are missing"))
     ids = check_ids(data, attrs, problems, expected_ids, known_ids)
+    check_values(data, ids, M, problems)
+    if problems:
+        raise ValidationError(path, problems)
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return Predictions(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids, data["offsets"].astype(np.int64),
+                       data["transforms"], data["scores"].astype(np.float64),
+                       data["widths"].astype(np.float64) if "widths" in data else None, h.hexdigest())
+
+
+def check_values(data: dict, ids, M, problems: list) -> None:
+    """E030 / E031 / E040 / E050: the values of the arrays (a file's, or an in-memory submission's:
+    :class:`sixdtg.benchmark.evaluator.Evaluator` applies the same rules)."""
     for name in ("transforms", "scores", "widths"):
         if name in data:
             a = data[name]
@@ -320,15 +335,6 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
             if len(over):
                 ex = [f"{ids[i] if ids else i}: {int(n[i])}" for i in over[:5]]
                 problems.append(Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over)))
-    if problems:
-        raise ValidationError(path, problems)
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return Predictions(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids, data["offsets"].astype(np.int64),
-                       data["transforms"], data["scores"].astype(np.float64),
-                       data["widths"].astype(np.float64) if "widths" in data else None, h.hexdigest())
 
 
 def expected_input_format() -> str:

@@ -19,6 +19,7 @@ from sixdtg import format as fmt
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import read_predictions
+from sixdtg.errors import InputError
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.parallel import run_tasks
 from sixdtg.reader import select_grasps
@@ -126,22 +127,34 @@ def _score_part(task) -> list:
     path, pred_path, index, rows = task
     pred = _SHARED.get(pred_path)
     if pred is None:
+        if pred_path.startswith(IN_MEMORY):
+            raise InputError("in-memory predictions can only be scored in this process or forked workers")
         pred = read_predictions(pred_path)
         _SHARED[pred_path] = pred
     ctx = ScoringContext(open_dataset(path))
     out = []
     for i, j in zip(index, rows):
         sl = pred.of(int(j))
-        T, S = pred.transforms[sl].astype(np.float64), pred.scores[sl]
-        if len(T):
-            gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
-            r = M.triplet_metrics(T_oc @ T, S, gt, pts)
-        else:  # nothing predicted: the ground truth need not be read
-            r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
-            r["n_gt"] = int(ctx.ds.table["n_gt"][i])
-        r["index"] = int(i)
-        out.append(r)
+        out.append(score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl]))
     return out
+
+
+IN_MEMORY = "<in-memory>"
+"""The ``path`` of predictions that come from memory (:class:`sixdtg.benchmark.evaluator.Evaluator`)."""
+
+
+def score_triplet(ctx: ScoringContext, i: int, transforms, scores) -> dict:
+    """Every one-stage metric of triplet ``i`` for its predictions (n, 4, 4) T_cam_gripper and (n,) scores:
+    one row of the per-triplet table (with ``index``)."""
+    T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
+    if len(T):
+        gt, pts, T_oc = ground_truth_object_frame(ctx, i)
+        r = M.triplet_metrics(T_oc @ T, S, gt, pts)
+    else:  # nothing predicted: the ground truth need not be read
+        r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
+        r["n_gt"] = int(ctx.ds.table["n_gt"][i])
+    r["index"] = int(i)
+    return r
 
 
 def submission_format(path) -> str | None:
@@ -197,13 +210,19 @@ def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, w
     if submission_format(submission) == two_stage_track.FORMAT:
         return two_stage_track.score(submission, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap)
     pred = validate(submission, ds)
+    return score_predictions(pred, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap, workers=workers)
+
+
+def score_predictions(pred, ds: Dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
+    """Score validated one-stage predictions (:class:`sixdtg.benchmark.predictions.Predictions`, read from a
+    file or built in memory) against a dataset: the result dict of :func:`score`."""
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
     order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
     # a triplet costs about its predictions times (1 + its ground truth / 256); an empty one almost nothing
     n_pred = np.diff(pred.offsets)
     cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
     parts = split_parts(order, cost, workers)
-    key = str(Path(submission).resolve())
+    key = pred.path if pred.path.startswith(IN_MEMORY) else str(Path(pred.path).resolve())
     tasks = [(str(ds.path), key, index[p], p) for p in parts]
     rows = []
     _SHARED[key] = pred

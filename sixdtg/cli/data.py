@@ -80,11 +80,14 @@ def info_cmd(dataset, reference_file, write_reference):
       sixdtg info data
       sixdtg info data --reference configs/small.json
     """
-    from sixdtg import identity, store
+    from sixdtg import identity
+    from sixdtg.reader import StoreReader
     from sixdtg.scenes import summarize_scenes
 
-    attrs = store.root_attrs(dataset)
-    click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), seed {attrs.get('config', {}).get('scenes', {}).get('seed')}")
+    reader = StoreReader(dataset)
+    attrs = reader.attrs
+    click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), "
+               f"seed {reader.scene_config.get('seed') if 'config' in attrs else None}")
     _print_scene_summary(summarize_scenes(dataset))
     if attrs.get("render_complete"):
         from sixdtg.dataset import dataset_summary, grasps_per_category_task
