@@ -392,7 +392,10 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     r = CliRunner().invoke(main, ["leaderboard", "--entries", str(entries), "--result", str(tmp_path / "res.json")])
     assert r.exit_code == 0, r.output
     group = r.output.split(ds.benchmark_hash)[1]
-    assert "GT oracle" in group and "local run, not an entry" in group and len(list(entries.glob("*.json"))) == 1
+    assert "GT oracle" in group and f"local run ({tmp_path / 'res.json'}), not an entry" in group
+    assert len(list(entries.glob("*.json"))) == 1
+    local = next(line for line in group.splitlines() if "local run (" in line)
+    assert local.rstrip().endswith("| - |"), "a local result has no command to show (not 'result res.json')"
     bad = dict(e, verification="trust me")
     with pytest.raises(InputError, match="verification"):
         check_entry(bad)

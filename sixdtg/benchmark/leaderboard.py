@@ -235,8 +235,8 @@ def local_rows(result_paths) -> list[dict]:
             raise InputError(f"{p}: cannot read a score result ({exc})") from exc
         kind = "bracket" if str(r.get("method", "")).startswith("bracket:") else "submitted"
         e = entry_from_result(r, method=str(r.get("method") or Path(p).parent.name), paper="local run", code="local",
-                              command=f"result {Path(p).name}", dataset_name="this dataset", kind=kind)
-        e["_local"] = True
+                              command="-", dataset_name="this dataset", kind=kind)
+        e["_local"] = str(p)
         rows.append(e)
     return rows
 
@@ -311,12 +311,13 @@ def render_markdown(entries: list[dict], header: bool = True) -> str:
             lines.append("|" + "---|" * (len(cols) + 3))
             for e in sorted(es, key=rank_key):
                 cells = [_cell(e, k) for k, _ in cols]
-                kind = "local run, not an entry" if e.get("_local") else f"{e['kind']}, {e['verification']}"
+                kind = f"local run ({e['_local']}), not an entry" if e.get("_local") else f"{e['kind']}, {e['verification']}"
                 if e.get("legacy"):
                     kind += " (legacy scorer 1.0 protocol)"
                 who = f"[{e['method']}]({e['code']})" if str(e["code"]).startswith("http") else e["method"]
                 if e["kind"] == "bracket":
                     who = f"*{who}*"
-                lines.append(f"| {who} | " + " | ".join(cells) + f" | {kind} | `{e['command']}` |")
+                command = "-" if e.get("_local") else f"`{e['command']}`"  # a local result has no command
+                lines.append(f"| {who} | " + " | ".join(cells) + f" | {kind} | {command} |")
             lines.append("")
     return "\n".join(lines)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -74,19 +75,24 @@ def _train_options(f):
     return f
 
 
-def _predict_options(f):
-    for opt in reversed([
+def _predict_options(f, two_stage: bool = True):
+    """The prediction options; ``two_stage=False`` leaves out the two-stage-only ones (cgn, ostg)."""
+    opts = [
         click.option("--split", type=click.Choice(["test", "test_novel"]), default="test", show_default=True),
         click.option("--top-k", default=100, show_default=True, help="Grasps kept per triplet."),
-        click.option("--threshold", type=float, default=None,
-                     help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the category "
-                          "only when that probability is >= this, else none [default: always]; 'baseline predict two-stage' "
-                          "keeps grasps whose probability for the queried task is >= this."),
-        click.option("--max-candidates", default=512, show_default=True,
-                     help="two-stage: classify at most this many candidates per triplet (a seeded random subset; the "
-                          "others get none)."),
-        click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."),
-    ]):
+    ]
+    if two_stage:
+        opts += [
+            click.option("--threshold", type=float, default=None,
+                         help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the "
+                              "category only when that probability is >= this, else none [default: always]; 'baseline "
+                              "predict two-stage' keeps grasps whose probability for the queried task is >= this."),
+            click.option("--max-candidates", default=512, show_default=True,
+                         help="two-stage: classify at most this many candidates per triplet (a seeded random subset; "
+                              "the others get none)."),
+        ]
+    opts.append(click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."))
+    for opt in reversed(opts):
         f = opt(f)
     return f
 
@@ -136,11 +142,11 @@ def _learned_command(name):
       sixdtg baseline {name} --dataset data --seed 0
     """)
     @_train_options
-    @_predict_options
+    @functools.partial(_predict_options, two_stage=name == "two-stage")
     @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
     @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split, top_k, threshold,
-            max_candidates, allow_other_dataset, out_dir, skip_train):
+    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split, top_k,
+            allow_other_dataset, out_dir, skip_train, threshold=None, max_candidates=512):
         import json
         import platform
 

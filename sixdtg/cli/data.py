@@ -51,9 +51,30 @@ def build_scenes_cmd(library, out, config_file, n_scenes, seed, scenes_per_shard
         if v is not None:
             d[k] = v
     cfg = SceneConfig.from_dict(d)
+    plan_notice(cfg.n_scenes, "scenes", SECONDS_PER_SCENE, workers,
+                default_note="" if "n_scenes" in d else " (the paper scale: the default; --n-scenes for fewer)")
     s = build_scenes(library, out, cfg, workers=workers, dask_scheduler=dask_scheduler, progress=progress)
     click.echo(f"scenes written to {out}")
     _print_scene_summary(s)
+
+
+SECONDS_PER_SCENE = 0.15
+"""Measured cost of one procedural scene on one worker (a paper-scale build on the 2-core development
+machine): only for the time estimate printed before a build."""
+SECONDS_PER_VIEW = 0.07
+"""Measured cost of one rendered view on one worker (EGL, same machine): for the estimate only."""
+
+
+def plan_notice(n: int, what: str, seconds_each: float, workers: int, default_note: str = "") -> None:
+    """Say on stderr what a long stage is about to do and about how long it takes, before it starts.
+    A resumed build skips what is done, so it takes less."""
+    from sixdtg.parallel import available_cores
+
+    w = max(1, min(int(workers), available_cores()))
+    est = n * seconds_each / w
+    when = f"{est / 60:.0f} min" if est >= 90 else f"{est:.0f} s"
+    click.echo(f"building {n} {what}{default_note} with {w} worker{'s' * (w > 1)}: about {when} "
+               f"on a machine like the development one", err=True)
 
 
 def _print_scene_summary(s: dict, echo=click.echo):
@@ -146,7 +167,8 @@ def _render_cfg(config_file):
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
               help="JSON file of RenderConfig fields (or a full build config with a 'render' section).")
 @click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
-@click.option("--workers", default=1, show_default=True)
+@click.option("--workers", default=1, show_default=True,
+              help="Local worker processes (one per core at most; more are capped with a notice).")
 @click.option("--dask-scheduler", help="Address of an existing Dask scheduler (needs sixdtg[dask]).")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress):
@@ -158,10 +180,13 @@ def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress)
     Example:
       sixdtg render data --workers 2
     """
+    from sixdtg.reader import StoreReader
     from sixdtg.render.views import build_render
 
-    s = build_render(dataset, _render_cfg(config_file), backend=backend, workers=workers,
-                     dask_scheduler=dask_scheduler, progress=progress)
+    cfg = _render_cfg(config_file)
+    reader = StoreReader(dataset).require("scenes")
+    plan_notice(reader.n_scenes * cfg.views_per_scene, "views", SECONDS_PER_VIEW, workers)
+    s = build_render(dataset, cfg, backend=backend, workers=workers, dask_scheduler=dask_scheduler, progress=progress)
     click.echo(f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
                f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})")
     click.echo(f"benchmark hash: {s['benchmark_hash']}")
@@ -172,7 +197,8 @@ def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress)
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
               help="JSON with optional sections 'assets', 'scenes' and 'render' (see docs/dataset.md).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset folder.")
-@click.option("--workers", default=1, show_default=True)
+@click.option("--workers", default=1, show_default=True,
+              help="Local worker processes (one per core at most; more are capped with a notice).")
 @click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def build_cmd(config_file, out, workers, backend, progress):

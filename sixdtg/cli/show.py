@@ -16,8 +16,8 @@ _BACKENDS = click.Choice(["auto", "egl", "osmesa"])
 
 
 def _out(f):
-    return click.option("--out", required=True, type=click.Path(dir_okay=False),
-                        help="Output PNG file (folders are created).")(f)
+    return click.option("--out", type=click.Path(dir_okay=False),
+                        help="Output PNG file (folders are created) [default: named after the figure, in this folder].")(f)
 
 
 def _size(f):
@@ -43,10 +43,15 @@ def show():
 @_size
 @_backend
 def show_scene(dataset, scene, out, size, backend):
-    """Scene SCENE of DATASET: objects by category, lift cubes, table and camera frusta."""
+    """Scene SCENE of DATASET: objects by category, lift cubes, table and camera frusta.
+
+    \b
+    Example:
+      sixdtg show scene data 0                     # writes scene-000000.png
+    """
     from sixdtg.viz.figures import scene_figure
 
-    click.echo(scene_figure(dataset, scene, out, size=size, backend=backend))
+    click.echo(scene_figure(dataset, scene, out or f"scene-{scene:06d}.png", size=size, backend=backend))
 
 
 @show.command("cloud")
@@ -58,10 +63,17 @@ def show_scene(dataset, scene, out, size, backend):
 @_size
 @_backend
 def show_cloud(dataset, view_or_triplet_id, color_by, task, out, size, backend):
-    """The point cloud of a view (an index) or of a triplet (an id such as s000012-v1-o3-cut)."""
+    """The point cloud of a view (an index) or of a triplet (an id such as s000012-v1-o3-cut).
+
+    \b
+    Examples:
+      sixdtg show cloud data 0                                  # view 0, by instance: cloud-0.png
+      sixdtg show cloud data s000012-v1-o3-cut --color-by task   # the triplet's task points
+    """
     from sixdtg.viz.figures import cloud_figure
 
-    click.echo(cloud_figure(dataset, view_or_triplet_id, out, color_by, task=task, size=size, backend=backend))
+    click.echo(cloud_figure(dataset, view_or_triplet_id, out or f"cloud-{view_or_triplet_id}.png", color_by, task=task,
+                            size=size, backend=backend))
 
 
 @show.command("grasps")
@@ -75,11 +87,16 @@ def show_cloud(dataset, view_or_triplet_id, color_by, task, out, size, backend):
 @_size
 @_backend
 def show_grasps(dataset, scene, object, tasks, max_markers, seed, out, size, backend):
-    """The scene-level task grasps of object OBJECT (0-based) of scene SCENE, coloured by task."""
+    """The scene-level task grasps of object OBJECT (0-based) of scene SCENE, coloured by task.
+
+    \b
+    Example:
+      sixdtg show grasps data 0 2 --task cut       # writes grasps-000000-o2.png
+    """
     from sixdtg.viz.figures import grasps_figure
 
-    click.echo(grasps_figure(dataset, scene, object, out, tasks=list(tasks) or None, max_markers=max_markers,
-                             seed=seed, size=size, backend=backend))
+    click.echo(grasps_figure(dataset, scene, object, out or f"grasps-{scene:06d}-o{object}.png", tasks=list(tasks) or None,
+                             max_markers=max_markers, seed=seed, size=size, backend=backend))
 
 
 @show.command("prediction")
@@ -91,11 +108,16 @@ def show_grasps(dataset, scene, object, tasks, max_markers, seed, out, size, bac
 @_size
 @_backend
 def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, backend):
-    """One triplet of a predictions file: matched (green), unmatched (red), ground truth (grey)."""
+    """One triplet of a predictions file: matched (green), unmatched (red), ground truth (grey).
+
+    \b
+    Example:
+      sixdtg show prediction data runs/ostg-seed0/predictions-test.h5 s000012-v1-o3-cut
+    """
     from sixdtg.viz.figures import prediction_figure
 
-    click.echo(prediction_figure(dataset, predictions, triplet_id, out, max_markers=max_markers, size=size,
-                                 backend=backend))
+    click.echo(prediction_figure(dataset, predictions, triplet_id, out or f"prediction-{triplet_id}.png",
+                                 max_markers=max_markers, size=size, backend=backend))
 
 
 @show.command("chart")
@@ -105,10 +127,18 @@ def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, ba
 @_out
 @_size
 def show_chart(result_json, metrics, out, size):
-    """Per-task bar chart of a score result (sixdtg score ... --out result.json)."""
+    """Per-task bar chart of a score result (sixdtg score ... --out result.json).
+
+    \b
+    Example:
+      sixdtg show chart runs/ostg-seed0/result-test.json   # writes result-test.chart.png beside it
+    """
+    from pathlib import Path
+
     from sixdtg.viz.figures import task_bar_chart
 
-    click.echo(task_bar_chart(result_json, out, metrics=list(metrics) or None, size=size))
+    default = Path(result_json).with_name(Path(result_json).stem + ".chart.png")
+    click.echo(task_bar_chart(result_json, out or default, metrics=list(metrics) or None, size=size))
 
 
 @show.command("curve")

@@ -506,6 +506,12 @@ def cloud_figure(dataset, view_or_triplet, out, color_by: str = "instance", *, t
     view, trip = _resolve_view(ds, view_or_triplet)
     if task is not None:
         voc.task_id(task)
+        if color_by != "task":
+            raise InputError(f"task {task!r} colours points only with color_by='task' (--color-by task); "
+                             f"color_by={color_by!r} would ignore it")
+        if trip is not None and task not in voc.tasks_of(trip.category):
+            raise InputError(f"triplet {trip.id} is a {trip.category}, whose tasks are "
+                             f"{', '.join(voc.tasks_of(trip.category))}; task {task!r} would colour nothing")
     if trip is not None and task is None:
         task = trip.task
     v = ds.view(view)

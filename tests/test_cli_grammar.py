@@ -1,0 +1,85 @@
+"""One CLI grammar (issue 16, part 2): options only where they mean something, defaults for outputs,
+a plan printed before long work, and no silent no-op."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from sixdtg.cli import main
+from sixdtg.dataset import open_dataset
+from sixdtg.vocab import vocabulary
+
+
+def _help(*args) -> str:
+    r = CliRunner().invoke(main, [*args, "--help"])
+    assert r.exit_code == 0, r.output
+    return r.output
+
+
+def test_two_stage_options_only_on_the_two_stage_command():
+    for name in ("cgn", "ostg"):
+        h = _help("baseline", name)
+        assert "--threshold" not in h and "--max-candidates" not in h, name
+    h = _help("baseline", "two-stage")
+    assert "--threshold" in h and "--max-candidates" in h
+
+
+@pytest.mark.parametrize("cmd", [("render",), ("build",), ("build-scenes",), ("assets", "build")])
+def test_every_workers_option_says_what_it_does(cmd):
+    h = _help(*cmd)
+    line = h[h.index("--workers"):].split("\n--")[0]
+    assert "worker" in line.lower() and len(line.split()) > 3, line
+
+
+@pytest.mark.parametrize("cmd", ["scene", "cloud", "grasps", "prediction", "chart", "curve"])
+def test_every_png_show_command_has_an_example_and_a_default_out(cmd):
+    h = _help("show", cmd)
+    assert "Example" in h, cmd
+    assert "[required]" not in h.split("--out")[1].split("--")[0], f"show {cmd} --out should have a default"
+
+
+def _triplet_of_other_category(ds):
+    voc = vocabulary()
+    for i, tid in enumerate(ds.ids):
+        cat = voc.categories[int(ds.table["category"][i])]
+        other = [t for t in voc.tasks if t not in voc.tasks_of(cat)]
+        if other:
+            return tid, cat, other[0]
+    pytest.skip("every category of this dataset has every task")
+
+
+def test_show_cloud_task_without_color_by_task_is_an_error(small_dataset, tmp_path):
+    ds = open_dataset(small_dataset)
+    r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), ds.ids[0], "--task", "cut",
+                                  "--out", str(tmp_path / "c.png"), "--backend", "egl"])
+    assert r.exit_code == 2 and "--color-by task" in r.output and not (tmp_path / "c.png").exists(), r.output
+
+
+def test_show_cloud_task_the_target_cannot_have_is_an_error(small_dataset, tmp_path):
+    ds = open_dataset(small_dataset)
+    tid, cat, task = _triplet_of_other_category(ds)
+    r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), tid, "--color-by", "task", "--task", task,
+                                  "--out", str(tmp_path / "c.png"), "--backend", "egl"])
+    assert r.exit_code == 2 and cat in r.output and f"task {task!r} would colour nothing" in r.output, r.output
+
+
+def test_show_scene_writes_a_default_png_name(small_dataset, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(main, ["show", "scene", str(small_dataset), "0", "--size", "320x240", "--backend", "egl"])
+    if r.exit_code != 0 and "GL render backend" in r.output:
+        pytest.skip("no GL backend here")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "scene-000000.png").is_file()
+
+
+def test_build_scenes_says_what_it_will_do_and_how_long(tmp_path, proc_library):
+    cfg = tmp_path / "s.json"
+    cfg.write_text(json.dumps({"n_scenes": 2, "scenes_per_shard": 1, "novel_scene_fraction": 0.0}))
+    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
+                                  "--config", str(cfg), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    first = r.output.splitlines()[0]
+    assert first.startswith("building 2 scenes with 1 worker: about") and "paper scale" not in first, first
