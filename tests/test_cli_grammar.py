@@ -83,3 +83,26 @@ def test_build_scenes_says_what_it_will_do_and_how_long(tmp_path, proc_library):
     assert r.exit_code == 0, r.output
     first = r.output.splitlines()[0]
     assert first.startswith("building 2 scenes with 1 worker: about") and "paper scale" not in first, first
+
+
+def test_the_other_dataset_spelling_is_accepted_with_a_hint(small_dataset):
+    r = CliRunner().invoke(main, ["info", "--dataset", str(small_dataset)])
+    assert r.exit_code == 0 and "benchmark hash:" in r.output, r.output
+    assert "takes the dataset first" in r.output
+    r = CliRunner().invoke(main, ["score", "--print-format"])
+    assert r.exit_code == 0
+
+
+def test_dataset_grammar_rewrites_only_what_it_should(small_dataset, tmp_path):
+    from sixdtg.cli.group import dataset_grammar
+
+    d = str(small_dataset)
+    assert dataset_grammar(["info", "--dataset", d]) == (["info", d], dataset_grammar(["info", "--dataset", d])[1])
+    args, hint = dataset_grammar(["validate", "p.h5", d])
+    assert args == ["validate", "p.h5", "--dataset", d] and "--dataset" in hint
+    args, hint = dataset_grammar(["baseline", "random", "--split", "test", d])
+    assert args == ["baseline", "random", "--split", "test", "--dataset", d] and hint
+    # already in the command's own spelling, or not a dataset folder: untouched
+    for a in (["info", d], ["validate", "p.h5", "--dataset", d], ["baseline", "ostg", "--out-dir", str(tmp_path)],
+              ["show", "chart", "r.json"], ["render", d, "--workers", "2"]):
+        assert dataset_grammar(a) == (a, None), a
