@@ -106,3 +106,12 @@ def test_dataset_grammar_rewrites_only_what_it_should(small_dataset, tmp_path):
     for a in (["info", d], ["validate", "p.h5", "--dataset", d], ["baseline", "ostg", "--out-dir", str(tmp_path)],
               ["show", "chart", "r.json"], ["render", d, "--workers", "2"]):
         assert dataset_grammar(a) == (a, None), a
+
+
+def test_baseline_random_writes_into_its_run_folder_like_the_others(small_dataset, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(main, ["baseline", "random", "--dataset", str(small_dataset), "--seed", "3"])
+    assert r.exit_code == 0, r.output
+    run = tmp_path / "runs" / "random-seed3"
+    assert (run / "random-test.h5").is_file() and (run / "result-test.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"], "nothing is written into the current folder"

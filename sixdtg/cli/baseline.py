@@ -22,26 +22,30 @@ def baseline():
 @click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
 @click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
 @click.option("--seed", default=0, show_default=True)
-@click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: random-<split>.h5].")
-@click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: next to the predictions, .json].")
-def baseline_random(dataset, split, seed, out, result):
+@click.option("--out-dir", type=click.Path(file_okay=False),
+              help="Run folder, as for the learned baselines [default: runs/random-seed<SEED>].")
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: OUT_DIR/random-<split>.h5].")
+@click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: OUT_DIR/result-<split>.json].")
+def baseline_random(dataset, split, seed, out_dir, out, result):
     """Random (paper, two-stage track): a task drawn uniformly from all tasks for every candidate.
 
     The candidates are the target's ground-truth stable grasps; the table prints the expected task
     precision (mean number of true tasks per candidate / number of tasks) beside the measured one.
+    Writes random-SPLIT.h5 and result-SPLIT.json into --out-dir, like the learned baselines.
 
     \b
     Example:
-      sixdtg baseline random --dataset data --seed 0
+      sixdtg baseline random --dataset data --seed 0      # runs/random-seed0/
     """
     from sixdtg.baselines.random_baseline import predict
     from sixdtg.benchmark.scorer import format_table, score, write_result
 
-    path = predict(dataset, out or f"random-{split}.h5", split=split, seed=seed)
+    run = Path(out_dir or f"runs/random-seed{seed}")
+    path = predict(dataset, out or run / f"random-{split}.h5", split=split, seed=seed)
     r = score(path, dataset)
     click.echo(f"two-stage submission written to {path}")
     click.echo(format_table(r))
-    result = result or path.with_suffix(".json")
+    result = result or (run / f"result-{split}.json" if out is None else Path(path).with_suffix(".json"))
     write_result(r, result)
     print_leaderboard_rows(result)
 
