@@ -115,3 +115,8 @@ def test_baseline_random_writes_into_its_run_folder_like_the_others(small_datase
     run = tmp_path / "runs" / "random-seed3"
     assert (run / "random-test.h5").is_file() and (run / "result-test.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"], "nothing is written into the current folder"
+
+
+@pytest.mark.parametrize("cmd", [("show", "grasps"), ("show", "prediction"), ("show", "scene-html"), ("show", "triplet-html")])
+def test_every_marker_limit_has_one_name(cmd):
+    assert "--max-markers" in _help(*cmd)

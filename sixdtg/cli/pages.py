@@ -15,7 +15,8 @@ from sixdtg.viz.pages import leaderboard_page
 @click.argument("scene", type=int)
 @click.option("--out", "out", type=click.Path(dir_okay=False), help="HTML file [default: scene-<SCENE>.html].")
 @click.option("--max-triangles", default=60000, show_default=True, help="Triangle budget of all meshes together.")
-@click.option("--max-grasps", default=200, show_default=True, help="Grasps drawn per task layer.")
+@click.option("--max-markers", "--max-grasps", "max_grasps", default=200, show_default=True,
+              help="Grasp markers drawn per task layer (--max-grasps: the old name).")
 def html_scene(dataset, scene, out, max_triangles, max_grasps):
     """Write an interactive 3-D page of a scene: meshes, point clouds of its views, grasps by task.
 
@@ -34,7 +35,8 @@ def html_scene(dataset, scene, out, max_triangles, max_grasps):
 @click.argument("triplet_id")
 @click.option("--predictions", type=click.Path(exists=True, dir_okay=False), help="A predictions file (HDF5) to draw.")
 @click.option("--out", "out", type=click.Path(dir_okay=False), help="HTML file [default: <TRIPLET_ID>.html].")
-@click.option("--max-predictions", default=100, show_default=True, help="Top-scored predictions drawn.")
+@click.option("--max-markers", "--max-predictions", "max_predictions", default=100, show_default=True,
+              help="Top-scored prediction markers drawn (--max-predictions: the old name).")
 @click.option("--max-triangles", default=60000, show_default=True, help="Triangle budget of all meshes together.")
 def html_triplet(dataset, triplet_id, predictions, out, max_predictions, max_triangles):
     """Write an interactive 3-D page of a triplet (id or index): cloud, ground truth, predictions.
