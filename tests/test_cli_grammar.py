@@ -75,14 +75,20 @@ def test_show_scene_writes_a_default_png_name(small_dataset, tmp_path, monkeypat
     assert (tmp_path / "scene-000000.png").is_file()
 
 
-def test_build_scenes_says_what_it_will_do_and_how_long(tmp_path, proc_library):
+def test_long_work_says_what_it_will_do_and_how_long_first(tmp_path, proc_library, capsys):
+    from sixdtg.cli.data import SECONDS_PER_SCENE, plan_notice
+
+    plan_notice(4391, "scenes", SECONDS_PER_SCENE, 2, default_note=" (the paper scale: the default)")
+    err = capsys.readouterr().err
+    assert err.startswith("building 4391 scenes (the paper scale: the default) with ") and "min" in err, err
+    plan_notice(2, "scenes", SECONDS_PER_SCENE, 1)
+    assert capsys.readouterr().err == "", "a short run says nothing"
+    # the notice comes after the checks: a refused run is still one error line
     cfg = tmp_path / "s.json"
     cfg.write_text(json.dumps({"n_scenes": 2, "scenes_per_shard": 1, "novel_scene_fraction": 0.0}))
     r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
                                   "--config", str(cfg), "--no-progress"])
-    assert r.exit_code == 0, r.output
-    first = r.output.splitlines()[0]
-    assert first.startswith("building 2 scenes with 1 worker: about") and "paper scale" not in first, first
+    assert r.exit_code == 0 and r.output.startswith("scenes written to"), r.output
 
 
 def test_the_other_dataset_spelling_is_accepted_with_a_hint(small_dataset):

@@ -16,6 +16,7 @@ from click.testing import CliRunner
 from sixdtg.assets import acronym
 from sixdtg.assets.acronym import write_acronym_file
 from sixdtg.cli import main
+from helpers.tree import snapshot
 
 NAME = "Mug_box_1.0.h5"
 MESH = "meshes/Mug/box.obj"
@@ -143,18 +144,6 @@ CASES = {
 }
 
 
-def _tree(path: Path) -> dict:
-    """Every entry under ``path`` (links not followed) with its size, mtime and, for files, bytes."""
-    out = {}
-    for root, dirs, files in os.walk(path):
-        for n in files + dirs:
-            p = Path(root) / n
-            st = p.lstat()
-            regular = p.is_file() and not p.is_symlink()
-            out[str(p.relative_to(path))] = (st.st_size, st.st_mtime_ns, p.read_bytes() if regular else None)
-    return out
-
-
 def _build(root, out):
     return CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out),
                                   "--no-progress"])
@@ -172,7 +161,7 @@ def test_hostile_asset_folder_is_one_error_line_naming_the_file(tmp_path, name):
     mutate, words = CASES[name]
     root = _folder(tmp_path)
     mutate(root)
-    before = _tree(tmp_path)
+    before = snapshot(tmp_path)
     out = tmp_path / "lib"
     r = _build(root, out)
     assert r.exit_code == 2, r.output
@@ -181,7 +170,7 @@ def test_hostile_asset_folder_is_one_error_line_naming_the_file(tmp_path, name):
     assert len(lines) == 1 and lines[0].startswith("Error: "), r.output
     for w in words:
         assert w in lines[0], f"{w!r} not in {lines[0]!r}"
-    after = _tree(tmp_path)
+    after = snapshot(tmp_path)
     for k in set(before) | set(after):
         if k == "lib" or k.startswith("lib" + os.sep):
             continue

@@ -7,7 +7,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import shutil
-from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -20,20 +19,11 @@ from sixdtg.render.views import RenderConfig, build_render
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.scenes import SceneConfig, build_scenes
 from sixdtg.util import build_lock
+from helpers.tree import snapshot
 
 CFG = SceneConfig(n_scenes=2, scenes_per_shard=1, novel_scene_fraction=0.0, seed=3)
 SMALL_CFG = SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5, novel_scene_fraction=0.2, seed=11)
 """The config of the conftest's small_dataset."""
-
-
-def _tree(path: Path) -> dict:
-    out = {}
-    for root, dirs, files in os.walk(path):
-        for n in files + dirs:
-            p = Path(root) / n
-            st = p.lstat()
-            out[str(p.relative_to(path))] = (st.st_size, st.st_mtime_ns, p.read_bytes() if p.is_file() else None)
-    return out
 
 
 def _cli(*args):
@@ -47,25 +37,25 @@ def test_foreign_entry_in_out_is_refused_and_left_untouched(tmp_path, proc_libra
     out = tmp_path / "V"
     (out / entry).parent.mkdir(parents=True, exist_ok=True)
     (out / entry).write_text('{"zarr_format": 3, "node_type": "group", "attributes": {}}' if entry == "zarr.json" else "x")
-    before = _tree(out)
+    before = snapshot(out)
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(out), "--n-scenes", "2", "--no-progress")
     assert r.exit_code == 2 and r.output.startswith("Error: ") and "Traceback" not in r.output, r.output
     assert ("did not write" in r.output) or ("not a sixdtg dataset" in r.output) or ("not written by" in r.output)
-    assert _tree(out) == before
+    assert snapshot(out) == before
 
 
 def test_out_equal_to_the_library_is_refused_and_the_library_survives(proc_library):
-    before = _tree(proc_library)
+    before = snapshot(proc_library)
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(proc_library), "--n-scenes", "2", "--no-progress")
     assert r.exit_code == 2 and "own input" in r.output, r.output
-    assert _tree(proc_library) == before
+    assert snapshot(proc_library) == before
 
 
 def test_out_inside_the_library_is_refused(proc_library):
-    before = _tree(proc_library)
+    before = snapshot(proc_library)
     with pytest.raises(InputError, match="own input"):
         build_scenes(proc_library, proc_library / "objects" / "data", CFG)
-    assert _tree(proc_library) == before
+    assert snapshot(proc_library) == before
 
 
 def test_library_inside_out_is_refused(tmp_path, proc_library):
@@ -92,9 +82,9 @@ def test_asset_build_into_a_foreign_folder_or_its_source_is_refused(tmp_path):
 def test_existing_store_of_ours_is_resumed_not_refused(tmp_path, proc_library):
     out = tmp_path / "d"
     build_scenes(proc_library, out, CFG)
-    before = _tree(out / fmt.SCENES_GROUP)
+    before = snapshot(out / fmt.SCENES_GROUP)
     build_scenes(proc_library, out, CFG)
-    assert _tree(out / fmt.SCENES_GROUP) == before
+    assert snapshot(out / fmt.SCENES_GROUP) == before
     (out / "extra.txt").write_text("x")
     with pytest.raises(InputError, match="extra.txt"):
         build_scenes(proc_library, out, CFG)
@@ -221,13 +211,13 @@ def partial_render(small_dataset, tmp_path):
 
 
 def test_resuming_a_render_with_another_backend_is_refused(partial_render):
-    before = _tree(partial_render)
+    before = snapshot(partial_render)
     attrs = store.root_attrs(partial_render)
     assert attrs["render_backend"] == "egl"
     cfg = RenderConfig.from_dict(attrs["render_config"])
     with pytest.raises(InputError, match="backend 'egl'.*raycast"):
         build_render(partial_render, cfg, backend="raycast")
-    assert {k for k in _tree(partial_render)} == {k for k in before}
+    assert {k for k in snapshot(partial_render)} == {k for k in before}
 
 
 def test_resuming_a_render_with_another_config_is_refused(partial_render):

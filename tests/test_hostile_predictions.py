@@ -23,6 +23,7 @@ from sixdtg.benchmark import two_stage_track as ts
 from sixdtg.benchmark.scorer import score, validate
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
+from helpers.tree import snapshot
 
 SECRET = "secret-line-that-must-never-be-printed"
 TIMINGS: dict = {}
@@ -373,20 +374,10 @@ EDITS = {
 }
 
 
-def _tree(path: Path) -> dict:
-    """Every file under ``path`` with its size and mtime (to show that nothing changed)."""
-    out = {}
-    for root, dirs, files in os.walk(path):
-        for n in files + dirs:
-            p = Path(root) / n
-            st = p.lstat()
-            out[str(p)] = (st.st_size, st.st_mtime_ns)
-    return out
-
-
 def _refuse(path, ds, code, tmp):
     """Validate ``path``: it must be refused with ``code``; returns (error, seconds, peak bytes)."""
-    before_ds, before_tmp = _tree(ds.path), {k: v for k, v in _tree(tmp).items() if k != str(path)}
+    me = str(Path(path).relative_to(tmp)) if Path(path).is_relative_to(tmp) else None
+    before_ds, before_tmp = snapshot(ds.path, False), {k: v for k, v in snapshot(tmp, False).items() if k != me}
     tracemalloc.start()
     t0 = time.perf_counter()
     try:
@@ -404,8 +395,8 @@ def _refuse(path, ds, code, tmp):
     assert len(msg) < 20_000, "the error echoes what the file holds"
     assert "Traceback" not in msg
     assert peak < 200 * 1024**2, f"refusing took {peak / 2**20:.0f} MB of Python memory"
-    assert _tree(ds.path) == before_ds, "the dataset changed"
-    assert {k: v for k, v in _tree(tmp).items() if k != str(path)} == before_tmp, "a file beside the submission changed"
+    assert snapshot(ds.path, False) == before_ds, "the dataset changed"
+    assert {k: v for k, v in snapshot(tmp, False).items() if k != me} == before_tmp, "a file beside the submission changed"
     return e.value, dt, peak
 
 

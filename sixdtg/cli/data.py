@@ -51,9 +51,9 @@ def build_scenes_cmd(library, out, config_file, n_scenes, seed, scenes_per_shard
         if v is not None:
             d[k] = v
     cfg = SceneConfig.from_dict(d)
-    plan_notice(cfg.n_scenes, "scenes", SECONDS_PER_SCENE, workers,
-                default_note="" if "n_scenes" in d else " (the paper scale: the default; --n-scenes for fewer)")
-    s = build_scenes(library, out, cfg, workers=workers, dask_scheduler=dask_scheduler, progress=progress)
+    note = "" if "n_scenes" in d else " (the paper scale: the default; --n-scenes for fewer)"
+    s = build_scenes(library, out, cfg, workers=workers, dask_scheduler=dask_scheduler, progress=progress,
+                     plan=lambda n: plan_notice(n, "scenes", SECONDS_PER_SCENE, workers, default_note=note))
     click.echo(f"scenes written to {out}")
     _print_scene_summary(s)
 
@@ -65,13 +65,20 @@ SECONDS_PER_VIEW = 0.07
 """Measured cost of one rendered view on one worker (EGL, same machine): for the estimate only."""
 
 
+LONG_RUN_SECONDS = 30
+"""A stage estimated to take longer than this (or started at the default paper scale) says so first."""
+
+
 def plan_notice(n: int, what: str, seconds_each: float, workers: int, default_note: str = "") -> None:
-    """Say on stderr what a long stage is about to do and about how long it takes, before it starts.
-    A resumed build skips what is done, so it takes less."""
+    """Say on stderr what a long stage is about to do and about how long it takes, once its inputs are
+    checked and before its first shard; short runs say nothing. ``n`` is what is still to build (a
+    resumed build counts only the rest)."""
     from sixdtg.parallel import available_cores
 
     w = max(1, min(int(workers), available_cores()))
     est = n * seconds_each / w
+    if est < LONG_RUN_SECONDS and not default_note:
+        return
     when = f"{est / 60:.0f} min" if est >= 90 else f"{est:.0f} s"
     click.echo(f"building {n} {what}{default_note} with {w} worker{'s' * (w > 1)}: about {when} "
                f"on a machine like the development one", err=True)
@@ -180,13 +187,10 @@ def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress)
     Example:
       sixdtg render data --workers 2
     """
-    from sixdtg.reader import StoreReader
     from sixdtg.render.views import build_render
 
-    cfg = _render_cfg(config_file)
-    reader = StoreReader(dataset).require("scenes")
-    plan_notice(reader.n_scenes * cfg.views_per_scene, "views", SECONDS_PER_VIEW, workers)
-    s = build_render(dataset, cfg, backend=backend, workers=workers, dask_scheduler=dask_scheduler, progress=progress)
+    s = build_render(dataset, _render_cfg(config_file), backend=backend, workers=workers, dask_scheduler=dask_scheduler,
+                     progress=progress, plan=lambda n: plan_notice(n, "views", SECONDS_PER_VIEW, workers))
     click.echo(f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
                f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})")
     click.echo(f"benchmark hash: {s['benchmark_hash']}")

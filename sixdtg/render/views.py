@@ -261,8 +261,11 @@ def render_shard(task) -> dict:
 # --- the build -------------------------------------------------------------------------------------
 
 def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = "auto", workers: int = 1,
-                 dask_scheduler: str | None = None, progress: bool = False) -> dict:
-    """Render the views of a scene store, write triplets and the content hash. Resumable."""
+                 dask_scheduler: str | None = None, progress: bool = False, plan=None) -> dict:
+    """Render the views of a scene store, write triplets and the content hash. Resumable.
+
+    ``plan(n)``, when given, is called after the checks and before the first view shard with the number
+    of views still to render."""
     path = Path(dataset)
     StoreReader(path).require("scenes")
     workers = check_workers(workers)
@@ -279,6 +282,8 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
         done = set(store.complete_groups(vdir))
         todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
         used = _check_resume(path, attrs, cfg, used, bool(done), bool(todo))
+        if plan is not None and todo:
+            plan(sum(min(cfg.views_per_shard, n_views - t * cfg.views_per_shard) for t in todo))
         pending = path / fmt.RENDER_PENDING
         if todo:  # the config and backend of the views under way; the root takes them once complete
             atomic_write_text(pending, json.dumps({"render_config": cfg.to_dict(), "render_backend": used}, sort_keys=True))

@@ -130,8 +130,11 @@ def _library_digest(lib: AssetLibrary) -> str:
 
 
 def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_scheduler: str | None = None,
-                 progress: bool = False) -> dict:
-    """Build (or resume) the scenes of a dataset store. Returns a summary dict."""
+                 progress: bool = False, plan=None) -> dict:
+    """Build (or resume) the scenes of a dataset store. Returns a summary dict.
+
+    ``plan(n)``, when given, is called once every input has been checked and before the first shard,
+    with the number of scenes still to build (the command line prints an estimate from it)."""
     lib = AssetLibrary(library)
     out = Path(out)
     workers = check_workers(workers)
@@ -161,7 +164,7 @@ def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_sched
             table = make_table(cfg.table)
             check_config(cfg, arrays, _footprints(assets), table)
             created = False  # from here on, shards are work worth keeping
-            return _build_scene_shards(lib, out, cfg, workers, dask_scheduler, progress, t0)
+            return _build_scene_shards(lib, out, cfg, workers, dask_scheduler, progress, t0, plan)
     except BaseException:
         if created:  # a store this run started and that holds no scenes: leave nothing behind
             for n in ("zarr.json", fmt.ASSETS_GROUP, fmt.SCENES_GROUP):
@@ -188,7 +191,8 @@ def _unfinished_scene_entries(out: Path):
     return reset
 
 
-def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_scheduler, progress: bool, t0: float) -> dict:
+def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_scheduler, progress: bool, t0: float,
+                        plan=None) -> dict:
     """The scene shards still to build, then the summary (under the build lock)."""
     sdir = out / fmt.SCENES_GROUP
     store.remove_partial(sdir)
@@ -196,6 +200,8 @@ def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_sch
     done = set(store.complete_groups(sdir))
     todo = [s for s in range(n_shards) if store.shard_name(s) not in done]
     tasks = [(str(lib.path.resolve()), str(out.resolve()), cfg.to_dict(), s) for s in todo]
+    if plan is not None and todo:
+        plan(sum(min(cfg.scenes_per_shard, cfg.n_scenes - s * cfg.scenes_per_shard) for s in todo))
     stats = []
     if dask_scheduler and tasks:  # a complete store needs no scheduler
         stats = run_dask(build_shard, tasks, dask_scheduler, progress, desc="scene shards")
