@@ -484,3 +484,18 @@ def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
     # sorting moves the methods only: the bracketing rows stay below, in their own body
     assert one[0]["rows"] == ["few", "many", "bracket: ground truth (upper bound)", "bracket: uniform random poses (floor)"]
     assert len([a for t, a in dom.tags if t == "tbody" and a.get("class") == "brackets"]) == 1
+
+
+def test_pages_carry_no_local_path_and_say_what_they_show(small_dataset):
+    """The payload names the dataset by its folder and benchmark hash, never by its absolute path; the
+    legend reads "<task> grasps" (not "grasp for grasp") and the subtitle names the benchmark."""
+    from sixdtg.dataset import open_dataset
+    from sixdtg.viz.html import scene_data, triplet_data
+
+    ds = open_dataset(small_dataset)
+    for data in (scene_data(ds, 0), triplet_data(ds, ds.ids[0])):
+        text = json.dumps({k: data[k] for k in ("title", "subtitle", "info", "notes") if k in data})
+        assert str(ds.path.resolve()) not in text and str(ds.path) not in text, text[:300]
+    sd = scene_data(ds, 0)
+    assert sd["subtitle"].startswith(f"benchmark {ds.benchmark_hash[:12]}, split ")
+    assert not any("grasp for" in item["label"] for item in sd.get("legend", []))

@@ -81,7 +81,7 @@ def show_cloud(dataset, view_or_triplet_id, color_by, task, out, size, backend):
 @click.argument("scene", type=int)
 @click.argument("object", type=int)
 @click.option("--task", "tasks", multiple=True, help="Only these tasks (repeatable; default: all of the category's).")
-@click.option("--max-markers", default=200, show_default=True, help="At most about this many markers.")
+@click.option("--max-markers", default=30, show_default=True, help="At most about this many markers.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the marker subsample.")
 @_out
 @_size

@@ -453,7 +453,7 @@ def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = 
             d.text((u + 6, v - 6), f"v{k} (view {vi})", fill=TEXT_COLOR, font=font, anchor="ld",
                    stroke_width=2, stroke_fill=(255, 255, 255))
     split = fmt.SPLITS[sc.split] if 0 <= sc.split < len(fmt.SPLITS) else str(sc.split)
-    _caption(img, [f"scene {scene} ({split}): {len(sc.objects)} objects, {len(sc.cubes)} lift cubes, "
+    _caption(img, [f"scene {scene} ({split}): {_count(len(sc.objects), 'object')}, {_count(len(sc.cubes), 'lift cube')}, "
                    f"{len(st.reader.grasps(scene, names=('object',))['object'])} scene-level grasps"
                    + ("" if st.ds is not None else "; views not rendered")],
              scale)
@@ -594,7 +594,16 @@ def _scene_of_view(ds, view: int):
 
 # --- 3. one object's task grasps -------------------------------------------------------------------
 
-def select_task_grasps(task_mask, tasks, max_markers: int = 200, seed: int = 0) -> list[tuple[int, int]]:
+def _count(n: int, noun: str) -> str:
+    """``"1 lift cube"``, ``"3 lift cubes"``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+GRASP_MARKERS = 30
+"""Default markers of the grasps figure: about 30 show the task regions without burying the object."""
+
+
+def select_task_grasps(task_mask, tasks, max_markers: int = GRASP_MARKERS, seed: int = 0) -> list[tuple[int, int]]:
     """(grasp index, task id) pairs to draw: each grasp once, under one of its tasks, at most about
     ``max_markers`` in all, stratified by task (every task with grasps keeps at least one), drawn from
     ``default_rng(seed)``. Rarer tasks claim multi-task grasps first."""
@@ -619,7 +628,7 @@ def select_task_grasps(task_mask, tasks, max_markers: int = 200, seed: int = 0) 
 
 
 def grasps_figure(dataset, scene: int, object: int, out, *, tasks=None, size=DEFAULT_SIZE, backend: str = "auto",
-                  max_markers: int = 200, seed: int = 0, azimuth_deg: float = -55.0, elevation_deg: float = 40.0,
+                  max_markers: int = GRASP_MARKERS, seed: int = 0, azimuth_deg: float = -55.0, elevation_deg: float = 40.0,
                   marker_px: float = 2.5, legend: bool = True, supersample: int = 2) -> Path:
     """The scene-level task grasps of object ``object`` of scene ``scene`` as gripper markers coloured by
     task (``TASK_COLORS``), with the object mesh (and its lift cube and a patch of table).

@@ -293,7 +293,7 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
         pick = sel[_subsample(len(sel), max_grasps)]
         layers.append(lines_layer(f"grasps-{t}", "grasps", f"{t} ({len(pick)} of {len(sel)})",
                                   grasp_segments(pose[pick], width[pick]), task_color(t)))
-        legend.append({"label": f"grasp for {t}", "color": list(task_color(t))})
+        legend.append({"label": f"{t} grasps", "color": list(task_color(t))})
     stable = np.nonzero(mask == 0)[0]
     if len(stable):
         pick = stable[_subsample(len(stable), max_grasps)]
@@ -302,10 +302,10 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
     ids = ds.reader.assets.ids
     objs = [f"o{k}: {ids[o.asset]}" for k, o in enumerate(sc.objects)]
     obj_pts = [np.asarray(o.pose)[:3, 3][None] for o in sc.objects] + cloud_pts
-    info = [("dataset", str(ds.path)), ("benchmark hash", ds.benchmark_hash[:16]), ("scene", str(scene)),
+    info = [("dataset", ds.path.name), ("benchmark hash", ds.benchmark_hash[:16]), ("scene", str(scene)),
             ("split", fmt.SPLITS[sc.split]), ("objects", ", ".join(objs)), ("lift cubes", str(len(sc.cubes))),
             ("scene grasps", str(len(pose)))]
-    return {"title": f"scene {scene}", "subtitle": f"{ds.path.name}, split {fmt.SPLITS[sc.split]}",
+    return {"title": f"scene {scene}", "subtitle": f"benchmark {ds.benchmark_hash[:12]}, split {fmt.SPLITS[sc.split]}",
             "info": info, "notes": notes, "bounds": _bounds(obj_pts, 0.12), "layers": layers, "legend": legend}
 
 
@@ -378,7 +378,7 @@ def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = 
         sp = _subsample(len(st), max_grasps)
         layers.append(lines_layer("grasps-stable", "grasps", f"all grasps of the target ({len(sp)} of {len(st)})",
                                   grasp_segments(T_wc @ st[sp], np.asarray(t.stable_widths)[sp]), STABLE_COLOR, visible=False))
-    info = [("dataset", str(ds.path)), ("benchmark hash", ds.benchmark_hash[:16]), ("triplet", t.id), ("index", str(t.index)),
+    info = [("dataset", ds.path.name), ("benchmark hash", ds.benchmark_hash[:16]), ("triplet", t.id), ("index", str(t.index)),
             ("split", t.split), ("scene / view", f"{t.scene} / {t.view}"), ("target", f"object {t.object}, {t.category}"),
             ("task", t.task), ("target points", str(int(on.sum()))), ("task-oriented points", str(int(task_pts.sum()))),
             ("ground-truth grasps", str(len(gt)))]
