@@ -499,3 +499,27 @@ def test_pages_carry_no_local_path_and_say_what_they_show(small_dataset):
     sd = scene_data(ds, 0)
     assert sd["subtitle"].startswith(f"benchmark {ds.benchmark_hash[:12]}, split ")
     assert not any("grasp for" in item["label"] for item in sd.get("legend", []))
+
+
+def test_leaderboard_html_shows_ones_own_result_and_no_split_column(small_dataset, made_entries, tmp_path):
+    import numpy as np
+    from click.testing import CliRunner
+
+    import sixdtg
+    from sixdtg.benchmark.scorer import write_result
+    from sixdtg.cli import main
+
+    ev = sixdtg.Evaluator(small_dataset, "test")
+    res = ev.eval({tid: (np.zeros((0, 4, 4)), np.zeros(0)) for tid in ev.triplet_ids}, method="my method")
+    write_result(res, tmp_path / "res.json")
+    d, _ = made_entries
+    out = tmp_path / "lb.html"
+    r = CliRunner().invoke(main, ["leaderboard", "html", "--entries", str(d), "--result", str(tmp_path / "res.json"),
+                                  "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    dom = _load(out, tmp_path)
+    sections = dom.find("section", **{"class": "group"})
+    mine = [s for s in sections if s["data-hash"] == res["dataset_hash"]]
+    assert len(mine) == 1 and int(mine[0]["data-entries"]) == 1
+    assert "my method" in out.read_text() and "badge kind-local" in out.read_text()
+    assert not [a for t, a in dom.tags if t == "th" and a.get("data-key") == "split"], "one split per group: no column"

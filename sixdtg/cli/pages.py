@@ -55,13 +55,20 @@ def html_triplet(dataset, triplet_id, predictions, out, max_predictions, max_tri
 @click.command("html")
 @click.option("--out", "out", default="leaderboard.html", show_default=True, type=click.Path(dir_okay=False))
 @click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
-def leaderboard_html(out, entries):
+@click.option("--result", "results", multiple=True, type=click.Path(exists=True, dir_okay=False),
+              help="A score result JSON to show beside the entries of its dataset, marked as a local run (repeatable).")
+def leaderboard_html(out, entries, results):
     """Write the leaderboard as a self-contained web page (sortable tables, charts).
 
     \b
-    Example:
+    Examples:
       sixdtg leaderboard html --out leaderboard.html
+      sixdtg leaderboard html --result runs/ostg-seed0/result-test.json --out mine.html
     """
+    if results:
+        from sixdtg.benchmark.leaderboard import load_entries, local_rows
+
+        entries = load_entries(entries) + local_rows(results)
     path = leaderboard_page(entries, out)
     click.echo(f"leaderboard page written to {path}")
 

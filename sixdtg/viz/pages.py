@@ -175,7 +175,9 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
          f'<p class="meta">{len(es)} entr{"y" if len(es) == 1 else "ies"}; split{"s" if len(splits) > 1 else ""} '
          f'{_e(", ".join(splits))}. Values in %, mean &plusmn; std over seeds where available. '
          f'Click a column header to sort.</p>']
-    cols = [("method", "Method", "text")] + [("split", "Split", "text")] + [(m, _LABELS.get(m, m), "num") for m in metrics] \
+    split_col = len(splits) > 1  # a group is one split: the column shows only when a group holds several
+    cols = [("method", "Method", "text")] + ([("split", "Split", "text")] if split_col else []) \
+        + [(m, _LABELS.get(m, m), "num") for m in metrics] \
         + [("kind", "Kind", "text"), ("verification", "Verification", "text"), ("command", "Command", "text")]
     p.append(f'<table class="board" data-group="{gi}"><thead><tr>')
     for k, label, typ in cols:
@@ -197,14 +199,15 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         paper = f'<div class="small">{_e(str(e.get("paper", "")))}</div>'
         details = f'<details><summary>note</summary>{_e(str(note))}</details>' if note else ""
         p.append(f'<td data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{paper}{extra}{details}</td>')
-        p.append(f'<td data-value="{_e(e["split"], quote=True)}">{_e(e["split"])}</td>')
+        if split_col:
+            p.append(f'<td data-value="{_e(e["split"], quote=True)}">{_e(e["split"])}</td>')
         for m in metrics:
             v = e["metrics"].get(m)
             if v is None:
                 p.append('<td class="num" data-value="">&ndash;</td>')
             else:
                 p.append(f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>')
-        kind, ver = e["kind"], e["verification"]
+        kind, ver = ("local", "not an entry") if e.get("_local") else (e["kind"], e["verification"])
         p.append(f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>')
         mark = "\u2713 " if ver == "verified" else ""
         p.append(f'<td data-value="{_e(ver, quote=True)}"><span class="badge ver-{_e(ver, quote=True)}">{mark}{_e(ver)}</span></td>')
