@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -131,13 +132,19 @@ def _score_part(task) -> list:
             raise InputError("in-memory predictions can only be scored in this process or forked workers")
         pred = read_predictions(pred_path)
         _SHARED[pred_path] = pred
-    ctx = ScoringContext(open_dataset(path))
+    here = _CONTEXTS.get(path)
+    # this process's own context (in-process scoring, the Evaluator's repeated evals) keeps its task-point
+    # cache; a forked worker opens the dataset afresh (zarr's reader threads do not survive a fork)
+    ctx = here[1] if here is not None and here[0] == os.getpid() else ScoringContext(open_dataset(path))
     out = []
     for i, j in zip(index, rows):
         sl = pred.of(int(j))
         out.append(score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl]))
     return out
 
+
+_CONTEXTS: dict = {}
+"""Dataset path -> (pid, ScoringContext) of the dataset being scored in this process."""
 
 IN_MEMORY = "<in-memory>"
 """The ``path`` of predictions that come from memory (:class:`sixdtg.benchmark.evaluator.Evaluator`)."""
@@ -225,6 +232,10 @@ def score_predictions(pred, ds: Dataset, *, per_triplet_csv=None, bootstrap: int
     key = pred.path if pred.path.startswith(IN_MEMORY) else str(Path(pred.path).resolve())
     tasks = [(str(ds.path), key, index[p], p) for p in parts]
     rows = []
+    here = _CONTEXTS.get(str(ds.path))
+    if here is None or here[0] != os.getpid() or here[1].ds is not ds:
+        _CONTEXTS.clear()  # only the dataset being scored is kept
+        _CONTEXTS[str(ds.path)] = (os.getpid(), ScoringContext(ds))
     _SHARED[key] = pred
     try:
         for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
