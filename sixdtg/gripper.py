@@ -236,19 +236,31 @@ def from_graspnet(rows) -> dict[str, np.ndarray]:
 
 
 def is_rigid(T, atol: float = 1e-4) -> np.ndarray:
-    """(N,) bool: rotation part orthonormal with det +1 and last row [0, 0, 0, 1]."""
+    """(N,) bool: rotation part orthonormal with det +1 and last row [0, 0, 0, 1] (within ``atol``),
+    every entry finite."""
     T, _ = _as_stack(T)
-    R = T[:, :3, :3]
-    finite = np.isfinite(T).all(axis=(1, 2))
+    return rigid_columns(np.ascontiguousarray(T.reshape(len(T), 16).T), atol)
+
+
+def rigid_columns(r: np.ndarray, atol: float = 1e-4) -> np.ndarray:
+    """:func:`is_rigid` of transforms given as (16, N) rows (entry 4 i + j of transform n is ``r[4 i + j,
+    n]``, in any float dtype: float32 rows are checked in float32, whose rounding (1e-7) is far below any
+    useful ``atol``). Written entry by entry on contiguous (N,) rows, for files with millions of
+    transforms: the six distinct entries of R^T R against the identity, det R = (c0 x c1) . c2, and
+    the last row."""
+    e = lambda i, j: r[4 * i + j]  # noqa: E731
+    ok = np.isfinite(r).all(axis=0)
     with np.errstate(invalid="ignore", over="ignore"):
-        # columns orthonormal: the 6 distinct entries of R^T R against the identity
-        c0, c1, c2 = R[:, :, 0], R[:, :, 1], R[:, :, 2]
-        dots = np.stack([(c0 * c0).sum(1) - 1, (c1 * c1).sum(1) - 1, (c2 * c2).sum(1) - 1,
-                         (c0 * c1).sum(1), (c0 * c2).sum(1), (c1 * c2).sum(1)], axis=1)
-        ortho = np.abs(dots).max(axis=1) < atol
-        det = np.abs((np.cross(c0, c1) * c2).sum(1) - 1.0) < atol  # det R = (c0 x c1) . c2
-        last = np.abs(T[:, 3] - np.array([0, 0, 0, 1.0])).max(axis=1) < atol
-    return ortho & det & last & finite
+        for a, b, want in ((0, 0, 1.0), (1, 1, 1.0), (2, 2, 1.0), (0, 1, 0.0), (0, 2, 0.0), (1, 2, 0.0)):
+            dot = e(0, a) * e(0, b) + e(1, a) * e(1, b) + e(2, a) * e(2, b)
+            ok &= np.abs(dot - want) < atol
+        x = e(1, 0) * e(2, 1) - e(2, 0) * e(1, 1)  # c0 x c1
+        y = e(2, 0) * e(0, 1) - e(0, 0) * e(2, 1)
+        z = e(0, 0) * e(1, 1) - e(1, 0) * e(0, 1)
+        ok &= np.abs(x * e(0, 2) + y * e(1, 2) + z * e(2, 2) - 1.0) < atol
+        for j, want in enumerate((0.0, 0.0, 0.0, 1.0)):
+            ok &= np.abs(e(3, j) - want) < atol
+    return ok
 
 
 def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_faces: bool = False, opening=MAX_WIDTH):

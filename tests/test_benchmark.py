@@ -177,10 +177,40 @@ def test_fast_match_and_box_equal_the_dense_references(truth):
                 q[axis] = M.CLOSING_BOX[face, axis] + (off if face else -off)
                 world = q @ T[:3, :3].T + T[:3, 3]
                 assert M.closing_region_hits(T[None], world[None]) == M.closing_region_hits_dense(T[None], world[None])
+                # the same point behind a decoy that is nearer the box centre but outside the box: the
+                # nearest-point stage cannot decide, so the full float32 test and its float64 recheck do
+                decoy = M.CLOSING_BOX.mean(0) + [0.0, M.CLOSING_BOX[1, 1] + 1e-3, 0.0]
+                two = np.stack([decoy, q]) @ T[:3, :3].T + T[:3, 3]
+                want = M.closing_region_hits_dense(T[None], two)
+                assert want == M.closing_region_hits_dense(T[None], world[None])
+                assert M.closing_region_hits(T[None], two) == want
+                assert M.closing_region_hits_full(T[None], two) == want
     g = truth[0][1][:1]
     for dist, deg, want in ((0.03 - 1e-7, 30.0 - 1e-5, True), (0.031, 0.0, False), (0.0, 31.0, False)):
         assert M.matched(_perturb(g, dist, deg), g)[""][0] == want
         assert M.matched(gripper.flip(_perturb(g, dist, deg)), g)[""][0] == want
+
+
+def test_box_test_paths_agree_and_are_both_taken(truth):
+    """closing_region_hits decides some predictions by the nearest task point and hands the rest to the
+    full test; with or without a prebuilt KD-tree the answer is the dense float64 one, and on realistic
+    predictions both stages decide some (so neither path goes untested)."""
+    from scipy.spatial import cKDTree
+
+    taken = {"nearest": 0, "full": 0}
+    for _tid, g, pts in truth:
+        pred = np.concatenate([_perturb(g[:60], 0.02, 20.0), _perturb(g[:60], 0.05, 40.0)])
+        want = M.closing_region_hits_dense(pred, pts)
+        np.testing.assert_array_equal(M.closing_region_hits(pred, pts, tree=cKDTree(pts)), want)
+        np.testing.assert_array_equal(M.closing_region_hits(pred, pts), want)
+        np.testing.assert_array_equal(M.closing_region_hits_full(pred, pts), want)
+        R, t = np.ascontiguousarray(pred[:, :3, :3]), np.ascontiguousarray(pred[:, :3, 3])
+        centre = t + (R * M.BOX_CENTRE[None, None, :]).sum(2)
+        d, j = cKDTree(pts).query(centre, k=1)
+        near_hit = (d <= M.BOX_RADIUS) & M.in_box(R, t, pts, np.arange(len(pred)), np.minimum(j, len(pts) - 1))
+        taken["nearest"] += int(near_hit.sum())
+        taken["full"] += int(((d <= M.BOX_RADIUS) & ~near_hit).sum())
+    assert taken["nearest"] > 0 and taken["full"] > 0, taken
 
 
 def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, truth):

@@ -12,20 +12,22 @@ against the wall time (both cores busy: utilisation near 1.0), and peak memory, 
 Target (issue 12): a maximum-size paper-scale submission scores in <= 60 s on 2 cores, both cores busy
 whatever the triplet count.
 
-Measured on the 2-core development machine while three other developers used it (load average 5-7:
-this process got about 0.7 of the 2 cores, so wall times are those of a loaded machine), procedural
-default library, 200 scenes (configs/small.json scale), 948 test triplets x 1000 grasps = 948000 grasps,
-ground-truth sets of 254 grasps on average (at most 1867). Same file, same session, identical metrics:
+``--predictions FILE`` keeps the submission and reuses it, so that a before/after pair scores the same
+file (check out the old commit in a worktree and run this script with ``PYTHONPATH`` pointing at it).
 
-* before (scorer 1.0, commit 8bd13f2: dense match matrix, dense float64 box test, one worker below
-  1000 triplets): 48.7 s (19.5k grasps/s; 33.8 s in a quieter minute).
-* after (scorer 2.0, which also computes the strict tolerance: KD-tree match, float32 box test with a
-  float64 recheck near the faces, 2 workers over 4 runs): 18.6-22.8 s (42-51k grasps/s; 20.7 s in the
-  quieter minute). The workers used 11.9 CPU seconds and the parent 0.9: 13.4 us of CPU per grasp.
-  The train split (1693 triplets x 1000) took 32.3 s at the same rate.
-* paper scale (6841 x 1000 = 6.8 M grasps) was not run: no paper-scale dataset was built here. At the
-  measured CPU cost it needs about 92 CPU seconds: about 46 s with both cores free, 130 s on the loaded
-  machine (extrapolated_paper_scale_seconds, from the wall-clock rate).
+Measured on the 2-core development machine with both cores free (load average under 2), same file,
+same session, identical metrics, before = the nearest-point pre-test, the object-frame ground-truth
+cache and the row-wise validation not yet in:
+
+* procedural default (configs/small.json), 948 test triplets x 1000 grasps (65 MB): before 8.57 / 8.42 s,
+  after 5.08 / 5.10 / 4.79 s (190-198k grasps/s, cores_busy 1.8).
+* paper-scale build (configs/paper.json, 4391 scenes), its whole test split, 17017 triplets x 1000
+  grasps (1.17 GB): before 136.3 s (about 12 s of it disturbed by a test run), after 73.1 s (233k
+  grasps/s; workers 131.5 CPU s, parent 6.5 CPU s, of which validation 3.3 s; cores_busy 1.89; peak
+  memory 1.6 GB in the parent, 1.4 GB in a worker).
+* At that rate the paper's own test-split size (6841 x 1000, extrapolated_paper_scale_seconds) takes
+  29 s. Our paper-scale build has 2.5 times as many test triplets, and its full split does not meet the
+  60 s target (73 s).
 """
 
 from __future__ import annotations
@@ -81,10 +83,19 @@ def main():
     ap.add_argument("--triplets", type=int, default=None, help="Triplets with grasps [default: all of the split].")
     ap.add_argument("--grasps", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--predictions", type=Path, default=None,
+                    help="Keep the submission here and reuse it when it exists (so that a before/after pair "
+                         "scores the same file) [default: a temporary file].")
     args = ap.parse_args()
     ds = open_dataset(args.dataset)
-    path = Path(tempfile.mkdtemp()) / "bench_predictions.h5"
-    stats = make_submission(ds, args.split, args.triplets, args.grasps, path)
+    path = args.predictions or Path(tempfile.mkdtemp()) / "bench_predictions.h5"
+    stats_path = path.with_name(path.name + ".json")
+    if args.predictions is not None and path.exists() and stats_path.exists():
+        stats = json.loads(stats_path.read_text())
+    else:
+        stats = make_submission(ds, args.split, args.triplets, args.grasps, path)
+        if args.predictions is not None:
+            stats_path.write_text(json.dumps(stats))
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     self0 = resource.getrusage(resource.RUSAGE_SELF)
     kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)

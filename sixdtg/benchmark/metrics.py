@@ -48,6 +48,8 @@ resample, so a triplet with many candidates weighs more, as in the pooled value)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -66,7 +68,7 @@ _FLIP = np.diag([-1.0, -1.0, 1.0])
 # the closing region of the gripper (between the finger inner faces at full opening), gripper frame
 CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
                         [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]]])
-_BOX_CENTRE = CLOSING_BOX.mean(0)
+BOX_CENTRE = CLOSING_BOX.mean(0)
 ONE_STAGE_METRICS = tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK) \
     + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK) + ("gt_coverage", "precision", "strict_precision")
 
@@ -127,61 +129,76 @@ def _pairs(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarr
     return sp["i"].astype(np.int64), sp["j"].astype(np.int64)
 
 
-def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES) -> dict:
+def _grasp_points(T: np.ndarray) -> np.ndarray:
+    """(n, 3) grasp points of (n, 4, 4) poses, elementwise (no BLAS: the same bits on every machine)."""
+    return T[:, :3, 3] + gripper.GRIPPER_DEPTH * T[:, :3, 2]
+
+
+def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, pred_tree: cKDTree | None = None) -> dict:
     """``{prefix: (n,) bool}``: prediction i matches some ground-truth grasp under each tolerance
     ``(distance m, angle rad)`` (inclusive, flip-aware). pred (n,4,4), gt (m,4,4) in one frame.
+    ``pred_tree`` is a KD-tree over the predictions' grasp points, when the caller has one.
 
-    The close pairs of grasp points come from a KD-tree join at the largest distance; the angle of a
-    pair follows from the elementwise products of the two rotations: with ``a`` the sum over the first
-    two columns and ``c`` over the approach column, ``trace(R1 R2^T) = a + c`` and, for R2 flipped
-    about its approach, ``-a + c``; the smaller angle is ``arccos((|a| + c - 1) / 2)``.
+    The close pairs of grasp points come from a KD-tree join at the largest distance (with their
+    distances); the angle of a pair follows from the elementwise products of the two rotations: with
+    ``a`` the sum over the first two columns and ``c`` over the approach column, ``trace(R1 R2^T) = a +
+    c`` and, for R2 flipped about its approach, ``-a + c``; the smaller angle is at most the threshold
+    when ``(|a| + c - 1) / 2 >= cos(threshold)`` (arccos is decreasing, so no arccos is taken). Every
+    sum is written out in a fixed order, so the decisions do not depend on BLAS or SIMD.
     """
     out = {k: np.zeros(len(pred), bool) for k in tolerances}
     if len(pred) == 0 or len(gt) == 0:
         return out
-    pp = pred[:, :3, 3] + gripper.GRIPPER_DEPTH * pred[:, :3, 2]
-    pg = gt[:, :3, 3] + gripper.GRIPPER_DEPTH * gt[:, :3, 2]
-    i, j = _pairs(pp, pg, max(d for d, _ in tolerances.values()) + _EPS)
-    if len(i) == 0:
+    tree = cKDTree(_grasp_points(pred)) if pred_tree is None else pred_tree
+    sp = tree.sparse_distance_matrix(cKDTree(_grasp_points(gt)), max(d for d, _ in tolerances.values()) + _EPS,
+                                     output_type="ndarray")
+    if len(sp) == 0:
         return out
-    dv = pp[i] - pg[j]
-    d = np.sqrt(np.einsum("pk,pk->p", dv, dv))
-    rp, rg = pred[:, :3, :3].reshape(-1, 9), gt[:, :3, :3].reshape(-1, 9)
-    ab, ap = [0, 1, 3, 4, 6, 7], [2, 5, 8]  # row-major entries of the first two columns / of the approach
-    a = np.einsum("pk,pk->p", rp[:, ab][i], rg[:, ab][j])
-    c = np.einsum("pk,pk->p", rp[:, ap][i], rg[:, ap][j])
-    ang = np.arccos(np.clip((np.abs(a) + c - 1.0) / 2.0, -1.0, 1.0))
+    i, j, d = sp["i"], sp["j"], sp["v"]
+    r = np.take(np.ascontiguousarray(pred[:, :3, :3]).reshape(-1, 9), i, axis=0)
+    r *= np.take(np.ascontiguousarray(gt[:, :3, :3]).reshape(-1, 9), j, axis=0)
+    a = r[:, 0] + r[:, 1] + r[:, 3] + r[:, 4] + r[:, 6] + r[:, 7]  # row-major entries of the first two columns
+    c = r[:, 2] + r[:, 5] + r[:, 8]  # ... and of the approach column
+    cos = (np.abs(a) + c - 1.0) / 2.0
     for k, (th_d, th_a) in tolerances.items():
-        ok = (d <= th_d + _EPS) & (ang <= th_a + _EPS)
+        ok = (d <= th_d + _EPS) & (cos >= math.cos(th_a + _EPS))  # the C library's cosine: the same on every machine
         out[k][i[ok]] = True
     return out
 
 
 _BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + _EPS
+BOX_RADIUS = float(np.sqrt((_BOX_HALF ** 2).sum())) * (1 + 1e-9) + 1e-9
+"""Metres: a point farther than this from the centre of the (tolerance-grown) closing box is outside it."""
 _SURE_MARGIN = 2e-6
 """Metres: float32 coordinates (about 1e-8 m off at object scale) decide every point farther than this
 from a face of the box; the rest are decided again in float64."""
 
 
-def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(n,) bool: some point (P, 3) lies in the closing region of prediction i (n, 4, 4); the same
-    answer as :func:`closing_region_hits_dense`, faster.
+def in_box(R: np.ndarray, t: np.ndarray, points: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(k,) bool, exact in float64: point j[q] lies in the closing region of prediction i[q] (rotation
+    R, translation t). Elementwise, in a fixed order: the same bits on every machine."""
+    d = np.take(points, j, axis=0) - np.take(t, i, axis=0)
+    Ri = np.take(R, i, axis=0)
+    ok = None
+    for k in (1, 2, 0):  # thinnest axis first
+        loc = d[:, 0] * Ri[:, 0, k] + d[:, 1] * Ri[:, 1, k] + d[:, 2] * Ri[:, 2, k]
+        o = (loc >= CLOSING_BOX[0, k] - _EPS) & (loc <= CLOSING_BOX[1, k] + _EPS)
+        ok = o if ok is None else ok & o
+    return ok
 
-    The gripper-frame coordinates of every point for every prediction are three float32 (P, n)
-    products, thinnest axis first. A (point, prediction) pair inside the box shrunk by
-    ``_SURE_MARGIN`` is a hit; a pair inside the grown box but not the shrunk one (a point within a few
-    micrometres of a face) is decided again in float64, so float32 rounding never changes the result.
-    """
-    out = np.zeros(len(pred), bool)
-    if len(pred) == 0 or len(points) == 0:
-        return out
+
+def closing_region_hits_full(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The box test of every (point, prediction) pair: three float32 (P, n) products, thinnest axis
+    first. A pair inside the box shrunk by ``_SURE_MARGIN`` is a hit; a pair inside the grown box but
+    not the shrunk one (a point within a few micrometres of a face) is decided again in float64, so
+    neither float32 rounding nor the BLAS kernel ever changes the result."""
     R, t = pred[:, :3, :3], pred[:, :3, 3]
     p32 = points.astype(np.float32)
     sure = maybe = None
     for k in (1, 2, 0):  # y (2.1 cm), z (5.4 cm), x (8 cm)
         a = R[:, :, k]
         c = p32 @ a.T.astype(np.float32)
-        c -= ((t * a).sum(1) + _BOX_CENTRE[k]).astype(np.float32)
+        c -= ((t * a).sum(1) + BOX_CENTRE[k]).astype(np.float32)
         np.abs(c, out=c)
         s = c <= np.float32(_BOX_HALF[k] - _SURE_MARGIN)
         m = c <= np.float32(_BOX_HALF[k] + _SURE_MARGIN)
@@ -197,35 +214,62 @@ def closing_region_hits(pred: np.ndarray, points: np.ndarray) -> np.ndarray:
     if len(cand):
         j, ic = np.nonzero(maybe[:, cand])
         i = cand[ic]
-        d = points[j] - t[i]
-        local = np.stack([(d * R[i, :, k]).sum(1) for k in range(3)], axis=1)
-        ok = ((local >= CLOSING_BOX[0] - _EPS) & (local <= CLOSING_BOX[1] + _EPS)).all(1)
-        out[i[ok]] = True
+        out[i[in_box(R, t, points, i, j)]] = True
     return out
 
 
-def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray) -> dict:
+def closing_region_hits(pred: np.ndarray, points: np.ndarray, *, tree: cKDTree | None = None) -> np.ndarray:
+    """(n,) bool: some point (P, 3) lies in the closing region of prediction i (n, 4, 4); the same
+    answer as :func:`closing_region_hits_dense`, faster. ``tree`` is a KD-tree over ``points`` (the
+    scorer keeps one per asset and task).
+
+    1. The point nearest to each box centre (KD-tree): a prediction with none within the box's
+       circumradius holds no point (a miss); one whose nearest point is inside the box (exact float64
+       test) is a hit. This decides about two thirds of realistic predictions.
+    2. The rest get the full test over every point (:func:`closing_region_hits_full`).
+
+    Every decision is exact, whichever path takes it, so the result does not depend on the KD-tree's
+    tie-breaking, the BLAS kernel or the SIMD level.
+    """
+    out = np.zeros(len(pred), bool)
+    if len(pred) == 0 or len(points) == 0:
+        return out
+    R, t = np.ascontiguousarray(pred[:, :3, :3]), np.ascontiguousarray(pred[:, :3, 3])
+    centre = t + R[:, :, 0] * BOX_CENTRE[0] + R[:, :, 1] * BOX_CENTRE[1] + R[:, :, 2] * BOX_CENTRE[2]
+    tree = cKDTree(points) if tree is None else tree
+    dist, j = tree.query(centre, k=1, distance_upper_bound=BOX_RADIUS)
+    near = np.flatnonzero(np.isfinite(dist))
+    out[near[in_box(R, t, points, near, j[near])]] = True
+    rest = near[~out[near]]
+    if len(rest):
+        out[rest] = closing_region_hits_full(pred[rest], points)
+    return out
+
+
+def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray, *,
+                    points_tree: cKDTree | None = None) -> dict:
     """Every one-stage metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3),
-    all in one frame (every metric is invariant to the choice). ``precision`` and ``strict_precision``
-    are None when there is no prediction."""
+    all in one frame (every metric is invariant to the choice); ``points_tree`` an optional KD-tree over
+    ``task_points``. ``precision`` and ``strict_precision`` are None when there is no prediction."""
     order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
     pred = np.asarray(pred, np.float64)[order]
-    m = matched(pred, gt)
-    cover = closing_region_hits(pred, task_points)
-    out = {}
     n = len(pred)
+    pred_tree = cKDTree(_grasp_points(pred)) if n else None
+    m = matched(pred, gt, pred_tree=pred_tree)
+    cover = closing_region_hits(pred, task_points, tree=points_tree)
+    out = {}
+    first = {p: (int(np.argmax(m[p])) if m[p].any() else n) for p in TOLERANCES}  # rank of the first match
+    hits = np.cumsum(cover)  # covering predictions among the top k: hits[k - 1]
     for k in TOPK:
         name = "all" if k is None else str(k)
         kk = n if k is None else min(k, n)
         for p in TOLERANCES:
-            out[f"{p}success_rate@{name}"] = float(m[p][:kk].any()) if kk else 0.0
-        out[f"coverage@{name}"] = float(cover[:kk].mean()) if kk else 0.0
+            out[f"{p}success_rate@{name}"] = float(first[p] < kk)
+        out[f"coverage@{name}"] = float(hits[kk - 1] / kk) if kk else 0.0
     for p in TOLERANCES:
-        out[f"{p}precision"] = float(m[p].mean()) if n else None
+        out[f"{p}precision"] = float(np.count_nonzero(m[p]) / n) if n else None
     if len(gt) and n:
-        pp = gripper.to_grasp_point(pred)[0]
-        pg = gripper.to_grasp_point(gt)[0]
-        d, _ = cKDTree(pp).query(pg)
+        d, _ = pred_tree.query(_grasp_points(gt))
         out["gt_coverage"] = float((d <= GT_COVERAGE_RADIUS + _EPS).mean())
     else:
         out["gt_coverage"] = 0.0

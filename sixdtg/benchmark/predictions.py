@@ -307,18 +307,29 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
 def check_values(data: dict, ids, M, problems: list) -> None:
     """E030 / E031 / E040 / E050: the values of the arrays (a file's, or an in-memory submission's:
     :class:`sixdtg.benchmark.evaluator.Evaluator` applies the same rules)."""
+    finite_t = rigid = None
+    if "transforms" in data:
+        # in blocks of (16, b) contiguous rows in the stored dtype: a paper-scale file has millions of rows
+        T = data["transforms"]
+        step = 1 << 15
+        finite_t, rigid = np.ones(len(T), bool), np.ones(len(T), bool)
+        for s in range(0, len(T), step):
+            rows = np.ascontiguousarray(np.asarray(T[s:s + step]).reshape(-1, 16).T)
+            if rows.dtype.kind != "f":
+                rows = rows.astype(np.float64)
+            finite_t[s:s + step] = np.isfinite(rows).all(axis=0)
+            rigid[s:s + step] = gripper.rigid_columns(rows, atol=1e-3)
     for name in ("transforms", "scores", "widths"):
         if name in data:
             a = data[name]
-            bad = ~np.isfinite(a).all(axis=tuple(range(1, a.ndim))) if a.ndim > 1 else ~np.isfinite(a)
+            if name == "transforms":
+                bad = ~finite_t
+            else:
+                bad = ~np.isfinite(a).all(axis=tuple(range(1, a.ndim))) if a.ndim > 1 else ~np.isfinite(a)
             if bad.any():
                 problems.append(Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum())))
-    if "transforms" in data:
-        finite = np.isfinite(data["transforms"]).all(axis=(1, 2))
-        # in blocks: is_rigid works in float64, and a paper-scale file has millions of rows
-        step = 1 << 18
-        rigid = np.concatenate([gripper.is_rigid(data["transforms"][s:s + step], atol=1e-3)
-                                for s in range(0, len(finite), step)] or [np.zeros(0, bool)]) | ~finite
+    if rigid is not None:
+        rigid |= ~finite_t  # a row with NaN is reported once, as E030
         if not rigid.all():
             bad = np.nonzero(~rigid)[0]
             problems.append(Problem("E031", "/transforms rows are not rigid", bad[:5].tolist(), len(bad)))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sixdtg import exact
 from sixdtg import format as fmt
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.benchmark import metrics as M
@@ -61,7 +62,9 @@ class ScoringContext:
         self.lib = AssetLibrary(ds.attrs["library"])
         self.asset_ids = self.reader.assets.ids
         self._points: dict = {}
+        self._trees: dict = {}
         self._raw: dict = {}
+        self._truth = None  # ((scene, object, task), gt, task points, T_obj_world) of the last triplet
 
     def scene(self, scene: int) -> dict:
         """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,
@@ -84,6 +87,15 @@ class ScoringContext:
             self._points[key] = xyz[has_task(mask, task)]
         return self._points[key]
 
+    def task_tree(self, asset: int, task: int):
+        """A KD-tree over :meth:`task_points` (built once per asset and task, like the points)."""
+        key = (asset, task)
+        if key not in self._trees:
+            from scipy.spatial import cKDTree
+
+            self._trees[key] = cKDTree(self.task_points(asset, task))
+        return self._trees[key]
+
 
 def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
     """Only the task-oriented points of an asset file (not its mesh and grasps)."""
@@ -95,25 +107,33 @@ def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
 
 def ground_truth_object_frame(ctx: ScoringContext, i: int):
     """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), T_obj_cam
-    (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the task points
-    are shared by all the views of the object (read once)."""
+    (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the ground truth
+    and the task points are shared by all the views of the object (the views of a scene are scored one
+    after another, so the last scene's are kept)."""
     t = ctx.ds.table
     scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
-    sc = ctx.scene(scene)
-    T_wo = sc["pose"][k]
-    T_ow = np.linalg.inv(T_wo)
-    sel = select_grasps(sc["grasp_object"], sc["grasp_task_mask"], k, task)
-    gt = T_ow @ sc["grasp_pose"][sel].astype(np.float64)
-    asset = int(sc["asset"][k])
-    pts = ctx.task_points(asset, task)
-    return gt, pts, T_ow @ ctx.camera(view)
+    key = (scene, k, task)
+    if ctx._truth is None or ctx._truth[0] != key:
+        sc = ctx.scene(scene)
+        T_ow = exact.inverse_rigid(sc["pose"][k])
+        sel = select_grasps(sc["grasp_object"], sc["grasp_task_mask"], k, task)
+        gt = exact.matmul(T_ow, sc["grasp_pose"][sel].astype(np.float64))  # no BLAS: the same bits everywhere
+        ctx._truth = (key, gt, ctx.task_points(int(sc["asset"][k]), task), T_ow)
+    _, gt, pts, T_ow = ctx._truth
+    return gt, pts, exact.matmul(T_ow, ctx.camera(view))
+
+
+def _asset_task(ctx: ScoringContext, i: int) -> tuple[int, int]:
+    """(asset, task) of triplet i: the key of its task points."""
+    t = ctx.ds.table
+    return int(ctx.scene(int(t["scene_index"][i]))["asset"][int(t["object"][i])]), int(t["task"][i])
 
 
 def ground_truth(ctx: ScoringContext, i: int) -> tuple[np.ndarray, np.ndarray]:
     """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
     gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-    T_co = np.linalg.inv(T_oc)
-    return T_co @ gt, pts @ T_co[:3, :3].T + T_co[:3, 3]
+    T_co = exact.inverse_rigid(T_oc)
+    return exact.matmul(T_co, gt), exact.transform(T_co, pts)
 
 
 _SHARED: dict = {}
@@ -156,7 +176,7 @@ def score_triplet(ctx: ScoringContext, i: int, transforms, scores) -> dict:
     T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-        r = M.triplet_metrics(T_oc @ T, S, gt, pts)
+        r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, points_tree=ctx.task_tree(*_asset_task(ctx, i)))
     else:  # nothing predicted: the ground truth need not be read
         r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
         r["n_gt"] = int(ctx.ds.table["n_gt"][i])
