@@ -114,14 +114,25 @@ def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
     for t, rgb in enumerate(F.TASK_COLORS):
         assert _near(img, rgb).sum() <= 2, f"scene figure has no grasps but shows task {t}'s colour"
     assert not np.all(img == img[0, 0]), "empty picture"
-    # both camera frusta are drawn, around the projections of the view cameras
+    # the picture frames the objects: every object's origin projects inside it
+    sc = ds.reader.scene(scene)
+    uv = F.project(out, np.array([np.asarray(o.pose)[:3, 3] for o in sc.objects]))
+    assert ((uv >= 0) & (uv < [400, 300])).all(), uv
+    # both cameras are drawn: their optical axes (camera -> table) run along frustum-coloured pixels
+    # (the cameras themselves may stand outside the picture)
     frustum = _near(img, F.FRUSTUM_COLOR, tol=4)
+    vv, uu = np.nonzero(frustum)
     vps = ds.render_cfg.views_per_scene
     for k in range(vps):
-        c = ds.view(scene * vps + k)["T_world_cam"][:3, 3]
-        u, v = F.project(out, c)[0]
-        vv, uu = np.nonzero(frustum)
-        assert np.any(np.hypot(uu + 0.5 - u, vv + 0.5 - v) < 6), f"no frustum line at camera {k}"
+        T = ds.view(scene * vps + k)["T_world_cam"]
+        c, z = T[:3, 3], T[:3, 2]
+        axis = c[None] + np.linspace(0, -c[2] / z[2], 60)[:, None] * z[None]
+        q = F.project(out, axis)
+        q = q[(q[:, 0] > 5) & (q[:, 0] < 395) & (q[:, 1] > 40) & (q[:, 1] < 295)]
+        assert len(q), f"camera {k}'s axis does not cross the picture"
+        # where it enters the picture (farther on, the objects it points at may hide it)
+        near = [np.min(np.hypot(uu + 0.5 - a, vv + 0.5 - b)) < 4 for a, b in q[:3]]
+        assert all(near), f"no frustum line along camera {k}'s axis"
     with Image.open(out) as im:
         assert im.text["sixdtg:figure"] == "scene"
     # a store whose views are not rendered yet: the scene without frusta
@@ -156,7 +167,7 @@ def test_cloud_figure_by_task_and_instance(ds, tmp_path):
     img = _rgb(F.cloud_figure(ds, str(view), tmp_path / "ci.png", "instance", size=SMALL, legend=False))
     objs = [int(i) - 16 for i in np.unique(vw["instance"]) if i >= 16 and np.count_nonzero(vw["instance"] == i) >= 30]
     for k in objs:
-        assert _near(img, F.INSTANCE_COLORS[k % len(F.INSTANCE_COLORS)], tol=6).sum() >= 5, f"object {k}"
+        assert _near(img, F.object_color(k), tol=6).sum() >= 5, f"object {k}"
     # a triplet: only its target's points of its task are coloured
     i = int(np.argmax(ds.table["n_points"]))
     trip = ds[i]
@@ -287,3 +298,45 @@ def test_cli(ds, prediction_case, tmp_path):
     assert r.exit_code == 2 and "no triplet 's000000-v0-o9-cut'" in r.output
     r = run(show, ["scene", str(ds.path), "0", "--out", str(tmp_path / "x.png"), "--size", "big"])
     assert r.exit_code == 2 and "expected WxH" in r.output
+
+
+def test_prediction_figure_frames_every_near_prediction(ds, prediction_case, tmp_path):
+    """Every drawn prediction within PREDICTION_FRAME_RADIUS of the target lies inside the picture, below
+    the caption and legend rows (the legend never covers a marker)."""
+    from sixdtg.benchmark.predictions import read_predictions
+
+    t, files = prediction_case
+    out = F.prediction_figure(ds, files["both"], t.id, tmp_path / "p.png", size=SMALL)
+    pred = read_predictions(files["both"])
+    P = t.T_world_cam @ np.asarray(pred.transforms[pred.of(pred.triplet_ids.index(t.id))], np.float64)
+    pts = gripper.control_points(P).reshape(-1, 3)
+    uv = F.project(out, pts)
+    top = 3 * round(34 * min(SMALL) / 720) - 2  # the two caption rows and the legend row
+    assert ((uv[:, 0] >= 0) & (uv[:, 0] < SMALL[0]) & (uv[:, 1] >= top) & (uv[:, 1] < SMALL[1])).all()
+
+
+def test_methods_chart_one_bar_per_method_with_intervals(tmp_path):
+    def res(method, v):
+        return {"method": method, "split": "test", "track": "one-stage",
+                "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in F.DEFAULT_METRICS}}
+
+    out = F.methods_chart([res("a", 0.8), res("b", 0.2)], tmp_path / "m.png", size=(800, 500))
+    img = _rgb(out)
+    na, nb = _near(img, F.METHOD_COLORS[0], 2).sum(), _near(img, F.METHOD_COLORS[1], 2).sum()
+    assert nb > 100 and 2.5 < na / nb < 5.5, (na, nb)  # bar areas follow the values
+    assert _near(img, F.METHOD_COLORS[2], 2).sum() == 0  # two results: two colours
+    two = dict(res("c", 0.5), track="two-stage")
+    with pytest.raises(InputError, match="both tracks"):
+        F.methods_chart([res("a", 0.8), two], tmp_path / "x.png")
+    with pytest.raises(InputError, match="metrics.success_rate@1"):
+        F.methods_chart([{"method": "z", "metrics": {"success_rate@1": 3}}], tmp_path / "y.png")
+
+
+def test_metric_labels_are_one_scheme():
+    from sixdtg.benchmark.leaderboard import metric_label
+
+    assert [metric_label(m) for m in ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@all",
+                                      "coverage@10", "precision", "strict_success_rate@all", "strict_precision",
+                                      "gt_coverage", "task_precision", "something_else")] == [
+        "SR@1", "SR@10", "SR@all", "Cov@all", "Cov@10", "Prec", "SR@all strict", "Prec strict", "GT cov",
+        "Task precision (SR)", "something_else"]

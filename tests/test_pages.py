@@ -263,7 +263,9 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
     data = _payload(page)
     by = {L["id"]: L for L in data["layers"]}
     assert by["pred-match"]["n_segments"] == 3 * 4 and by["pred-miss"]["n_segments"] == 3 * 4
-    assert by["grasps-gt"]["n_segments"] == 4 * min(len(t.gt_grasps), 200)
+    from sixdtg.viz.html import TRIPLET_GRASPS
+
+    assert by["grasps-gt"]["n_segments"] == 4 * min(len(t.gt_grasps), TRIPLET_GRASPS)
     task_pts = by["cloud-task"]["n_points"]
     on = t.instance_labels == t.instance
     assert task_pts == int((on & ((t.task_mask.astype(int) >> ds.table["task"][i] & 1) == 1)).sum()) > 0
@@ -276,7 +278,18 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
     assert b["data-status"] == "ready" and b["data-renderer"] == "canvas2d"
     want = _counts(data)
     assert int(b["data-drawn-points"]) == want["points"] and int(b["data-drawn-lines"]) == want["lines"] > 0
-    assert int(b["data-drawn-triangles"]) == 0  # meshes start hidden on a triplet page
+    # the page opens with the meshes on and the frustum off, looking down obliquely at the target
+    assert int(b["data-drawn-triangles"]) > 0
+    assert all(L["visible"] for L in data["layers"] if L["group"] == "meshes")
+    assert not by["camera"]["visible"]
+    eye, target = np.array(data["camera"]["eye"]), np.array(data["camera"]["target"])
+    d = eye - target
+    assert np.degrees(np.arcsin(d[2] / np.linalg.norm(d))) > 30
+    cam_dir = t.T_world_cam[:3, 3] - target
+    cos = (d[:2] @ cam_dir[:2]) / np.linalg.norm(d[:2]) / np.linalg.norm(cam_dir[:2])
+    assert cos < 0.95, "not turned away from the camera's own line of sight"
+    # ground truth and task points never share a colour
+    assert by["grasps-gt"]["color"] != by["cloud-task"]["swatch"]
     assert float(b["data-painted"]) > 0.02
 
 
@@ -399,6 +412,23 @@ def test_leaderboard_page_reference_entries(tmp_path):
     assert rows[:len(with_cov)] == with_cov and set(rows[len(with_cov):]) == {m for m in cov if cov[m] is None}
     assert dom.tables[-1]["attrs"]["data-sort"] == "coverage@all"
     assert any(a.get("class") == "badge kind-reference" for _, a in dom.tags)
+    # one naming scheme: every header is its metric's human name (raw keys only in the tooltip), and a
+    # chart title names its metric once
+    from sixdtg.benchmark.leaderboard import metric_label
+
+    text = page.read_text()
+    for key, label in re.findall(r'<th data-key="([^"]+)" data-type="num" title="[^"]*" tabindex="0">([^<]*)<', text):
+        assert label == metric_label(key) and "_" not in label, (key, label)
+    titles = re.findall(r'class="chart-title">([^<]*)<', text)
+    assert titles and not any("(" + t.split(" per task")[0] in t for t in titles if "per task" in t), titles
+    assert not any(re.search(r"[a-z]_[a-z]", t) for t in titles), titles
+    # the method cell is wide; an entry's paper, seeds and hardware fold into one closed details row
+    assert "td.method { min-width: 280px" in text
+    cells = re.findall(r'<td class="method"[^>]*>(.*?)</td>', text, flags=re.S)
+    assert len(cells) == len(entries)
+    for c in cells:
+        assert c.count("<details") <= 1 and "<div class=\"small\">" not in c
+    assert any("<b>paper</b>" in c for c in cells) and any("<b>hardware</b>" in c for c in cells)
 
 
 def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):

@@ -46,13 +46,32 @@ _PKG = Path(__file__).resolve().parents[1]
 
 ONE_STAGE_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
                      ("strict_success_rate@1", "SR@1 strict"), ("strict_success_rate@10", "SR@10 strict"),
-                     ("strict_precision", "Prec strict"), ("success_rate@all", "SR@all"), ("coverage@all", "Cov"),
+                     ("strict_precision", "Prec strict"), ("success_rate@all", "SR@all"), ("coverage@all", "Cov@all"),
                      ("gt_coverage", "GT cov"))
 TWO_STAGE_COLUMNS = (("task_precision", "Task precision (SR)"), ("task_precision_macro", "Macro precision"),
                      ("task_accuracy", "Accuracy"), ("task_recall", "Recall"))
 TRACK_COLUMNS = {"one-stage": ONE_STAGE_COLUMNS, "two-stage": TWO_STAGE_COLUMNS}
 COLUMNS = TWO_STAGE_COLUMNS + ONE_STAGE_COLUMNS
 """Every metric the tables know, with its column label."""
+_LABEL_WORDS = (("task_precision_macro", "Macro precision"), ("task_precision", "Task precision (SR)"),
+                ("task_accuracy", "Accuracy"), ("task_recall", "Recall"), ("success_rate", "SR"), ("gt_coverage", "GT cov"),
+                ("coverage", "Cov"), ("precision", "Prec"))
+
+
+def metric_label(metric: str) -> str:
+    """The one human name of a metric, in every table, chart and page: ``success_rate@10`` -> "SR@10",
+    ``strict_success_rate@1`` -> "SR@1 strict", ``coverage@all`` -> "Cov@all", ``task_precision`` -> "Task precision (SR)"; a name it does not know is
+    returned as it is."""
+    known = dict(COLUMNS)
+    if metric in known:
+        return known[metric]
+    strict = metric.startswith("strict_")
+    base = metric[len("strict_"):] if strict else metric
+    name, at, k = base.partition("@")
+    for word, label in _LABEL_WORDS:
+        if name == word:
+            return f"{label}{at}{k}" + (" strict" if strict else "")
+    return metric
 TRACK_TITLES = {
     "two-stage": "Two-stage track: task classification of the given ground-truth stable grasps",
     "one-stage": "One-stage track: task-oriented grasps predicted from the point cloud",

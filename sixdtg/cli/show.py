@@ -121,23 +121,33 @@ def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, ba
 
 
 @show.command("chart")
-@click.argument("result_json")
+@click.argument("result_json", nargs=-1, required=True)
 @click.option("--metric", "metrics", multiple=True,
-              help="Metrics to draw (repeatable; default success_rate@1/@10/@all, coverage@all, gt_coverage).")
+              help="Metrics to draw (repeatable; default success_rate@1, success_rate@10, precision, success_rate@all, coverage@all).")
 @_out
 @_size
 def show_chart(result_json, metrics, out, size):
-    """Per-task bar chart of a score result (sixdtg score ... --out result.json).
+    """Bar chart of score results (sixdtg score ... --out result.json).
+
+    One RESULT_JSON: its scores per task. Several: the methods side by side, one bar each per metric,
+    with 95% bootstrap intervals as whiskers.
 
     \b
-    Example:
+    Examples:
       sixdtg show chart runs/ostg-seed0/result-test.json   # writes result-test.chart.png beside it
+      sixdtg show chart runs/ostg-seed0/result-test.json runs/cgn-seed0/result-test.json --out methods.png
     """
     from pathlib import Path
 
-    from sixdtg.viz.figures import task_bar_chart
+    from sixdtg.viz.figures import methods_chart, task_bar_chart
 
-    default = Path(result_json).with_name(Path(result_json).stem + ".chart.png")
+    first = Path(result_json[0])
+    if len(result_json) > 1:
+        click.echo(methods_chart(list(result_json), out or first.with_name("methods.chart.png"),
+                                 metrics=list(metrics) or None, size=size))
+        return
+    default = first.with_name(first.stem + ".chart.png")
+    result_json = result_json[0]
     click.echo(task_bar_chart(result_json, out or default, metrics=list(metrics) or None, size=size))
 
 

@@ -30,18 +30,19 @@ import trimesh
 
 from sixdtg import format as fmt
 from sixdtg import gripper
+from sixdtg.benchmark.leaderboard import metric_label
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.render.camera import CV_TO_GL, Camera, Intrinsics
 from sixdtg.vocab import count_task, has_task, vocabulary
 from sixdtg.util import atomic_write
-from sixdtg.viz.palette import CATEGORY_COLORS, TASK_COLORS  # noqa: F401  (re-exported: figures.TASK_COLORS)
-from sixdtg.viz.palette import (BACKGROUND, CLOUD_COLOR, CUBE_COLOR, FRUSTUM_COLOR, GT_COLOR, INSTANCE_COLORS,
-                                MATCHED_COLOR, NO_TASK_COLOR, OVERALL_COLOR, TABLE_COLOR, TABLE_POINT_COLOR,
-                                TARGET_CLOUD_COLOR, TEXT_COLOR, UNMATCHED_COLOR, category_color, task_color)
+from sixdtg.viz.palette import TASK_COLORS  # noqa: F401  (re-exported: figures.TASK_COLORS)
+from sixdtg.viz.palette import (BACKGROUND, CUBE_COLOR, FRUSTUM_COLOR, GT_COLOR, MATCHED_COLOR, NO_TASK_COLOR,
+                                OVERALL_COLOR, TABLE_COLOR, TABLE_POINT_COLOR,
+                                TEXT_COLOR, UNMATCHED_COLOR, object_color, shade, task_color)
 
 DEFAULT_SIZE = (960, 720)
 MAX_SIZE = 8192
-DEFAULT_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@all", "gt_coverage")
+DEFAULT_METRICS = ("success_rate@1", "success_rate@10", "precision", "success_rate@all", "coverage@all")
 """Metrics of :func:`task_bar_chart` unless ``metrics`` is given."""
 
 _ZNEAR, _ZFAR = 0.01, 30.0
@@ -375,6 +376,15 @@ def _box(ext) -> trimesh.Trimesh:
     return trimesh.creation.box(extents=np.asarray(ext, dtype=np.float64))
 
 
+def _outline(mesh: trimesh.Trimesh, T, n: int = 256) -> np.ndarray:
+    """Up to ``n`` vertices of the mesh's convex hull in the world frame: its extent as seen from any
+    side (the corners of its own bounding box, rotated, can stand far off a tilted object)."""
+    v = np.asarray(mesh.convex_hull.vertices, np.float64)
+    if len(v) > n:
+        v = v[np.linspace(0, len(v) - 1, n).round().astype(np.int64)]
+    return v @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3]
+
+
 def _corners(mesh: trimesh.Trimesh, T) -> np.ndarray:
     b = np.asarray(mesh.bounds)
     c = np.array([[b[i, 0], b[j, 1], b[k, 2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
@@ -385,9 +395,11 @@ def _corners(mesh: trimesh.Trimesh, T) -> np.ndarray:
 
 def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = "auto", azimuth_deg: float = -55.0,
                  elevation_deg: float = 38.0, frustum_depth: float = 0.2, legend: bool = True,
-                 supersample: int = 2) -> Path:
-    """Overview of a scene: object meshes coloured by category, lift cubes, the table, and the scene's
-    camera frusta (its views ``scene * views_per_scene + k``), seen from an oblique camera.
+                 supersample: int = 2, frame_margin: float = 0.06) -> Path:
+    """Overview of a scene: object k's mesh in ``object_color(k)``, lift cubes, the table, and the scene's
+    camera frusta (its views ``scene * views_per_scene + k``), seen from an oblique camera that frames
+    the objects and cubes with ``frame_margin`` metres of table around them (the cameras stand farther
+    out: their frusta show where they enter the picture, each labelled beside its optical axis).
 
     ``dataset`` is a dataset path or :class:`sixdtg.dataset.Dataset`; a store whose views are not
     rendered yet is drawn without frusta. Returns the PNG path.
@@ -402,17 +414,26 @@ def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = 
     sc = st.reader.scene(scene)
     table = make_table(st.scene_cfg.table)
     solids = [(table.mesh, np.eye(4), TABLE_COLOR)]
-    tb = np.asarray(table.mesh.bounds)
-    # the table top and a little of its sides (the box below would only shrink the scene)
-    frame_pts = [np.array([[x, y, z] for x in tb[:, 0] for y in tb[:, 1] for z in (tb[1, 2], max(tb[0, 2], tb[1, 2] - 0.15))])]
+    # the picture frames the objects and cubes with a border of table; the cameras stand farther out
+    # and show as the parts of their frusta that enter the picture
+    frame_pts = []
     for c in sc.cubes:
         solids.append((_box(c.extents), c.pose, CUBE_COLOR))
-    cats_present = []
-    for mesh, T, cat in _scene_objects(st, sc):
-        solids.append((mesh, T, category_color(cat)))
-        frame_pts.append(_corners(mesh, T))
-        if cat not in cats_present:
-            cats_present.append(cat)
+        frame_pts.append(_corners(_box(c.extents), c.pose))
+    items = []
+    for k, (mesh, T, cat) in enumerate(_scene_objects(st, sc)):
+        solids.append((mesh, T, object_color(k)))
+        frame_pts.append(_outline(mesh, T))
+        items.append((f"object {k} ({voc.categories[cat]})", object_color(k)))
+    tb = np.asarray(table.mesh.bounds)
+    if frame_pts:  # each footprint on the table top, grown by the margin (not the objects' joint box)
+        for c in list(frame_pts):
+            foot = c.copy()
+            foot[:, 2] = tb[1, 2]
+            frame_pts += [foot + [dx, dy, 0.0] for dx, dy in ((frame_margin, 0), (-frame_margin, 0),
+                                                               (0, frame_margin), (0, -frame_margin))]
+    else:
+        frame_pts = [np.array([[x, y, tb[1, 2]] for x in tb[:, 0] for y in tb[:, 1]])]
     overlays, cams = [], []
     if st.ds is not None:
         vps = st.ds.render_cfg.views_per_scene
@@ -437,30 +458,63 @@ def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = 
                 hit = c + z * (-c[2] / z[2])
                 overlays.append((_segments([(c, hit)], radius * 0.45), FRUSTUM_COLOR))
             overlays.append((_segments(segs, radius), FRUSTUM_COLOR))
-            frame_pts += [c[None], corners]
-            cams.append((k, vi, c))
+            cams.append((k, vi, c, hit if z[2] < -1e-6 else c + z * frustum_depth))
     forward = _direction(azimuth_deg, elevation_deg)
     cam = _frame(np.concatenate(frame_pts), forward, size, top=_caption_rows(size))
     img = _render(cam, solids, overlays, backend=backend, supersample=supersample)
     scale = min(size) / 720
     if cams:
-        from PIL import ImageDraw
-
-        d = ImageDraw.Draw(img)
-        font = _font(max(10, int(round(14 * scale))))
-        for k, vi, c in cams:
-            u, v = cam.project(c)[0]
-            d.text((u + 6, v - 6), f"v{k} (view {vi})", fill=TEXT_COLOR, font=font, anchor="ld",
-                   stroke_width=2, stroke_fill=(255, 255, 255))
+        _label_cameras(img, cam, cams, scale)
     split = fmt.SPLITS[sc.split] if 0 <= sc.split < len(fmt.SPLITS) else str(sc.split)
     _caption(img, [f"scene {scene} ({split}): {_count(len(sc.objects), 'object')}, {_count(len(sc.cubes), 'lift cube')}, "
                    f"{len(st.reader.grasps(scene, names=('object',))['object'])} scene-level grasps"
                    + ("" if st.ds is not None else "; views not rendered")],
              scale)
     if legend:
-        _legend(img, [(voc.categories[c], category_color(c)) for c in sorted(cats_present)]
-                + ([("lift cube", CUBE_COLOR)] if sc.cubes else []), "tr", scale)
+        _legend(img, items + ([("lift cube", CUBE_COLOR)] if sc.cubes else []), "tr", scale)
     return _save(img, out, "scene", cam.to_json())
+
+
+def _label_cameras(img, cam: Camera, cams: list, scale: float) -> None:
+    """Write "v<k> (view <i>)" beside each camera of the scene figure, off its frustum: at the camera
+    when it is in the picture, else where its optical axis enters the picture, shifted to the side of the
+    axis (perpendicular to it in the image) by a few pixels, in a white box."""
+    from PIL import ImageDraw
+
+    d = ImageDraw.Draw(img)
+    font = _font(max(10, int(round(14 * scale))))
+    W, H = img.size
+    top = _caption_rows((W, H)) + 4
+    placed = []  # label boxes already drawn: a label that would overlap one moves on along its axis
+    for k, vi, c, far in cams:
+        a, b = cam.project(np.stack([c, far]))
+        if not (np.isfinite(a).all() and np.isfinite(b).all()):
+            continue
+        inside = lambda q: 0 <= q[0] < W and top <= q[1] < H  # noqa: E731
+        # candidate anchors: the camera when it is in the picture, else the points of its optical axis
+        # (camera -> table) inside the picture, from where the axis enters it
+        qs = a[None] + np.linspace(0.0, 1.0, 201)[:, None] * (b - a)[None]
+        qs = [q for q in qs if 12 <= q[0] < W - 12 and top + 12 <= q[1] < H - 12]
+        if inside(a):
+            qs = [a] + qs
+        if not qs:
+            continue
+        axis = (b - a) / max(1e-9, float(np.linalg.norm(b - a)))
+        normal = np.array([-axis[1], axis[0]])
+        label = f"v{k} (view {vi})"
+        tw, th = _text_size(d, label, font)
+        off = 10 * scale + 0.5 * (abs(normal[0]) * tw + abs(normal[1]) * th)
+        for q in qs:
+            x, y = q + normal * off
+            x = float(np.clip(x, tw / 2 + 4, W - tw / 2 - 4))
+            y = float(np.clip(y, top + th / 2 + 2, H - th / 2 - 4))
+            box = (x - tw / 2 - 3, y - th / 2 - 2, x + tw / 2 + 3, y + th / 2 + 3)
+            if not any(box[0] < o[2] and o[0] < box[2] and box[1] < o[3] and o[1] < box[3] for o in placed):
+                break
+        placed.append(box)
+        d.rectangle([x - tw / 2 - 3, y - th / 2 - 2, x + tw / 2 + 3, y + th / 2 + 3], fill=(255, 255, 255),
+                    outline=FRUSTUM_COLOR)
+        d.text((x, y), label, fill=TEXT_COLOR, font=font, anchor="mm")
 
 
 # --- 2. a view's point cloud -----------------------------------------------------------------------
@@ -533,7 +587,7 @@ def cloud_figure(dataset, view_or_triplet, out, color_by: str = "instance", *, t
                 rgb, lab = CUBE_COLOR, "lift cubes"
             else:
                 k = int(i) - fmt.OBJECT_INSTANCE_BASE
-                rgb = INSTANCE_COLORS[k % len(INSTANCE_COLORS)]
+                rgb = object_color(k)
                 cat = voc.categories[int(cats[s.objects[k].asset])] if k < len(s.objects) else "?"
                 lab = f"object {k} ({cat})"
             groups.append((pts[sel], rgb))
@@ -551,16 +605,16 @@ def cloud_figure(dataset, view_or_triplet, out, color_by: str = "instance", *, t
             for t in range(len(voc.tasks) - 1, -1, -1):  # the lowest task id wins
                 col[has_task(mask, t)] = t
         rest = col < 0
-        if trip is not None:  # the target's other points stand out from the rest
+        if trip is not None:  # the target's other points in the target's own colour
             tgt = rest & (inst == trip.instance)
             rest &= ~tgt
-            groups.append((pts[tgt], TARGET_CLOUD_COLOR))
+            groups.append((pts[tgt], object_color(trip.object)))
         groups.append((pts[rest], NO_TASK_COLOR))
         for t in sorted(set(col[col >= 0].tolist())):
             groups.append((pts[col == t], task_color(t)))
             items.append((voc.tasks[t], task_color(t)))
         if trip is not None:
-            items.append((f"target, not {voc.tasks[tid]}", TARGET_CLOUD_COLOR))
+            items.append((f"target (object {trip.object}), not {voc.tasks[tid]}", object_color(trip.object)))
         items.append(("no task" if tid is None else f"not {voc.tasks[tid]}", NO_TASK_COLOR))
     az, el = _az_el(T_wc[:3, 2])
     forward = _direction(az + yaw_deg, el + pitch_deg)
@@ -676,7 +730,7 @@ def grasps_figure(dataset, scene: int, object: int, out, *, tasks=None, size=DEF
         overlays.append((_markers(poses[sel], widths[sel], radius), task_color(t)))
         items.append((f"{voc.tasks[t]} ({count_task(tmask, t)})",
                       task_color(t)))
-    solids = [(mesh, T_wo, category_color(cat))]
+    solids = [(mesh, T_wo, object_color(k))]
     cube = sc.objects[k].cube
     if 0 <= cube < len(sc.cubes):
         Tc, ext = sc.cubes[cube].pose, sc.cubes[cube].extents
@@ -698,6 +752,11 @@ def grasps_figure(dataset, scene: int, object: int, out, *, tasks=None, size=DEF
 
 
 # --- 4. predictions against ground truth -----------------------------------------------------------
+
+PREDICTION_FRAME_RADIUS = 0.5
+"""Metres: the prediction figure frames every drawn prediction whose grasp point is this close to the
+target (the caption counts the others)."""
+
 
 def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAULT_SIZE, backend: str = "auto",
                       max_markers: int = 200, max_gt: int = 150, seed: int = 0, yaw_deg: float = 15.0,
@@ -742,15 +801,25 @@ def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAUL
     m_sh = matched[order]
     target = pts[on] if on.any() else pts
     centre = np.median(target, axis=0)
-    frame = [target, GT[:, :3, 3]] if len(GT) else [target]
-    if len(PW):
-        near = np.linalg.norm(gripper.to_grasp_point(PW)[0] - centre, axis=1) <= 0.25
-        frame += [PW[near][:, :3, 3], gripper.to_grasp_point(PW[near])[0]]
+    frame = [target, GT[:, :3, 3], gripper.to_grasp_point(GT)[0]] if len(GT) else [target]
+    outside = 0
+    if len(PW):  # every drawn prediction within FRAME_RADIUS of the target is in the picture
+        gp = gripper.to_grasp_point(PW)[0]
+        near = np.linalg.norm(gp - centre, axis=1) <= PREDICTION_FRAME_RADIUS
+        outside = int((~near).sum())
+        frame += [PW[near][:, :3, 3], gp[near], gripper.control_points(PW[near]).reshape(-1, 3)]
     az, el = _az_el(T_wc[:3, 2])
+    rows = _caption_rows(size)
     cam = _frame(np.concatenate(frame), _direction(az + yaw_deg, el + pitch_deg), size, margin=0.06,
-                 top=2 * _caption_rows(size))
+                 top=(3 if legend else 2) * rows)
     r = _px(cam, centre, marker_px / 2)
-    overlays = [(pts[~on], CLOUD_COLOR), (pts[on], TARGET_CLOUD_COLOR)]
+    # the cloud: each object in its own colour (the target darker, the others lighter), table and cubes grey
+    inst = np.asarray(t.instance_labels, np.int64)
+    overlays = [(pts[inst < 1], shade(TABLE_POINT_COLOR, 1.3)),
+                (pts[(inst >= 1) & (inst < fmt.OBJECT_INSTANCE_BASE)], shade(CUBE_COLOR, 1.5))]
+    for i in np.unique(inst[inst >= fmt.OBJECT_INSTANCE_BASE]):
+        k = int(i) - fmt.OBJECT_INSTANCE_BASE
+        overlays.append((pts[inst == i], shade(object_color(k), 0.8 if k == t.object else 1.5)))
     overlays.append((_markers(GT, t.gt_widths[gt_sel], 0.5 * r), GT_COLOR))
     overlays.append((_markers(PW[m_sh], Wd[order][m_sh], r), MATCHED_COLOR))
     overlays.append((_markers(PW[~m_sh], Wd[order][~m_sh], r), UNMATCHED_COLOR))
@@ -760,11 +829,18 @@ def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAUL
     _caption(img, [f"{t.id} ({t.category}, {t.task}), {pred.method}",
                    f"{len(P)} predictions: {nm} matched, {len(P) - nm} unmatched"
                    + (f" (best {len(order)} by score drawn)" if len(order) < len(P) else "")
+                   + (f", {outside} of them more than {PREDICTION_FRAME_RADIUS:g} m from the target" if outside else "")
                    + f"; {len(t.gt_grasps)} ground-truth grasps" + (f" ({len(gt_sel)} drawn)" if len(gt_sel) < len(t.gt_grasps) else "")],
              scale)
-    if legend:
-        _legend(img, [("matched", MATCHED_COLOR), ("unmatched", UNMATCHED_COLOR), ("ground truth", GT_COLOR),
-                      (f"target ({t.category})", TARGET_CLOUD_COLOR)], "tr", scale)
+    if legend:  # a row under the caption, above the picture: it never covers a marker
+        from PIL import ImageDraw
+
+        d = ImageDraw.Draw(img)
+        font = _font(max(10, int(round(13 * scale))))
+        sw = max(8, int(round(12 * scale)))
+        _legend_row(d, [("matched", MATCHED_COLOR), ("unmatched", UNMATCHED_COLOR), ("ground truth", GT_COLOR),
+                        (f"target: object {t.object} ({t.category})", shade(object_color(t.object), 0.8))],
+                    img.size[0], 2 * rows + (rows - sw) / 2, sw, scale, font)
     return _save(img, out, "prediction", cam.to_json())
 
 
@@ -885,7 +961,98 @@ def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
                 ImageDraw.Draw(t_img).text((1, 1), txt, fill=TEXT_COLOR, font=f_val, anchor="lt")
                 t_img = t_img.rotate(90, expand=True)
                 img.paste(t_img, (int(x0 + bar / 2 - t_img.size[0] / 2), int(y - 2 - t_img.size[1])))
-        d.text((left + (i + 0.5) * group, bottom + 8 * s), m, fill=TEXT_COLOR, font=f_lab, anchor="mt")
+        d.text((left + (i + 0.5) * group, bottom + 8 * s), metric_label(m), fill=TEXT_COLOR, font=f_lab, anchor="mt")
+    return _save(img, out, "chart")
+
+
+METHOD_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                 (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+"""One colour per method in :func:`methods_chart` (tab10, in the order the results are given)."""
+
+
+def _result_metric(res: dict, m: str, where: str):
+    """(mean, (lo, hi) or None) of metric ``m`` of a score result; (None, None) when it lacks it."""
+    v = res.get("metrics", {}).get(m) if isinstance(res.get("metrics"), dict) else None
+    if v is None:
+        return None, None
+    if not isinstance(v, dict) or not isinstance(v.get("mean"), (int, float)) or isinstance(v.get("mean"), bool):
+        raise InputError(f"{where}: metrics.{m} is {v!r}, expected {{'mean': number, 'ci95': [lo, hi]}}")
+    ci = v.get("ci95")
+    ok = isinstance(ci, (list, tuple)) and len(ci) == 2 and all(isinstance(c, (int, float)) for c in ci)
+    return float(v["mean"]), (tuple(float(c) for c in ci) if ok else None)
+
+
+def methods_chart(results, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
+    """Several score results side by side: one group of bars per metric (``DEFAULT_METRICS`` of the
+    result's track unless ``metrics``), one bar per result in ``METHOD_COLORS``, with its 95% bootstrap
+    interval as a whisker and the value in percent above it; metrics under their human names
+    (:func:`sixdtg.benchmark.leaderboard.metric_label`). ``results``: result JSON paths or dicts
+    (``sixdtg score ... --out result.json``), all of one track."""
+    from PIL import Image, ImageDraw
+
+    size = parse_size(size)
+    loaded = [_load_result(r) for r in results]
+    if not loaded:
+        raise InputError("methods_chart: no result given")
+    tracks = {r.get("track", "one-stage") for r, _ in loaded}
+    if len(tracks) > 1:
+        raise InputError(f"results of both tracks given ({', '.join(w for _, w in loaded)}): their metrics differ; "
+                         "chart one track at a time")
+    if metrics is None:
+        have = set.intersection(*[set(r.get("metrics", {})) for r, _ in loaded])
+        metrics = [m for m in DEFAULT_METRICS if m in have] or sorted(have)
+    metrics = list(metrics)
+    if not metrics:
+        raise InputError("methods_chart: the results share no metric")
+    vals = [[_result_metric(r, m, w) for m in metrics] for r, w in loaded]
+    names = []
+    for r, w in loaded:
+        n = str(r.get("method") or Path(w).stem)
+        names.append(n if n not in names else f"{n} ({Path(w).name})")
+    W, H = size
+    s = min(W / 960, H / 720)
+    img = Image.new("RGB", size, BACKGROUND)
+    d = ImageDraw.Draw(img)
+    f_title, f_lab, f_val = _font(max(10, int(17 * s))), _font(max(9, int(13 * s))), _font(max(8, int(11 * s)))
+    splits = sorted({str(r.get("split", "?")) for r, _ in loaded})
+    title = f"{len(loaded)} methods on {', '.join(splits)} (bars: mean; whiskers: 95% bootstrap interval)"
+    d.text((W / 2, 10 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
+    sw = max(8, int(12 * s))
+    ly = 10 * s + _text_size(d, title, f_title)[1] + 12 * s
+    _legend_row(d, [(n, METHOD_COLORS[i % len(METHOD_COLORS)]) for i, n in enumerate(names)], W, ly, sw, s, f_lab)
+    left, right = int(70 * s), W - int(20 * s)
+    top, bottom = int(ly + sw + 28 * s), H - int(60 * s)
+    if bottom - top < 40:
+        raise InputError(f"size {W}x{H} is too small for the chart")
+    d.line([(left, top), (left, bottom), (right, bottom)], fill=TEXT_COLOR, width=max(1, int(s)))
+    for pct in range(0, 101, 20):
+        y = bottom - (bottom - top) * pct / 100
+        if pct:
+            d.line([(left + 1, y), (right, y)], fill=(225, 225, 225), width=1)
+        d.text((left - 8, y), f"{pct}", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+    group = (right - left) / len(metrics)
+    slot = group * 0.86 / len(loaded)
+    bar = max(1.0, slot * 0.78)
+    to_y = lambda v: bottom - (bottom - top) * float(np.clip(v, 0, 1))  # noqa: E731
+    for i, m in enumerate(metrics):
+        g0 = left + i * group + group * 0.07
+        for j in range(len(loaded)):
+            mean, ci = vals[j][i]
+            if mean is None:
+                continue
+            x0 = g0 + j * slot + (slot - bar) / 2
+            d.rectangle([x0, min(to_y(mean), bottom - 1), x0 + bar, bottom - 1], fill=METHOD_COLORS[j % len(METHOD_COLORS)])
+            y_text = to_y(mean)
+            if ci is not None:
+                xc, cap = x0 + bar / 2, max(2.0, bar / 4)
+                d.line([(xc, to_y(ci[0])), (xc, to_y(ci[1]))], fill=TEXT_COLOR, width=max(1, int(s)))
+                for c in ci:
+                    d.line([(xc - cap, to_y(c)), (xc + cap, to_y(c))], fill=TEXT_COLOR, width=max(1, int(s)))
+                y_text = min(y_text, to_y(ci[1]))
+            txt = f"{100 * mean:.1f}"
+            if _text_size(d, txt, f_val)[0] <= slot + 2:
+                d.text((x0 + bar / 2, y_text - 3), txt, fill=TEXT_COLOR, font=f_val, anchor="mb")
+        d.text((left + (i + 0.5) * group, bottom + 8 * s), metric_label(m), fill=TEXT_COLOR, font=f_lab, anchor="mt")
     return _save(img, out, "chart")
 
 
@@ -982,7 +1149,7 @@ def tolerance_figure(dataset, triplet, out, *, size=DEFAULT_SIZE, backend: str =
         overlays.append((_markers(np.stack(Ts), [np.nan] * len(Ts), radius), col))
     if len(pts_w):
         overlays.append((pts_w, task_color(int(t["task"][i]))))
-    img = _render(cam, [(mesh, T_wo, category_color(cat))], overlays, backend=backend, supersample=supersample,
+    img = _render(cam, [(mesh, T_wo, object_color(k))], overlays, backend=backend, supersample=supersample,
                   point_size=3.0)
     scale = min(size) / 720
     voc = vocabulary()

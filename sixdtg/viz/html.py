@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -27,7 +28,8 @@ from sixdtg import gripper
 from sixdtg.errors import InputError
 from sixdtg.vocab import has_task, vocabulary
 from sixdtg.viz.pages import ERROR_HOOK, page_head
-from sixdtg.viz.palette import CUBE_COLOR, MATCHED_COLOR, TABLE_COLOR, TASK_COLORS, UNMATCHED_COLOR
+from sixdtg.viz.palette import (CUBE_COLOR, GT_COLOR, MATCHED_COLOR, OBJECT_COLORS, TABLE_COLOR, TASK_COLORS,
+                                UNMATCHED_COLOR, object_color, shade)
 
 MAX_TRIANGLES = 60000
 """Default triangle budget of all meshes of a page together (objects, cubes, table)."""
@@ -35,9 +37,10 @@ MAX_GRASPS = 200
 """Default number of grasps drawn per grasp layer (an even subsample when there are more)."""
 MAX_PREDICTIONS = 100
 """Default number of predictions drawn (the top-scored)."""
+TRIPLET_GRASPS = 60
+"""Default number of ground-truth grasps drawn on a triplet page (more bury the target)."""
+"""Default number of predictions drawn (the top-scored)."""
 
-OBJECT_COLORS = [(102, 194, 165), (252, 141, 98), (141, 160, 203), (231, 138, 195), (166, 216, 84), (255, 217, 47),
-                 (229, 196, 148), (179, 179, 179), (128, 177, 211), (190, 186, 218), (251, 128, 114), (253, 180, 98)]
 STABLE_COLOR = (120, 120, 120)
 CAMERA_COLOR = (40, 40, 40)
 TABLE_EDGE = 0.06
@@ -229,7 +232,7 @@ def scene_meshes(ds, scene_obj, max_triangles: int = MAX_TRIANGLES, highlight: i
     for k, _cat, v, f in objs:
         share = max(200, int(budget * len(f) / total)) if total > budget else len(f)
         dv, df = decimate(v, f, share)
-        (target if k == highlight else parts).append((dv, df, OBJECT_COLORS[k % len(OBJECT_COLORS)]))
+        (target if k == highlight else parts).append((dv, df, object_color(k)))
     if target:
         layers.append(mesh_layer("mesh-target", "meshes", "target object", target))
     if parts:
@@ -336,7 +339,7 @@ def _load_predictions(predictions, ds, tid: str):
 
 
 def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = MAX_TRIANGLES,
-                 max_grasps: int = MAX_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> dict:
+                 max_grasps: int = TRIPLET_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> dict:
     """The viewer payload of a triplet (see :func:`triplet_page`)."""
     from sixdtg.benchmark.metrics import match_matrix
 
@@ -350,29 +353,31 @@ def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = 
     T_wc = np.asarray(t.T_world_cam, np.float64)
     sc = ds.reader.scene(t.scene)
     layers, notes = scene_meshes(ds, sc, max_triangles, highlight=t.object)
-    for L in layers:
-        L["visible"] = False  # the cloud is the triplet; meshes on demand
     p = _to_world(T_wc, t.points)
     inst = np.asarray(t.instance_labels, np.int64)
     on = inst == t.instance
     task_pts = on & has_task(t.task_mask, t.task)
     tc = task_color(t.task)
+    oc = shade(object_color(t.object), 0.8)  # the target's colour, a little darker than its mesh
     rest = ~on
     layers.append(points_layer("cloud-rest", "cloud", f"scene ({int(rest.sum())} points)", p[rest],
                                instance_colors(inst[rest], dim=0.55)))
     layers.append(points_layer("cloud-target", "cloud", f"target object ({int((on & ~task_pts).sum())} points)",
-                               p[on & ~task_pts], (245, 170, 60), size=1.5))
-    layers[-1]["swatch"] = [245, 170, 60]
+                               p[on & ~task_pts], oc, size=1.5))
+    layers[-1]["swatch"] = list(oc)
     layers.append(points_layer("cloud-task", "cloud", f"task-oriented points for {t.task} ({int(task_pts.sum())})",
                                p[task_pts], tc, size=2.0))
     layers[-1]["swatch"] = list(tc)
-    layers.append(lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR))
+    layers.append(lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR,
+                              visible=False))
     gt = np.asarray(t.gt_grasps, np.float64)
     pick = _subsample(len(gt), max_grasps)
     layers.append(lines_layer("grasps-gt", "grasps", f"ground truth: {t.task} ({len(pick)} of {len(gt)})",
                               grasp_segments(T_wc @ gt[pick] if len(pick) else np.zeros((0, 4, 4)),
-                                             np.asarray(t.gt_widths)[pick]), tc))
-    legend = [{"label": f"ground truth for {t.task}", "color": list(tc)}, {"label": "target object", "color": [245, 170, 60]}]
+                                             np.asarray(t.gt_widths)[pick]), GT_COLOR))
+    legend = [{"label": f"ground-truth grasps ({t.task})", "color": list(GT_COLOR)},
+              {"label": f"task-oriented points ({t.task})", "color": list(tc)},
+              {"label": f"target: object {t.object} ({t.category})", "color": list(oc)}]
     st = np.asarray(t.stable_grasps, np.float64)
     if len(st):
         sp = _subsample(len(st), max_grasps)
@@ -397,10 +402,23 @@ def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = 
         info += [("predictions", f"{method}: top {len(T)} by score"), ("matched", f"{int(matched.sum())} of {len(T)}"),
                  ("top-1 matches", "yes" if len(T) and matched[0] else "no")]
     centre = p[on].mean(0) if on.any() else p.mean(0)
-    eye = centre + 1.3 * (T_wc[:3, 3] - centre)  # a little behind the camera, so its frustum shows
+    eye = oblique_eye(centre, T_wc[:3, 3], p[on] if on.any() else p)
     return {"title": t.id, "subtitle": f"{t.category}, task {t.task}, split {t.split}", "info": info, "notes": notes,
             "bounds": _bounds([p[on]], 0.15), "camera": {"eye": eye.round(4).tolist(), "target": centre.round(4).tolist()},
             "layers": layers, "legend": legend, "point_size": 2}
+
+
+def oblique_eye(target: np.ndarray, camera: np.ndarray, points: np.ndarray, azimuth_deg: float = 40.0,
+                elevation_deg: float = 40.0) -> np.ndarray:
+    """Where the triplet page's viewer starts: turned ``azimuth_deg`` about the vertical from the
+    camera's side of the target and looking down at ``elevation_deg``, far enough that the target's
+    points (and a margin) fill about half of the view."""
+    d = np.asarray(camera, np.float64) - target
+    az = math.atan2(d[1], d[0]) + math.radians(azimuth_deg)
+    el = math.radians(elevation_deg)
+    extent = float(np.linalg.norm(np.ptp(points, axis=0))) if len(points) else 0.2
+    dist = max(0.6, 4.0 * extent)
+    return target + dist * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
 
 
 def scene_page(dataset, scene: int, out, *, max_triangles: int = MAX_TRIANGLES, max_grasps: int = MAX_GRASPS) -> Path:
@@ -409,7 +427,7 @@ def scene_page(dataset, scene: int, out, *, max_triangles: int = MAX_TRIANGLES, 
 
 
 def triplet_page(dataset, triplet_id, out, predictions=None, *, max_triangles: int = MAX_TRIANGLES,
-                 max_grasps: int = MAX_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> Path:
+                 max_grasps: int = TRIPLET_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> Path:
     """Write the interactive 3-D page of a triplet (id or index) to ``out``; returns the path.
 
     ``predictions``: a predictions file (``docs/benchmark.md``; its dataset hash must be this dataset's),

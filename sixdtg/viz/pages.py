@@ -25,13 +25,12 @@ from pathlib import Path
 from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg.benchmark.leaderboard import (COLUMNS, MANY_GRASPS, NOT_COMPARABLE, TRACK_COLUMNS, TRACK_LEGENDS, TRACK_TITLES,
-                                          TRACKS, check_entry, load_entries, migrate_entry, rank_key)
+                                          TRACKS, check_entry, load_entries, metric_label, migrate_entry, rank_key)
 from sixdtg.benchmark.leaderboard import group_entries
 from sixdtg.errors import InputError
 
 SERIES_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
                  "#bcbd22", "#17becf"]
-_LABELS = dict(COLUMNS)
 _KNOWN = [c[0] for c in COLUMNS]
 _e = html.escape
 
@@ -135,7 +134,7 @@ def bar_chart(title: str, categories: list[str], series: list[tuple[str, list]],
             out.append(f'<rect class="bar" x="{x}" y="{top + ph - h:.1f}" width="{bw - 2}" height="{max(h, 0.5):.1f}" '
                        f'fill="{col}"><title>{_e(name)}, {_e(cat)}: {100 * v:.2f}%</title></rect>')
         out.append(f'<text x="{x0 + n_ser * bw / 2:.1f}" y="{top + ph + 14}" class="tick" text-anchor="middle">'
-                   f'{_e(_LABELS.get(cat, cat))}</text>')
+                   f'{_e(metric_label(cat))}</text>')
     ly = top + ph + 32
     lx = left
     for si, (name, _) in enumerate(series):
@@ -177,7 +176,7 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
          f'Click a column header to sort.</p>']
     split_col = len(splits) > 1  # a group is one split: the column shows only when a group holds several
     cols = [("method", "Method", "text")] + ([("split", "Split", "text")] if split_col else []) \
-        + [(m, _LABELS.get(m, m), "num") for m in metrics] \
+        + [(m, metric_label(m), "num") for m in metrics] \
         + [("kind", "Kind", "text"), ("verification", "Verification", "text"), ("command", "Command", "text")]
     p.append(f'<table class="board" data-group="{gi}"><thead><tr>')
     for k, label, typ in cols:
@@ -193,12 +192,11 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         cls = ' class="bracket"' if e["kind"] == "bracket" else ""
         p.append(f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
                  f'data-rank="{rank}">')
-        extra = "".join(f'<div class="small">{_e(str(lbl))}: {_e(str(e[f]))}</div>'
-                        for f, lbl in (("seeds", "seeds"), ("hardware", "hardware"), ("training_time", "training"))
-                        if e.get(f) not in (None, ""))
-        paper = f'<div class="small">{_e(str(e.get("paper", "")))}</div>'
-        details = f'<details><summary>note</summary>{_e(str(note))}</details>' if note else ""
-        p.append(f'<td data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{paper}{extra}{details}</td>')
+        facts = [(lbl, e.get(f)) for f, lbl in (("paper", "paper"), ("seeds", "seeds"), ("hardware", "hardware"),
+                                                ("training_time", "training"))] + [("note", note)]
+        facts = "".join(f'<div><b>{_e(lbl)}</b>: {_e(str(v))}</div>' for lbl, v in facts if v not in (None, ""))
+        details = f'<details class="facts"><summary>details</summary>{facts}</details>' if facts else ""
+        p.append(f'<td class="method" data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{details}</td>')
         if split_col:
             p.append(f'<td data-value="{_e(e["split"], quote=True)}">{_e(e["split"])}</td>')
         for m in metrics:
@@ -223,7 +221,7 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         for m in tm:
             ser = [(e["method"], [pt.get(t, {}).get(m) for t in tasks]) for e, pt in with_tasks]
             if any(v is not None for _, vals in ser for v in vals):
-                p.append(bar_chart(f"{_LABELS.get(m, m)} ({m}) per task", tasks, ser, chart_id=f"{gi}-task-{m}"))
+                p.append(bar_chart(f"{metric_label(m)} per task", tasks, ser, chart_id=f"{gi}-task-{m}"))
         p.append("</div>")
     else:
         p.append('</div><p class="meta no-tasks">No per-task breakdown in these entries.</p>')
@@ -323,8 +321,10 @@ section.track > h2 { font-size: 20px; border-bottom: 2px solid #bbb; }
 h3 { font-size: 16px; margin: 22px 0 4px; }
 .ver-verified { background: #e3f6e5; color: #1c6b2a; border-color: #9fd6a7; }
 .ver-self-reported { background: #fff; color: #666; border-color: #bbb; border-style: dashed; }
-details summary { cursor: pointer; color: #555; font-size: 11px; }
-details { max-width: 420px; font-size: 12px; color: #444; }
+td.method { min-width: 280px; max-width: 420px; font-weight: 600; }
+details summary { cursor: pointer; color: #555; font-size: 11px; font-weight: normal; }
+details.facts { font-size: 12px; color: #444; font-weight: normal; }
+details.facts div { margin: 2px 0; }
 .charts { display: flex; flex-wrap: wrap; gap: 12px; }
 svg.chart { background: #fff; border: 1px solid #eee; border-radius: 4px; }
 svg .chart-title { font-size: 13px; font-weight: 600; fill: #222; }

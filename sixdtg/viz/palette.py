@@ -1,13 +1,15 @@
-"""The one palette of the figures and the web pages: a colour per task, per category, per instance, and
+"""The one palette of the figures and the web pages: a colour per task and per object, and
 the colours that mean matched, unmatched and ground truth."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from sixdtg.vocab import vocabulary
 
-__all__ = ["TASK_COLORS", "CATEGORY_COLORS", "INSTANCE_COLORS", "TABLE_COLOR", "CUBE_COLOR", "TABLE_POINT_COLOR",
+__all__ = ["TASK_COLORS", "OBJECT_COLORS", "TABLE_COLOR", "CUBE_COLOR", "TABLE_POINT_COLOR",
            "NO_TASK_COLOR", "BACKGROUND", "FRUSTUM_COLOR", "MATCHED_COLOR", "UNMATCHED_COLOR", "GT_COLOR", "CLOUD_COLOR",
-           "TARGET_CLOUD_COLOR", "OVERALL_COLOR", "TEXT_COLOR", "category_color", "task_color"]
+           "TARGET_CLOUD_COLOR", "OVERALL_COLOR", "TEXT_COLOR", "object_color", "shade", "task_color"]
 
 TASK_COLORS: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),   # task 0 (grasp): blue
@@ -23,15 +25,14 @@ TASK_COLORS: tuple[tuple[int, int, int], ...] = (
 id past the end reuses the palette cyclically. tab10 without its green, red and grey, which mean matched,
 unmatched and ground truth in the prediction figures (the figures and the web pages share this palette). Solid
 geometry uses desaturated colours, so these stand out."""
-CATEGORY_COLORS: tuple[tuple[int, int, int], ...] = (
-    (196, 170, 140), (150, 180, 196), (176, 176, 150), (196, 160, 170), (165, 190, 155), (175, 165, 196),
+OBJECT_COLORS: tuple[tuple[int, int, int], ...] = (
+    (102, 194, 165), (252, 141, 98), (141, 160, 203), (231, 138, 195), (166, 216, 84), (255, 217, 47),
+    (229, 196, 148), (128, 177, 211), (190, 186, 218), (251, 128, 114), (253, 180, 98), (179, 179, 179),
 )
-"""Pastel object colours, indexed by category id (shaded solids in the scene and grasp figures)."""
-INSTANCE_COLORS: tuple[tuple[int, int, int], ...] = (
-    (78, 121, 167), (242, 142, 43), (225, 87, 89), (118, 183, 178), (89, 161, 79),
-    (237, 201, 72), (176, 122, 161), (255, 157, 167), (156, 117, 95), (120, 120, 200),
-)
-"""Object k of a scene in instance-coloured clouds gets ``INSTANCE_COLORS[k % 10]``."""
+"""Object k of a scene is drawn in ``OBJECT_COLORS[k % 12]`` in every view: its mesh in the scene,
+grasp and tolerance figures and the web pages, its points in instance-coloured clouds and in the
+prediction figure. Pastels (ColorBrewer Set2 and Set3), so that the saturated task, matched and
+unmatched colours stand out on them."""
 TABLE_COLOR = (205, 190, 165)
 CUBE_COLOR = (150, 150, 160)
 TABLE_POINT_COLOR = (200, 200, 200)
@@ -60,6 +61,13 @@ def task_color(task) -> tuple[int, int, int]:
     return TASK_COLORS[tid % len(TASK_COLORS)]
 
 
-def category_color(category) -> tuple[int, int, int]:
-    cid = vocabulary().category_id(category) if isinstance(category, str) else int(category)
-    return CATEGORY_COLORS[cid % len(CATEGORY_COLORS)]
+def object_color(k: int) -> tuple[int, int, int]:
+    """The colour of object k of a scene (:data:`OBJECT_COLORS`)."""
+    return OBJECT_COLORS[int(k) % len(OBJECT_COLORS)]
+
+
+def shade(rgb, factor: float) -> tuple[int, int, int]:
+    """``rgb`` darkened (factor < 1) or blended towards white (factor > 1: 2 is halfway)."""
+    c = np.asarray(rgb, np.float64)
+    c = c * factor if factor <= 1 else c + (255.0 - c) * (1.0 - 1.0 / factor)
+    return tuple(int(round(v)) for v in np.clip(c, 0, 255))

@@ -227,6 +227,9 @@
           gl.vertexAttrib3f(loc.nor, 0, 0, 1);
         }
         gl.uniform1f(loc.shade, L.type === "mesh" ? 1 : 0);
+        // meshes sit a little behind in depth: the points sampled on their surface stay on top
+        if (L.type === "mesh") { gl.enable(gl.POLYGON_OFFSET_FILL); gl.polygonOffset(2.0, 4.0); }
+        else gl.disable(gl.POLYGON_OFFSET_FILL);
         gl.uniform1f(loc.size, (L.type === "points" ? opts.pointSize * (L.size || 1) : 1) * opts.dpr);
         gl.drawArrays(g.mode, 0, g.count);
         counts[L.type] += L.nprim;
