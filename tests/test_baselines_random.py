@@ -56,3 +56,18 @@ def test_cli_baseline_random(small_dataset, tmp_path):
     assert "random (seed 0)" in r.output and "task_precision" in r.output and "Random expects" in r.output
     assert "## Two-stage track" in r.output and "One-stage track" not in r.output.split("## Two-stage track")[1][:200]
     assert (tmp_path / "r.json").is_file()
+
+
+def test_cli_baseline_random_shows_progress_unless_told_not_to(small_dataset, tmp_path):
+    import subprocess
+    import sys
+
+    def run(*extra):
+        return subprocess.run([sys.executable, "-m", "sixdtg", "baseline", "random", "--dataset", str(small_dataset),
+                               "--out-dir", str(tmp_path / f"run{len(extra)}"), *extra], capture_output=True, text=True)
+
+    on, off = run(), run("--no-progress")
+    assert on.returncode == 0 and off.returncode == 0, on.stderr[-2000:] + off.stderr[-2000:]
+    # a bar while the submission's candidates are read and another while they are scored
+    assert on.stderr.count("candidates: 100%") == 2, on.stderr[-2000:]
+    assert "candidates:" not in off.stderr

@@ -34,11 +34,12 @@ def labels(n_candidates: int, n_classes: int, seed: int, i: int) -> np.ndarray:
     return np.random.default_rng([seed, i]).integers(0, n_classes, n_candidates).astype(np.int8)
 
 
-def predict(dataset, out, *, split: str = "test", seed: int = 0) -> Path:
-    """Write the Random baseline's two-stage submission for a split; returns the file."""
+def predict(dataset, out, *, split: str = "test", seed: int = 0, progress: bool = False) -> Path:
+    """Write the Random baseline's two-stage submission for a split; returns the file (``progress``: a bar
+    over the triplets while their candidates are read)."""
     ds = open_dataset(dataset)
     idx = ds.split_indices(split)
-    masks = candidate_masks(ScoringContext(ds), idx)
+    masks = candidate_masks(ScoringContext(ds), idx, progress=progress)
     n = len(vocabulary().tasks)
     ids = ds.ids
     return write_two_stage(out, triplet_ids=[ids[i] for i in idx],

@@ -229,13 +229,16 @@ def split_parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.nd
     return [p for p in np.split(order, cuts) if len(p)]
 
 
-def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
-    """Validate and score a submission of either track. Returns the result dict (``docs/benchmark.md``)."""
+def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2,
+          progress: bool = False) -> dict:
+    """Validate and score a submission of either track. Returns the result dict (``docs/benchmark.md``).
+    ``progress``: a bar while a two-stage file's candidates are read (one-stage scoring takes seconds)."""
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
     from sixdtg.benchmark import two_stage_track
 
     if submission_format(submission) == two_stage_track.FORMAT:
-        return two_stage_track.score(submission, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap)
+        return two_stage_track.score(submission, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap,
+                                     progress=progress)
     pred = validate(submission, ds)
     return score_predictions(pred, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap, workers=workers)
 

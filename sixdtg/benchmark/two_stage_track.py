@@ -100,16 +100,24 @@ def candidates(ctx, i: int) -> Candidates:
                       sc["grasp_source"][rows].astype(np.int32))
 
 
-def candidate_masks(ctx, indices) -> list[np.ndarray]:
+def candidate_masks(ctx, indices, *, progress: bool = False) -> list[np.ndarray]:
     """The true task masks (S_i,) uint8 of the candidates of each triplet in ``indices`` (scene arrays
-    only: no camera, no view). Read shard by shard whatever the order of ``indices``."""
+    only: no camera, no view). Read shard by shard whatever the order of ``indices``; ``progress``
+    shows a bar over the triplets (a paper-scale split reads every scene of the split)."""
+    from sixdtg.parallel import progress_bar
+
     t = ctx.ds.table
     indices = np.asarray(indices, np.int64)
     out: list = [None] * len(indices)
-    for p in np.argsort(t["scene_index"][indices], kind="stable"):
-        i = int(indices[p])
-        sc = ctx.scene(int(t["scene_index"][i]))
-        out[p] = sc["grasp_task_mask"][_rows(sc, int(t["object"][i]))].astype(np.uint8)
+    bar = progress_bar(len(indices), "candidates", "triplet", progress)
+    try:
+        for p in np.argsort(t["scene_index"][indices], kind="stable"):
+            i = int(indices[p])
+            sc = ctx.scene(int(t["scene_index"][i]))
+            out[p] = sc["grasp_task_mask"][_rows(sc, int(t["object"][i]))].astype(np.uint8)
+            bar.update(1)
+    finally:
+        bar.close()
     return out
 
 
@@ -246,7 +254,7 @@ def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | No
                               data["scores"].astype(np.float64) if "scores" in data else None, h.hexdigest())
 
 
-def _expected(ds, path) -> tuple[dict | None, np.ndarray | None, list | None]:
+def _expected(ds, path, progress: bool = False) -> tuple[dict | None, np.ndarray | None, list | None]:
     """(``{id: n candidates}``, dataset indices, candidate masks) of the split the file names (all None when
     it names no valid split: the reader reports it)."""
     from sixdtg.benchmark.scorer import ScoringContext
@@ -255,7 +263,7 @@ def _expected(ds, path) -> tuple[dict | None, np.ndarray | None, list | None]:
     if not isinstance(split, str) or split not in fmt.SPLITS:
         return None, None, None
     idx = ds.split_indices(split)
-    masks = candidate_masks(ScoringContext(ds), idx)
+    masks = candidate_masks(ScoringContext(ds), idx, progress=progress)
     ids = ds.ids
     return {ids[i]: len(m) for i, m in zip(idx, masks)}, idx, masks
 
@@ -318,11 +326,12 @@ def _pooled(counts: np.ndarray, n_classes: int, tasks, bootstrap: int) -> tuple[
     return out, per
 
 
-def score(path, ds, *, per_triplet_csv=None, bootstrap: int = 1000) -> dict:
-    """Validate and score a two-stage file. Returns the result dict (``docs/benchmark.md``)."""
+def score(path, ds, *, per_triplet_csv=None, bootstrap: int = 1000, progress: bool = False) -> dict:
+    """Validate and score a two-stage file. Returns the result dict (``docs/benchmark.md``); ``progress``
+    shows a bar while the split's candidates are read."""
     from sixdtg.benchmark.scorer import SCORER_VERSION, TWO_STAGE, label_rows, dataset_hash, write_csv
 
-    expected, idx, masks = _expected(ds, path)
+    expected, idx, masks = _expected(ds, path, progress)
     sub = read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds),
                          **(_whole_dataset(ds) if expected is None else {}))
     voc = vocabulary()

@@ -26,7 +26,9 @@ def baseline():
               help="Run folder, as for the learned baselines [default: runs/random-seed<SEED>].")
 @click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: OUT_DIR/random-<split>.h5].")
 @click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: OUT_DIR/result-<split>.json].")
-def baseline_random(dataset, split, seed, out_dir, out, result):
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Progress bars while the candidates are read (for the submission, then for scoring).")
+def baseline_random(dataset, split, seed, out_dir, out, result, progress):
     """Random (paper, two-stage track): a task drawn uniformly from all tasks for every candidate.
 
     The candidates are the target's ground-truth stable grasps; the table prints the expected task
@@ -41,8 +43,8 @@ def baseline_random(dataset, split, seed, out_dir, out, result):
     from sixdtg.benchmark.scorer import format_table, score, write_result
 
     run = Path(out_dir or f"runs/random-seed{seed}")
-    path = predict(dataset, out or run / f"random-{split}.h5", split=split, seed=seed)
-    r = score(path, dataset)
+    path = predict(dataset, out or run / f"random-{split}.h5", split=split, seed=seed, progress=progress)
+    r = score(path, dataset, progress=progress)
     click.echo(f"two-stage submission written to {path}")
     click.echo(format_table(r))
     result = result or (run / f"result-{split}.json" if out is None else Path(path).with_suffix(".json"))
