@@ -3,9 +3,10 @@
 Two tracks, as in the paper's Table 3 (``docs/benchmark.md``):
 
 **One-stage track** (a method predicts 6-DoF grasps from the cloud). All poses are ``T_cam_gripper``
-(4, 4) in the ACRONYM convention. A grasp's position is its grasp point (finger-pad centre,
-:func:`sixdtg.gripper.to_grasp_point`), the counterpart of the grasp centre that GraspNet-1Billion's
-translation denotes.
+(4, 4) in the ACRONYM convention. A grasp's position is its grasp point (the finger-pad centre at
+0.1034 m along the approach, :func:`sixdtg.gripper.to_grasp_point`). It is not the point that a
+GraspNet-1Billion translation denotes (:func:`sixdtg.gripper.to_graspnet` puts that 0.086 m along
+the approach, with depth 0.0262 m).
 
 * **Match** (paper, after GraspNet-1Billion): a prediction matches a ground-truth grasp when
   ``||p1 - p2|| <= 0.03`` and ``arccos((trace(R1 R2^T) - 1) / 2) <= 30 deg``, both inclusive, with the
