@@ -14,6 +14,11 @@ from sixdtg import exact
 from sixdtg.gripper import MAX_WIDTH, collision_boxes
 
 
+AABB_MARGIN = 1e-6
+"""Metres: a gripper box and a geometry whose world boxes are farther apart than this cannot touch, so
+fcl is not asked (a thousand times any rounding of the boxes)."""
+
+
 def bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
     """An fcl BVH model of a triangle mesh (vertices in metres)."""
     m = fcl.BVHModel()
@@ -43,15 +48,27 @@ class GeometryCollider:
         self._mgr.setup()
         self._box_cache: dict[float, list] = {}
 
+    _aabbs = None
+
     @classmethod
-    def from_models(cls, models, poses) -> "GeometryCollider":
-        """A collider over prebuilt fcl geometries (BVH models or primitives) with poses (4,4)."""
+    def from_models(cls, models, poses, aabbs=None) -> "GeometryCollider":
+        """A collider over prebuilt fcl geometries (BVH models or primitives) with poses (4,4).
+
+        ``aabbs``: optional ``[(lo (3,), hi (3,))]``, a world-frame box around each geometry. With them,
+        :meth:`gripper_collides` asks fcl only about the (gripper box, geometry) pairs whose boxes come
+        within ``AABB_MARGIN`` of each other: a pair farther apart cannot touch, so the answer is the
+        same and most fcl calls are saved."""
         self = cls.__new__(cls)
         self._objs = [fcl.CollisionObject(m, _tf(np.asarray(p, dtype=np.float64))) for m, p in zip(models, poses)]
         self._mgr = fcl.DynamicAABBTreeCollisionManager()
         self._mgr.registerObjects(self._objs)
         self._mgr.setup()
         self._box_cache = {}
+        if aabbs is not None:
+            if len(aabbs) != len(self._objs):
+                raise ValueError(f"from_models: {len(aabbs)} boxes for {len(self._objs)} geometries")
+            self._aabbs = (np.array([a[0] for a in aabbs], np.float64).reshape(-1, 3),
+                           np.array([a[1] for a in aabbs], np.float64).reshape(-1, 3))
         return self
 
     def _boxes(self, opening: float):
@@ -87,21 +104,42 @@ class GeometryCollider:
         collide = fcl.collide
         Transform = fcl.Transform
         box_sets = {k: self._boxes(k) for k in np.unique(keys).tolist()}
+        near = self._near_pairs(transforms, centres, keys, box_sets)  # (N, 3, n_objs) bool, or None
+        if near is None:
+            near = np.ones((len(transforms), 3, len(objs)), bool)
+        # the (grasp, box, geometry) pairs to ask, grasp by grasp, the palm (box 0) first
+        gi, bi, oi = np.nonzero(near)
         res = fcl.CollisionResult()  # stays empty until a hit, so it is reused until then
-        for i, key in enumerate(keys.tolist()):
-            R = transforms[i, :3, :3]
-            hit = False
-            for b, (obj, _) in enumerate(box_sets[key]):
-                obj.setTransform(Transform(R, centres[i, b]))
-                for o in objs:
-                    if collide(obj, o, req, res):
-                        hit = True
-                        res = fcl.CollisionResult()
-                        break
-                if hit:
-                    break
-            out[i] = hit
+        key_of = keys.tolist()
+        last_i = last_b = -1
+        for i, b, j in zip(gi.tolist(), bi.tolist(), oi.tolist()):
+            if out[i]:
+                continue
+            if i != last_i or b != last_b:
+                obj = box_sets[key_of[i]][b][0]
+                obj.setTransform(Transform(transforms[i, :3, :3], centres[i, b]))
+                last_i, last_b = i, b
+            if collide(obj, objs[j], req, res):
+                out[i] = True
+                res = fcl.CollisionResult()
         return out
+
+    def _near_pairs(self, transforms, centres, keys, box_sets):
+        """(N, 3, n_objs) bool: gripper box b of grasp i comes within ``AABB_MARGIN`` of geometry j's
+        world box (None without boxes: every pair is asked). A box's world half-extents are
+        ``|R| e / 2`` (exact up to rounding, which the margin covers)."""
+        if self._aabbs is None:
+            return None
+        glo, ghi = self._aabbs
+        absR = np.abs(transforms[:, :3, :3])  # (N, 3, 3)
+        half = np.empty_like(centres)  # (N, 3 boxes, 3)
+        for key in box_sets:
+            sel = keys == key
+            e = np.array([ext for ext, _ in collision_boxes(key)], np.float64) / 2  # (3 boxes, 3), as _boxes
+            half[sel] = exact.rotate(absR[sel, None], e[None])
+        lo, hi = centres - half, centres + half
+        return np.all((lo[:, :, None, :] <= ghi[None, None] + AABB_MARGIN)
+                      & (hi[:, :, None, :] >= glo[None, None] - AABB_MARGIN), axis=-1)
 
     def mesh_collides(self, mesh: trimesh.Trimesh, pose: np.ndarray | None = None) -> bool:
         """True if ``mesh`` at ``pose`` touches any of the held meshes."""

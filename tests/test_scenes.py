@@ -282,3 +282,54 @@ def test_scenes_on_a_table_mesh_with_a_lip_and_a_shelf(proc_library, tmp_path):
             assert t.contains_xy(w.vertices[:, :2], 0.0).all()
             obj = m3.Manifold(m3.Mesh(np.asarray(w.vertices, np.float32), np.asarray(w.faces, np.uint32)))
             assert (obj ^ table_man).volume() < 1e-9  # clear of the lip
+
+
+def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
+    """The world-box pre-checks (GeometryCollider boxes, placement's clearance) only skip pairs that
+    cannot touch: on real scenes every asset grasp gets the same verdict with and without them, and a
+    gripper box touching a cube face (gap 0) or a hair (0.5 um) away is still asked."""
+    from sixdtg import exact, gripper
+    from sixdtg.collision import GeometryCollider, bvh
+    from sixdtg.scenes.pruning import box_model, table_model
+
+    out, _ = built
+    scenes, assets = _scenes(out)
+    r = StoreReader(out)
+    cfg = SceneConfig.from_dict(r.scene_config)
+    lib_assets, _arr = load_scene_assets(r.attrs["library"], out)
+    table = make_table(cfg.table)
+    compared = hits = 0
+    for sc, _g in scenes[:3]:
+        scene = r.scene(sc.index)
+        models = [table_model(table)] + [box_model(tuple(c.extents)) for c in scene.cubes]
+        poses = [np.eye(4)] + [c.pose for c in scene.cubes]
+        boxes = [(table.mesh.vertices.min(0), table.mesh.vertices.max(0))]
+        boxes += [(c.pose[:3, 3] - np.asarray(c.extents) / 2, c.pose[:3, 3] + np.asarray(c.extents) / 2) for c in scene.cubes]
+        for o in scene.objects:
+            a = lib_assets[o.asset]
+            models.append(a.model)
+            poses.append(o.pose)
+            v = exact.transform(o.pose, a.hull)
+            boxes.append((v.min(0), v.max(0)))
+        for k, o in enumerate(scene.objects):
+            sel = [g for g in range(len(models)) if g != 1 + len(scene.cubes) + k]
+            Tw = exact.matmul(o.pose, lib_assets[o.asset].grasps)
+            every = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel]).gripper_collides(Tw)
+            pre = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel],
+                                               [boxes[g] for g in sel]).gripper_collides(Tw)
+            np.testing.assert_array_equal(pre, every)
+            compared += len(Tw)
+            hits += int(every.sum())
+    assert compared > 1000 and 0 < hits < compared
+    # the palm's lowest face exactly on a cube's top face (touching counts as a collision), then 0.5 um
+    # (inside the pre-check's margin: fcl is asked) and 3 um above it (skipped); fingers point away
+    cube = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
+    ext, c = gripper.collision_boxes(gripper.MAX_WIDTH)[0]
+    for gap in (0.0, 0.5e-6, 3e-6):
+        T = np.eye(4)
+        T[2, 3] = 0.05 + gap - (c[2] - ext[2] / 2)
+        plain = GeometryCollider.from_models([bvh(cube)], [np.eye(4)]).gripper_collides(T[None])
+        boxed = GeometryCollider.from_models([bvh(cube)], [np.eye(4)],
+                                             [(np.full(3, -0.05), np.full(3, 0.05))]).gripper_collides(T[None])
+        assert plain[0] == boxed[0], gap
+        assert plain[0] == (gap == 0.0), (gap, plain)

@@ -22,11 +22,28 @@ def _fcl_obj(model, T):
     return fcl.CollisionObject(model, fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])))
 
 
-def _too_close(new_objs, placed, clearance: float) -> bool:
+AABB_MARGIN = 1e-6
+"""Metres: two geometries whose world boxes are farther apart than the clearance plus this are not too
+close, and fcl is not asked (the gap between boxes is a lower bound of the distance)."""
+
+
+def _aabb(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return points.min(0), points.max(0)
+
+
+def _too_close(new_objs, placed, clearance: float, new_boxes=None, placed_boxes=None) -> bool:
+    """True when a new geometry touches a placed one or comes nearer than ``clearance``. With world
+    boxes for both (``(lo, hi)`` each), a pair whose boxes are farther apart than ``clearance +
+    AABB_MARGIN`` is settled without fcl: the same answer, since the distance is at least the gap."""
     req = fcl.DistanceRequest()
     creq = fcl.CollisionRequest()
-    for a in new_objs:
-        for b in placed:
+    for i, a in enumerate(new_objs):
+        for j, b in enumerate(placed):
+            if new_boxes is not None and placed_boxes is not None:
+                (alo, ahi), (blo, bhi) = new_boxes[i], placed_boxes[j]
+                gap = np.maximum(np.maximum(blo - ahi, alo - bhi), 0.0)
+                if float(np.sqrt((gap * gap).sum())) > clearance + AABB_MARGIN:
+                    continue
             if fcl.collide(a, b, creq, fcl.CollisionResult()) > 0:
                 return True
             if fcl.distance(a, b, req, fcl.DistanceResult()) < clearance:
@@ -57,6 +74,7 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
     chosen = rng.choice(avail, size=n, replace=False)
     lifted = {voc.category_id(c) for c in voc.lifted}
     placed_fcl: list = []
+    placed_boxes: list = []  # world (lo, hi) of each placed geometry, in the order of placed_fcl
     table_obj = None if table.is_box else _fcl_obj(table_model(table), np.eye(4))
     objects, cubes, skipped = [], [], []
     for c in chosen:
@@ -79,6 +97,7 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
             if not table.contains_xy(foot, cfg.table.margin).all():
                 continue
             new = [_fcl_obj(a.model, T)]
+            new_boxes = [_aabb(exact.transform(T, a.hull))]
             cube = None
             if lift:
                 h = cfg.cube_xy / 2
@@ -90,11 +109,13 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
                 ext = np.array([cfg.cube_xy, cfg.cube_xy, cfg.lift_height])
                 cube = Cube(Tc, ext)
                 new.append(_fcl_obj(box_model(tuple(ext)), Tc))
-            if _too_close(new, placed_fcl, cfg.clearance):
+                new_boxes.append((Tc[:3, 3] - ext / 2, Tc[:3, 3] + ext / 2))
+            if _too_close(new, placed_fcl, cfg.clearance, new_boxes, placed_boxes):
                 continue
             if table_obj is not None and any(fcl.collide(o, table_obj, fcl.CollisionRequest(), fcl.CollisionResult()) for o in new):
                 continue  # a mesh table's lip, bump or frame
             placed_fcl.extend(new)
+            placed_boxes.extend(new_boxes)
             ci = -1
             if cube is not None:
                 ci = len(cubes)

@@ -77,14 +77,16 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
             continue
         Tw = exact.matmul(T_obj, a.grasps)
         n_checked += len(Tw)
-        cw = exact.transform(Tw[:, None], corners)  # (N, 24, 3)
-        lo, hi = cw.min(1), cw.max(1)
+        # corner-major (24, N, 3): the reductions over the corners run over contiguous rows (min and max
+        # are exact, so the values are those of any other layout)
+        cw = exact.transform(Tw[None], corners[:, None])
+        lo, hi = cw.min(0), cw.max(0)
         below = cw[:, :, 2] < 1e-9
-        any_below = below.any(1)
+        any_below = below.any(0)
         certain = np.zeros(len(Tw), bool)
         if table.is_box:
             inside = below & (cw[:, :, 2] > table.bottom_z) & (np.abs(cw[:, :, 0]) < table.half_xy[0]) & (np.abs(cw[:, :, 1]) < table.half_xy[1])
-            certain = inside.any(1)
+            certain = inside.any(0)
         others = [g for g in range(1, len(geo)) if not (geo[g][0] == "object" and geo[g][1] == k)]
         overlap = np.zeros(len(Tw), bool)
         for g in others:
@@ -94,7 +96,7 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         free = ~certain & ~undecided
         if undecided.any():
             sel = [0] + others
-            col = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel])
+            col = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel], [aabbs[g] for g in sel])
             idx = np.nonzero(undecided)[0]
             free[idx] = ~col.gripper_collides(Tw[idx])
         idx = np.nonzero(free)[0]
