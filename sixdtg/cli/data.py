@@ -58,7 +58,7 @@ def build_scenes_cmd(library, out, config_file, n_scenes, seed, scenes_per_shard
     _print_scene_summary(s)
 
 
-SECONDS_PER_SCENE = 0.15
+SECONDS_PER_SCENE = 0.08
 """Measured cost of one procedural scene on one worker (a paper-scale build on the 2-core development
 machine): only for the time estimate printed before a build."""
 SECONDS_PER_VIEW = 0.07
