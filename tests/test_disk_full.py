@@ -49,7 +49,7 @@ def _files(path: Path) -> dict:
 
 
 def _check_refused(r):
-    err = [x for x in r.stderr.splitlines() if x.strip() and not x.lstrip().startswith(("assets", "scene", "views"))]
+    err = [x for x in r.stderr.splitlines() if x.strip() and not x.lstrip().startswith(("assets", "scene", "views", "candidates"))]
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
     assert "Traceback" not in r.stderr + r.stdout, r.stderr
     assert len(err) == 1 and err[0].startswith("Error: "), r.stderr

@@ -868,6 +868,35 @@ def _legend_row(d, items, W: int, ly: float, sw: int, s: float, font) -> None:
         x += w
 
 
+def _chart_frame(size, title: str, legend: list, what: str):
+    """A bar chart's canvas: the title, a legend row under it and a 0-100 % axis with grid lines.
+    Returns (image, its drawer, the scale, (label font, value font), (left, right, top, bottom) of the
+    plot area)."""
+    from PIL import Image, ImageDraw
+
+    W, H = size
+    s = min(W / 960, H / 720)
+    img = Image.new("RGB", size, BACKGROUND)
+    d = ImageDraw.Draw(img)
+    f_title, f_lab, f_val = _font(max(10, int(17 * s))), _font(max(9, int(13 * s))), _font(max(8, int(11 * s)))
+    d.text((W / 2, 10 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
+    sw = max(8, int(12 * s))
+    ly = 10 * s + _text_size(d, title, f_title)[1] + 12 * s
+    _legend_row(d, legend, W, ly, sw, s, f_lab)
+    left, right = int(70 * s), W - int(20 * s)
+    top, bottom = int(ly + sw + 24 * s), H - int(60 * s)
+    if bottom - top < 40:
+        raise InputError(f"size {W}x{H} is too small for {what}")
+    d.line([(left, top), (left, bottom), (right, bottom)], fill=TEXT_COLOR, width=max(1, int(s)))
+    for pct in range(0, 101, 20):
+        y = bottom - (bottom - top) * pct / 100
+        if pct:
+            d.line([(left + 1, y), (right, y)], fill=(225, 225, 225), width=1)
+        d.line([(left - 5, y), (left, y)], fill=TEXT_COLOR, width=1)
+        d.text((left - 8, y), f"{pct}", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+    return img, d, s, (f_lab, f_val), (left, right, top, bottom)
+
+
 def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     """Per-task bar chart of a score result (``sixdtg score --out result.json``, or its dict).
 
@@ -909,30 +938,10 @@ def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
         o = overall.get(m, {})
         o = o.get("mean") if isinstance(o, dict) else o
         vals[i, -1] = o if isinstance(o, (int, float)) and not isinstance(o, bool) else np.nan
-    W, H = size
-    s = min(W / 960, H / 720)
-    img = Image.new("RGB", size, BACKGROUND)
-    d = ImageDraw.Draw(img)
-    f_title, f_lab, f_val = _font(max(10, int(17 * s))), _font(max(9, int(13 * s))), _font(max(8, int(11 * s)))
     title = f"per-task scores: {res.get('method', '?')} on {res.get('split', '?')} ({res.get('n_triplets', '?')} triplets)"
-    d.text((W / 2, 10 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
-    # legend row under the title
     labels = [(t, task_color(t)) for t in tasks] + [("all tasks", OVERALL_COLOR)]
-    sw = max(8, int(12 * s))
-    ly = 10 * s + _text_size(d, title, f_title)[1] + 12 * s
-    _legend_row(d, labels, W, ly, sw, s, f_lab)
-    # axes
-    left, right = int(70 * s), W - int(20 * s)
-    top, bottom = int(ly + sw + 24 * s), H - int(60 * s)
-    if bottom - top < 40:
-        raise InputError(f"size {W}x{H} is too small for the bar chart")
-    d.line([(left, top), (left, bottom), (right, bottom)], fill=TEXT_COLOR, width=max(1, int(s)))
-    for pct in range(0, 101, 20):
-        y = bottom - (bottom - top) * pct / 100
-        if pct:
-            d.line([(left + 1, y), (right, y)], fill=(225, 225, 225), width=1)
-        d.line([(left - 5, y), (left, y)], fill=TEXT_COLOR, width=1)
-        d.text((left - 8, y), f"{pct}", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+    img, d, s, (f_lab, f_val), (left, right, top, bottom) = _chart_frame(size, title, labels, "the bar chart")
+    W, H = size
     ylab = Image.new("RGB", _text_size(d, "score (%)", f_lab), BACKGROUND)
     ImageDraw.Draw(ylab).text((0, 0), "score (%)", fill=TEXT_COLOR, font=f_lab, anchor="lt")
     ylab = ylab.rotate(90, expand=True)
@@ -988,8 +997,6 @@ def methods_chart(results, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     interval as a whisker and the value in percent above it; metrics under their human names
     (:func:`sixdtg.benchmark.leaderboard.metric_label`). ``results``: result JSON paths or dicts
     (``sixdtg score ... --out result.json``), all of one track."""
-    from PIL import Image, ImageDraw
-
     size = parse_size(size)
     loaded = [_load_result(r) for r in results]
     if not loaded:
@@ -1009,27 +1016,10 @@ def methods_chart(results, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     for r, w in loaded:
         n = str(r.get("method") or Path(w).stem)
         names.append(n if n not in names else f"{n} ({Path(w).name})")
-    W, H = size
-    s = min(W / 960, H / 720)
-    img = Image.new("RGB", size, BACKGROUND)
-    d = ImageDraw.Draw(img)
-    f_title, f_lab, f_val = _font(max(10, int(17 * s))), _font(max(9, int(13 * s))), _font(max(8, int(11 * s)))
     splits = sorted({str(r.get("split", "?")) for r, _ in loaded})
     title = f"{len(loaded)} methods on {', '.join(splits)} (bars: mean; whiskers: 95% bootstrap interval)"
-    d.text((W / 2, 10 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
-    sw = max(8, int(12 * s))
-    ly = 10 * s + _text_size(d, title, f_title)[1] + 12 * s
-    _legend_row(d, [(n, METHOD_COLORS[i % len(METHOD_COLORS)]) for i, n in enumerate(names)], W, ly, sw, s, f_lab)
-    left, right = int(70 * s), W - int(20 * s)
-    top, bottom = int(ly + sw + 28 * s), H - int(60 * s)
-    if bottom - top < 40:
-        raise InputError(f"size {W}x{H} is too small for the chart")
-    d.line([(left, top), (left, bottom), (right, bottom)], fill=TEXT_COLOR, width=max(1, int(s)))
-    for pct in range(0, 101, 20):
-        y = bottom - (bottom - top) * pct / 100
-        if pct:
-            d.line([(left + 1, y), (right, y)], fill=(225, 225, 225), width=1)
-        d.text((left - 8, y), f"{pct}", fill=TEXT_COLOR, font=f_lab, anchor="rm")
+    img, d, s, (f_lab, f_val), (left, right, top, bottom) = _chart_frame(
+        size, title, [(n, METHOD_COLORS[i % len(METHOD_COLORS)]) for i, n in enumerate(names)], "the chart")
     group = (right - left) / len(metrics)
     slot = group * 0.86 / len(loaded)
     bar = max(1.0, slot * 0.78)
