@@ -1301,6 +1301,6 @@ def training_curve(history, out, *, size=DEFAULT_SIZE, legend: bool = True) -> P
         return _save(img, out, "curve")
     # legend row under the title
     items = [("train loss", LOSS_COLOR), ("val loss", VAL_LOSS_COLOR)]
-    items += [(n, CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)]) for i, n in enumerate(names)]
+    items += [(metric_label(n), CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)]) for i, n in enumerate(names)]
     _legend_row(d, items, W, 8 * s + _text_size(d, title, f_title)[1] + 10 * s, max(8, int(12 * s)), s, f_lab)
     return _save(img, out, "curve")
