@@ -295,13 +295,9 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
     check_values(data, ids, M, problems)
     if problems:
         raise ValidationError(path, problems)
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
     return Predictions(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids, data["offsets"].astype(np.int64),
                        data["transforms"], data["scores"].astype(np.float64),
-                       data["widths"].astype(np.float64) if "widths" in data else None, h.hexdigest())
+                       data["widths"].astype(np.float64) if "widths" in data else None, file_sha256(path))
 
 
 def check_values(data: dict, ids, M, problems: list) -> None:
@@ -333,19 +329,37 @@ def check_values(data: dict, ids, M, problems: list) -> None:
         if not rigid.all():
             bad = np.nonzero(~rigid)[0]
             problems.append(Problem("E031", "/transforms rows are not rigid", bad[:5].tolist(), len(bad)))
-    if "offsets" in data:
-        o = data["offsets"].astype(np.int64)
-        m = M if M is not None else -1
-        if len(o) == 0 or o[0] != 0 or (np.diff(o) < 0).any() or (m >= 0 and o[-1] != m):
-            where = np.nonzero(np.diff(o) < 0)[0][:5].tolist() if len(o) else []
-            problems.append(Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where,
-                                    max(1, len(where))))
-        else:
-            n = np.diff(o)
-            over = np.nonzero(n > fmt.MAX_GRASPS_PER_TRIPLET)[0]
-            if len(over):
-                ex = [f"{ids[i] if ids else i}: {int(n[i])}" for i in over[:5]]
-                problems.append(Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over)))
+    n = check_offsets(data, M, problems)
+    if n is not None:
+        over = np.nonzero(n > fmt.MAX_GRASPS_PER_TRIPLET)[0]
+        if len(over):
+            ex = [f"{ids[i] if ids else i}: {int(n[i])}" for i in over[:5]]
+            problems.append(Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over)))
+
+
+def check_offsets(data: dict, M, problems: list):
+    """E040 on ``data["offsets"]`` (both tracks' files): it must start at 0, never decrease and end at
+    ``M``, the row count (unchecked when None). Returns the rows per triplet when it is valid, else None
+    (also when there is no ``offsets``)."""
+    if "offsets" not in data:
+        return None
+    o = data["offsets"].astype(np.int64)
+    m = M if M is not None else -1
+    if len(o) == 0 or o[0] != 0 or (np.diff(o) < 0).any() or (m >= 0 and o[-1] != m):
+        where = np.nonzero(np.diff(o) < 0)[0][:5].tolist() if len(o) else []
+        problems.append(Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where,
+                                max(1, len(where))))
+        return None
+    return np.diff(o)
+
+
+def file_sha256(path) -> str:
+    """The SHA-256 of a file's bytes, read in 1 MiB chunks (a submission's ``submission_sha256``)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def expected_input_format() -> str:

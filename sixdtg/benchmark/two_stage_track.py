@@ -24,7 +24,6 @@ macro, per class, accuracy and recall).
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +33,7 @@ import numpy as np
 from sixdtg import format as fmt
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark import untrusted
-from sixdtg.benchmark.predictions import check_ids, read_checked
+from sixdtg.benchmark.predictions import check_ids, check_offsets, file_sha256, read_checked
 from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
@@ -231,27 +230,17 @@ def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | No
     if "scores" in data and not np.isfinite(data["scores"]).all():
         bad = np.nonzero(~np.isfinite(data["scores"]))[0]
         problems.append(Problem("E030", "/scores has NaN or inf values", bad[:5].tolist(), len(bad)))
-    if "offsets" in data:
-        o = data["offsets"].astype(np.int64)
-        m = M_n if M_n is not None else -1
-        if len(o) == 0 or o[0] != 0 or (np.diff(o) < 0).any() or (m >= 0 and o[-1] != m):
-            where = np.nonzero(np.diff(o) < 0)[0][:5].tolist() if len(o) else []
-            problems.append(Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where, max(1, len(where))))
-        elif ids is not None and expected is not None:
-            n = np.diff(o)
-            wrong = [(t, int(k), expected[t]) for t, k in zip(ids, n) if t in expected and expected[t] != k]
-            if wrong:
-                problems.append(Problem("E041", "a triplet needs exactly one label per candidate",
-                                        [f"{t}: {k} labels, {e} candidates" for t, k, e in wrong[:5]], len(wrong)))
+    n = check_offsets(data, M_n, problems)
+    if n is not None and ids is not None and expected is not None:
+        wrong = [(t, int(k), expected[t]) for t, k in zip(ids, n) if t in expected and expected[t] != k]
+        if wrong:
+            problems.append(Problem("E041", "a triplet needs exactly one label per candidate",
+                                    [f"{t}: {k} labels, {e} candidates" for t, k, e in wrong[:5]], len(wrong)))
     if problems:
         raise ValidationError(path, problems)
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
     return TwoStageSubmission(str(path), attrs["method"], attrs["split"], attrs["dataset_hash"], ids,
                               data["offsets"].astype(np.int64), data["labels"].astype(np.int64),
-                              data["scores"].astype(np.float64) if "scores" in data else None, h.hexdigest())
+                              data["scores"].astype(np.float64) if "scores" in data else None, file_sha256(path))
 
 
 def _expected(ds, path, progress: bool = False) -> tuple[dict | None, np.ndarray | None, list | None]:
