@@ -16,7 +16,8 @@ from sixdtg.gripper import MAX_WIDTH, collision_boxes
 
 AABB_MARGIN = 1e-6
 """Metres: a gripper box and a geometry whose world boxes are farther apart than this cannot touch, so
-fcl is not asked (a thousand times any rounding of the boxes)."""
+fcl is not asked (a thousand times any rounding of the boxes); placement's clearance test skips the
+same way the pairs farther apart than the clearance plus this."""
 
 
 def bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:

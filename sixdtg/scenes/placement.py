@@ -7,6 +7,7 @@ import fcl
 import numpy as np
 
 from sixdtg import exact
+from sixdtg.collision import AABB_MARGIN
 from sixdtg import format as fmt
 from sixdtg import seeds
 from sixdtg.reader import Cube, Scene, SceneObject
@@ -22,11 +23,6 @@ def _fcl_obj(model, T):
     return fcl.CollisionObject(model, fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])))
 
 
-AABB_MARGIN = 1e-6
-"""Metres: two geometries whose world boxes are farther apart than the clearance plus this are not too
-close, and fcl is not asked (the gap between boxes is a lower bound of the distance)."""
-
-
 def _aabb(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return points.min(0), points.max(0)
 
@@ -34,7 +30,8 @@ def _aabb(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _too_close(new_objs, placed, clearance: float, new_boxes=None, placed_boxes=None) -> bool:
     """True when a new geometry touches a placed one or comes nearer than ``clearance``. With world
     boxes for both (``(lo, hi)`` each), a pair whose boxes are farther apart than ``clearance +
-    AABB_MARGIN`` is settled without fcl: the same answer, since the distance is at least the gap."""
+    collision.AABB_MARGIN`` is settled without fcl: the same answer, since the distance is at least the
+    gap between the boxes."""
     req = fcl.DistanceRequest()
     creq = fcl.CollisionRequest()
     for i, a in enumerate(new_objs):
