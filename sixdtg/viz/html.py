@@ -28,8 +28,8 @@ from sixdtg import gripper
 from sixdtg.errors import InputError
 from sixdtg.vocab import has_task, vocabulary
 from sixdtg.viz.pages import ERROR_HOOK, page_head
-from sixdtg.viz.palette import (CUBE_COLOR, GT_COLOR, MATCHED_COLOR, OBJECT_COLORS, TABLE_COLOR, TASK_COLORS,
-                                UNMATCHED_COLOR, object_color, shade)
+from sixdtg.viz.palette import (CUBE_COLOR, GT_COLOR, MATCHED_COLOR, OBJECT_COLORS, TABLE_COLOR,
+                                UNMATCHED_COLOR, object_color, shade, task_color)
 
 MAX_TRIANGLES = 60000
 """Default triangle budget of all meshes of a page together (objects, cubes, table)."""
@@ -47,10 +47,6 @@ TABLE_EDGE = 0.06
 """The table mesh is subdivided to edges of at most this (m) for the canvas painter's algorithm."""
 TABLE_DROP = 0.002
 """The table mesh is drawn this far (m) below z = 0 so that the cloud's table points stay visible."""
-
-
-def task_color(task: str) -> tuple:
-    return TASK_COLORS[vocabulary().task_id(task) % len(TASK_COLORS)]
 
 
 # --- geometry helpers ----------------------------------------------------------------------------
