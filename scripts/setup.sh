@@ -21,7 +21,7 @@ fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -c constraints.txt -e '.[test,baselines]'
+.venv/bin/python -m pip install -q -c constraints.txt -e '.[test,baselines,fast]'
 
 if [ "${1:-}" != "--no-demo" ]; then
   workers=$(nproc 2>/dev/null || echo 2)

@@ -33,6 +33,18 @@ def pinned_env():
                 os.environ[k] = v
 
 
+_LIMITS = []
+
+
+def pin_blas_threads() -> None:
+    """Limit this process's BLAS and OpenMP pools to one thread (threadpoolctl). A forked worker inherits
+    the parent's pools, already set up before ``PINNED`` could apply; left alone, two workers of two
+    BLAS threads each on two cores ran numpy's matrix products about 3x slower."""
+    from threadpoolctl import threadpool_limits
+
+    _LIMITS.append(threadpool_limits(1))
+
+
 def progress_bar(total: int, desc: str, unit: str, enabled: bool):
     """A tqdm bar on stderr; off a terminal (logs, CI) it redraws at most every 10 s."""
     tty = sys.stderr.isatty()
@@ -57,7 +69,9 @@ def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc
                 yield i, r
             return
         # Workers spawn lazily while tasks are submitted, so the environment stays pinned throughout.
-        with pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method)) as pool:
+        init = pin_blas_threads if start_method == "fork" else None  # spawned workers read PINNED at start
+        with pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method),
+                                               initializer=init) as pool:
             futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for f in as_completed(futs):
                 bar.update(1)

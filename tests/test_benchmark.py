@@ -227,6 +227,21 @@ def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, t
     assert score(p, ds, bootstrap=50, workers=1) == score(p, ds, bootstrap=50, workers=2)
 
 
+def _blas_threads(_):
+    from threadpoolctl import threadpool_info
+
+    return [p["num_threads"] for p in threadpool_info()]
+
+
+def test_forked_scoring_workers_use_one_blas_thread():
+    """Forked workers inherit the parent's BLAS pool; run_tasks limits it to one thread in each (two
+    2-thread pools on two cores made the numpy path's box test about 3x slower)."""
+    from sixdtg.parallel import run_tasks
+
+    got = [r for _, r in run_tasks(_blas_threads, [0, 1], workers=2, start_method="fork")]
+    assert len(got) == 2 and all(got) and all(n == 1 for r in got for n in r), got
+
+
 def test_vectorised_metrics_equal_naive_loops(truth):
     rng = np.random.default_rng(1)
     for tid, g, pts in truth[:4]:

@@ -15,19 +15,19 @@ whatever the triplet count.
 ``--predictions FILE`` keeps the submission and reuses it, so that a before/after pair scores the same
 file (check out the old commit in a worktree and run this script with ``PYTHONPATH`` pointing at it).
 
-Measured on the 2-core development machine with both cores free (load average under 2), same file,
-same session, identical metrics, before = the nearest-point pre-test, the object-frame ground-truth
-cache and the row-wise validation not yet in:
+The scorer runs its pair tests in the compiled kernels (numba, the ``fast`` extra) for a file this
+size; ``SIXDTG_KERNELS=numpy`` measures the numpy path instead. Both give the same metrics.
 
-* procedural default (configs/small.json), 948 test triplets x 1000 grasps (65 MB): before 8.57 / 8.42 s,
-  after 5.08 / 5.10 / 4.79 s (190-198k grasps/s, cores_busy 1.8).
+Measured on the 2-core development machine with both cores free (training runs stopped with SIGSTOP
+for the measurement), same files, identical metrics (docs/benchmark.md, "Performance"):
+
+* procedural default (configs/small.json), 948 test triplets x 1000 grasps (65 MB): numpy path 5.19 s,
+  kernels 3.37 s.
 * paper-scale build (configs/paper.json, 4391 scenes), its whole test split, 17017 triplets x 1000
-  grasps (1.17 GB): before 136.3 s (about 12 s of it disturbed by a test run), after 73.1 s (233k
-  grasps/s; workers 131.5 CPU s, parent 6.5 CPU s, of which validation 3.3 s; cores_busy 1.89; peak
-  memory 1.6 GB in the parent, 1.4 GB in a worker).
-* At that rate the paper's own test-split size (6841 x 1000, extrapolated_paper_scale_seconds) takes
-  29 s. Our paper-scale build has 2.5 times as many test triplets, and its full split does not meet the
-  60 s target (73 s).
+  grasps (1.17 GB): numpy path 75.1 s (134.7 worker CPU s), kernels 33.4 and 34.4 s (54.2 and 55.5
+  worker CPU s; parent 5.8 to 6.0 CPU s; cores_busy 1.8). Target: 60 s.
+* Before the forked workers' BLAS pool was limited to one thread, the numpy path took 200.5 s on the
+  paper-scale file unless OPENBLAS_NUM_THREADS=1 was set by hand.
 """
 
 from __future__ import annotations

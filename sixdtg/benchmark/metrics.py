@@ -55,6 +55,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sixdtg import gripper
+from sixdtg.benchmark import kernels
 
 TH_DIST = 0.03
 TH_ANGLE = np.deg2rad(30.0)
@@ -135,6 +136,32 @@ def _grasp_points(T: np.ndarray) -> np.ndarray:
     return T[:, :3, 3] + gripper.GRIPPER_DEPTH * T[:, :3, 2]
 
 
+def pair_distance(a: np.ndarray, b: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(k,) distances ``||a[i] - b[j]||`` as every path of the scorer computes them:
+    ``sqrt(dx * dx + dy * dy + dz * dz)``, summed in that order."""
+    d = np.take(a, i, axis=0) - np.take(b, j, axis=0)
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+
+
+def gt_covered(gt_points: np.ndarray, pred_points: np.ndarray, radius: float = GT_COVERAGE_RADIUS, *,
+               pred_tree: cKDTree | None = None) -> np.ndarray:
+    """(m,) bool: ground-truth grasp point j has a predicted grasp point within ``radius`` (inclusive,
+    by :func:`pair_distance`). The KD-tree's nearest distance decides every point except the few
+    within 1 nm of the radius, which are decided again over all predictions."""
+    out = np.zeros(len(gt_points), bool)
+    if len(gt_points) == 0 or len(pred_points) == 0:
+        return out
+    tree = cKDTree(pred_points) if pred_tree is None else pred_tree
+    r = radius + _EPS
+    d, _ = tree.query(gt_points)
+    out = d <= r
+    near = np.flatnonzero(np.abs(d - r) <= 1e-9)
+    for q in near:  # almost never any
+        out[q] = bool((pair_distance(gt_points[q:q + 1], pred_points, np.zeros(len(pred_points), np.int64),
+                                     np.arange(len(pred_points))) <= r).any())
+    return out
+
+
 def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, pred_tree: cKDTree | None = None) -> dict:
     """``{prefix: (n,) bool}``: prediction i matches some ground-truth grasp under each tolerance
     ``(distance m, angle rad)`` (inclusive, flip-aware). pred (n,4,4), gt (m,4,4) in one frame.
@@ -144,18 +171,22 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
     distances); the angle of a pair follows from the elementwise products of the two rotations: with
     ``a`` the sum over the first two columns and ``c`` over the approach column, ``trace(R1 R2^T) = a +
     c`` and, for R2 flipped about its approach, ``-a + c``; the smaller angle is at most the threshold
-    when ``(|a| + c - 1) / 2 >= cos(threshold)`` (arccos is decreasing, so no arccos is taken). Every
-    sum is written out in a fixed order, so the decisions do not depend on BLAS or SIMD.
+    when ``(|a| + c - 1) / 2 >= cos(threshold)`` (arccos is decreasing, so no arccos is taken). The
+    distance of a pair is :func:`pair_distance` (the KD-tree only proposes the pairs). Every sum is
+    written out in a fixed order, so the decisions do not depend on BLAS, SIMD or the KD-tree's own
+    arithmetic, and :func:`sixdtg.benchmark.kernels.match` makes the same ones.
     """
     out = {k: np.zeros(len(pred), bool) for k in tolerances}
     if len(pred) == 0 or len(gt) == 0:
         return out
-    tree = cKDTree(_grasp_points(pred)) if pred_tree is None else pred_tree
-    sp = tree.sparse_distance_matrix(cKDTree(_grasp_points(gt)), max(d for d, _ in tolerances.values()) + _EPS,
-                                     output_type="ndarray")
+    gp, gg = _grasp_points(pred), _grasp_points(gt)
+    tree = cKDTree(gp) if pred_tree is None else pred_tree
+    reach = (max(d for d, _ in tolerances.values()) + _EPS) * (1 + 1e-9) + 1e-9  # a superset of the close pairs
+    sp = tree.sparse_distance_matrix(cKDTree(gg), reach, output_type="ndarray")
     if len(sp) == 0:
         return out
-    i, j, d = sp["i"], sp["j"], sp["v"]
+    i, j = sp["i"], sp["j"]
+    d = pair_distance(gp, gg, i, j)
     r = np.take(np.ascontiguousarray(pred[:, :3, :3]).reshape(-1, 9), i, axis=0)
     r *= np.take(np.ascontiguousarray(gt[:, :3, :3]).reshape(-1, 9), j, axis=0)
     a = r[:, 0] + r[:, 1] + r[:, 3] + r[:, 4] + r[:, 6] + r[:, 7]  # row-major entries of the first two columns
@@ -248,16 +279,26 @@ def closing_region_hits(pred: np.ndarray, points: np.ndarray, *, tree: cKDTree |
 
 
 def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray, *,
-                    points_tree: cKDTree | None = None) -> dict:
+                    points_tree: cKDTree | None = None, chunks: tuple | None = None, compiled: bool = False) -> dict:
     """Every one-stage metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3),
     all in one frame (every metric is invariant to the choice); ``points_tree`` an optional KD-tree over
-    ``task_points``. ``precision`` and ``strict_precision`` are None when there is no prediction."""
+    ``task_points`` (numpy path), ``chunks`` their :func:`sixdtg.benchmark.kernels.chunked` order
+    (compiled path). ``precision`` and ``strict_precision`` are None when there is no prediction.
+
+    ``compiled``: the pair tests run in :mod:`sixdtg.benchmark.kernels` (numba) rather than numpy; both
+    make the same decisions (the kernels' docstring says why), so the metrics do not depend on which
+    runs."""
     order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
     pred = np.asarray(pred, np.float64)[order]
     n = len(pred)
-    pred_tree = cKDTree(_grasp_points(pred)) if n else None
-    m = matched(pred, gt, pred_tree=pred_tree)
-    cover = closing_region_hits(pred, task_points, tree=points_tree)
+    gt = np.asarray(gt, np.float64)
+    if compiled:  # the same decisions, compiled (sixdtg.benchmark.kernels)
+        m, cover, gcov = _pair_tests_compiled(pred, gt, task_points, chunks)
+    else:
+        pred_tree = cKDTree(_grasp_points(pred)) if n else None
+        m = matched(pred, gt, pred_tree=pred_tree)
+        cover = closing_region_hits(pred, task_points, tree=points_tree)
+        gcov = gt_covered(_grasp_points(gt), _grasp_points(pred), pred_tree=pred_tree) if len(gt) and n else None
     out = {}
     first = {p: (int(np.argmax(m[p])) if m[p].any() else n) for p in TOLERANCES}  # rank of the first match
     hits = np.cumsum(cover)  # covering predictions among the top k: hits[k - 1]
@@ -269,14 +310,28 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
         out[f"coverage@{name}"] = float(hits[kk - 1] / kk) if kk else 0.0
     for p in TOLERANCES:
         out[f"{p}precision"] = float(np.count_nonzero(m[p]) / n) if n else None
-    if len(gt) and n:
-        d, _ = pred_tree.query(_grasp_points(gt))
-        out["gt_coverage"] = float((d <= GT_COVERAGE_RADIUS + _EPS).mean())
-    else:
-        out["gt_coverage"] = 0.0
+    out["gt_coverage"] = float(gcov.mean()) if len(gt) and n else 0.0
     out["n_pred"] = int(n)
     out["n_gt"] = int(len(gt))
     return out
+
+
+_LO, _HI = CLOSING_BOX[0] - _EPS, CLOSING_BOX[1] + _EPS
+"""The closing box's bounds as :func:`in_box` compares them (inclusive, grown by ``_EPS``)."""
+
+
+def _pair_tests_compiled(pred: np.ndarray, gt: np.ndarray, task_points: np.ndarray, chunks: tuple | None):
+    """(matched per tolerance, covering (n,), GT covered (m,)) by the compiled kernels."""
+    n = len(pred)
+    gp, gg = _grasp_points(pred), _grasp_points(gt)
+    th_d = np.array([d + _EPS for d, _ in TOLERANCES.values()])
+    cos_th = np.array([math.cos(a + _EPS) for _, a in TOLERANCES.values()])
+    rows = kernels.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), th_d, cos_th)
+    m = {p: rows[k] for k, p in enumerate(TOLERANCES)}
+    if chunks is None:
+        chunks = kernels.chunked(task_points)
+    cover = kernels.box_hits(pred[:, :3, :3], pred[:, :3, 3], chunks, _LO, _HI)
+    return m, cover, kernels.covered(gg, gp, GT_COVERAGE_RADIUS + _EPS)
 
 
 def naive_success(pred, scores, gt, k=None, th_d: float = TH_DIST, th_a: float = TH_ANGLE) -> float:

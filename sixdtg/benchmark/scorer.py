@@ -19,6 +19,7 @@ import numpy as np
 from sixdtg import exact
 from sixdtg import format as fmt
 from sixdtg.assets.library import AssetLibrary
+from sixdtg.benchmark import kernels
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import read_predictions
 from sixdtg.errors import InputError
@@ -63,6 +64,7 @@ class ScoringContext:
         self.asset_ids = self.reader.assets.ids
         self._points: dict = {}
         self._trees: dict = {}
+        self._chunks: dict = {}
         self._raw: dict = {}
         self._truth = None  # ((scene, object, task), gt, task points, T_obj_world) of the last triplet
 
@@ -86,6 +88,14 @@ class ScoringContext:
             xyz, mask = self._raw[asset]
             self._points[key] = xyz[has_task(mask, task)]
         return self._points[key]
+
+    def task_chunks(self, asset: int, task: int) -> tuple:
+        """:meth:`task_points` in the compiled box test's chunk order (:func:`kernels.chunked`; once per
+        asset and task)."""
+        key = (asset, task)
+        if key not in self._chunks:
+            self._chunks[key] = kernels.chunked(self.task_points(asset, task))
+        return self._chunks[key]
 
     def task_tree(self, asset: int, task: int):
         """A KD-tree over :meth:`task_points` (built once per asset and task, like the points)."""
@@ -145,7 +155,7 @@ platform) finds it empty and reads the file itself."""
 def _score_part(task) -> list:
     """Metrics of a run of triplets (module level: it runs in worker processes). ``rows`` are the
     triplets' positions in the predictions file, ``index`` their dataset indices."""
-    path, pred_path, index, rows = task
+    path, pred_path, index, rows, compiled = task
     pred = _SHARED.get(pred_path)
     if pred is None:
         if pred_path.startswith(IN_MEMORY):
@@ -159,7 +169,7 @@ def _score_part(task) -> list:
     out = []
     for i, j in zip(index, rows):
         sl = pred.of(int(j))
-        out.append(score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl]))
+        out.append(score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl], compiled=compiled))
     return out
 
 
@@ -170,13 +180,18 @@ IN_MEMORY = "<in-memory>"
 """The ``path`` of predictions that come from memory (:class:`sixdtg.benchmark.evaluator.Evaluator`)."""
 
 
-def score_triplet(ctx: ScoringContext, i: int, transforms, scores) -> dict:
+def score_triplet(ctx: ScoringContext, i: int, transforms, scores, *, compiled: bool = False) -> dict:
     """Every one-stage metric of triplet ``i`` for its predictions (n, 4, 4) T_cam_gripper and (n,) scores:
-    one row of the per-triplet table (with ``index``)."""
+    one row of the per-triplet table (with ``index``). ``compiled``: run the pair tests in the numba
+    kernels (the same decisions; :mod:`sixdtg.benchmark.kernels`)."""
     T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-        r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, points_tree=ctx.task_tree(*_asset_task(ctx, i)))
+        key = _asset_task(ctx, i)
+        if compiled:
+            r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, chunks=ctx.task_chunks(*key), compiled=True)
+        else:
+            r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, points_tree=ctx.task_tree(*key))
     else:  # nothing predicted: the ground truth need not be read
         r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
         r["n_gt"] = int(ctx.ds.table["n_gt"][i])
@@ -253,13 +268,16 @@ def score_predictions(pred, ds: Dataset, *, per_triplet_csv=None, bootstrap: int
     cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
     parts = split_parts(order, cost, workers)
     key = pred.path if pred.path.startswith(IN_MEMORY) else str(Path(pred.path).resolve())
-    tasks = [(str(ds.path), key, index[p], p) for p in parts]
+    compiled = kernels.use_for(int(n_pred.sum()))  # the same scores either way; numba pays off on big files
+    tasks = [(str(ds.path), key, index[p], p, compiled) for p in parts]
     rows = []
     here = _CONTEXTS.get(str(ds.path))
     if here is None or here[0] != os.getpid() or here[1].ds is not ds:
         _CONTEXTS.clear()  # only the dataset being scored is kept
         _CONTEXTS[str(ds.path)] = (os.getpid(), ScoringContext(ds))
     _SHARED[key] = pred
+    if compiled:
+        kernels.warm()  # compiled (or loaded) once here, not in every forked worker
     try:
         for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
             rows.extend(part)
