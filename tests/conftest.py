@@ -50,9 +50,10 @@ def agd_library(agd_root):
 def proc_library(tmp_path_factory):
     """A small procedural asset library: 2 objects per category (built once per session)."""
     from sixdtg.assets.library import AssetBuildConfig, build_library
+    from sixdtg.baselines.shipped import PROBE_LIBRARY
 
     out = tmp_path_factory.mktemp("proclib")
-    build_library(out, AssetBuildConfig(per_category=2), workers=2)
+    build_library(out, AssetBuildConfig(**PROBE_LIBRARY), workers=2)
     return out
 
 
@@ -68,12 +69,8 @@ def agd_assets(agd_root, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def small_dataset(proc_library, tmp_path_factory):
-    """A rendered dataset of 6 scenes (12 views) from the procedural library (built once per session)."""
-    from sixdtg.render.views import RenderConfig, build_render
-    from sixdtg.scenes import SceneConfig, build_scenes
+    """A rendered dataset of 6 scenes (12 views) from the procedural library (built once per session): the
+    shipped checkpoints' probe dataset (sixdtg.baselines.shipped.build_probe_dataset)."""
+    from sixdtg.baselines.shipped import build_probe_dataset
 
-    out = tmp_path_factory.mktemp("small") / "data"
-    build_scenes(proc_library, out, SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5,
-                                                novel_scene_fraction=0.2, seed=11))
-    build_render(out, RenderConfig(views_per_shard=4, n_points=4000, min_target_points=40), backend="egl")
-    return out
+    return build_probe_dataset(tmp_path_factory.mktemp("small"), library=proc_library)

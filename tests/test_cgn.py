@@ -74,3 +74,46 @@ def test_training_is_deterministic_on_cpu(batch):
     _, h1 = _train(batch, 3, seed=5)
     _, h2 = _train(batch, 3, seed=5)
     assert h1 == h2
+
+
+def test_the_ablation_variants_see_what_their_rows_say(batch):
+    """cgn-plain (the paper's "Contact-GraspNet") is told neither object nor task: its grasps are the same
+    for every query of a cloud, where Baseline 2's change with the task. cgn-tps (+ TPS) keeps OSTG's point
+    selection (which reads the task) but its grasp head has no task input."""
+    from sixdtg.baselines.cgn import CGNPlainConfig
+    from sixdtg.baselines.ostg import OSTG, OSTGConfig, TPSConfig
+    from sixdtg.baselines.train import method
+
+    seed_everything(0)
+    other = batch["task_onehot"].roll(1, dims=1)
+    for cfg, same in ((CGNPlainConfig.tiny(), True), (CGNConfig.tiny(), False)):
+        model = CGN(cfg).eval()
+        with torch.no_grad():
+            a = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
+            b = model(batch["points"], batch["category_onehot"].roll(1, dims=1), other)
+        assert torch.equal(a["task_grasps"], b["task_grasps"]) is same
+    assert isinstance(CGNPlainConfig.tiny(), CGNPlainConfig) and not CGNPlainConfig.tiny().conditioned
+    full, tps = OSTG(OSTGConfig.tiny()), OSTG(TPSConfig.tiny())
+    c = full.backbone.out_channels
+    assert full.grasp[0].weight.shape[1] == c + OSTGConfig.tiny().n_tasks
+    assert tps.grasp[0].weight.shape[1] == c
+    assert tps.taskness[0].weight.shape[1] == c + TPSConfig.tiny().n_tasks  # selection still reads the task
+    assert method("cgn-plain").config is CGNPlainConfig and method("cgn-tps").config is TPSConfig
+
+
+def test_ablation_variants_train_predict_and_score_from_the_cli(small_dataset, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from sixdtg.cli import main
+
+    for name in ("cgn-plain", "cgn-tps"):
+        out = tmp_path / name
+        r = CliRunner().invoke(main, ["baseline", name, "--dataset", str(small_dataset), "--tiny", "--steps", "2",
+                                      "--val-every", "0", "--out-dir", str(out), "--no-progress"])
+        assert r.exit_code == 0, r.output
+        res = json.loads((out / "result-test.json").read_text())
+        assert res["track"] == "one-stage" and res["method"] == name
+        ck = torch.load(out / f"{name}.pt", map_location="cpu", weights_only=True)
+        assert ck["method"] == name

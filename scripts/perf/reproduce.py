@@ -31,7 +31,8 @@ from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_re
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
 NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
-         "cgn": "Baseline 2: Contact-GraspNet-style + one-hots", "ostg": "OSTG"}
+         "cgn": "Baseline 2: Contact-GraspNet-style + one-hots", "ostg": "OSTG",
+         "cgn-plain": "Ablation: Contact-GraspNet (no conditioning)", "cgn-tps": "Ablation: Contact-GraspNet + TPS"}
 
 
 def _cpu() -> str:

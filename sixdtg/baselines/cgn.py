@@ -7,6 +7,8 @@
   0.1034 a]`` with the point p as the contact.
 * A stable grasp head on the plain features, supervised with all the target's stable grasps.
 * No task-oriented point selection: at inference the ``top_k`` points of highest confidence give the grasps.
+* ``cgn-plain`` (:class:`CGNPlainConfig`, the paper's ablation row "Contact-GraspNet"): the same model
+  without the one-hots, so it cannot tell which object or task is asked for.
 
 Loss: BCE of the task confidence against the taskness label (the target's task-t points) on all points;
 the 5-control-point grasp loss (minimum over ground truth and the 180-degree flips) on up to
@@ -36,14 +38,24 @@ class CGNConfig:
     n_tasks: int = field(default_factory=lambda: len(vocabulary().tasks))
     grasp_samples: int = 256
     """Labelled points (seeded by the step) whose grasps enter each grasp loss."""
+    conditioned: bool = True
+    """The grasp head sees the task and object one-hots (Baseline 2). False: the paper's ablation row
+    "Contact-GraspNet", which is told neither (``cgn-plain``)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
-    @staticmethod
-    def tiny() -> "CGNConfig":
-        return CGNConfig(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)), head=32,
-                         grasp_samples=32)
+    @classmethod
+    def tiny(cls) -> "CGNConfig":
+        return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)), head=32,
+                   grasp_samples=32)
+
+
+@dataclass(frozen=True)
+class CGNPlainConfig(CGNConfig):
+    """``cgn-plain``: the ablation's unconditioned Contact-GraspNet (no one-hots, no point selection)."""
+
+    conditioned: bool = False
 
 
 class CGN(nn.Module):
@@ -53,7 +65,7 @@ class CGN(nn.Module):
         levels = [(n, r, k, list(m)) for n, r, k, m in cfg.levels]
         self.backbone = PointNet2(levels, [list(m) for m in cfg.fp])
         c = self.backbone.out_channels
-        self.grasp = head_mlp(c + cfg.n_categories + cfg.n_tasks, cfg.head, 8)
+        self.grasp = head_mlp(c + (cfg.n_categories + cfg.n_tasks if cfg.conditioned else 0), cfg.head, 8)
         self.stable = head_mlp(c, cfg.head, 8)
 
     def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
@@ -62,8 +74,11 @@ class CGN(nn.Module):
         ``plan``: the batch's PointNet++ neighbourhoods, or None to compute them."""
         f = self.backbone(points, plan=plan)
         n = f.shape[2]
-        cond = torch.cat([category_onehot, task_onehot], 1)[:, :, None].expand(-1, -1, n)
-        g_task, c_task = heads_to_grasps(points, self.grasp(torch.cat([f, cond], 1)))
+        if self.cfg.conditioned:
+            cond = torch.cat([category_onehot, task_onehot], 1)[:, :, None].expand(-1, -1, n)
+            g_task, c_task = heads_to_grasps(points, self.grasp(torch.cat([f, cond], 1)))
+        else:  # told neither the object nor the task: the same grasps for every query of a cloud
+            g_task, c_task = heads_to_grasps(points, self.grasp(f))
         g_stable, c_stable = heads_to_grasps(points, self.stable(f))
         return {"task_grasps": g_task, "task_conf": c_task, "stable_grasps": g_stable, "stable_conf": c_stable}
 

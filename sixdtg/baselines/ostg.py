@@ -9,6 +9,8 @@
   the approach a and baseline b (orthonormalised by Gram-Schmidt), the width and a confidence; the grasp
   is ``T = [b, a x b, a | p + w/2 b - 0.1034 a]`` with p the point as the contact (Contact-GraspNet).
 * An extra stable grasp head on all points is trained with all stable grasps.
+* ``cgn-tps`` (:class:`TPSConfig`, the paper's ablation row "Contact-GraspNet + TPS"): the same point
+  selection, with a grasp head that is not given the task one-hot.
 
 Loss: L = L_o + L_to + L_task + L_g(task) + L_g(stable). The point losses are BCE; each grasp loss is the
 5-control-point distance to the nearest ground-truth grasp, minimum over the 180-degree flip
@@ -42,15 +44,25 @@ class OSTGConfig:
     n_tasks: int = field(default_factory=lambda: len(vocabulary().tasks))
     stable_samples: int = 256
     """Target points (random, seeded by the step) whose stable-head grasps enter the stable grasp loss."""
+    task_guided: bool = True
+    """The grasp head sees the task one-hot (TGPD, the full OSTG). False: the paper's ablation row
+    "Contact-GraspNet + TPS", point selection without task-guided grasp detection (``cgn-tps``)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
-    @staticmethod
-    def tiny() -> "OSTGConfig":
+    @classmethod
+    def tiny(cls) -> "OSTGConfig":
         """A configuration for tests: runs in about 0.1 s per step on CPU."""
-        return OSTGConfig(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)),
-                          n_obj=128, n_target=64, n_task=32, head=32, stable_samples=32)
+        return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)),
+                   n_obj=128, n_target=64, n_task=32, head=32, stable_samples=32)
+
+
+@dataclass(frozen=True)
+class TPSConfig(OSTGConfig):
+    """``cgn-tps``: task-oriented point selection in front of a grasp head that is not told the task."""
+
+    task_guided: bool = False
 
 
 def head_mlp(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
@@ -83,7 +95,7 @@ class OSTG(nn.Module):
         self.objectness = head_mlp(c, cfg.head, 1)
         self.target = head_mlp(c + cfg.n_categories, cfg.head, 1)
         self.taskness = head_mlp(c + cfg.n_tasks, cfg.head, 1)
-        self.grasp = head_mlp(c + cfg.n_tasks, cfg.head, 8)  # approach 3, baseline 3, width 1, confidence 1
+        self.grasp = head_mlp(c + (cfg.n_tasks if cfg.task_guided else 0), cfg.head, 8)  # a 3, b 3, width 1, conf 1
         self.stable = head_mlp(c, cfg.head, 8)
 
     def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
@@ -117,7 +129,8 @@ class OSTG(nn.Module):
         j3 = _select(key(lk, "taskness", i2), self.cfg.n_task)
         i3 = torch.gather(i2, 1, j3)
         f3 = gather_channels(f2, j3)
-        g_task, c_task = heads_to_grasps(gather(points, i3), self.grasp(torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1)))
+        head_in = torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1) if self.cfg.task_guided else f3
+        g_task, c_task = heads_to_grasps(gather(points, i3), self.grasp(head_in))
         g_stable, c_stable = heads_to_grasps(points, self.stable(f))
         return {"objectness": lo, "target": lt, "taskness": lk, "i1": i1, "i2": i2, "i3": i3,
                 "task_grasps": g_task, "task_conf": c_task, "stable_grasps": g_stable, "stable_conf": c_stable}

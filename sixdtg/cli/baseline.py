@@ -55,6 +55,8 @@ def baseline_random(dataset, split, seed, out_dir, out, result, progress):
 _METHOD_HELP = {
     "ostg": "OSTG (the paper's one-stage model): PointNet++, task-oriented point selection, task-guided grasp head.",
     "cgn": "Baseline 2, Contact-GraspNet-style one-stage: per-point grasps with task and object one-hots, no selection.",
+    "cgn-plain": "Ablation 'Contact-GraspNet': the Contact-GraspNet-style model told neither the object nor the task.",
+    "cgn-tps": "Ablation 'Contact-GraspNet + TPS': OSTG's task-oriented point selection, grasp head without the task.",
     "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator labels the ground-truth stable grasps "
                  "(two-stage track).",
 }
@@ -151,8 +153,12 @@ def _learned_command(name):
     @functools.partial(_predict_options, two_stage=name == "two-stage")
     @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
     @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-    def cmd(dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split, top_k,
-            allow_other_dataset, out_dir, skip_train, threshold=None, max_candidates=512):
+    @click.option("--pretrained", is_flag=True,
+                  help="Predict with the shipped reference checkpoint for this dataset (benchmark/checkpoints), "
+                       "without training.")
+    @click.pass_context
+    def cmd(ctx, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split,
+            top_k, allow_other_dataset, out_dir, skip_train, pretrained, threshold=None, max_candidates=512):
         import json
         import platform
 
@@ -161,7 +167,9 @@ def _learned_command(name):
         out = Path(out_dir or f"runs/{name}-seed{seed}")
         ck = out / f"{name}.pt"
         st = None
-        if not skip_train:
+        if pretrained:
+            ck, st = _pretrained(ctx, name, dataset, skip_train, allow_other_dataset)
+        elif not skip_train:
             st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
@@ -188,18 +196,41 @@ def _learned_command(name):
     return cmd
 
 
+_TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every")
+
+
+def _pretrained(ctx, name, dataset, skip_train, allow_other_dataset):
+    """(shipped checkpoint, its training record) for ``--pretrained``; the training options do not apply."""
+    from click.core import ParameterSource
+
+    from sixdtg.baselines.shipped import shipped
+    from sixdtg.dataset import open_dataset
+
+    given = [f"--{p.replace('_', '-')}" for p in _TRAIN_ONLY + ("skip_train", "allow_other_dataset")
+             if ctx.get_parameter_source(p) is ParameterSource.COMMANDLINE]
+    if given:
+        raise InputError(f"--pretrained predicts with the shipped checkpoint; {', '.join(given)} does not apply "
+                         "(drop it, or drop --pretrained to train)")
+    ck, card = shipped(name, open_dataset(dataset).benchmark_hash)
+    click.echo(f"shipped checkpoint {ck.name} ({card['bytes'] / 1e6:.1f} MB; trained {card['train_config']['steps']} "
+               f"steps, seed {card['train_config']['seed']}, {card['train_seconds'] / 60:.1f} min on {card['hardware']})")
+    return ck, {"pretrained": ck.name, "sha256": card["sha256"], "config": card["train_config"],
+                "seconds": card["train_seconds"]}
+
+
 def _cuda_name() -> str:
     import torch
 
     return torch.cuda.get_device_name(0)
 
 
-for _name in ("two-stage", "cgn", "ostg"):
+LEARNED = ("two-stage", "cgn", "ostg", "cgn-plain", "cgn-tps")
+for _name in LEARNED:
     _learned_command(_name)
 
 
 @baseline.command("train")
-@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@click.argument("name", type=click.Choice(list(LEARNED)))
 @_train_options
 @click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
 def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, checkpoint):
@@ -213,7 +244,7 @@ def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device,
 
 
 @baseline.command("predict")
-@click.argument("name", type=click.Choice(["ostg", "cgn", "two-stage"]))
+@click.argument("name", type=click.Choice(list(LEARNED)))
 @click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
 @click.option("--checkpoint", required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Predictions file to write.")

@@ -14,7 +14,8 @@ POSITIONAL_DATASET = {("info",), ("render",), ("show", "scene"), ("show", "cloud
                       ("show", "prediction"), ("show", "scene-html"), ("show", "triplet-html")}
 """Commands that act on a dataset take it first, as DATASET; ``--dataset D`` is accepted with a hint."""
 OPTION_DATASET = {("score",), ("validate",), ("brackets",), ("baseline", "random"), ("baseline", "two-stage"),
-                  ("baseline", "cgn"), ("baseline", "ostg"), ("baseline", "train"), ("baseline", "predict")}
+                  ("baseline", "cgn"), ("baseline", "ostg"), ("baseline", "cgn-plain"), ("baseline", "cgn-tps"),
+                  ("baseline", "train"), ("baseline", "predict")}
 """Commands that act on something else against a dataset take ``--dataset D``; a dataset folder given
 as a plain argument is accepted with a hint."""
 

@@ -1,0 +1,110 @@
+"""Shipped reference checkpoints: each one still predicts and scores on the probe dataset what it did when it
+was shipped; a card that does not describe its file is refused; `--pretrained` finds them or says why not."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+torch = pytest.importorskip("torch")
+
+from sixdtg.baselines import shipped as S  # noqa: E402
+from sixdtg.cli import main  # noqa: E402
+from sixdtg.dataset import open_dataset  # noqa: E402
+from sixdtg.errors import InputError  # noqa: E402
+
+
+def test_the_repository_ships_checkpoints_within_the_size_limit():
+    cards = S.cards()
+    assert cards, f"no shipped checkpoints in {S.checkpoints_dir()}"
+    for c in cards:
+        card = S.read_card(c)
+        ck, _ = S.shipped(card["method"], card["dataset_hash"])  # checks the SHA-256 and the names
+        assert ck.stat().st_size <= 10 * 1024 * 1024, ck
+        saved = torch.load(ck, map_location="cpu", weights_only=True)
+        assert saved["dataset_hash"] == card["dataset_hash"] and saved["method"] == card["method"]
+        assert c.stem == S.stem(card["method"], card["dataset_hash"])
+
+
+@pytest.mark.parametrize("card_path", S.cards(), ids=lambda p: p.stem)
+def test_a_shipped_checkpoint_still_predicts_and_scores_what_it_did(card_path, small_dataset, tmp_path):
+    """As BOP re-scores its reference submissions: predict the probe dataset again with the shipped file
+    and compare with what its card recorded when it was shipped."""
+    card = S.read_card(card_path)
+    ck, _ = S.shipped(card["method"], card["dataset_hash"])
+    assert open_dataset(small_dataset).benchmark_hash == card["probe"]["dataset_hash"], "the probe dataset changed"
+    now = S.probe(card["method"], ck, small_dataset, tmp_path)
+    want = card["probe"]
+    assert now["n_triplets"] == want["n_triplets"] and now["sample"]["ids"] == want["sample"]["ids"]
+    if card["method"] == "two-stage":
+        a = np.concatenate([np.asarray(x) for x in now["sample"]["labels"]])
+        b = np.concatenate([np.asarray(x) for x in want["sample"]["labels"]])
+        assert len(a) == len(b) and (a == b).mean() >= 0.95
+    else:
+        for a, b in zip(now["sample"]["transforms"], want["sample"]["transforms"]):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-3)
+        for a, b in zip(now["sample"]["scores"], want["sample"]["scores"]):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-3)
+    for k, v in want["metrics"].items():  # CPU kernels may move a borderline grasp: one triplet at most
+        if v is None:
+            assert now["metrics"][k] is None
+        else:
+            assert abs(now["metrics"][k] - v) <= 1.0 / want["n_triplets"] + 1e-9, k
+
+
+def _tiny_run(small_dataset, tmp_path):
+    run = tmp_path / "run"
+    r = CliRunner().invoke(main, ["baseline", "cgn", "--dataset", str(small_dataset), "--tiny", "--steps", "2",
+                                  "--val-every", "0", "--out-dir", str(run), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    return run
+
+
+def test_ship_writes_a_card_and_shipped_refuses_a_changed_file(small_dataset, tmp_path, monkeypatch):
+    run = _tiny_run(small_dataset, tmp_path)
+    dest = tmp_path / "checkpoints"
+    target = S.ship("cgn", run, dest, probe_dataset=small_dataset, work=tmp_path / "w")
+    h = open_dataset(small_dataset).benchmark_hash
+    assert target.name == f"cgn-{h[:12]}.pt"
+    ck, card = S.shipped("cgn", h, dest)
+    assert card["probe"]["dataset_hash"] == h and card["probe"]["n_triplets"] > 0
+    assert card["test_metrics"]["success_rate@1"] is not None
+    with pytest.raises(InputError, match="no shipped ostg checkpoint for dataset .*shipped: cgn-"):
+        S.shipped("ostg", h, dest)
+    # --pretrained predicts and scores with it, without training
+    monkeypatch.setattr(S, "checkpoints_dir", lambda: dest)
+    out = tmp_path / "pre"
+    r = CliRunner().invoke(main, ["baseline", "cgn", "--dataset", str(small_dataset), "--pretrained", "--out-dir", str(out),
+                                  "--no-progress"])
+    assert r.exit_code == 0, r.output
+    assert f"shipped checkpoint {target.name}" in r.output and (out / "result-test.json").is_file()
+    assert not (out / "cgn.pt").exists()
+    assert json.loads((out / "run.json").read_text())["train"]["pretrained"] == target.name
+    # shipping other bytes over it is refused; so is a file whose bytes are not the card's
+    other = tmp_path / "other"
+    shutil.copytree(run, other)
+    with open(other / "cgn.pt", "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(InputError, match="already shipped"):
+        S.ship("cgn", other, dest, probe_dataset=small_dataset, work=tmp_path / "w2")
+    with open(ck, "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(InputError, match="SHA-256 .*'sha256'"):
+        S.shipped("cgn", h, dest)
+    bad = json.loads(target.with_suffix(".json").read_text())
+    bad["format_version"] = 7
+    target.with_suffix(".json").write_text(json.dumps(bad))
+    with pytest.raises(InputError, match="format_version 7"):
+        S.read_card(target.with_suffix(".json"))
+
+
+def test_pretrained_says_what_is_shipped_and_refuses_training_options(small_dataset, tmp_path):
+    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained",
+                                  "--out-dir", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "no shipped ostg checkpoint for dataset" in r.output and "shipped:" in r.output
+    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained", "--steps", "5",
+                                  "--out-dir", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "--steps does not apply" in r.output
+    assert not (tmp_path / "o").exists()
