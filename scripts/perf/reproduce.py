@@ -7,7 +7,13 @@ seeds, the hardware and the training and prediction times.
 
 Usage:
   python scripts/perf/reproduce.py --dataset out/dataset --dataset-name "procedural small (configs/small.json)" \\
-      --methods random:0,1,2 two-stage:0 cgn:0 ostg:0 [--runs runs/repro] [--entries benchmark/entries] [--brackets]
+      --methods random:0,1,2 two-stage:0,1,2 cgn:0,1,2 ostg:0,1,2 --reuse [--runs reproduction] \\
+      [--entries benchmark/entries] [--brackets] [--extra "--val-every 500"]
+
+Resumable: with ``--reuse`` a run whose folder already holds its result is not run again, so an
+interrupted reproduction continues where it stopped (a run itself restarts from step 0). The repository
+keeps the records of the reference runs (results, run.json, training histories) in
+``reproduction/HASH12/NAME-seedS/``; commit each as it finishes.
 
 Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
 grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
@@ -91,7 +97,8 @@ def main():
     ap.add_argument("--dataset-name", required=True)
     ap.add_argument("--methods", nargs="+", default=["random:0,1,2", "two-stage:0", "cgn:0", "ostg:0"],
                     help="NAME:SEED,SEED,...")
-    ap.add_argument("--runs", type=Path, default=Path("runs/repro"))
+    ap.add_argument("--runs", type=Path, default=Path("reproduction"),
+                    help="Run folders go into RUNS/HASH12/NAME-seedS (the repository keeps the reference runs' records there).")
     ap.add_argument("--entries", type=Path, default=None)
     ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
     ap.add_argument("--note", default="", help="Appended to every entry's note.")
@@ -105,7 +112,7 @@ def main():
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
     from sixdtg.dataset import open_dataset
 
-    runs = args.runs / f"{Path(args.dataset).name}-{open_dataset(args.dataset).benchmark_hash[:12]}"
+    runs = args.runs / open_dataset(args.dataset).benchmark_hash[:12]
     for spec in args.methods:
         name, seeds = spec.split(":")
         seeds = [int(s) for s in seeds.split(",")]

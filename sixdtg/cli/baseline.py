@@ -65,7 +65,7 @@ _METHOD_HELP = {
 def _train_options(f):
     for opt in reversed([
         click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
-        click.option("--steps", type=int, help="Training steps [default: 300, the documented CPU budget]."),
+        click.option("--steps", type=int, help="Training steps [default: 6000, the CPU reference budget (docs/baselines.md)]."),
         click.option("--batch-size", type=int, help="Clouds per step [default: 4 on cpu, 32 on cuda]."),
         click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
         click.option("--lr", default=1e-3, show_default=True),
@@ -238,7 +238,7 @@ def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device,
 
     \b
     Example:
-      sixdtg baseline train cgn --dataset data --steps 300 --checkpoint runs/cgn.pt
+      sixdtg baseline train cgn --dataset data --steps 6000 --checkpoint runs/cgn.pt
     """
     _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
 
