@@ -12,10 +12,10 @@ still predicts and scores what it did, as BOP re-scores its reference submission
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
+from sixdtg.benchmark.predictions import file_sha256
 from sixdtg.errors import InputError
 
 CARD_FORMAT = "sixdtg-shipped-checkpoint"
@@ -78,14 +78,6 @@ def read_card(path) -> dict:
         if k not in card:
             raise InputError(f"{path}: missing field {k!r}")
     return card
-
-
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 PROBE_LIBRARY = {"per_category": 2}
