@@ -219,6 +219,11 @@ HISTORY_FORMAT = "sixdtg-train-history"
 HISTORY_VERSION = 1
 """The training history written beside a checkpoint (``NAME.history.json``): loss per step and the
 validation metrics against step (:mod:`sixdtg.baselines.train`; drawn by ``sixdtg show curve``)."""
+RESUME_FORMAT = "sixdtg-train-resume"
+RESUME_VERSION = 1
+"""The state a training run saves every few hundred steps (``NAME.resume.pt``, torch.save of a dict):
+format, format_version, train_config, dataset_hash, step, model, optimizer, scaler, loss, terms, val,
+seconds, validation_seconds, torch_rng. ``--resume`` continues from it; it is removed when the run ends."""
 
 # --- figures and pages (sixdtg.viz) ---------------------------------------------------------------
 FIGURE_FORMAT = "sixdtg-figure"

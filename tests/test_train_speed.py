@@ -110,3 +110,50 @@ def test_validator_scores_like_the_benchmark(small_dataset):
     for name in T.VAL_METRICS:
         vals = [r[name] for r in rows if r[name] is not None]
         assert v[name] == pytest.approx(float(np.mean(vals)) if vals else None, abs=1e-9), name
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights_and_history(small_dataset, tmp_path, monkeypatch):
+    """A run stopped after its state was saved continues with --resume to exactly what an uninterrupted
+    run gives (losses, validation records, weights); the state goes when the run is complete."""
+    import dataclasses
+
+    from sixdtg.dataset import open_dataset
+    from sixdtg.errors import InputError
+
+    test = open_dataset(small_dataset).split_indices("test")  # held-out stand-in, as in the test above
+    monkeypatch.setattr(T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test"))
+    cfg = _cfg(seed=5, steps=6, workers=0, val_every=3, val_triplets=2)
+    whole = train(small_dataset, tmp_path / "whole.pt", cfg, save_every=2)
+    assert not T.resume_path(tmp_path / "whole.pt").exists()
+
+    real = T.METHODS["ostg"]
+    calls = {"n": 0}
+
+    def dies_at_step_5(model, batch, step):
+        calls["n"] += 1
+        if step == 4:
+            raise KeyboardInterrupt
+        return real.step(model, batch, step)
+
+    monkeypatch.setitem(T.METHODS, "ostg", dataclasses.replace(real, step=dies_at_step_5))
+    ck = tmp_path / "cut.pt"
+    with pytest.raises(KeyboardInterrupt):
+        train(small_dataset, ck, cfg, save_every=2)
+    assert T.resume_path(ck).is_file() and not ck.exists()
+    monkeypatch.setitem(T.METHODS, "ostg", real)
+    with pytest.raises(InputError, match="other settings .*lr"):
+        train(small_dataset, ck, dataclasses.replace(cfg, lr=0.5), resume=True, save_every=2)
+    resumed = train(small_dataset, ck, cfg, resume=True, save_every=2)
+    a = torch.load(tmp_path / "whole.pt", weights_only=True)
+    b = torch.load(ck, weights_only=True)
+    assert a["loss_history"] == b["loss_history"] and len(b["loss_history"]) == 6
+    assert all(torch.equal(a["state_dict"][k], v) for k, v in b["state_dict"].items())
+    ha = json.loads(history_path(tmp_path / "whole.pt").read_text())
+    hb = json.loads(history_path(ck).read_text())
+    assert ha["loss"] == hb["loss"]
+    strip = lambda recs: [{k: v for k, v in r.items() if "seconds" not in k} for r in recs]  # noqa: E731
+    assert strip(ha["val"]) == strip(hb["val"]) and [r["step"] for r in hb["val"]] == [3, 6]
+    assert not T.resume_path(ck).exists()
+    assert resumed["steps"] == whole["steps"] == 6 and resumed["seconds"] > 0
+    with pytest.raises(InputError, match="no saved state"):
+        train(small_dataset, tmp_path / "none.pt", cfg, resume=True)

@@ -227,7 +227,41 @@ class Validator:
         return out
 
 
-def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bool = False) -> dict:
+SAVE_EVERY = 250
+"""Steps between the resume states a run leaves beside its checkpoint (``NAME.resume.pt``)."""
+
+
+def resume_path(checkpoint) -> Path:
+    """The resume state of a run: ``NAME.resume.pt`` beside ``NAME.pt``."""
+    p = Path(checkpoint)
+    return p.with_name(p.stem + ".resume.pt")
+
+
+def _resume_state(path, cfg, ds_hash: str, checkpoint) -> dict:
+    """The saved state to continue from, checked against this run (its config and dataset)."""
+    try:
+        st = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises several kinds on a damaged file
+        raise InputError(f"{path}: not a readable resume state ({type(exc).__name__}: {exc}); delete it to start afresh")
+    if not isinstance(st, dict) or st.get("format") != RESUME_FORMAT:
+        raise InputError(f"{path}: not a sixdtg resume state (field 'format' should be '{RESUME_FORMAT}')")
+    if st.get("format_version") != RESUME_VERSION:
+        raise InputError(f"{path}: resume state format_version {st.get('format_version')!r}, this sixdtg reads "
+                         f"{RESUME_VERSION}; drop --resume to start afresh")
+    if st.get("train_config") != cfg.to_dict():
+        diff = sorted(k for k, v in cfg.to_dict().items() if st.get("train_config", {}).get(k) != v)
+        raise InputError(f"--resume: {path} was saved by a run with other settings ({', '.join(diff)} differ); "
+                         f"rerun with the same options, or drop --resume to start afresh")
+    if st.get("dataset_hash") != ds_hash:
+        raise InputError(f"--resume: {path} was saved on dataset {str(st.get('dataset_hash'))[:12]}, not {ds_hash[:12]}")
+    return st
+
+
+RESUME_FORMAT, RESUME_VERSION = fmt.RESUME_FORMAT, fmt.RESUME_VERSION
+
+
+def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bool = False, resume: bool = False,
+          save_every: int = SAVE_EVERY) -> dict:
     """Train ``cfg.method`` on the train split; writes ``checkpoint`` and its history
     (:func:`history_path`: loss terms per step, validation loss and metrics every ``val_every`` steps)
     and returns training statistics.
@@ -235,6 +269,10 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     Validation triplets (:func:`sixdtg.baselines.common.validation_split`) are left out of training.
     Batches are drawn in this process by ``default_rng([seed, 1])`` and loaded in that order by the
     workers, so a run is the same for any number of workers.
+
+    Every ``save_every`` steps the run saves its state (weights, optimizer, loss and validation history,
+    time so far) to :func:`resume_path`; ``resume`` continues from it, to the same weights and history as
+    a run that was never interrupted (tested). The state is removed when the run finishes.
     """
     m = method(cfg.method)
     seed_everything(cfg.seed)
@@ -255,14 +293,28 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     validate = Validator(dataset, val_idx, m, mcfg, cfg, dev) if cfg.val_every and len(val_idx) else None
     workers = loader_workers(cfg, dev)
     hist, terms, val, val_seconds = [], {}, [], 0.0
+    start, before = 0, 0.0  # the first step of this segment, and the training seconds of earlier ones
+    state_path = resume_path(checkpoint)
+    if resume and state_path.is_file():
+        st = _resume_state(state_path, cfg, _identity(ds), checkpoint)
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["optimizer"])
+        scaler.load_state_dict(st["scaler"])
+        hist, terms, val = st["loss"], st["terms"], st["val"]
+        start, before, val_seconds = st["step"], st["seconds"], st["validation_seconds"]
+        torch.set_rng_state(st["torch_rng"])
+    elif resume:
+        raise InputError(f"--resume: no saved state {state_path}; drop --resume to start the run")
     t_start = time.perf_counter()
     with _pinned_workers(workers):
-        it = iter(_loader(data, batches, workers, dev))  # workers start here
+        it = iter(_loader(data, batches[start:], workers, dev))  # workers start here
     first = next(it, None)  # waits for the workers to start: timed apart from the steps
     t0 = time.perf_counter()
+    val_before = val_seconds  # validation time of earlier segments (already out of ``before``)
     with progress_bar(cfg.steps, f"train {m.name}", "step", progress) as bar:
-        for step in range(cfg.steps):
-            batch = to_device(first if step == 0 else next(it), dev)
+        bar.update(start)
+        for step in range(start, cfg.steps):
+            batch = to_device(first if step == start else next(it), dev)
             first = None
             with torch.autocast(dev.type, dtype=amp or torch.float32, enabled=amp is not None):
                 L = m.step(model, batch, step)
@@ -278,9 +330,17 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
                 tv = time.perf_counter()
                 val.append(validate(model, step + 1))
                 val_seconds += time.perf_counter() - tv
+            if save_every and (step + 1) % save_every == 0 and step + 1 < cfg.steps:
+                Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
+                with atomic_write(state_path, None) as tmp:
+                    torch.save({"format": RESUME_FORMAT, "format_version": RESUME_VERSION, "train_config": cfg.to_dict(), "dataset_hash": _identity(ds),
+                                "step": step + 1, "model": model.state_dict(), "optimizer": opt.state_dict(),
+                                "scaler": scaler.state_dict(), "loss": hist, "terms": terms, "val": val,
+                                "seconds": before + time.perf_counter() - t0 - (val_seconds - val_before),
+                                "validation_seconds": val_seconds, "torch_rng": torch.get_rng_state()}, tmp)
             bar.update(1)
-    seconds = time.perf_counter() - t0
-    train_seconds = seconds - val_seconds
+    seconds = before + time.perf_counter() - t0 - (val_seconds - val_before)
+    train_seconds = seconds
     Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(checkpoint, None) as tmp:
         torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name,
@@ -298,6 +358,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
                "loss": {"step": list(range(1, len(hist) + 1)), "total": hist, **terms}, "val": val,
                "stats": {k: v for k, v in stats.items() if k != "config"}}
     atomic_write_text(history_path(checkpoint), json.dumps(history) + "\n")
+    state_path.unlink(missing_ok=True)  # the run is complete: its resume state (ours) is not needed
     stats["history"] = str(history_path(checkpoint))
     stats["validation"] = val[-1] if val else None
     return stats

@@ -78,6 +78,9 @@ def _train_options(f):
         click.option("--val-every", type=int, default=100, show_default=True,
                      help="Validate on held-out train scenes every this many steps (0: never); see the history file."),
         click.option("--progress/--no-progress", default=True, show_default=True),
+        click.option("--resume", is_flag=True,
+                     help="Continue an interrupted run from the state it saves every 250 steps (NAME.resume.pt beside "
+                          "the checkpoint); give the same options."),
     ]):
         f = opt(f)
     return f
@@ -106,12 +109,12 @@ def _predict_options(f, two_stage: bool = True):
 
 
 def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp=None, workers=None,
-           val_every=100):
+           val_every=100, resume=False):
     from sixdtg.baselines.train import TrainConfig, train
 
     cfg = TrainConfig.for_device(device, method=name, steps=steps or TrainConfig.steps, batch_size=batch_size,
                                  n_points=n_points, lr=lr, seed=seed, tiny=tiny, amp=amp, workers=workers, val_every=val_every)
-    st = train(dataset, checkpoint, cfg, progress=progress)
+    st = train(dataset, checkpoint, cfg, progress=progress, resume=resume)
     click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s, "
                f"batch {cfg.batch_size}, {st['device']}{', ' + st['amp'] if st['amp'] else ''}), "
                f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}")
@@ -157,7 +160,7 @@ def _learned_command(name):
                   help="Predict with the shipped reference checkpoint for this dataset (benchmark/checkpoints), "
                        "without training.")
     @click.pass_context
-    def cmd(ctx, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, split,
+    def cmd(ctx, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, resume, split,
             top_k, allow_other_dataset, out_dir, skip_train, pretrained, threshold=None, max_candidates=512):
         import json
         import platform
@@ -170,7 +173,8 @@ def _learned_command(name):
         if pretrained:
             ck, st = _pretrained(ctx, name, dataset, skip_train, allow_other_dataset)
         elif not skip_train:
-            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
+            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every,
+                        resume)
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
         if name == "two-stage":  # the two-stage track: a task label for every candidate
@@ -196,7 +200,7 @@ def _learned_command(name):
     return cmd
 
 
-_TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every")
+_TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume")
 
 
 def _pretrained(ctx, name, dataset, skip_train, allow_other_dataset):
@@ -233,14 +237,16 @@ for _name in LEARNED:
 @click.argument("name", type=click.Choice(list(LEARNED)))
 @_train_options
 @click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
-def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, checkpoint):
+def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, resume,
+                   checkpoint):
     """Train a learned baseline on the train split and write a checkpoint (state dict, configs, dataset hash).
 
     \b
     Example:
       sixdtg baseline train cgn --dataset data --steps 6000 --checkpoint runs/cgn.pt
     """
-    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every)
+    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every,
+           resume)
 
 
 @baseline.command("predict")
