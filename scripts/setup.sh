@@ -28,12 +28,13 @@ if [ "${1:-}" != "--no-demo" ]; then
   # the small default dataset: the 198 procedural objects, 200 scenes, 400 rendered views
   .venv/bin/sixdtg build --config configs/small.json --out out/dataset --workers "$workers"
   .venv/bin/sixdtg info out/dataset
-  # the quick baselines on it (a smoke budget of 50 training steps, not the reproduced 300), then the
-  # leaderboard with these local results beside the reproduced entries of the same dataset
+  # the baselines on it: Random (no training), then OSTG and the Contact-GraspNet-style model with the
+  # shipped checkpoints (benchmark/checkpoints: trained at the CPU reference budget; prediction only), then
+  # the leaderboard with these local results beside the reproduced entries of the same dataset
   .venv/bin/sixdtg baseline random --dataset out/dataset --out runs/quick/random/random-test.h5 \
     --result runs/quick/random/result-test.json
   for m in ostg cgn; do
-    .venv/bin/sixdtg baseline "$m" --dataset out/dataset --steps 50 --out-dir "runs/quick/$m" --no-progress
+    .venv/bin/sixdtg baseline "$m" --dataset out/dataset --pretrained --out-dir "runs/quick/$m" --no-progress
   done
   .venv/bin/sixdtg leaderboard --result runs/quick/random/result-test.json \
     --result runs/quick/ostg/result-test.json --result runs/quick/cgn/result-test.json
