@@ -48,9 +48,9 @@ def _perturb(g, dist, deg, rng):
 
 def _both(pred, gt, pts):
     """(numpy path, compiled path) of the three pair tests."""
-    gp, gg = M._grasp_points(pred), M._grasp_points(gt)
+    gp, gg = M.grasp_points(pred), M.grasp_points(gt)
     numpy_ = (M.matched(pred, gt), M.closing_region_hits(pred, pts), M.gt_covered(gg, gp))
-    comp = M._pair_tests_compiled(pred, gt, pts, None)
+    comp = M.pair_tests_compiled(pred, gt, pts, None)
     return numpy_, comp
 
 
@@ -105,11 +105,11 @@ def test_kernels_agree_at_the_thresholds():
         for face in (0, 1):
             for off in (-3e-9, -1e-12, 0.0, 1e-12, 3e-9, 1e-6):
                 q = M.CLOSING_BOX.mean(0).copy()
-                q[axis] = M.CLOSING_BOX[face, axis] + M._EPS * (1 if face else -1) + (off if face else -off)
+                q[axis] = M.CLOSING_BOX[face, axis] + M.EPS * (1 if face else -1) + (off if face else -off)
                 decoy = M.CLOSING_BOX.mean(0) + [0.0, M.CLOSING_BOX[1, 1] + 1e-3, 0.0]
                 pts = exact_world(T, np.stack([decoy, q]))
                 want = M.closing_region_hits_dense(T[None], pts)
-                np.testing.assert_array_equal(M._pair_tests_compiled(T[None], g[:1], pts, None)[1], want)
+                np.testing.assert_array_equal(M.pair_tests_compiled(T[None], g[:1], pts, None)[1], want)
                 np.testing.assert_array_equal(M.closing_region_hits(T[None], pts), want)
 
 
@@ -184,15 +184,15 @@ def test_kernels_compile_without_fused_multiply_add():
     at the thresholds. numba contracts none without fastmath; this checks the machine code."""
     import numba
 
-    from sixdtg.benchmark import _compiled
+    from sixdtg.benchmark import compiled
 
     kernels.warm()
     fused = re.compile(r"\bv?f(n)?m(add|sub)[0-9a-z]*\b|\bfml[as]\b", re.I)
     assert fused.search("vfmadd231sd %xmm1, %xmm2, %xmm0")  # the pattern finds one
-    for fn in (_compiled._box_hits, _compiled._match, _compiled._covered):
+    for fn in (compiled.box_hits, compiled.match, compiled.covered):
         assert fn.signatures
         # numba cannot show cached machine code: compile the same source with the same options afresh
-        fresh = numba.njit(cache=False, **_compiled.OPTIONS)(fn.py_func)
+        fresh = numba.njit(cache=False, **compiled.OPTIONS)(fn.py_func)
         for sig in fn.signatures:
             fresh.compile(sig)
             asm = fresh.inspect_asm(sig)

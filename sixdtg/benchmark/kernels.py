@@ -63,9 +63,9 @@ def use_for(n_grasps: int) -> bool:
 
 
 def _k():
-    from sixdtg.benchmark import _compiled
+    from sixdtg.benchmark import compiled
 
-    return _compiled
+    return compiled
 
 
 def chunked(points: np.ndarray, leafsize: int = CHUNK) -> tuple:
@@ -110,7 +110,7 @@ def box_hits(R: np.ndarray, t: np.ndarray, chunks: tuple, lo: np.ndarray, hi: np
     pts, starts, centres, radii = chunks
     out = np.zeros(len(R), np.bool_)
     if len(R) and len(pts):
-        _k()._box_hits(np.ascontiguousarray(R, np.float64), np.ascontiguousarray(t, np.float64), pts, starts, centres,
+        _k().box_hits(np.ascontiguousarray(R, np.float64), np.ascontiguousarray(t, np.float64), pts, starts, centres,
                   radii, np.asarray(lo, np.float64), np.asarray(hi, np.float64), out)
     return out
 
@@ -123,7 +123,7 @@ def match(gp: np.ndarray, Rp: np.ndarray, gg: np.ndarray, Rg: np.ndarray, th_d: 
     out = np.zeros((len(th_d), len(gp)), np.bool_)
     if len(gp) and len(gg):
         reach = float(th_d.max()) * (1 + 1e-9) + CULL_SLACK
-        _k()._match(np.ascontiguousarray(gp, np.float64), np.ascontiguousarray(Rp, np.float64), np.ascontiguousarray(gg, np.float64),
+        _k().match(np.ascontiguousarray(gp, np.float64), np.ascontiguousarray(Rp, np.float64), np.ascontiguousarray(gg, np.float64),
                np.ascontiguousarray(Rg, np.float64), th_d, cos_th, reach * reach, out)
     return out
 
@@ -133,5 +133,5 @@ def covered(gg: np.ndarray, gp: np.ndarray, radius: float) -> np.ndarray:
     out = np.zeros(len(gg), np.bool_)
     if len(gg) and len(gp):
         reach = radius * (1 + 1e-9) + CULL_SLACK
-        _k()._covered(np.ascontiguousarray(gg, np.float64), np.ascontiguousarray(gp, np.float64), float(radius), reach * reach, out)
+        _k().covered(np.ascontiguousarray(gg, np.float64), np.ascontiguousarray(gp, np.float64), float(radius), reach * reach, out)
     return out

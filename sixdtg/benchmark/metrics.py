@@ -65,7 +65,7 @@ TOLERANCES = {"": (TH_DIST, TH_ANGLE), "strict_": (STRICT_DIST, STRICT_ANGLE)}
 """Metric-name prefix -> (distance m, angle rad) of the match: the paper's, and the strict variant."""
 GT_COVERAGE_RADIUS = 0.02
 TOPK = (1, 10, None)
-_EPS = 1e-9
+EPS = 1e-9
 _FLIP = np.diag([-1.0, -1.0, 1.0])
 # the closing region of the gripper (between the finger inner faces at full opening), gripper frame
 CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
@@ -94,12 +94,12 @@ def match_matrix(pred: np.ndarray, gt: np.ndarray, th_d: float = TH_DIST, th_a: 
     pp = gripper.to_grasp_point(pred)[0]
     pg = gripper.to_grasp_point(gt)[0]
     d2 = ((pp[:, None, :] - pg[None, :, :]) ** 2).sum(-1)
-    close = d2 <= (th_d + _EPS) ** 2
+    close = d2 <= (th_d + EPS) ** 2
     out = np.zeros_like(close)
     rows = np.nonzero(close.any(1))[0]
     if len(rows):
         ang = rotation_distance(pred[rows, :3, :3], gt[:, :3, :3])
-        out[rows] = close[rows] & (ang <= th_a + _EPS)
+        out[rows] = close[rows] & (ang <= th_a + EPS)
     return out
 
 
@@ -109,7 +109,7 @@ def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarra
     out = np.zeros(len(pred), bool)
     if len(pred) == 0 or len(points) == 0:
         return out
-    lo, hi = CLOSING_BOX[0] - _EPS, CLOSING_BOX[1] + _EPS
+    lo, hi = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
     t = pred[:, :3, 3]
     inside = None
     for axis in range(3):
@@ -131,7 +131,7 @@ def _pairs(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarr
     return sp["i"].astype(np.int64), sp["j"].astype(np.int64)
 
 
-def _grasp_points(T: np.ndarray) -> np.ndarray:
+def grasp_points(T: np.ndarray) -> np.ndarray:
     """(n, 3) grasp points of (n, 4, 4) poses, elementwise (no BLAS: the same bits on every machine)."""
     return T[:, :3, 3] + gripper.GRIPPER_DEPTH * T[:, :3, 2]
 
@@ -152,7 +152,7 @@ def gt_covered(gt_points: np.ndarray, pred_points: np.ndarray, radius: float = G
     if len(gt_points) == 0 or len(pred_points) == 0:
         return out
     tree = cKDTree(pred_points) if pred_tree is None else pred_tree
-    r = radius + _EPS
+    r = radius + EPS
     d, _ = tree.query(gt_points)
     out = d <= r
     near = np.flatnonzero(np.abs(d - r) <= 1e-9)
@@ -179,9 +179,9 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
     out = {k: np.zeros(len(pred), bool) for k in tolerances}
     if len(pred) == 0 or len(gt) == 0:
         return out
-    gp, gg = _grasp_points(pred), _grasp_points(gt)
+    gp, gg = grasp_points(pred), grasp_points(gt)
     tree = cKDTree(gp) if pred_tree is None else pred_tree
-    reach = (max(d for d, _ in tolerances.values()) + _EPS) * (1 + 1e-9) + 1e-9  # a superset of the close pairs
+    reach = (max(d for d, _ in tolerances.values()) + EPS) * (1 + 1e-9) + 1e-9  # a superset of the close pairs
     sp = tree.sparse_distance_matrix(cKDTree(gg), reach, output_type="ndarray")
     if len(sp) == 0:
         return out
@@ -193,12 +193,12 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
     c = r[:, 2] + r[:, 5] + r[:, 8]  # ... and of the approach column
     cos = (np.abs(a) + c - 1.0) / 2.0
     for k, (th_d, th_a) in tolerances.items():
-        ok = (d <= th_d + _EPS) & (cos >= math.cos(th_a + _EPS))  # the C library's cosine: the same on every machine
+        ok = (d <= th_d + EPS) & (cos >= math.cos(th_a + EPS))  # the C library's cosine: the same on every machine
         out[k][i[ok]] = True
     return out
 
 
-_BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + _EPS
+_BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + EPS
 BOX_RADIUS = float(np.sqrt((_BOX_HALF ** 2).sum())) * (1 + 1e-9) + 1e-9
 """Metres: a point farther than this from the centre of the (tolerance-grown) closing box is outside it."""
 _SURE_MARGIN = 2e-6
@@ -214,7 +214,7 @@ def in_box(R: np.ndarray, t: np.ndarray, points: np.ndarray, i: np.ndarray, j: n
     ok = None
     for k in (1, 2, 0):  # thinnest axis first
         loc = d[:, 0] * Ri[:, 0, k] + d[:, 1] * Ri[:, 1, k] + d[:, 2] * Ri[:, 2, k]
-        o = (loc >= CLOSING_BOX[0, k] - _EPS) & (loc <= CLOSING_BOX[1, k] + _EPS)
+        o = (loc >= CLOSING_BOX[0, k] - EPS) & (loc <= CLOSING_BOX[1, k] + EPS)
         ok = o if ok is None else ok & o
     return ok
 
@@ -293,12 +293,12 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
     n = len(pred)
     gt = np.asarray(gt, np.float64)
     if compiled:  # the same decisions, compiled (sixdtg.benchmark.kernels)
-        m, cover, gcov = _pair_tests_compiled(pred, gt, task_points, chunks)
+        m, cover, gcov = pair_tests_compiled(pred, gt, task_points, chunks)
     else:
-        pred_tree = cKDTree(_grasp_points(pred)) if n else None
+        pred_tree = cKDTree(grasp_points(pred)) if n else None
         m = matched(pred, gt, pred_tree=pred_tree)
         cover = closing_region_hits(pred, task_points, tree=points_tree)
-        gcov = gt_covered(_grasp_points(gt), _grasp_points(pred), pred_tree=pred_tree) if len(gt) and n else None
+        gcov = gt_covered(grasp_points(gt), grasp_points(pred), pred_tree=pred_tree) if len(gt) and n else None
     out = {}
     first = {p: (int(np.argmax(m[p])) if m[p].any() else n) for p in TOLERANCES}  # rank of the first match
     hits = np.cumsum(cover)  # covering predictions among the top k: hits[k - 1]
@@ -316,22 +316,22 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
     return out
 
 
-_LO, _HI = CLOSING_BOX[0] - _EPS, CLOSING_BOX[1] + _EPS
-"""The closing box's bounds as :func:`in_box` compares them (inclusive, grown by ``_EPS``)."""
+_LO, _HI = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
+"""The closing box's bounds as :func:`in_box` compares them (inclusive, grown by ``EPS``)."""
 
 
-def _pair_tests_compiled(pred: np.ndarray, gt: np.ndarray, task_points: np.ndarray, chunks: tuple | None):
+def pair_tests_compiled(pred: np.ndarray, gt: np.ndarray, task_points: np.ndarray, chunks: tuple | None):
     """(matched per tolerance, covering (n,), GT covered (m,)) by the compiled kernels."""
     n = len(pred)
-    gp, gg = _grasp_points(pred), _grasp_points(gt)
-    th_d = np.array([d + _EPS for d, _ in TOLERANCES.values()])
-    cos_th = np.array([math.cos(a + _EPS) for _, a in TOLERANCES.values()])
+    gp, gg = grasp_points(pred), grasp_points(gt)
+    th_d = np.array([d + EPS for d, _ in TOLERANCES.values()])
+    cos_th = np.array([math.cos(a + EPS) for _, a in TOLERANCES.values()])
     rows = kernels.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), th_d, cos_th)
     m = {p: rows[k] for k, p in enumerate(TOLERANCES)}
     if chunks is None:
         chunks = kernels.chunked(task_points)
     cover = kernels.box_hits(pred[:, :3, :3], pred[:, :3, 3], chunks, _LO, _HI)
-    return m, cover, kernels.covered(gg, gp, GT_COVERAGE_RADIUS + _EPS)
+    return m, cover, kernels.covered(gg, gp, GT_COVERAGE_RADIUS + EPS)
 
 
 def naive_success(pred, scores, gt, k=None, th_d: float = TH_DIST, th_a: float = TH_ANGLE) -> float:
@@ -344,7 +344,7 @@ def naive_success(pred, scores, gt, k=None, th_d: float = TH_DIST, th_a: float =
             for G in (g, gripper.flip(g)):
                 dp = np.linalg.norm(gripper.to_grasp_point(pred[i])[0][0] - gripper.to_grasp_point(G)[0][0])
                 c = (np.trace(pred[i][:3, :3] @ G[:3, :3].T) - 1) / 2
-                if dp <= th_d + _EPS and np.arccos(np.clip(c, -1, 1)) <= th_a + _EPS:
+                if dp <= th_d + EPS and np.arccos(np.clip(c, -1, 1)) <= th_a + EPS:
                     return 1.0
     return 0.0
 

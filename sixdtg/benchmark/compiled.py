@@ -11,7 +11,7 @@ OPTIONS = dict(nogil=True, boundscheck=False, fastmath=False)
 _jit = numba.njit(cache=True, **OPTIONS)
 
 @_jit
-def _box_hits(R, t, pts, starts, centres, radii, lo, hi, out):  # pragma: no cover - compiled
+def box_hits(R, t, pts, starts, centres, radii, lo, hi, out):  # pragma: no cover - compiled
     n = R.shape[0]
     nk = np.empty(3)
     for i in range(n):
@@ -48,7 +48,7 @@ def _box_hits(R, t, pts, starts, centres, radii, lo, hi, out):  # pragma: no cov
         out[i] = hit
 
 @_jit
-def _match(gp, Rp, gg, Rg, th_d, cos_th, reach2, out):  # pragma: no cover - compiled
+def match(gp, Rp, gg, Rg, th_d, cos_th, reach2, out):  # pragma: no cover - compiled
     n, m, K = gp.shape[0], gg.shape[0], th_d.shape[0]
     for i in range(n):
         left = K
@@ -75,7 +75,7 @@ def _match(gp, Rp, gg, Rg, th_d, cos_th, reach2, out):  # pragma: no cover - com
                 break
 
 @_jit
-def _covered(gg, gp, radius, reach2, out):  # pragma: no cover - compiled
+def covered(gg, gp, radius, reach2, out):  # pragma: no cover - compiled
     for j in range(gg.shape[0]):
         for i in range(gp.shape[0]):
             dx, dy, dz = gg[j, 0] - gp[i, 0], gg[j, 1] - gp[i, 1], gg[j, 2] - gp[i, 2]
