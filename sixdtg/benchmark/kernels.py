@@ -40,6 +40,13 @@ CHUNK = 16
 """Task points per chunk of the box test's cull (KD-tree leaves: points close together)."""
 
 
+def outward(r):
+    """A bound ``r`` (metres; a float or an array) grown past any rounding error: ``r * (1 + 1e-9) +``
+    :data:`CULL_SLACK`. Every cull and candidate search of the scorer uses it, so that it keeps every
+    pair its exact test could pass."""
+    return r * (1 + 1e-9) + CULL_SLACK
+
+
 def available() -> bool:
     """numba is installed (checked without importing it)."""
     return importlib.util.find_spec("numba") is not None
@@ -91,7 +98,7 @@ def chunked(points: np.ndarray, leafsize: int = CHUNK) -> tuple:
     starts = np.array([b[0] for b in bounds] + [len(pts)], np.int64)
     centres = np.stack([out[s:e].mean(0) for s, e in bounds])
     radii = np.array([np.sqrt(((out[s:e] - c) ** 2).sum(1)).max() for (s, e), c in zip(bounds, centres)])
-    return np.ascontiguousarray(out), starts, centres, radii * (1 + 1e-9) + CULL_SLACK
+    return np.ascontiguousarray(out), starts, centres, outward(radii)
 
 
 def warm() -> None:
@@ -122,7 +129,7 @@ def match(gp: np.ndarray, Rp: np.ndarray, gg: np.ndarray, Rg: np.ndarray, th_d: 
     th_d, cos_th = np.asarray(th_d, np.float64), np.asarray(cos_th, np.float64)
     out = np.zeros((len(th_d), len(gp)), np.bool_)
     if len(gp) and len(gg):
-        reach = float(th_d.max()) * (1 + 1e-9) + CULL_SLACK
+        reach = outward(float(th_d.max()))
         _k().match(np.ascontiguousarray(gp, np.float64), np.ascontiguousarray(Rp, np.float64), np.ascontiguousarray(gg, np.float64),
                np.ascontiguousarray(Rg, np.float64), th_d, cos_th, reach * reach, out)
     return out
@@ -132,6 +139,6 @@ def covered(gg: np.ndarray, gp: np.ndarray, radius: float) -> np.ndarray:
     """(m,) bool: ground-truth grasp point j has a predicted grasp point within ``radius``."""
     out = np.zeros(len(gg), np.bool_)
     if len(gg) and len(gp):
-        reach = radius * (1 + 1e-9) + CULL_SLACK
+        reach = outward(radius)
         _k().covered(np.ascontiguousarray(gg, np.float64), np.ascontiguousarray(gp, np.float64), float(radius), reach * reach, out)
     return out

@@ -71,6 +71,8 @@ _FLIP = np.diag([-1.0, -1.0, 1.0])
 CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
                         [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]]])
 BOX_CENTRE = CLOSING_BOX.mean(0)
+_LO, _HI = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
+"""The closing box's bounds as every box test compares them (inclusive, grown by ``EPS``)."""
 ONE_STAGE_METRICS = tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK) \
     + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK) + ("gt_coverage", "precision", "strict_precision")
 
@@ -109,7 +111,7 @@ def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarra
     out = np.zeros(len(pred), bool)
     if len(pred) == 0 or len(points) == 0:
         return out
-    lo, hi = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
+    lo, hi = _LO, _HI
     t = pred[:, :3, 3]
     inside = None
     for axis in range(3):
@@ -121,15 +123,6 @@ def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarra
 
 
 # --- one-stage: fast implementations ------------------------------------------------------------
-
-def _pairs(a: np.ndarray, b: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
-    """Index pairs (i, j) with ||a_i - b_j|| <= r: a KD-tree join, so the cost follows the number of
-    close pairs, not n * m."""
-    if len(a) == 0 or len(b) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    sp = cKDTree(a).sparse_distance_matrix(cKDTree(b), r, output_type="ndarray")
-    return sp["i"].astype(np.int64), sp["j"].astype(np.int64)
-
 
 def grasp_points(T: np.ndarray) -> np.ndarray:
     """(n, 3) grasp points of (n, 4, 4) poses, elementwise (no BLAS: the same bits on every machine)."""
@@ -181,7 +174,7 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
         return out
     gp, gg = grasp_points(pred), grasp_points(gt)
     tree = cKDTree(gp) if pred_tree is None else pred_tree
-    reach = (max(d for d, _ in tolerances.values()) + EPS) * (1 + 1e-9) + 1e-9  # a superset of the close pairs
+    reach = kernels.outward(max(d for d, _ in tolerances.values()) + EPS)  # a superset of the close pairs
     sp = tree.sparse_distance_matrix(cKDTree(gg), reach, output_type="ndarray")
     if len(sp) == 0:
         return out
@@ -199,7 +192,7 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
 
 
 _BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + EPS
-BOX_RADIUS = float(np.sqrt((_BOX_HALF ** 2).sum())) * (1 + 1e-9) + 1e-9
+BOX_RADIUS = kernels.outward(float(np.sqrt((_BOX_HALF ** 2).sum())))
 """Metres: a point farther than this from the centre of the (tolerance-grown) closing box is outside it."""
 _SURE_MARGIN = 2e-6
 """Metres: float32 coordinates (about 1e-8 m off at object scale) decide every point farther than this
@@ -214,7 +207,7 @@ def in_box(R: np.ndarray, t: np.ndarray, points: np.ndarray, i: np.ndarray, j: n
     ok = None
     for k in (1, 2, 0):  # thinnest axis first
         loc = d[:, 0] * Ri[:, 0, k] + d[:, 1] * Ri[:, 1, k] + d[:, 2] * Ri[:, 2, k]
-        o = (loc >= CLOSING_BOX[0, k] - EPS) & (loc <= CLOSING_BOX[1, k] + EPS)
+        o = (loc >= _LO[k]) & (loc <= _HI[k])
         ok = o if ok is None else ok & o
     return ok
 
@@ -316,17 +309,17 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
     return out
 
 
-_LO, _HI = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
-"""The closing box's bounds as :func:`in_box` compares them (inclusive, grown by ``EPS``)."""
+
+_TH_D = np.array([d + EPS for d, _ in TOLERANCES.values()])
+_COS_TH = np.array([math.cos(a + EPS) for _, a in TOLERANCES.values()])
+"""The match thresholds per tolerance, as :func:`matched` compares them (distance, rotation cosine)."""
 
 
 def pair_tests_compiled(pred: np.ndarray, gt: np.ndarray, task_points: np.ndarray, chunks: tuple | None):
     """(matched per tolerance, covering (n,), GT covered (m,)) by the compiled kernels."""
     n = len(pred)
     gp, gg = grasp_points(pred), grasp_points(gt)
-    th_d = np.array([d + EPS for d, _ in TOLERANCES.values()])
-    cos_th = np.array([math.cos(a + EPS) for _, a in TOLERANCES.values()])
-    rows = kernels.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), th_d, cos_th)
+    rows = kernels.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), _TH_D, _COS_TH)
     m = {p: rows[k] for k, p in enumerate(TOLERANCES)}
     if chunks is None:
         chunks = kernels.chunked(task_points)

@@ -187,11 +187,10 @@ def score_triplet(ctx: ScoringContext, i: int, transforms, scores, *, compiled: 
     T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-        key = _asset_task(ctx, i)
-        if compiled:
-            r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, chunks=ctx.task_chunks(*key), compiled=True)
-        else:
-            r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, points_tree=ctx.task_tree(*key))
+        key = _asset_task(ctx, i)  # each path gets the search structure it uses
+        r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, compiled=compiled,
+                              chunks=ctx.task_chunks(*key) if compiled else None,
+                              points_tree=None if compiled else ctx.task_tree(*key))
     else:  # nothing predicted: the ground truth need not be read
         r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
         r["n_gt"] = int(ctx.ds.table["n_gt"][i])
