@@ -229,6 +229,7 @@ class Validator:
 
 SAVE_EVERY = 250
 """Steps between the resume states a run leaves beside its checkpoint (``NAME.resume.pt``)."""
+RESUME_FORMAT, RESUME_VERSION = fmt.RESUME_FORMAT, fmt.RESUME_VERSION
 
 
 def resume_path(checkpoint) -> Path:
@@ -237,7 +238,7 @@ def resume_path(checkpoint) -> Path:
     return p.with_name(p.stem + ".resume.pt")
 
 
-def _resume_state(path, cfg, ds_hash: str, checkpoint) -> dict:
+def _resume_state(path, cfg, ds_hash: str) -> dict:
     """The saved state to continue from, checked against this run (its config and dataset)."""
     try:
         st = torch.load(path, map_location="cpu", weights_only=False)
@@ -255,9 +256,6 @@ def _resume_state(path, cfg, ds_hash: str, checkpoint) -> dict:
     if st.get("dataset_hash") != ds_hash:
         raise InputError(f"--resume: {path} was saved on dataset {str(st.get('dataset_hash'))[:12]}, not {ds_hash[:12]}")
     return st
-
-
-RESUME_FORMAT, RESUME_VERSION = fmt.RESUME_FORMAT, fmt.RESUME_VERSION
 
 
 def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bool = False, resume: bool = False,
@@ -296,7 +294,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     start, before = 0, 0.0  # the first step of this segment, and the training seconds of earlier ones
     state_path = resume_path(checkpoint)
     if resume and state_path.is_file():
-        st = _resume_state(state_path, cfg, _identity(ds), checkpoint)
+        st = _resume_state(state_path, cfg, _identity(ds))
         model.load_state_dict(st["model"])
         opt.load_state_dict(st["optimizer"])
         scaler.load_state_dict(st["scaler"])
@@ -311,6 +309,10 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     first = next(it, None)  # waits for the workers to start: timed apart from the steps
     t0 = time.perf_counter()
     val_before = val_seconds  # validation time of earlier segments (already out of ``before``)
+
+    def train_seconds() -> float:  # training time of every segment so far, validation excluded
+        return before + time.perf_counter() - t0 - (val_seconds - val_before)
+
     with progress_bar(cfg.steps, f"train {m.name}", "step", progress) as bar:
         bar.update(start)
         for step in range(start, cfg.steps):
@@ -333,21 +335,20 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
             if save_every and (step + 1) % save_every == 0 and step + 1 < cfg.steps:
                 Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
                 with atomic_write(state_path, None) as tmp:
-                    torch.save({"format": RESUME_FORMAT, "format_version": RESUME_VERSION, "train_config": cfg.to_dict(), "dataset_hash": _identity(ds),
-                                "step": step + 1, "model": model.state_dict(), "optimizer": opt.state_dict(),
-                                "scaler": scaler.state_dict(), "loss": hist, "terms": terms, "val": val,
-                                "seconds": before + time.perf_counter() - t0 - (val_seconds - val_before),
-                                "validation_seconds": val_seconds, "torch_rng": torch.get_rng_state()}, tmp)
+                    torch.save({"format": RESUME_FORMAT, "format_version": RESUME_VERSION, "train_config": cfg.to_dict(),
+                                "dataset_hash": _identity(ds), "step": step + 1, "model": model.state_dict(),
+                                "optimizer": opt.state_dict(), "scaler": scaler.state_dict(), "loss": hist, "terms": terms,
+                                "val": val, "seconds": train_seconds(), "validation_seconds": val_seconds,
+                                "torch_rng": torch.get_rng_state()}, tmp)
             bar.update(1)
-    seconds = before + time.perf_counter() - t0 - (val_seconds - val_before)
-    train_seconds = seconds
+    seconds = train_seconds()
     Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(checkpoint, None) as tmp:
         torch.save({"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": m.name,
                     "state_dict": model.state_dict(), "model_config": mcfg.to_dict(), "train_config": cfg.to_dict(),
-                    "dataset_hash": _identity(ds), "loss_history": hist, "train_seconds": train_seconds}, tmp)
-    stats = {"method": m.name, "config": cfg.to_dict(), "steps": cfg.steps, "seconds": train_seconds,
-             "iterations_per_second": cfg.steps / max(train_seconds, 1e-9), "startup_seconds": t0 - t_start,
+                    "dataset_hash": _identity(ds), "loss_history": hist, "train_seconds": seconds}, tmp)
+    stats = {"method": m.name, "config": cfg.to_dict(), "steps": cfg.steps, "seconds": seconds,
+             "iterations_per_second": cfg.steps / max(seconds, 1e-9), "startup_seconds": t0 - t_start,
              "validation_seconds": val_seconds, "first_loss": hist[0] if hist else None,
              "last_loss": hist[-1] if hist else None, "device": str(next(model.parameters()).device),
              "amp": None if amp is None else str(amp).removeprefix("torch."), "workers": workers,

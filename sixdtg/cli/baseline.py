@@ -171,7 +171,7 @@ def _learned_command(name):
         ck = out / f"{name}.pt"
         st = None
         if pretrained:
-            ck, st = _pretrained(ctx, name, dataset, skip_train, allow_other_dataset)
+            ck, st = _pretrained(ctx, name, dataset)
         elif not skip_train:
             st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every,
                         resume)
@@ -203,7 +203,7 @@ def _learned_command(name):
 _TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume")
 
 
-def _pretrained(ctx, name, dataset, skip_train, allow_other_dataset):
+def _pretrained(ctx, name, dataset):
     """(shipped checkpoint, its training record) for ``--pretrained``; the training options do not apply."""
     from click.core import ParameterSource
 
