@@ -28,11 +28,11 @@ _PKG = Path(__file__).resolve().parents[1]
 
 
 def checkpoints_dir() -> Path:
-    """``benchmark/checkpoints`` of a source checkout, or the copy in a wheel."""
-    for cand in (_PKG / "_benchmark" / "checkpoints", _PKG.parent / "benchmark" / "checkpoints"):
-        if cand.is_dir():
-            return cand
-    return _PKG.parent / "benchmark" / "checkpoints"
+    """``benchmark/checkpoints`` of a source checkout, or the copy in a wheel (where :func:`ship` writes
+    when there is neither yet)."""
+    from sixdtg.benchmark.leaderboard import benchmark_dir
+
+    return benchmark_dir("checkpoints") or _PKG.parent / "benchmark" / "checkpoints"
 
 
 def stem(name: str, dataset_hash: str) -> str:

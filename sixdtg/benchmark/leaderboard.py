@@ -89,12 +89,21 @@ TRACK_LEGENDS = {
 }
 
 
-def entries_dir() -> Path:
-    """The curated entries: ``benchmark/entries`` of a source checkout, or the copy in a wheel."""
-    for cand in (_PKG / "_benchmark" / "entries", _PKG.parent / "benchmark" / "entries"):
+def benchmark_dir(name: str) -> Path | None:
+    """``benchmark/NAME`` of a source checkout, or its copy in a wheel (``sixdtg/_benchmark/NAME``);
+    None when neither exists."""
+    for cand in (_PKG / "_benchmark" / name, _PKG.parent / "benchmark" / name):
         if cand.is_dir():
             return cand
-    raise InputError(f"benchmark/entries not found next to the sixdtg package ({_PKG})")
+    return None
+
+
+def entries_dir() -> Path:
+    """The curated entries: ``benchmark/entries`` of a source checkout, or the copy in a wheel."""
+    found = benchmark_dir("entries")
+    if found is None:
+        raise InputError(f"benchmark/entries not found next to the sixdtg package ({_PKG})")
+    return found
 
 
 def _v1_two_stage(e: dict) -> bool:
