@@ -51,7 +51,7 @@ def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_data
         assert with_plan[k].item() == pytest.approx(without[k].item(), rel=1e-4, abs=1e-6), k
 
 
-def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, monkeypatch):
+def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, monkeypatch, capsys):
     """With validation triplets (here: the test split, standing in for held-out train scenes, as the small
     dataset has one train scene), the history holds the loss of every step and the validation loss
     and metrics at every val_every steps and at the last."""
@@ -72,6 +72,13 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
         for m in T.VAL_METRICS:
             assert v[m] is None or 0.0 <= v[m] <= 1.0, (m, v[m])
     assert st["validation"] == h["val"][-1] and st["validation_seconds"] > 0
+    # without a bar, a line at every validation: the step, the mean loss since the last line, the metrics
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("train ostg: step")]
+    assert [ln.split(",")[0] for ln in lines] == ["train ostg: step 2/5", "train ostg: step 4/5"]
+    for ln, a, v in zip(lines, (0, 2), h["val"]):
+        assert f"loss {np.mean(h['loss']['total'][a:a + 2]):.4f} (last 2 steps)" in ln and "it/s" in ln
+        for m in T.VAL_METRICS:
+            assert f"{m} " + ("-" if v[m] is None else f"{100 * v[m]:.1f}%") in ln, (m, ln)
     # validation leaves training alone: the same losses as a run without it
     plain = train(small_dataset, tmp_path / "plain.pt", _cfg(steps=5, workers=0))
     assert json.loads(history_path(tmp_path / "plain.pt").read_text())["loss"]["total"] == h["loss"]["total"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -258,6 +259,15 @@ def _resume_state(path, cfg, ds_hash: str) -> dict:
     return st
 
 
+def _report(name: str, step: int, steps: int, recent: list, rate: float, v: dict | None) -> None:
+    """One progress line on stderr, for runs without a bar (``--no-progress``, logs): the step, the mean
+    loss since the last line, the speed of this segment and the validation metrics of this step."""
+    line = f"train {name}: step {step}/{steps}, loss {np.mean(recent):.4f} (last {len(recent)} steps), {rate:.2f} it/s"
+    if v is not None:
+        line += ", val " + " ".join(f"{k} {'-' if v[k] is None else f'{100 * v[k]:.1f}%'}" for k in VAL_METRICS)
+    print(line, file=sys.stderr, flush=True)
+
+
 def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bool = False, resume: bool = False,
           save_every: int = SAVE_EVERY) -> dict:
     """Train ``cfg.method`` on the train split; writes ``checkpoint`` and its history
@@ -313,6 +323,7 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
     def train_seconds() -> float:  # training time of every segment so far, validation excluded
         return before + time.perf_counter() - t0 - (val_seconds - val_before)
 
+    report_every = cfg.val_every or save_every or cfg.steps  # without a bar: a line at every validation
     with progress_bar(cfg.steps, f"train {m.name}", "step", progress) as bar:
         bar.update(start)
         for step in range(start, cfg.steps):
@@ -332,6 +343,9 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
                 tv = time.perf_counter()
                 val.append(validate(model, step + 1))
                 val_seconds += time.perf_counter() - tv
+            if not progress and (step + 1) % report_every == 0:
+                _report(m.name, step + 1, cfg.steps, hist[-report_every:], (step + 1 - start) / max(train_seconds() - before, 1e-9),
+                        val[-1] if val and val[-1]["step"] == step + 1 else None)
             if save_every and (step + 1) % save_every == 0 and step + 1 < cfg.steps:
                 Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
                 with atomic_write(state_path, None) as tmp:
