@@ -8,12 +8,16 @@ seeds, the hardware and the training and prediction times.
 Usage:
   python scripts/perf/reproduce.py --dataset out/dataset --dataset-name "procedural small (configs/small.json)" \\
       --methods random:0,1,2 two-stage:0,1,2 cgn:0,1,2 ostg:0,1,2 --reuse [--runs reproduction] \\
-      [--entries benchmark/entries] [--brackets] [--extra "--val-every 500"]
+      [--entries benchmark/entries] [--brackets] [--extra "--val-every 500"] [--jobs 2] [--runs-only]
 
-Resumable: with ``--reuse`` a run whose folder already holds its result is not run again, so an
-interrupted reproduction continues where it stopped (a run itself restarts from step 0). The repository
-keeps the records of the reference runs (results, run.json, training histories) in
-``reproduction/HASH12/NAME-seedS/``; commit each as it finishes.
+Resumable: with ``--reuse`` a run whose folder already holds its result is not run again, and a run that
+was interrupted continues from its last saved state (``sixdtg baseline ... --resume``), so an interrupted
+reproduction continues where it stopped. The repository keeps the records of the reference runs (results,
+run.json, training histories) in ``reproduction/HASH12/NAME-seedS/``; commit each as it finishes.
+
+``--jobs N`` runs N runs side by side, each with ``OMP_NUM_THREADS`` = cores / N (the reference runs: two
+jobs of one thread on 2 cores). ``--runs-only`` does the runs and writes no entry, for a reproduction done
+over several sessions whose entries are written once, when every run is there.
 
 Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
 grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
@@ -29,6 +33,7 @@ import shlex
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +61,11 @@ def _budget(train: dict) -> str:
     return f"{c['steps']} steps, batch {c['batch_size']}, {c['n_points']} points, Adam {c['lr']:g}" + (", tiny" if c["tiny"] else "")
 
 
-def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False) -> tuple[dict, dict, list[str]]:
+def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False,
+        threads: int | None = None) -> tuple[dict, dict, list[str]]:
+    """One method and seed in ``runs/NAME-seedS``: (result, run.json with wall_seconds, the command).
+    With ``reuse``, a finished run is read back and an interrupted one resumed from its saved state; the
+    wall time of a resumed run is the training time saved in its state plus this segment's."""
     out = runs / f"{name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     if name == "random":  # a two-stage submission (the paper's two-stage track)
@@ -69,10 +78,18 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
     if reuse and done.exists() and (out / "result-test.json").exists():  # a finished run of this command
         wall = json.loads(done.read_text())["wall_seconds"]
     else:
+        state = out / f"{name}.resume.pt"
+        before, resume = 0.0, reuse and name != "random" and state.is_file()
+        if resume:
+            import torch
+
+            before = float(torch.load(state, map_location="cpu", weights_only=False)["seconds"])
+        env = dict(os.environ) | ({"OMP_NUM_THREADS": str(threads)} if threads else {})
         t0 = time.perf_counter()
-        exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:]
-        subprocess.run(exe, check=True, stdout=open(out / "log.txt", "w"), stderr=subprocess.STDOUT)
-        wall = time.perf_counter() - t0
+        exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:] + (["--resume"] if resume else [])
+        with open(out / "log.txt", "a" if resume else "w") as log:
+            subprocess.run(exe, check=True, stdout=log, stderr=subprocess.STDOUT, env=env)
+        wall = before + time.perf_counter() - t0
         done.write_text(json.dumps({"wall_seconds": wall}))
     result = json.loads((out / "result-test.json").read_text())
     info = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
@@ -104,27 +121,51 @@ def main():
     ap.add_argument("--note", default="", help="Appended to every entry's note.")
     ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
     ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
+    ap.add_argument("--jobs", type=int, default=1, help="Runs side by side, each with cores / JOBS threads.")
+    ap.add_argument("--runs-only", action="store_true", help="Do the runs; write no entry.")
     args = ap.parse_args()
+    if args.jobs < 1:
+        ap.error("--jobs must be at least 1")
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
     hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
+    if args.jobs > 1:
+        hw += f"; {args.jobs} runs side by side, {max(1, (os.cpu_count() or 1) // args.jobs)} thread(s) each"
     summary = []
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
     from sixdtg.dataset import open_dataset
 
     runs = args.runs / open_dataset(args.dataset).benchmark_hash[:12]
+    specs = []
     for spec in args.methods:
-        name, seeds = spec.split(":")
-        seeds = [int(s) for s in seeds.split(",")]
-        results, infos, cmds = [], [], []
-        for s in seeds:
-            r, info, cmd = run(name, s, args.dataset, runs, shlex.split(args.extra), args.reuse)
-            results.append(r)
-            infos.append(info)
-            cmds.append(cmd)
-            print(f"{name} seed {s}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()
-                                                   if v.get("mean") is not None), flush=True)
+        name, _, seeds = spec.partition(":")
+        if name not in NAMES or not seeds:
+            ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
+        specs.append((name, [int(s) for s in seeds.split(",")]))
+    threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
+    jobs = [(name, s) for name, seeds in specs for s in seeds]
+    done = {}
+
+    def one(job):
+        r, info, cmd = run(job[0], job[1], args.dataset, runs, shlex.split(args.extra), args.reuse, threads)
+        print(f"{job[0]} seed {job[1]}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()
+                                                     if v.get("mean") is not None), flush=True)
+        return r, info, cmd
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each job is a subprocess
+        for job, res in zip(jobs, pool.map(one, jobs)):
+            done[job] = res
+    if args.runs_only:
+        print(f"{len(jobs)} runs in {runs}; no entry written (--runs-only)")
+        return
+    for name, seeds in specs:
+        results, infos, cmds = (list(x) for x in zip(*(done[(name, s)] for s in seeds)))
         command = shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
+        budgets = {json.dumps({k: v for k, v in i["train"]["config"].items() if k != "seed"}, sort_keys=True)
+                   for i in infos if i.get("train")}
+        if len(budgets) > 1:  # a reused run of other options: one entry must not average two budgets
+            sys.exit(f"{name}: its runs in {runs} were trained with different options ({' / '.join(sorted(budgets))}); "
+                     "rerun the odd ones (delete their folders, which this script wrote) or pass the same --extra")
         train_s = [i["train"]["seconds"] for i in infos if i.get("train")]
         pred_s = [i["predict"]["seconds"] for i in infos if i.get("predict")]
         # the entry of the first seed's result (track, grasps per triplet, ...), then means and stds over seeds
