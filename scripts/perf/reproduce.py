@@ -17,7 +17,8 @@ run.json, training histories) in ``reproduction/HASH12/NAME-seedS/``; commit eac
 
 ``--jobs N`` runs N runs side by side, each with ``OMP_NUM_THREADS`` = cores / N (the reference runs: two
 jobs of one thread on 2 cores). ``--runs-only`` does the runs and writes no entry, for a reproduction done
-over several sessions whose entries are written once, when every run is there.
+over several sessions whose entries are written once, when every run is there; ``--status`` lists what
+is done, resumable or not started.
 
 Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
 grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
@@ -97,6 +98,18 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
     return result, info, cmd
 
 
+def _status(out: Path, name: str) -> str:
+    if (out / "wall.json").exists() and (out / "result-test.json").exists():
+        r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+        return "done" + (f" ({r['train']['config']['steps']} steps)" if r.get("train") else "")
+    if (out / f"{name}.resume.pt").is_file():
+        import torch
+
+        st = torch.load(out / f"{name}.resume.pt", map_location="cpu", weights_only=False)
+        return f"resumable at step {st['step']} of {st['train_config']['steps']} (--reuse continues it)"
+    return "not started" if not out.exists() else "started, nothing saved yet (--reuse restarts it)"
+
+
 def _mean_std(rows: list[dict]) -> dict:
     """``{name: {"mean", "std"?}}`` over the seeds' ``{name: value}`` rows (std with ddof 1 when 2 or more);
     names missing or None in some seed are averaged over the others."""
@@ -123,6 +136,7 @@ def main():
     ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
     ap.add_argument("--jobs", type=int, default=1, help="Runs side by side, each with cores / JOBS threads.")
     ap.add_argument("--runs-only", action="store_true", help="Do the runs; write no entry.")
+    ap.add_argument("--status", action="store_true", help="List each run as done, resumable (at its step) or not started; run nothing.")
     args = ap.parse_args()
     if args.jobs < 1:
         ap.error("--jobs must be at least 1")
@@ -142,6 +156,11 @@ def main():
         if name not in NAMES or not seeds:
             ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
         specs.append((name, [int(s) for s in seeds.split(",")]))
+    if args.status:
+        for name, seeds in specs:
+            for s in seeds:
+                print(f"{name} seed {s}: {_status(runs / f'{name}-seed{s}', name)}")
+        return
     threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
     jobs = [(name, s) for name, seeds in specs for s in seeds]
     done = {}
