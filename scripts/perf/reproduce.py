@@ -101,7 +101,11 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
 def _status(out: Path, name: str) -> str:
     if (out / "wall.json").exists() and (out / "result-test.json").exists():
         r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-        return "done" + (f" ({r['train']['config']['steps']} steps)" if r.get("train") else "")
+        m = json.loads((out / "result-test.json").read_text())["metrics"]
+        shown = [k for k in ("task_precision", "success_rate@1", "success_rate@10", "success_rate@all", "precision",
+                             "coverage@all") if m.get(k, {}).get("mean") is not None]
+        return ("done" + (f" ({r['train']['config']['steps']} steps, {r['train']['seconds'] / 60:.0f} min)" if r.get("train") else "")
+                + ": " + ", ".join(f"{k} {100 * m[k]['mean']:.2f}" for k in shown))
     if (out / f"{name}.resume.pt").is_file():
         import torch
 
