@@ -32,6 +32,7 @@ def main():
 
     from sixdtg.baselines import train as T
     from sixdtg.baselines.common import validation_split
+    from sixdtg.baselines.ostg import OSTG
     from sixdtg.benchmark import metrics as M
     from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
     from sixdtg.dataset import open_dataset
@@ -60,8 +61,8 @@ def main():
                 gt, pts, T_oc = truth[j]
                 is_task = b["taskness"][0] > 0.5
                 n_task.append(int(is_task.sum()))
-                o = model(b["points"], b["category_onehot"], b["task_onehot"], plan=b.get("plan"))
-                if "i3" in o:  # a model with task-oriented point selection: the share of task points it keeps
+                if isinstance(model, OSTG):  # task-oriented point selection: the share of task points it keeps
+                    o = model(b["points"], b["category_onehot"], b["task_onehot"], plan=b.get("plan"))
                     kept.append(float(is_task[o["i3"][0]].float().mean()))
                 g, s = T_oc @ g.double().numpy(), s.double().numpy()
                 for k in args.k:

@@ -76,15 +76,11 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
         cmd = ["sixdtg", "baseline", name, "--dataset", dataset, "--seed", str(seed), "--out-dir", str(out), "--no-progress",
                *extra]
     done = out / "wall.json"
-    if reuse and done.exists() and (out / "result-test.json").exists():  # a finished run of this command
+    if reuse and _finished(out):  # a finished run of this command
         wall = json.loads(done.read_text())["wall_seconds"]
     else:
-        state = out / f"{name}.resume.pt"
-        before, resume = 0.0, reuse and name != "random" and state.is_file()
-        if resume:
-            import torch
-
-            before = float(torch.load(state, map_location="cpu", weights_only=False)["seconds"])
+        state = _saved_state(out, name) if reuse else None
+        before, resume = (float(state["seconds"]), True) if state else (0.0, False)
         env = dict(os.environ) | ({"OMP_NUM_THREADS": str(threads)} if threads else {})
         t0 = time.perf_counter()
         exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:] + (["--resume"] if resume else [])
@@ -98,18 +94,30 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
     return result, info, cmd
 
 
+def _finished(out: Path) -> bool:
+    return (out / "wall.json").exists() and (out / "result-test.json").exists()
+
+
+def _saved_state(out: Path, name: str) -> dict | None:
+    """The resume state an interrupted run left in its folder, or None."""
+    path = out / f"{name}.resume.pt"
+    if name == "random" or not path.is_file():
+        return None
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
 def _status(out: Path, name: str) -> str:
-    if (out / "wall.json").exists() and (out / "result-test.json").exists():
+    if _finished(out):
         r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
         m = json.loads((out / "result-test.json").read_text())["metrics"]
         shown = [k for k in ("task_precision", "success_rate@1", "success_rate@10", "success_rate@all", "precision",
                              "coverage@all") if m.get(k, {}).get("mean") is not None]
         return ("done" + (f" ({r['train']['config']['steps']} steps, {r['train']['seconds'] / 60:.0f} min)" if r.get("train") else "")
                 + ": " + ", ".join(f"{k} {100 * m[k]['mean']:.2f}" for k in shown))
-    if (out / f"{name}.resume.pt").is_file():
-        import torch
-
-        st = torch.load(out / f"{name}.resume.pt", map_location="cpu", weights_only=False)
+    st = _saved_state(out, name)
+    if st is not None:
         return f"resumable at step {st['step']} of {st['train_config']['steps']} (--reuse continues it)"
     return "not started" if not out.exists() else "started, nothing saved yet (--reuse restarts it)"
 
@@ -146,9 +154,10 @@ def main():
         ap.error("--jobs must be at least 1")
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
+    threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
     hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
-    if args.jobs > 1:
-        hw += f"; {args.jobs} runs side by side, {max(1, (os.cpu_count() or 1) // args.jobs)} thread(s) each"
+    if threads:
+        hw += f"; {args.jobs} runs side by side, {threads} thread(s) each"
     summary = []
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
     from sixdtg.dataset import open_dataset
@@ -165,7 +174,6 @@ def main():
             for s in seeds:
                 print(f"{name} seed {s}: {_status(runs / f'{name}-seed{s}', name)}")
         return
-    threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
     jobs = [(name, s) for name, seeds in specs for s in seeds]
     done = {}
 
