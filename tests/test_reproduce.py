@@ -48,7 +48,38 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     # a second seed of another budget: the entry would average two budgets, so the script stops and says why
     r = _reproduce(small_dataset, runs, "--methods", "ostg:1", "--runs-only", "--extra", f"--steps 4 {tiny}")
     assert r.returncode == 0, r.stdout + r.stderr
+    # the table: a row per finished seed with its test numbers, their mean, and the runs still to do
+    t = _reproduce(small_dataset, runs, "--methods", "ostg:0,1,2", "--table")
+    assert t.returncode == 0, t.stdout + t.stderr
+    sr1 = [json.loads((folder / f"ostg-seed{s}" / "result-test.json").read_text())["metrics"]["success_rate@1"]["mean"]
+           for s in (0, 1)]
+    rows = {line.split(" | ")[0].strip("| *"): line.split(" | ")[1] for line in t.stdout.splitlines()
+            if line.startswith("| ostg") or line.startswith("| **ostg")}
+    assert rows["ostg seed 0"] == f"{100 * sr1[0]:.2f}" and rows["ostg seed 1"] == f"{100 * sr1[1]:.2f}", t.stdout
+    assert rows["ostg mean ± std (2 seeds)"].startswith(f"{100 * ((sr1[0] + sr1[1]) / 2):.2f} ± "), t.stdout
+    assert "- ostg seed 2: not started" in t.stdout
     r = _reproduce(small_dataset, runs, "--methods", "ostg:0,1", "--reuse", "--entries", str(entries))
     assert r.returncode != 0 and "different options" in r.stderr and '"steps": 3' in r.stderr and '"steps": 4' in r.stderr
     bad = _reproduce(small_dataset, runs, "--methods", "nonsense:0", "--status")
     assert bad.returncode != 0 and "NAME:SEED" in bad.stderr
+
+
+def test_the_docs_table_of_reference_runs_is_the_committed_records():
+    """docs/baselines.md's table of the runs at the reference budget is what --table makes of the records in
+    reproduction/ (so a new run's numbers cannot be left out of, or misquoted in, the docs)."""
+    import importlib.util
+    import re
+
+    root = SCRIPT.parents[2]
+    spec = importlib.util.spec_from_file_location("reproduce_script", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    doc = (root / "docs" / "baselines.md").read_text()
+    block = re.search(r"<!-- reproduce-table -->\n(.*?)<!-- /reproduce-table -->", doc, flags=re.S)
+    assert block, "docs/baselines.md: the reproduce-table block is missing"
+    cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table", doc)
+    assert cmd, "docs/baselines.md: the --table command above the block is missing"
+    specs = [(n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())]
+    want = mod.table(root / "reproduction" / "4f5c91f8d8be", specs, pending=False)
+    assert block.group(1) == want, "docs/baselines.md's run table differs from the records; regenerate it with --table"
+    assert want.count("\n") > 4, "the records of the finished reference runs are missing"

@@ -15,10 +15,11 @@ was interrupted continues from its last saved state (``sixdtg baseline ... --res
 reproduction continues where it stopped. The repository keeps the records of the reference runs (results,
 run.json, training histories) in ``reproduction/HASH12/NAME-seedS/``; commit each as it finishes.
 
-``--jobs N`` runs N runs side by side, each with ``OMP_NUM_THREADS`` = cores / N (the reference runs: two
-jobs of one thread on 2 cores). ``--runs-only`` does the runs and writes no entry, for a reproduction done
-over several sessions whose entries are written once, when every run is there; ``--status`` lists what
-is done, resumable or not started.
+``--jobs N`` runs N runs side by side, each with ``OMP_NUM_THREADS`` = cores / N (on 2 cores, one run at two
+threads makes a little more progress than two at one thread each). ``--runs-only`` does the runs and
+writes no entry, for a reproduction done over several sessions whose entries are written once, when every
+run is there; ``--status`` lists what is done, resumable or not started, and ``--table`` prints the
+finished runs as a markdown table (docs/baselines.md).
 
 Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
 grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
@@ -122,6 +123,44 @@ def _status(out: Path, name: str) -> str:
     return "not started" if not out.exists() else "started, nothing saved yet (--reuse restarts it)"
 
 
+TABLE_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "precision", "coverage@all", "task_precision")
+
+
+def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) -> str:
+    """A markdown table of the finished runs, in %: one row per seed, then a mean ± std row per method of
+    two or more finished seeds. The two tracks keep their own columns (a one-stage run has no
+    task_precision, a two-stage run none of the others). With ``pending``, the runs not finished are
+    listed below it (docs/baselines.md keeps the table without them: tests/test_reproduce.py checks it
+    against the committed records)."""
+    rows, todo = [], []
+    for name, seeds in specs:
+        got = []
+        for s in seeds:
+            out = runs / f"{name}-seed{s}"
+            if not _finished(out):
+                todo.append(f"{name} seed {s}: {_status(out, name)}")
+                continue
+            m = json.loads((out / "result-test.json").read_text())["metrics"]
+            r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
+            got.append({k: m[k]["mean"] for k in TABLE_METRICS if m.get(k, {}).get("mean") is not None})
+            secs = r.get("train", {}).get("seconds")
+            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in TABLE_METRICS]
+                        + ["-" if secs is None else f"{secs:.0f}"])
+        if len(got) > 1:
+            ms = _mean_std(got)
+            rows.append([f"**{name} mean ± std ({len(got)} seeds)**"]
+                        + [("-" if k not in ms else f"{100 * ms[k]['mean']:.2f} ± {100 * ms[k]['std']:.2f}")
+                           for k in TABLE_METRICS] + [""])
+    head = ["run", "SR@1", "SR@10", "SR@all", "Prec", "Cov@all", "Task prec. (two-stage)", "training s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+    todo = [f"- {p}" for p in todo] if pending and todo else []
+    return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{100 * v:.2f}"
+
+
 def _mean_std(rows: list[dict]) -> dict:
     """``{name: {"mean", "std"?}}`` over the seeds' ``{name: value}`` rows (std with ddof 1 when 2 or more);
     names missing or None in some seed are averaged over the others."""
@@ -149,6 +188,8 @@ def main():
     ap.add_argument("--jobs", type=int, default=1, help="Runs side by side, each with cores / JOBS threads.")
     ap.add_argument("--runs-only", action="store_true", help="Do the runs; write no entry.")
     ap.add_argument("--status", action="store_true", help="List each run as done, resumable (at its step) or not started; run nothing.")
+    ap.add_argument("--table", action="store_true",
+                    help="Print a markdown table of the finished runs (per seed, then mean ± std); run nothing.")
     args = ap.parse_args()
     if args.jobs < 1:
         ap.error("--jobs must be at least 1")
@@ -169,6 +210,9 @@ def main():
         if name not in NAMES or not seeds:
             ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
         specs.append((name, [int(s) for s in seeds.split(",")]))
+    if args.table:
+        print(table(runs, specs), end="")
+        return
     if args.status:
         for name, seeds in specs:
             for s in seeds:
