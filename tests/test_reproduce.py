@@ -43,6 +43,8 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     (e,) = [json.loads(p.read_text()) for p in entries.iterdir()]
     assert e["kind"] == "reproduced" and e["seeds"] == [0] and e["budget"].startswith("3 steps, batch 4, 256 points")
     assert "--seed SEED" in e["command"]
+    threads = json.loads((folder / "ostg-seed0" / "run.json").read_text())["train"]["torch_threads"]
+    assert e["hardware"].endswith(f"; torch threads per seed: {threads}"), e["hardware"]
     result = json.loads((folder / "ostg-seed0" / "result-test.json").read_text())
     assert e["metrics"]["success_rate@1"]["mean"] == pytest.approx(result["metrics"]["success_rate@1"]["mean"])
     # a second seed of another budget: the entry would average two budgets, so the script stops and says why

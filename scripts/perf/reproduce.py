@@ -197,8 +197,6 @@ def main():
     entries = args.entries or entries_dir()
     threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
     hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
-    if threads:
-        hw += f"; {args.jobs} runs side by side, {threads} thread(s) each"
     summary = []
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
     from sixdtg.dataset import open_dataset
@@ -254,7 +252,10 @@ def main():
         if "per_class" in e:
             e["per_class"] = {t: v["mean"] for t, v in _mean_std(
                 [{t: r["per_class"][t]["mean"] for t in e["per_class"]} for r in results]).items()}
-        e.update({"seeds": seeds, "hardware": hw, "train_seconds": train_s, "predict_seconds": pred_s,
+        # each run's own torch threads, from its record (a resumed run: its last segment's)
+        per = [str(i["train"].get("torch_threads", "?")) for i in infos if i.get("train")]
+        e.update({"seeds": seeds, "train_seconds": train_s, "predict_seconds": pred_s,
+                  "hardware": hw + (f"; torch threads per seed: {', '.join(per)}" if per else ""),
                   "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
                   "budget": "no training" if name == "random" else _budget(infos[0]["train"]), "note": args.note})
         metrics = e["metrics"]
