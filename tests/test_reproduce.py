@@ -66,9 +66,10 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     assert bad.returncode != 0 and "NAME:SEED" in bad.stderr
 
 
-def test_the_docs_table_of_reference_runs_is_the_committed_records():
-    """docs/baselines.md's table of the runs at the reference budget is what --table makes of the records in
-    reproduction/ (so a new run's numbers cannot be left out of, or misquoted in, the docs)."""
+def test_the_docs_tables_of_reference_runs_are_the_committed_records():
+    """docs/baselines.md's tables of the runs at the reference budget (one per dataset) are what --table makes
+    of the records in reproduction/HASH12 (so a new run's numbers cannot be left out of, or misquoted in,
+    the docs)."""
     import importlib.util
     import re
 
@@ -77,11 +78,12 @@ def test_the_docs_table_of_reference_runs_is_the_committed_records():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     doc = (root / "docs" / "baselines.md").read_text()
-    block = re.search(r"<!-- reproduce-table -->\n(.*?)<!-- /reproduce-table -->", doc, flags=re.S)
-    assert block, "docs/baselines.md: the reproduce-table block is missing"
+    blocks = re.findall(r"<!-- reproduce-table ([0-9a-f]{12}) -->\n(.*?)<!-- /reproduce-table -->", doc, flags=re.S)
+    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], "docs/baselines.md: a run table is missing"
     cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table", doc)
-    assert cmd, "docs/baselines.md: the --table command above the block is missing"
+    assert cmd, "docs/baselines.md: the --table command above the tables is missing"
     specs = [(n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())]
-    want = mod.table(root / "reproduction" / "4f5c91f8d8be", specs, pending=False)
-    assert block.group(1) == want, "docs/baselines.md's run table differs from the records; regenerate it with --table"
-    assert want.count("\n") > 4, "the records of the finished reference runs are missing"
+    for h, got in blocks:
+        want = mod.table(root / "reproduction" / h, specs, pending=False)
+        assert got == want, f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
+    assert blocks[0][1].count("\n") > 4, "the records of the finished reference runs are missing"
