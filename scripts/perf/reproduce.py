@@ -95,6 +95,10 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
     return result, info, cmd
 
 
+HEADLINE_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "precision", "coverage@all", "task_precision")
+"""What --status and --table show of a result: the one-stage headline numbers, or the two-stage track's."""
+
+
 def _finished(out: Path) -> bool:
     return (out / "wall.json").exists() and (out / "result-test.json").exists()
 
@@ -113,17 +117,13 @@ def _status(out: Path, name: str) -> str:
     if _finished(out):
         r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
         m = json.loads((out / "result-test.json").read_text())["metrics"]
-        shown = [k for k in ("task_precision", "success_rate@1", "success_rate@10", "success_rate@all", "precision",
-                             "coverage@all") if m.get(k, {}).get("mean") is not None]
+        shown = [k for k in HEADLINE_METRICS if m.get(k, {}).get("mean") is not None]
         return ("done" + (f" ({r['train']['config']['steps']} steps, {r['train']['seconds'] / 60:.0f} min)" if r.get("train") else "")
                 + ": " + ", ".join(f"{k} {100 * m[k]['mean']:.2f}" for k in shown))
     st = _saved_state(out, name)
     if st is not None:
         return f"resumable at step {st['step']} of {st['train_config']['steps']} (--reuse continues it)"
     return "not started" if not out.exists() else "started, nothing saved yet (--reuse restarts it)"
-
-
-TABLE_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "precision", "coverage@all", "task_precision")
 
 
 def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) -> str:
@@ -138,22 +138,22 @@ def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) 
         for s in seeds:
             out = runs / f"{name}-seed{s}"
             if not _finished(out):
-                todo.append(f"{name} seed {s}: {_status(out, name)}")
+                if pending:  # its status reads the resume state (torch), only when listed
+                    todo.append(f"- {name} seed {s}: {_status(out, name)}")
                 continue
             m = json.loads((out / "result-test.json").read_text())["metrics"]
             r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-            got.append({k: m[k]["mean"] for k in TABLE_METRICS if m.get(k, {}).get("mean") is not None})
+            got.append({k: m[k]["mean"] for k in HEADLINE_METRICS if m.get(k, {}).get("mean") is not None})
             secs = r.get("train", {}).get("seconds")
-            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in TABLE_METRICS]
+            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in HEADLINE_METRICS]
                         + ["-" if secs is None else f"{secs:.0f}"])
         if len(got) > 1:
             ms = _mean_std(got)
             rows.append([f"**{name} mean ± std ({len(got)} seeds)**"]
                         + [("-" if k not in ms else f"{100 * ms[k]['mean']:.2f} ± {100 * ms[k]['std']:.2f}")
-                           for k in TABLE_METRICS] + [""])
+                           for k in HEADLINE_METRICS] + [""])
     head = ["run", "SR@1", "SR@10", "SR@all", "Prec", "Cov@all", "Task prec. (two-stage)", "training s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
-    todo = [f"- {p}" for p in todo] if pending and todo else []
     return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
 
 
