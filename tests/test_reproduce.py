@@ -87,3 +87,30 @@ def test_the_docs_tables_of_reference_runs_are_the_committed_records():
         want = mod.table(root / "reproduction" / h, specs, pending=False)
         assert got == want, f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
     assert blocks[0][1].count("\n") > 4, "the records of the finished reference runs are missing"
+
+
+def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp_path):
+    """--table --write-doc puts the table between its dataset's markers and leaves every other byte; a doc
+    with no such block (or two) is refused and left as it was."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_script_w", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    doc = tmp_path / "doc.md"
+    before = ("intro\n<!-- reproduce-table aaaaaaaaaaaa -->\nold a\n<!-- /reproduce-table -->\nmiddle\n"
+              "<!-- reproduce-table bbbbbbbbbbbb -->\nold b\n<!-- /reproduce-table -->\nend\n")
+    doc.write_text(before)
+    mod.write_doc_table(doc, "bbbbbbbbbbbb", "| new |\n")
+    assert doc.read_text() == before.replace("old b\n", "| new |\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["doc.md"], "a temporary file was left behind"
+    for bad in ("cccccccccccc", "aaaaaaaaaaaa"):
+        if bad == "aaaaaaaaaaaa":  # two blocks of one hash
+            doc.write_text(before + "<!-- reproduce-table aaaaaaaaaaaa -->\nx\n<!-- /reproduce-table -->\n")
+        held = doc.read_text()
+        with pytest.raises(ValueError, match=f"reproduce-table {bad}"):
+            mod.write_doc_table(doc, bad, "| new |\n")
+        assert doc.read_text() == held
+    with pytest.raises(ValueError, match="is not a file"):
+        mod.write_doc_table(tmp_path / "missing.md", "aaaaaaaaaaaa", "x\n")
+    assert not (tmp_path / "missing.md").exists()

@@ -31,9 +31,11 @@ import argparse
 import json
 import os
 import platform
+import re
 import shlex
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -157,6 +159,26 @@ def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) 
     return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
 
 
+def write_doc_table(doc: Path, hash12: str, text: str) -> None:
+    """Replace what lies between ``<!-- reproduce-table HASH12 -->`` and the next ``<!-- /reproduce-table -->``
+    in the markdown file ``doc`` by ``text``. The file is read whole and written only if it holds exactly one
+    such block (ValueError otherwise: nothing is written)."""
+    if not doc.is_file():
+        raise ValueError(f"--write-doc: {doc} is not a file")
+    src = doc.read_text(encoding="utf-8")
+    pat = re.compile(rf"(<!-- reproduce-table {re.escape(hash12)} -->\n).*?(<!-- /reproduce-table -->)", re.S)
+    found = pat.findall(src)
+    if len(found) != 1:
+        raise ValueError(f"--write-doc: {doc} should hold one '<!-- reproduce-table {hash12} -->' ... "
+                         f"'<!-- /reproduce-table -->' block, found {len(found)}")
+    new = pat.sub(lambda m: m.group(1) + text + m.group(2), src)
+    if new != src:
+        with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=doc.parent, prefix=f".{doc.name}.",
+                                         delete=False) as f:  # a fresh name: no file of anyone else's is touched
+            f.write(new)
+        os.replace(f.name, doc)
+
+
 def _pct(v) -> str:
     return "-" if v is None else f"{100 * v:.2f}"
 
@@ -190,7 +212,13 @@ def main():
     ap.add_argument("--status", action="store_true", help="List each run as done, resumable (at its step) or not started; run nothing.")
     ap.add_argument("--table", action="store_true",
                     help="Print a markdown table of the finished runs (per seed, then mean ± std); run nothing.")
+    ap.add_argument("--write-doc", type=Path, default=None, metavar="MARKDOWN",
+                    help="With --table: put the table (without the runs still to do) into MARKDOWN between its "
+                         "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset, "
+                         "instead of printing it.")
     args = ap.parse_args()
+    if args.write_doc and not args.table:
+        ap.error("--write-doc goes with --table")
     if args.jobs < 1:
         ap.error("--jobs must be at least 1")
     os.environ.setdefault("PYTHONHASHSEED", "0")
@@ -209,7 +237,14 @@ def main():
             ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
         specs.append((name, [int(s) for s in seeds.split(",")]))
     if args.table:
-        print(table(runs, specs), end="")
+        if args.write_doc:
+            try:
+                write_doc_table(args.write_doc, runs.name, table(runs, specs, pending=False))
+            except ValueError as e:
+                ap.error(str(e))
+            print(f"{args.write_doc}: run table for {runs.name} written")
+        else:
+            print(table(runs, specs), end="")
         return
     if args.status:
         for name, seeds in specs:
