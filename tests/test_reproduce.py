@@ -101,8 +101,10 @@ def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp
     before = ("intro\n<!-- reproduce-table aaaaaaaaaaaa -->\nold a\n<!-- /reproduce-table -->\nmiddle\n"
               "<!-- reproduce-table bbbbbbbbbbbb -->\nold b\n<!-- /reproduce-table -->\nend\n")
     doc.write_text(before)
+    doc.chmod(0o644)
     mod.write_doc_table(doc, "bbbbbbbbbbbb", "| new |\n")
     assert doc.read_text() == before.replace("old b\n", "| new |\n")
+    assert doc.stat().st_mode & 0o777 == 0o644, "the doc lost its permissions"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["doc.md"], "a temporary file was left behind"
     for bad in ("cccccccccccc", "aaaaaaaaaaaa"):
         if bad == "aaaaaaaaaaaa":  # two blocks of one hash

@@ -33,6 +33,7 @@ import os
 import platform
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -175,7 +176,14 @@ def write_doc_table(doc: Path, hash12: str, text: str) -> None:
     if new != src:
         with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=doc.parent, prefix=f".{doc.name}.",
                                          delete=False) as f:  # a fresh name: no file of anyone else's is touched
-            f.write(new)
+            try:
+                f.write(new)
+                f.flush()
+                shutil.copymode(doc, f.name)  # the doc keeps its permissions (a temporary file is 0600)
+            except BaseException:
+                f.close()
+                os.unlink(f.name)
+                raise
         os.replace(f.name, doc)
 
 
