@@ -28,6 +28,7 @@ grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage b
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -174,17 +175,17 @@ def write_doc_table(doc: Path, hash12: str, text: str) -> None:
                          f"'<!-- /reproduce-table -->' block, found {len(found)}")
     new = pat.sub(lambda m: m.group(1) + text + m.group(2), src)
     if new != src:
-        with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=doc.parent, prefix=f".{doc.name}.",
-                                         delete=False) as f:  # a fresh name: no file of anyone else's is touched
-            try:
+        # a fresh name beside the doc, so no file of anyone else's is touched; removed if any step fails
+        fd, tmp = tempfile.mkstemp(dir=doc.parent, prefix=f".{doc.name}.")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
                 f.write(new)
-                f.flush()
-                shutil.copymode(doc, f.name)  # the doc keeps its permissions (a temporary file is 0600)
-            except BaseException:
-                f.close()
-                os.unlink(f.name)
-                raise
-        os.replace(f.name, doc)
+            shutil.copymode(doc, tmp)  # the doc keeps its permissions (mkstemp's file is 0600)
+            os.replace(tmp, doc)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
 
 
 def _pct(v) -> str:
