@@ -15,8 +15,8 @@ correctly rounded, so every machine gives the same bits) in a fixed order, and t
 :mod:`math` for the few scalar angles. They are slower than BLAS for large matrices but the matrices
 on these paths are 3 x 3 and 4 x 4, where the difference does not matter.
 
-Values that come out of third-party code we cannot make exact (trimesh's stable-pose search, which
-uses LAPACK) are put on a documented grid with :func:`quantize` before they feed anything else.
+Values that come out of arithmetic with many terms (stable-pose probabilities, facet normals) are
+also put on a documented grid with :func:`quantize` before they feed anything else.
 """
 
 from __future__ import annotations
@@ -212,3 +212,66 @@ def ray_plane_points(triangles: np.ndarray, origins: np.ndarray, directions: np.
     with np.errstate(divide="ignore", invalid="ignore"):
         t = dot3(n, v0 - o) / dot3(n, d)
     return o + t[:, None] * d
+
+
+PAIRWISE_BLOCK = 128
+"""Block length of :func:`pairwise_sum` (numpy's ``PW_BLOCKSIZE``)."""
+
+
+def pairwise_sum(a: np.ndarray) -> np.ndarray:
+    """Sums over the last axis of a float64 array in numpy's pairwise order, written out here.
+
+    The order is numpy's own for a contiguous row, so the result has the same bits as ``a.sum(-1)``
+    on numpy 2.x. It is spelled out so that it never changes with numpy's version or build:
+    * rows shorter than 8 are summed left to right from 0;
+    * rows of up to ``PAIRWISE_BLOCK`` values go into 8 running sums (element ``i`` into sum
+      ``i % 8``), combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))``, then the
+      ``n % 8`` last values are added one by one;
+    * longer rows are split at ``n2 = n // 2`` rounded down to a multiple of 8, and the two halves'
+      sums added.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    n = a.shape[-1]
+    if n < 8:
+        res = np.zeros(a.shape[:-1])
+        for i in range(n):
+            res = res + a[..., i]
+        return res
+    if n <= PAIRWISE_BLOCK:
+        r = a[..., 0:8]
+        stop = n - n % 8
+        for i in range(8, stop, 8):
+            r = r + a[..., i:i + 8]
+        res = (((r[..., 0] + r[..., 1]) + (r[..., 2] + r[..., 3]))
+               + ((r[..., 4] + r[..., 5]) + (r[..., 6] + r[..., 7])))
+        for i in range(stop, n):
+            res = res + a[..., i]
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return pairwise_sum(a[..., :n2]) + pairwise_sum(a[..., n2:])
+
+
+def volume_center_mass(triangles: np.ndarray) -> np.ndarray:
+    """(3,) centre of mass of a closed triangle mesh by the divergence theorem, in a fixed order.
+
+    This is the integral that trimesh's mass properties evaluate (the stable-pose search was defined
+    with that centre, so the toolkit keeps its bits): coordinates are first offset by the centre of the
+    bounding box of every ``len // 10 + 1``-th triangle; per triangle, with the edge cross product ``c``
+    of ``(v1 - v0, v2 - v1)`` (taken before the offset), ``f1 = (v0 + v1) + v2`` and ``f2 = (v0^2 + v1^2) + v0 v1 + v2 f1``; the
+    volume is ``sum(c_x f1_x) / 6`` and the centre ``sum(c f2) / 24 / volume`` plus the offset. Sums
+    are :func:`pairwise_sum`. Elementwise otherwise, so every machine gives the same bits.
+    """
+    t = np.asarray(triangles, dtype=np.float64)
+    c = cross3(t[:, 1] - t[:, 0], t[:, 2] - t[:, 1])  # of the triangles as given, before the offset
+    sample = t[:: len(t) // 10 + 1].reshape(-1, 3)
+    offset = (sample.min(axis=0) + sample.max(axis=0)) / 2.0
+    t = t - offset
+    v0, v1, v2 = t[:, 0], t[:, 1], t[:, 2]
+    f1 = v0 + v1 + v2
+    f2 = (v0 * v0 + v1 * v1) + v0 * v1 + v2 * f1
+    rows = np.concatenate([(c[:, 0] * f1[:, 0])[None], (c * f2).T])
+    s = pairwise_sum(np.ascontiguousarray(rows))
+    volume = s[0] / 6.0
+    return s[1:4] / 24.0 / volume + offset
+

@@ -344,3 +344,117 @@ def test_scene_digests_agree_between_configs_that_share_assets_and_seed():
     assert refs["small.json"]["scenes"]["seed"] == refs["paper.json"]["scenes"]["seed"]
     n = len(small["scene_digests"])
     assert n == 200 and paper["scene_digests"][:n] == small["scene_digests"]
+
+
+# --- stable poses: the quasi-static search done in exact arithmetic ------------------------------------
+
+def _flat_bottom_bowl():
+    """Procedural bowl 3 of seed 0 as the asset library stores it (through a PLY file): its centre of
+    mass projects onto the centre of its flat bottom, where the bottom's triangles meet, so whether a
+    bottom triangle counts as stable is decided by the last bits of the arithmetic."""
+    import io
+
+    import trimesh
+
+    from sixdtg.assets import procedural
+
+    mesh = procedural.make_object("bowl", 3, 0).mesh
+    return trimesh.load(io.BytesIO(mesh.export(file_type="ply")), file_type="ply", force="mesh", process=False)
+
+
+BOWL_GOLDEN_PROBS = [0.5874729335864824, 0.41252706641351766]
+"""Stable-pose probabilities of :func:`_flat_bottom_bowl` (on its bottom, then upside down on its rim): the values
+in the reference builds. trimesh's own search loses part of this bowl's probability and, with
+OpenBLAS's AVX-512 kernel, its bottom pose altogether."""
+
+STABLE_SNIPPET = """
+import hashlib, json, sys
+sys.path.insert(0, {tests!r})
+from test_identity import _flat_bottom_bowl
+import trimesh
+from sixdtg.scenes import stable_poses
+meshes = [_flat_bottom_bowl(), trimesh.creation.box(extents=[0.05, 0.08, 0.12]),
+          trimesh.creation.cylinder(0.03, 0.1, sections=24), trimesh.creation.icosphere(2, 0.04)]
+h = hashlib.sha256()
+for m in meshes:
+    T, p = stable_poses(m, 0.005)
+    h.update(T.tobytes()); h.update(p.tobytes())
+T, p = stable_poses(meshes[0], 0.005)
+print(json.dumps({{"digest": h.hexdigest(), "bowl": p.tolist()}}))
+"""
+
+
+def test_pairwise_sum_is_numpys_summation_order():
+    """exact.pairwise_sum spells out numpy's own order: the same bits as ``sum`` over contiguous rows."""
+    rng = np.random.default_rng(3)
+    for n in [*range(0, 140), 255, 256, 257, 1000, 4097, 8192, 8193, 50_001]:
+        a = rng.normal(size=(3, n)) * np.exp(rng.normal(size=(3, n)) * 4)
+        assert exact.pairwise_sum(a).tobytes() == a.sum(axis=1).tobytes(), n
+
+
+def test_volume_center_mass_is_trimeshs_bit_for_bit():
+    """The centre the stable-pose search uses is trimesh's mass-properties centre, to the last bit."""
+    import trimesh
+
+    rng = np.random.default_rng(4)
+    meshes = [_flat_bottom_bowl(), trimesh.creation.cylinder(0.03, 0.1), trimesh.creation.annulus(0.02, 0.05, 0.03)]
+    m = trimesh.creation.capsule(0.08, 0.02)
+    m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+    m.apply_translation([0.3, -0.1, 0.2])
+    for m in [*meshes, m]:
+        got = exact.volume_center_mass(np.asarray(m.vertices)[np.asarray(m.faces)])
+        assert got.tobytes() == np.asarray(m.center_mass, dtype=np.float64).tobytes()
+
+
+def test_resting_facets_agree_with_trimesh_where_trimesh_is_well_posed():
+    """The exact search finds trimesh's resting facets with trimesh's probabilities (to rounding) on
+    shapes whose centre of mass projects clear of every facet edge (two independent codes agreeing)."""
+    import trimesh
+
+    from sixdtg.assets import procedural
+    from sixdtg.scenes.assets import resting_facets
+
+    rng = np.random.default_rng(5)
+    shapes = [trimesh.creation.box(extents=[0.05, 0.08, 0.12]), trimesh.creation.cylinder(0.03, 0.1, sections=11),
+              trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [0.03, 0.05, 0.08]),
+              procedural.make_object("mug", 2, 0).mesh, procedural.make_object("knife", 1, 0).mesh]
+    for m in shapes:
+        m = m.copy()
+        m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+        p, n = resting_facets(m)
+        with np.errstate(all="ignore"):
+            T, q = trimesh.poses.compute_stable_poses(m, sigma=0.0, n_samples=1, threshold=0.0)
+        nq = -np.asarray(T)[:, 2, :3]
+        assert len(p) == len(q) >= 2
+        for pi, ni in zip(p, n):
+            j = int(np.argmin(np.abs(nq - ni).max(1)))
+            assert np.abs(nq[j] - ni).max() < 1e-9 and abs(q[j] - pi) < 1e-9
+        assert abs(exact.fsum(p) - 1.0) < 1e-9
+
+
+def test_flat_bottom_bowl_keeps_both_poses_on_every_blas_kernel_and_simd_level():
+    """The bowl whose bottom pose trimesh's search decides by BLAS rounding: the golden probabilities,
+    and the same bytes under every OpenBLAS kernel this CPU runs and with numpy's dispatch turned off."""
+    from sixdtg.scenes import stable_poses
+
+    T, p = stable_poses(_flat_bottom_bowl(), 0.005)
+    assert p.tolist() == BOWL_GOLDEN_PROBS
+    # outward normal of the resting facet: the bottom first, then the rim
+    assert (-T[:, 2, :3] + 0.0).tolist() == [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    envs = {"default": {}, "haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+            "sandybridge": {"OPENBLAS_CORETYPE": "SandyBridge"}}
+    if __cpu_features__.get("AVX512F") and __cpu_features__.get("AVX512BW"):
+        envs["skylakex"] = {"OPENBLAS_CORETYPE": "SkylakeX"}  # the kernel that dropped the bottom pose
+    groups = _enabled_dispatch_groups()
+    if groups:
+        envs["numpy-no-dispatch"] = {"NPY_DISABLE_CPU_FEATURES": " ".join(groups)}
+    code = STABLE_SNIPPET.format(tests=str(Path(__file__).parent))
+    out = {}
+    for name, extra in envs.items():
+        r = subprocess.run([sys.executable, "-c", code], env=_env(**extra), capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[name] = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len({o["digest"] for o in out.values()}) == 1, out
+    assert all(o["bowl"] == BOWL_GOLDEN_PROBS for o in out.values()), out

@@ -8,7 +8,7 @@ Recipe (the paper's, "following ACRONYM", with Contact-GraspNet's table and stab
   or ``test`` by ``train_fraction``. train/test scenes use only seen objects; ``test_novel`` scenes
   use held-out objects where the category has them.
 * 3-6 objects (``min_objects``..``max_objects``) of different categories are placed one by one. Each
-  gets a stable pose (``trimesh.poses.compute_stable_poses``, probability > ``stable_threshold``,
+  gets a stable pose (the quasi-static search, :func:`resting_facets`, probability > ``stable_threshold``,
   chosen uniformly as in Contact-GraspNet), a uniform yaw, and a centre of mass at a position drawn
   from a 2-D Gaussian (``sigma``) around the table centre. A position is rejected when the object's
   footprint leaves the table top (minus ``margin``) or when it comes closer than ``clearance`` to an
