@@ -6,29 +6,56 @@ import contextlib
 import errno as _errno
 import os
 import re
+import stat
+import tempfile
 from pathlib import Path
 
 from sixdtg.errors import InputError
 
 
+def _umask() -> int:
+    """The process's umask: from ``/proc/self/status`` where Linux gives it, else by setting it and
+    putting it back."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_write(path: Path, mode: str = "w", **open_kw):
-    """A file handle on ``path + ".tmp"``, renamed onto ``path`` when the block ends without error.
+    """A file handle on a fresh temporary file beside ``path``, renamed onto ``path`` when the block ends
+    without error.
 
-    Readers never see half a file; a failed write (a full disk) removes the temp file and leaves
-    ``path`` as it was. ``mode="wb"`` for bytes; with mode ``None`` the block gets the temp path itself
-    (for writers that take a file name, such as ``torch.save``).
+    Readers never see half a file; a failed write (a full disk) removes the temporary file and leaves
+    ``path`` as it was. The temporary file is created new (``.tmp-NAME-XXXXXXXX``, exclusively), so no
+    file of anyone else's is ever written over, and it takes ``path``'s permissions when ``path`` exists
+    (else those the umask gives a new file). ``mode="wb"`` for bytes; with mode ``None`` the block gets
+    the temporary path itself (for writers that take a file name, such as ``torch.save``).
     """
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
+    fd, name = tempfile.mkstemp(prefix=f".tmp-{path.name}-", dir=path.parent)
+    tmp = Path(name)
     try:
+        try:
+            os.chmod(fd, stat.S_IMODE(os.stat(path).st_mode))
+        except FileNotFoundError:
+            os.chmod(fd, 0o666 & ~_umask())
         if mode is None:
+            os.close(fd)
+            fd = -1
             yield tmp
         else:
-            with open(tmp, mode, **open_kw) as fh:
+            with os.fdopen(fd, mode, **open_kw) as fh:
+                fd = -1
                 yield fh
         os.replace(tmp, path)
     except BaseException:
+        if fd >= 0:
+            os.close(fd)
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
@@ -36,7 +63,7 @@ def atomic_write(path: Path, mode: str = "w", **open_kw):
 
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename, so readers never see half a file."""
-    with atomic_write(path) as fh:
+    with atomic_write(path, encoding="utf-8") as fh:
         fh.write(text)
 
 

@@ -140,17 +140,22 @@ def test_whole_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_benchmar
     assert store.root_attrs(out)["benchmark_hash"] == store.root_attrs(root / "data")["benchmark_hash"]
 
 
+def _temporaries(folder):
+    """Temporary files of the toolkit's writers left in ``folder`` (``NAME.tmp`` or ``.tmp-NAME-*``)."""
+    return [p.name for p in folder.iterdir() if p.name.endswith(".tmp") or p.name.startswith(".tmp-")]
+
+
 def test_baseline_and_score_on_a_full_disk_are_one_line_and_leave_no_half_file(tmp_path, clean):
     root, _ = clean
     data = root / "data"
     pred = tmp_path / "random.h5"
     args = ["baseline", "random", "--dataset", data, "--split", "train", "--out", pred, "--result", tmp_path / "r.json"]
     _check_refused(_sixdtg(args, 0))
-    assert not pred.exists() and not list(tmp_path.glob("*.tmp")), "a half-written file was left behind"
+    assert not pred.exists() and not _temporaries(tmp_path), "a half-written file was left behind"
     r = _sixdtg(args)
     assert r.returncode == 0, r.stderr
     res = tmp_path / "score.json"
     _check_refused(_sixdtg(["score", pred, "--dataset", data, "--out", res], 0))
-    assert not res.exists() and not list(tmp_path.glob("*.tmp"))
+    assert not res.exists() and not _temporaries(tmp_path)
     r = _sixdtg(["score", pred, "--dataset", data, "--out", res])
     assert r.returncode == 0 and json.loads(res.read_text()), r.stderr

@@ -44,6 +44,44 @@ def test_foreign_entry_in_out_is_refused_and_left_untouched(tmp_path, proc_libra
     assert snapshot(out) == before
 
 
+def test_atomic_writes_never_touch_a_file_of_the_same_temporary_name(tmp_path):
+    """The shared atomic writer creates a fresh temporary file, so a user's ``NAME.tmp`` (the name an
+    earlier writer used) survives byte for byte, and a failed write leaves no temporary file behind."""
+    from sixdtg.util import atomic_write, atomic_write_text
+
+    mine = tmp_path / "table.md.tmp"
+    mine.write_bytes(b"someone else's notes")
+    atomic_write_text(tmp_path / "table.md", "| a |\n")
+    assert mine.read_bytes() == b"someone else's notes"
+    assert (tmp_path / "table.md").read_text(encoding="utf-8") == "| a |\n"
+    with pytest.raises(RuntimeError):
+        with atomic_write(tmp_path / "table.md", "w") as fh:
+            fh.write("half")
+            raise RuntimeError("disk gone")
+    assert (tmp_path / "table.md").read_text(encoding="utf-8") == "| a |\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table.md", "table.md.tmp"]
+
+
+def test_atomic_writes_keep_the_target_permissions(tmp_path):
+    """Replacing a file keeps its mode; a new file gets the mode the umask gives (not the 0600 of a
+    temporary file)."""
+    from sixdtg.util import atomic_write, atomic_write_text
+
+    doc = tmp_path / "doc.md"
+    doc.write_text("old")
+    os.chmod(doc, 0o640)
+    atomic_write_text(doc, "new")
+    assert doc.stat().st_mode & 0o777 == 0o640 and doc.read_text() == "new"
+    old = os.umask(0o027)
+    try:
+        with atomic_write(tmp_path / "ckpt.pt", None) as tmp:
+            tmp.write_bytes(b"weights")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "ckpt.pt").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "ckpt.pt").read_bytes() == b"weights"
+
+
 def test_out_equal_to_the_library_is_refused_and_the_library_survives(proc_library):
     before = snapshot(proc_library)
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(proc_library), "--n-scenes", "2", "--no-progress")

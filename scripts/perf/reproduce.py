@@ -28,16 +28,13 @@ grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage b
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import platform
 import re
 import shlex
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -45,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result
+from sixdtg.util import atomic_write_text
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
 NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
@@ -175,17 +173,7 @@ def write_doc_table(doc: Path, hash12: str, text: str) -> None:
                          f"'<!-- /reproduce-table -->' block, found {len(found)}")
     new = pat.sub(lambda m: m.group(1) + text + m.group(2), src)
     if new != src:
-        # a fresh name beside the doc, so no file of anyone else's is touched; removed if any step fails
-        fd, tmp = tempfile.mkstemp(dir=doc.parent, prefix=f".{doc.name}.")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(new)
-            shutil.copymode(doc, tmp)  # the doc keeps its permissions (mkstemp's file is 0600)
-            os.replace(tmp, doc)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        atomic_write_text(doc, new)  # a fresh temporary name beside the doc; the doc keeps its permissions
 
 
 def _pct(v) -> str:
