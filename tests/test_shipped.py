@@ -108,3 +108,20 @@ def test_pretrained_says_what_is_shipped_and_refuses_training_options(small_data
                                   "--out-dir", str(tmp_path / "o")])
     assert r.exit_code != 0 and "--steps does not apply" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_pretrained_on_a_build_that_differs_from_its_reference_says_so(small_dataset, tmp_path):
+    """A build whose config has a reference build but whose hash is not the reference's: the error names
+    both hashes and points at `sixdtg info`, since no checkpoint can match (a machine-dependence bug)."""
+    import shutil
+
+    from sixdtg import store
+
+    data = tmp_path / "data"
+    shutil.copytree(small_dataset, data)
+    ref = {"benchmark_hash": "ab" * 32, "name": "small.json"}
+    store.update_root_attrs(data, reference=ref)
+    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(data), "--pretrained", "--out-dir", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "no shipped ostg checkpoint for dataset" in r.output
+    assert "built from small.json" in r.output and "reference abababababab" in r.output and "sixdtg info" in r.output
+    assert not (tmp_path / "o").exists()

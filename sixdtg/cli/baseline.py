@@ -215,7 +215,18 @@ def _pretrained(ctx, name, dataset):
     if given:
         raise InputError(f"--pretrained predicts with the shipped checkpoint; {', '.join(given)} does not apply "
                          "(drop it, or drop --pretrained to train)")
-    ck, card = shipped(name, open_dataset(dataset).benchmark_hash)
+    ds = open_dataset(dataset)
+    try:
+        ck, card = shipped(name, ds.benchmark_hash)
+    except InputError as exc:
+        ref = ds.attrs.get("reference") or {}
+        if ref.get("benchmark_hash") and ref["benchmark_hash"] != ds.benchmark_hash:
+            # the config has a reference build and this build differs from it: say so, it is the real cause
+            raise InputError(f"{exc}. {dataset} was built from {ref.get('name', 'a config')} but its benchmark hash "
+                             f"{ds.benchmark_hash[:12]} is not that config's reference {ref['benchmark_hash'][:12]}; "
+                             f"`sixdtg info {dataset}` says where it differs (the same config, toolkit version and "
+                             "dependency versions should give the reference on every machine: please report it)") from None
+        raise
     click.echo(f"shipped checkpoint {ck.name} ({card['bytes'] / 1e6:.1f} MB; trained {card['train_config']['steps']} "
                f"steps, seed {card['train_config']['seed']}, {card['train_seconds'] / 60:.1f} min on {card['hardware']})")
     return ck, {"pretrained": ck.name, "sha256": card["sha256"], "config": card["train_config"],
