@@ -25,37 +25,46 @@ def _umask() -> int:
     return mask
 
 
-@contextlib.contextmanager
-def atomic_write(path: Path, mode: str = "w", **open_kw):
-    """A file handle on a fresh temporary file beside ``path``, renamed onto ``path`` when the block ends
-    without error.
-
-    Readers never see half a file; a failed write (a full disk) removes the temporary file and leaves
-    ``path`` as it was. The temporary file is created new (``.tmp-NAME-XXXXXXXX``, exclusively), so no
-    file of anyone else's is ever written over, and it takes ``path``'s permissions when ``path`` exists
-    (else those the umask gives a new file). ``mode="wb"`` for bytes; with mode ``None`` the block gets
-    the temporary path itself (for writers that take a file name, such as ``torch.save``).
-    """
+def temp_beside(path: Path) -> Path:
+    """A new, empty temporary file beside ``path`` (``.tmp-NAME-XXXXXXXX``, created exclusively, so no
+    file of anyone else's is written over), with ``path``'s permissions when ``path`` exists, else those
+    the umask gives a new file. The caller writes it and renames it onto ``path``, or removes it."""
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".tmp-{path.name}-", dir=path.parent)
-    tmp = Path(name)
     try:
         try:
             os.chmod(fd, stat.S_IMODE(os.stat(path).st_mode))
         except FileNotFoundError:
             os.chmod(fd, 0o666 & ~_umask())
+    except BaseException:
+        os.close(fd)
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+    os.close(fd)
+    return Path(name)
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path, mode: str = "w", **open_kw):
+    """A file handle on a fresh temporary file beside ``path`` (:func:`temp_beside`), renamed onto
+    ``path`` when the block ends without error.
+
+    Readers never see half a file; a failed write (a full disk) removes the temporary file and leaves
+    ``path`` as it was; no file of anyone else's is written over, and ``path`` keeps its permissions.
+    ``mode="wb"`` for bytes; with mode ``None`` the block gets the temporary path itself (for writers
+    that take a file name, such as ``torch.save``).
+    """
+    path = Path(path)
+    tmp = temp_beside(path)
+    try:
         if mode is None:
-            os.close(fd)
-            fd = -1
             yield tmp
         else:
-            with os.fdopen(fd, mode, **open_kw) as fh:
-                fd = -1
+            with open(tmp, mode, **open_kw) as fh:
                 yield fh
         os.replace(tmp, path)
     except BaseException:
-        if fd >= 0:
-            os.close(fd)
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise

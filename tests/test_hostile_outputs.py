@@ -62,6 +62,27 @@ def test_atomic_writes_never_touch_a_file_of_the_same_temporary_name(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["table.md", "table.md.tmp"]
 
 
+def test_predictions_and_two_stage_writers_never_touch_a_file_of_the_temporary_name(tmp_path):
+    """The HDF5 writers of predictions and two-stage submissions go through a fresh temporary file too:
+    a user's ``FILE.tmp`` beside the output survives, and no temporary file is left."""
+    import numpy as np
+
+    from sixdtg.benchmark.predictions import write_predictions
+    from sixdtg.benchmark.two_stage_track import write_two_stage
+
+    ids, h = ["s000000-v0-o0-grasp"], "ab" * 32
+    for name, write in (
+            ("p.h5", lambda p: write_predictions(p, triplet_ids=ids, transforms=[np.eye(4)[None]], scores=[np.ones(1)],
+                                                 dataset_hash=h, split="test", method="m")),
+            ("t.h5", lambda p: write_two_stage(p, triplet_ids=ids, labels=[np.zeros(2)], dataset_hash=h, split="test",
+                                               method="m"))):
+        mine = tmp_path / (name + ".tmp")
+        mine.write_bytes(b"keep me")
+        write(tmp_path / name)
+        assert mine.read_bytes() == b"keep me" and (tmp_path / name).is_file()
+        assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp-")]
+
+
 def test_atomic_writes_keep_the_target_permissions(tmp_path):
     """Replacing a file keeps its mode; a new file gets the mode the umask gives (not the 0600 of a
     temporary file)."""

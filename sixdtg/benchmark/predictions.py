@@ -26,7 +26,7 @@ from sixdtg import gripper
 from sixdtg.benchmark import untrusted
 from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
-from sixdtg.util import h5_writing
+from sixdtg.util import h5_writing, temp_beside
 
 CODES = {
     "E001": "file cannot be read as HDF5",
@@ -91,7 +91,7 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
     if len(T) != offsets[-1]:
         raise InputError("write_predictions: each triplet needs as many transforms as scores")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = temp_beside(path)  # a fresh name: a file of the user's called NAME.tmp is never touched
     width = max([len(i) for i in ids] + [1])
     with h5_writing(tmp) as f:
         f.attrs["format"] = fmt.PREDICTIONS_FORMAT

@@ -37,7 +37,7 @@ from sixdtg.benchmark.predictions import check_ids, check_offsets, file_sha256, 
 from sixdtg.benchmark.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
-from sixdtg.util import h5_writing
+from sixdtg.util import h5_writing, temp_beside
 
 FORMAT = fmt.TWO_STAGE_FORMAT
 VERSION = fmt.TWO_STAGE_VERSION
@@ -167,7 +167,7 @@ def write_two_stage(path, *, triplet_ids, labels, dataset_hash: str, split: str,
     if len(L) and (L.min() < NONE or L.max() > 127):
         raise InputError(f"write_two_stage: labels must be task ids or {NONE} (none), found {int(L.min())}..{int(L.max())}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = temp_beside(path)  # a fresh name: a file of the user's called NAME.tmp is never touched
     width = max([len(i) for i in ids] + [1])
     with h5_writing(tmp) as f:
         for k, v in (("format", FORMAT), ("format_version", VERSION), ("dataset_hash", dataset_hash), ("split", split),
