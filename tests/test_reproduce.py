@@ -37,7 +37,8 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     assert "ostg seed 0: done (3 steps" in st.stdout and "success_rate@1" in st.stdout, st.stdout
     # the finished run is read back, not run again: its result and wall time stay
     before = (folder / "ostg-seed0" / "wall.json").read_text()
-    r = _reproduce(small_dataset, runs, "--methods", "ostg:0", "--reuse", "--entries", str(entries), "--extra", "--steps 3")
+    r = _reproduce(small_dataset, runs, "--methods", "ostg:0", "--reuse", "--entries", str(entries), "--extra", "--steps 3",
+                   "--hardware", "probe machines", "--note", "probe note.")
     assert r.returncode == 0, r.stdout + r.stderr
     assert (folder / "ostg-seed0" / "wall.json").read_text() == before
     (e,) = [json.loads(p.read_text()) for p in entries.iterdir()]
@@ -45,6 +46,8 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     assert "--seed SEED" in e["command"]
     threads = json.loads((folder / "ostg-seed0" / "run.json").read_text())["train"]["torch_threads"]
     assert e["hardware"].endswith(f"; torch threads per seed: {threads}"), e["hardware"]
+    assert e["hardware"].startswith("probe machines, CPU only (torch "), e["hardware"]
+    assert e["note"].startswith("Task-oriented point selection") and e["note"].endswith(" probe note."), e["note"]
     result = json.loads((folder / "ostg-seed0" / "result-test.json").read_text())
     assert e["metrics"]["success_rate@1"]["mean"] == pytest.approx(result["metrics"]["success_rate@1"]["mean"])
     # a second seed of another budget: the entry would average two budgets, so the script stops and says why
@@ -87,6 +90,53 @@ def test_the_docs_tables_of_reference_runs_are_the_committed_records():
         want = mod.table(root / "reproduction" / h, specs, pending=False)
         assert got == want, f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
     assert blocks[0][1].count("\n") > 4, "the records of the finished reference runs are missing"
+
+
+def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
+    """docs/baselines.md's tables of the reproduced and bracket entries (one per dataset) are what
+    --entries-table makes of benchmark/entries, so the numbers the docs quote are the entries' own."""
+    import importlib.util
+    import re
+
+    root = SCRIPT.parents[2]
+    spec = importlib.util.spec_from_file_location("reproduce_script_e", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    doc = (root / "docs" / "baselines.md").read_text()
+    blocks = re.findall(r"<!-- entries-table ([0-9a-f]{12}) -->\n(.*?)<!-- /entries-table -->", doc, flags=re.S)
+    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], "docs/baselines.md: an entries table is missing"
+    for h, got in blocks:
+        want = mod.entries_table(root / "benchmark" / "entries", h)
+        assert got == want, f"docs/baselines.md's entries table for {h} differs from benchmark/entries; regenerate it"
+        assert "| OSTG | 0" in got and "| bracket: random orientation at the task points |" in got, got
+
+
+def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
+    """Two-stage rows first, then one-stage methods, then brackets; mean ± std only where the entry has a std;
+    other datasets' entries and other kinds are left out."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_script_t", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def put(name, kind, track, method, metrics, h="aaaaaaaaaaaa", seeds=None):
+        e = {"kind": kind, "track": track, "method": method, "metrics": metrics, "seeds": seeds}
+        (tmp_path / f"{name}-{h}-test.json").write_text(json.dumps(e))
+
+    put("bracket-floor", "bracket", "one-stage", "bracket: floor", {"success_rate@1": {"mean": 0.001}})
+    put("reproduced-ostg", "reproduced", "one-stage", mod.NAMES["ostg"],
+        {"success_rate@1": {"mean": 0.1164, "std": 0.0259}, "coverage@all": {"mean": 0.25}}, seeds=[0, 1, 2])
+    put("reproduced-random", "reproduced", "two-stage", mod.NAMES["random"], {"task_precision": {"mean": 0.1427}},
+        seeds=[0])
+    put("reproduced-cgn", "reproduced", "one-stage", mod.NAMES["cgn"], {"success_rate@1": {"mean": 0.5}},
+        h="bbbbbbbbbbbb")
+    put("submitted-x", "submitted", "one-stage", "mine", {"success_rate@1": {"mean": 0.9}})
+    lines = mod.entries_table(tmp_path, "aaaaaaaaaaaa").splitlines()
+    assert lines[0].startswith("| track | method | seeds | SR@1 |") and len(lines) == 5, lines
+    assert lines[2] == "| two-stage | Random (two-stage) | 0 |  |  |  |  | 14.27 |"
+    assert lines[3] == "| one-stage | OSTG | 0, 1, 2 | 11.64 ± 2.59 |  |  | 25.00 |  |"
+    assert lines[4] == "| one-stage | bracket: floor | - | 0.10 |  |  |  |  |"
 
 
 def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp_path):

@@ -49,6 +49,32 @@ NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage Tas
          "cgn": "Baseline 2: Contact-GraspNet-style + one-hots", "ostg": "OSTG",
          "cgn-plain": "Ablation: Contact-GraspNet (no conditioning)", "cgn-tps": "Ablation: Contact-GraspNet + TPS"}
 
+ABOUT = {"random": "The paper's Random: one of the tasks drawn uniformly for every candidate (the target's ground-truth "
+                   "stable grasps).",
+         "two-stage": "Labels each candidate (the target's ground-truth stable grasps) with its most probable task "
+                      "of the category.",
+         "cgn": "Per-point grasps with the task and object as one-hots; no point selection.",
+         "ostg": "Task-oriented point selection (TPS) and the task-guided grasp head (TGPD).",
+         "cgn-plain": "The Contact-GraspNet-style model told neither the object nor the task.",
+         "cgn-tps": "OSTG's task-oriented point selection (TPS); the grasp head is not told the task."}
+BRACKET = "bracket-random-orientation-at-the-task-points"
+
+
+def _about(name: str, results: list[dict], metrics: dict, entries: Path, hash12: str, split: str) -> str:
+    """The entry's note on its method, with numbers read from the runs and the bracketing entry, none typed in."""
+    s = ABOUT[name]
+    if name == "random" and results[0].get("random_expectation"):
+        s += (f" Expected task precision {100 * results[0]['random_expectation']['task_precision']:.2f}; measured "
+              f"{100 * metrics['task_precision']['mean']:.2f} over {len(results)} seeds.")
+    bracket = entries / f"{BRACKET}-{hash12}-{split}.json"
+    if results[0].get("track") == "one-stage" and bracket.is_file():
+        b = json.loads(bracket.read_text())["metrics"]
+        s += (" Against the bracketing row 'random orientation at the task points' (what location alone earns): "
+              + ", ".join(f"{label} {100 * metrics[k]['mean']:.2f} vs {100 * b[k]['mean']:.2f}"
+                          for k, label in (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"),
+                                           ("precision", "precision")) if k in metrics and k in b) + ".")
+    return s
+
 
 def _cpu() -> str:
     try:
@@ -159,18 +185,49 @@ def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) 
     return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
 
 
-def write_doc_table(doc: Path, hash12: str, text: str) -> None:
-    """Replace what lies between ``<!-- reproduce-table HASH12 -->`` and the next ``<!-- /reproduce-table -->``
-    in the markdown file ``doc`` by ``text``. The file is read whole and written only if it holds exactly one
-    such block (ValueError otherwise: nothing is written)."""
+ENTRY_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
+                 ("coverage@all", "Cov@all"), ("task_precision", "task precision"))
+
+
+def entries_table(entries: Path, hash12: str, split: str = "test") -> str:
+    """A markdown table of the ``reproduced`` and ``bracket`` entries of one dataset (by its hash) in
+    ``entries``, in %: the two-stage track's methods, then the one-stage track's, then its bracketing rows;
+    mean ± std over the entry's seeds where it has several. docs/baselines.md keeps it (checked by
+    tests/test_reproduce.py against benchmark/entries)."""
+    order = {v: i for i, v in enumerate(["random", "two-stage", "cgn-plain", "cgn-tps", "ostg", "cgn"])}
+    slug = {v: k for k, v in NAMES.items()}
+    got = []
+    for p in sorted(entries.glob(f"*-{hash12}-{split}.json")):
+        e = json.loads(p.read_text(encoding="utf-8"))
+        if e.get("kind") == "reproduced" and e.get("method") in slug:
+            got.append(((0 if e["track"] == "two-stage" else 1, order[slug[e["method"]]], ""), e))
+        elif e.get("kind") == "bracket":
+            got.append(((2, 0, e["method"]), e))
+    rows = []
+    for _, e in sorted(got, key=lambda x: x[0]):
+        m = e["metrics"]
+        cells = [e["track"], e["method"], ", ".join(map(str, e.get("seeds") or [])) or "-"]
+        for k, _ in ENTRY_COLUMNS:
+            v = m.get(k) or {}
+            cells.append("" if v.get("mean") is None else f"{100 * v['mean']:.2f}"
+                         + (f" ± {100 * v['std']:.2f}" if v.get("std") is not None else ""))
+        rows.append("| " + " | ".join(cells) + " |")
+    head = ["track", "method", "seeds"] + [label for _, label in ENTRY_COLUMNS]
+    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + rows) + "\n"
+
+
+def write_doc_table(doc: Path, hash12: str, text: str, block: str = "reproduce-table") -> None:
+    """Replace what lies between ``<!-- BLOCK HASH12 -->`` and the next ``<!-- /BLOCK -->`` (BLOCK is
+    ``reproduce-table`` or ``entries-table``) in the markdown file ``doc`` by ``text``. The file is read whole
+    and written only if it holds exactly one such block (ValueError otherwise: nothing is written)."""
     if not doc.is_file():
         raise ValueError(f"--write-doc: {doc} is not a file")
     src = doc.read_text(encoding="utf-8")
-    pat = re.compile(rf"(<!-- reproduce-table {re.escape(hash12)} -->\n).*?(<!-- /reproduce-table -->)", re.S)
+    pat = re.compile(rf"(<!-- {block} {re.escape(hash12)} -->\n).*?(<!-- /{block} -->)", re.S)
     found = pat.findall(src)
     if len(found) != 1:
-        raise ValueError(f"--write-doc: {doc} should hold one '<!-- reproduce-table {hash12} -->' ... "
-                         f"'<!-- /reproduce-table -->' block, found {len(found)}")
+        raise ValueError(f"--write-doc: {doc} should hold one '<!-- {block} {hash12} -->' ... "
+                         f"'<!-- /{block} -->' block, found {len(found)}")
     new = pat.sub(lambda m: m.group(1) + text + m.group(2), src)
     if new != src:
         atomic_write_text(doc, new)  # a fresh temporary name beside the doc; the doc keeps its permissions
@@ -201,7 +258,10 @@ def main():
                     help="Run folders go into RUNS/HASH12/NAME-seedS (the repository keeps the reference runs' records there).")
     ap.add_argument("--entries", type=Path, default=None)
     ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
-    ap.add_argument("--note", default="", help="Appended to every entry's note.")
+    ap.add_argument("--note", default="", help="Appended to the note of every trained method's entry (not Random's).")
+    ap.add_argument("--hardware", default=None,
+                    help="The machines the runs were made on, for the entries' hardware field (default: this machine's "
+                         "CPU and cores). Give it when --reuse takes runs made on other machines.")
     ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
     ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
     ap.add_argument("--jobs", type=int, default=1, help="Runs side by side, each with cores / JOBS threads.")
@@ -209,19 +269,26 @@ def main():
     ap.add_argument("--status", action="store_true", help="List each run as done, resumable (at its step) or not started; run nothing.")
     ap.add_argument("--table", action="store_true",
                     help="Print a markdown table of the finished runs (per seed, then mean ± std); run nothing.")
+    ap.add_argument("--entries-table", action="store_true",
+                    help="Print a markdown table of this dataset's reproduced and bracket entries (in --entries); "
+                         "run nothing.")
     ap.add_argument("--write-doc", type=Path, default=None, metavar="MARKDOWN",
-                    help="With --table: put the table (without the runs still to do) into MARKDOWN between its "
-                         "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset, "
+                    help="With --table (or --entries-table): put the table (without the runs still to do) into MARKDOWN between its "
+                         "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset "
+                         "('entries-table' for --entries-table), "
                          "instead of printing it.")
     args = ap.parse_args()
-    if args.write_doc and not args.table:
-        ap.error("--write-doc goes with --table")
+    if args.write_doc and not (args.table or args.entries_table):
+        ap.error("--write-doc goes with --table or --entries-table")
+    if args.table and args.entries_table:
+        ap.error("--table and --entries-table: give one")
     if args.jobs < 1:
         ap.error("--jobs must be at least 1")
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
     threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
-    hw = f"{_cpu()}, {os.cpu_count()} cores, CPU only (torch {__import__('torch').__version__})"
+    hw = args.hardware or f"{_cpu()}, {os.cpu_count()} cores"
+    hw += f", CPU only (torch {__import__('torch').__version__})"
     summary = []
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
     from sixdtg.dataset import open_dataset
@@ -233,6 +300,17 @@ def main():
         if name not in NAMES or not seeds:
             ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
         specs.append((name, [int(s) for s in seeds.split(",")]))
+    if args.entries_table:
+        text = entries_table(Path(entries), runs.name)
+        if args.write_doc:
+            try:
+                write_doc_table(args.write_doc, runs.name, text, block="entries-table")
+            except ValueError as e:
+                ap.error(str(e))
+            print(f"{args.write_doc}: entries table for {runs.name} written")
+        else:
+            print(text, end="")
+        return
     if args.table:
         if args.write_doc:
             try:
@@ -289,7 +367,10 @@ def main():
         e.update({"seeds": seeds, "train_seconds": train_s, "predict_seconds": pred_s,
                   "hardware": hw + (f"; torch threads per seed: {', '.join(per)}" if per else ""),
                   "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
-                  "budget": "no training" if name == "random" else _budget(infos[0]["train"]), "note": args.note})
+                  "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
+                  "note": " ".join(x for x in (_about(name, results, e["metrics"], Path(entries),
+                                                      results[0]["dataset_hash"][:12], results[0]["split"]),
+                                               "" if name == "random" else args.note) if x)})
         metrics = e["metrics"]
         check_entry(e)
         slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"  # replaces a rerun
