@@ -166,3 +166,41 @@ def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp
     with pytest.raises(ValueError, match="is not a file"):
         mod.write_doc_table(tmp_path / "missing.md", "aaaaaaaaaaaa", "x\n")
     assert not (tmp_path / "missing.md").exists()
+
+
+def test_scrub_log_drops_this_machines_paths(tmp_path, monkeypatch):
+    """A run's log is committed with its record: the tracebacks and warnings in it lose this machine's
+    folders (working directory, Python's installation, home), and the rest of the text stays."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_script_s", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    work = tmp_path / "checkout"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    log = work / "log.txt"
+    base = sys.base_prefix.rstrip("/")
+    log.write_text(f'train ostg: step 500/6000\n  File "{work}/.venv/bin/sixdtg", line 6\n'
+                   f"{base}/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
+                   f"ImportError: cannot import name 'x' ({work}/sixdtg/util.py)\n")
+    mod.scrub_log(log)
+    text = log.read_text()
+    assert str(work) not in text and base + "/" not in text, text
+    assert text == ('train ostg: step 500/6000\n  File ".venv/bin/sixdtg", line 6\n'
+                    "PYTHON/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
+                    "ImportError: cannot import name 'x' (sixdtg/util.py)\n")
+    mod.scrub_log(work / "missing.txt")  # no log (a run that failed to start): nothing to do
+    assert not (work / "missing.txt").exists()
+
+
+def test_committed_run_logs_name_no_machine_folders():
+    """The logs committed in reproduction/ carry no absolute path of the machine that made them."""
+    import re
+
+    root = SCRIPT.parents[2]
+    bad = re.compile(r'(?:^|[\s"\'(])/(?:root|home|work|tmp|usr|opt|Users)/')
+    found = [f"{p.relative_to(root)}:{i}" for p in sorted((root / "reproduction").rglob("log.txt"))
+             for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+             if bad.search(line)]
+    assert not found, f"absolute paths in committed run logs (scrub them with reproduce.py's scrub_log): {found[:5]}"

@@ -113,14 +113,33 @@ def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse:
         env = dict(os.environ) | ({"OMP_NUM_THREADS": str(threads)} if threads else {})
         t0 = time.perf_counter()
         exe = [str(Path(sys.executable).parent / "sixdtg")] + cmd[1:] + (["--resume"] if resume else [])
-        with open(out / "log.txt", "a" if resume else "w") as log:
-            subprocess.run(exe, check=True, stdout=log, stderr=subprocess.STDOUT, env=env)
+        try:
+            with open(out / "log.txt", "a" if resume else "w") as log:
+                subprocess.run(exe, check=True, stdout=log, stderr=subprocess.STDOUT, env=env)
+        finally:
+            scrub_log(out / "log.txt")
         wall = before + time.perf_counter() - t0
         done.write_text(json.dumps({"wall_seconds": wall}))
     result = json.loads((out / "result-test.json").read_text())
     info = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
     info["wall_seconds"] = wall
     return result, info, cmd
+
+
+def scrub_log(path: Path) -> None:
+    """Rewrite this machine's absolute paths in a run's log (a traceback's files, a warning's source) so the
+    committed record names no machine's folders: the working directory's prefix is dropped (``.venv/...``,
+    ``sixdtg/...``), Python's installation becomes ``PYTHON/`` and the home folder ``~/``."""
+    if not path.is_file():
+        return
+    text = path.read_text(encoding="utf-8", errors="replace")
+    new = text
+    for prefix, repl in ((str(Path.cwd()), ""), (sys.prefix, "VENV/"), (sys.base_prefix, "PYTHON/"),
+                         (str(Path.home()), "~/")):
+        if prefix not in ("", os.sep):
+            new = new.replace(prefix.rstrip(os.sep) + os.sep, repl)
+    if new != text:
+        atomic_write_text(path, new)
 
 
 HEADLINE_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "precision", "coverage@all", "task_precision")
