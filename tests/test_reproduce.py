@@ -204,3 +204,38 @@ def test_committed_run_logs_name_no_machine_folders():
              for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
              if bad.search(line)]
     assert not found, f"absolute paths in committed run logs (scrub them with reproduce.py's scrub_log): {found[:5]}"
+
+
+def test_the_docs_three_seed_summaries_are_the_entries_numbers():
+    """The targets' three-seed table and the two-stage table's 3-seed row in docs/baselines.md quote the
+    procedural entries (mean ± std over seeds): they are checked here, not trusted as typed."""
+    import re
+
+    root = SCRIPT.parents[2]
+    doc = (root / "docs" / "baselines.md").read_text()
+    entries = root / "benchmark" / "entries"
+
+    def cell(e, k):
+        m = e["metrics"][k]
+        return f"{100 * m['mean']:.2f} ± {100 * m['std']:.2f}"
+
+    def entry(slug):
+        return json.loads((entries / f"reproduced-{slug}-4f5c91f8d8be-test.json").read_text())
+
+    table = re.search(r"\| method \| SR@1 \| Prec \| Cov@all \|\n\|---\|---\|---\|---\|\n((?:\|.*\n)+)", doc)
+    assert table, "docs/baselines.md: the targets' three-seed table is missing"
+    seen = set()
+    for row in table.group(1).splitlines():
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        slug = "ostg" if cells[0].startswith("OSTG") else (re.search(r"\(`([a-z-]+)`\)", cells[0]) or [None, None])[1]
+        if slug is None:
+            continue
+        e = entry(slug)
+        assert cells[1:4] == [cell(e, "success_rate@1"), cell(e, "precision"), cell(e, "coverage@all")], row
+        seen.add(slug)
+    assert seen == {"ostg", "cgn", "cgn-tps", "cgn-plain"}, seen
+    two = re.search(r"\| evaluator, 6000 steps, 3 seeds \(mean ± std\) \|(.*)\|\n", doc)
+    assert two, "docs/baselines.md: the two-stage evaluator's 3-seed row is missing"
+    e = entry("two-stage")
+    assert [c.strip() for c in two.group(1).split("|")] == [
+        cell(e, k) for k in ("task_precision", "task_precision_macro", "task_accuracy", "task_recall")]
