@@ -382,6 +382,22 @@ def made_entries(tmp_path):
     return d, es
 
 
+def test_the_committed_leaderboard_pages_are_what_the_entries_make(tmp_path):
+    """benchmark/leaderboard.md and benchmark/leaderboard.html are regenerated from benchmark/entries: an
+    entry added or changed without its pages fails here (both are deterministic: no time, no machine)."""
+    from click.testing import CliRunner
+
+    from sixdtg.cli import main
+
+    r = CliRunner().invoke(main, ["leaderboard", "--entries", str(ENTRIES), "--write", str(tmp_path / "lb.md")])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["leaderboard", "html", "--entries", str(ENTRIES), "--out", str(tmp_path / "lb.html")])
+    assert r.exit_code == 0, r.output
+    for name in ("leaderboard.md", "leaderboard.html"):
+        assert (tmp_path / f"lb{Path(name).suffix}").read_text() == (REPO / "benchmark" / name).read_text(), (
+            f"benchmark/{name} is not what benchmark/entries make: regenerate it (docs/benchmark.md)")
+
+
 def test_leaderboard_page_reference_entries(tmp_path):
     from sixdtg.benchmark.leaderboard import load_entries
     from sixdtg.viz.pages import leaderboard_page

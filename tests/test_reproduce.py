@@ -108,7 +108,7 @@ def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
     for h, got in blocks:
         want = mod.entries_table(root / "benchmark" / "entries", h)
         assert got == want, f"docs/baselines.md's entries table for {h} differs from benchmark/entries; regenerate it"
-        assert "| OSTG | 0" in got and "| bracket: random orientation at the task points |" in got, got
+        assert "| OSTG | 0, 1, 2 |" in got and "| bracket: random orientation at the task points |" in got, got
 
 
 def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
