@@ -5,6 +5,7 @@ different options (tiny networks, a few steps)."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,26 @@ import pytest
 pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to run the reproduction script")
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "perf" / "reproduce.py"
+
+
+def _script():
+    """scripts/perf/reproduce.py as a module (it is a script, not part of the package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_script", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _doc_blocks(block):
+    """(repository root, docs/baselines.md's text, its [(hash12, text)] blocks of this kind): one per small
+    dataset, procedural first."""
+    root = SCRIPT.parents[2]
+    doc = (root / "docs" / "baselines.md").read_text()
+    blocks = re.findall(rf"<!-- {block} ([0-9a-f]{{12}}) -->\n(.*?)<!-- /{block} -->", doc, flags=re.S)
+    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], f"docs/baselines.md: a {block} block is missing"
+    return root, doc, blocks
 
 
 def _reproduce(dataset, runs, *args):
@@ -73,16 +94,8 @@ def test_the_docs_tables_of_reference_runs_are_the_committed_records():
     """docs/baselines.md's tables of the runs at the reference budget (one per dataset) are what --table makes
     of the records in reproduction/HASH12 (so a new run's numbers cannot be left out of, or misquoted in,
     the docs)."""
-    import importlib.util
-    import re
-
-    root = SCRIPT.parents[2]
-    spec = importlib.util.spec_from_file_location("reproduce_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    doc = (root / "docs" / "baselines.md").read_text()
-    blocks = re.findall(r"<!-- reproduce-table ([0-9a-f]{12}) -->\n(.*?)<!-- /reproduce-table -->", doc, flags=re.S)
-    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], "docs/baselines.md: a run table is missing"
+    root, doc, blocks = _doc_blocks("reproduce-table")
+    mod = _script()
     cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table", doc)
     assert cmd, "docs/baselines.md: the --table command above the tables is missing"
     specs = [(n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())]
@@ -95,16 +108,8 @@ def test_the_docs_tables_of_reference_runs_are_the_committed_records():
 def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
     """docs/baselines.md's tables of the reproduced and bracket entries (one per dataset) are what
     --entries-table makes of benchmark/entries, so the numbers the docs quote are the entries' own."""
-    import importlib.util
-    import re
-
-    root = SCRIPT.parents[2]
-    spec = importlib.util.spec_from_file_location("reproduce_script_e", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    doc = (root / "docs" / "baselines.md").read_text()
-    blocks = re.findall(r"<!-- entries-table ([0-9a-f]{12}) -->\n(.*?)<!-- /entries-table -->", doc, flags=re.S)
-    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], "docs/baselines.md: an entries table is missing"
+    root, _, blocks = _doc_blocks("entries-table")
+    mod = _script()
     for h, got in blocks:
         want = mod.entries_table(root / "benchmark" / "entries", h)
         assert got == want, f"docs/baselines.md's entries table for {h} differs from benchmark/entries; regenerate it"
@@ -114,11 +119,7 @@ def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
 def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
     """Two-stage rows first, then one-stage methods, then brackets; mean ± std only where the entry has a std;
     other datasets' entries and other kinds are left out."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("reproduce_script_t", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _script()
 
     def put(name, kind, track, method, metrics, h="aaaaaaaaaaaa", seeds=None):
         e = {"kind": kind, "track": track, "method": method, "metrics": metrics, "seeds": seeds}
@@ -142,11 +143,7 @@ def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
 def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp_path):
     """--table --write-doc puts the table between its dataset's markers and leaves every other byte; a doc
     with no such block (or two) is refused and left as it was."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("reproduce_script_w", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _script()
     doc = tmp_path / "doc.md"
     before = ("intro\n<!-- reproduce-table aaaaaaaaaaaa -->\nold a\n<!-- /reproduce-table -->\nmiddle\n"
               "<!-- reproduce-table bbbbbbbbbbbb -->\nold b\n<!-- /reproduce-table -->\nend\n")
@@ -171,11 +168,7 @@ def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp
 def test_scrub_log_drops_this_machines_paths(tmp_path, monkeypatch):
     """A run's log is committed with its record: the tracebacks and warnings in it lose this machine's
     folders (working directory, Python's installation, home), and the rest of the text stays."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("reproduce_script_s", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _script()
     work = tmp_path / "checkout"
     work.mkdir()
     monkeypatch.chdir(work)
@@ -196,8 +189,6 @@ def test_scrub_log_drops_this_machines_paths(tmp_path, monkeypatch):
 
 def test_committed_run_logs_name_no_machine_folders():
     """The logs committed in reproduction/ carry no absolute path of the machine that made them."""
-    import re
-
     root = SCRIPT.parents[2]
     bad = re.compile(r'(?:^|[\s"\'(])/(?:root|home|work|tmp|usr|opt|Users)/')
     found = [f"{p.relative_to(root)}:{i}" for p in sorted((root / "reproduction").rglob("log.txt"))
@@ -209,8 +200,6 @@ def test_committed_run_logs_name_no_machine_folders():
 def test_the_docs_three_seed_summaries_are_the_entries_numbers():
     """The targets' three-seed table and the two-stage table's 3-seed row in docs/baselines.md quote the
     procedural entries (mean ± std over seeds): they are checked here, not trusted as typed."""
-    import re
-
     root = SCRIPT.parents[2]
     doc = (root / "docs" / "baselines.md").read_text()
     entries = root / "benchmark" / "entries"
