@@ -122,7 +122,10 @@ def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
     mod = _script()
 
     def put(name, kind, track, method, metrics, h="aaaaaaaaaaaa", seeds=None):
-        e = {"kind": kind, "track": track, "method": method, "metrics": metrics, "seeds": seeds}
+        e = {"format": "sixdtg-leaderboard-entry", "format_version": 2, "method": method, "paper": "probe",
+             "code": "probe", "command": "probe", "dataset": {"name": "probe", "hash": h + "0" * 52},
+             "scorer_version": "2.0", "split": "test", "track": track, "uses_gt_grasps": track == "two-stage",
+             "metrics": metrics, "kind": kind, "verification": "verified", "seeds": seeds}
         (tmp_path / f"{name}-{h}-test.json").write_text(json.dumps(e))
 
     put("bracket-floor", "bracket", "one-stage", "bracket: floor", {"success_rate@1": {"mean": 0.001}})

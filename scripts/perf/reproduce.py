@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result
+from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result, load_entries
 from sixdtg.util import atomic_write_text
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
@@ -57,18 +57,25 @@ ABOUT = {"random": "The paper's Random: one of the tasks drawn uniformly for eve
          "ostg": "Task-oriented point selection (TPS) and the task-guided grasp head (TGPD).",
          "cgn-plain": "The Contact-GraspNet-style model told neither the object nor the task.",
          "cgn-tps": "OSTG's task-oriented point selection (TPS); the grasp head is not told the task."}
-BRACKET = "bracket-random-orientation-at-the-task-points"
+BRACKET = "bracket: random orientation at the task points"
 
 
-def _about(name: str, results: list[dict], metrics: dict, entries: Path, hash12: str, split: str) -> str:
-    """The entry's note on its method, with numbers read from the runs and the bracketing entry, none typed in."""
+def dataset_entries(entries: Path, hash12: str, split: str = "test") -> list[dict]:
+    """The entries in ``entries`` (read, migrated and checked by the leaderboard's ``load_entries``) of the
+    dataset whose benchmark hash starts with ``hash12``, on ``split``."""
+    return [e for e in load_entries(entries)
+            if (e["dataset"]["hash"] or "").startswith(hash12) and e["split"] == split]
+
+
+def _about(name: str, results: list[dict], metrics: dict, bracket: dict | None) -> str:
+    """The entry's note on its method, with numbers read from the runs and the bracketing entry (``bracket``,
+    None when the dataset has none yet), none typed in."""
     s = ABOUT[name]
     if name == "random" and results[0].get("random_expectation"):
         s += (f" Expected task precision {100 * results[0]['random_expectation']['task_precision']:.2f}; measured "
               f"{100 * metrics['task_precision']['mean']:.2f} over {len(results)} seeds.")
-    bracket = entries / f"{BRACKET}-{hash12}-{split}.json"
-    if results[0].get("track") == "one-stage" and bracket.is_file():
-        b = json.loads(bracket.read_text())["metrics"]
+    if results[0].get("track") == "one-stage" and bracket is not None:
+        b = bracket["metrics"]
         s += (" Against the bracketing row 'random orientation at the task points' (what location alone earns): "
               + ", ".join(f"{label} {100 * metrics[k]['mean']:.2f} vs {100 * b[k]['mean']:.2f}"
                           for k, label in (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"),
@@ -216,11 +223,10 @@ def entries_table(entries: Path, hash12: str, split: str = "test") -> str:
     order = {v: i for i, v in enumerate(["random", "two-stage", "cgn-plain", "cgn-tps", "ostg", "cgn"])}
     slug = {v: k for k, v in NAMES.items()}
     got = []
-    for p in sorted(entries.glob(f"*-{hash12}-{split}.json")):
-        e = json.loads(p.read_text(encoding="utf-8"))
-        if e.get("kind") == "reproduced" and e.get("method") in slug:
+    for e in dataset_entries(entries, hash12, split):
+        if e["kind"] == "reproduced" and e["method"] in slug:
             got.append(((0 if e["track"] == "two-stage" else 1, order[slug[e["method"]]], ""), e))
-        elif e.get("kind") == "bracket":
+        elif e["kind"] == "bracket":
             got.append(((2, 0, e["method"]), e))
     rows = []
     for _, e in sorted(got, key=lambda x: x[0]):
@@ -319,26 +325,19 @@ def main():
         if name not in NAMES or not seeds:
             ap.error(f"--methods: {spec!r} should be NAME:SEED,SEED,... with NAME one of {', '.join(NAMES)}")
         specs.append((name, [int(s) for s in seeds.split(",")]))
-    if args.entries_table:
-        text = entries_table(Path(entries), runs.name)
+    if args.table or args.entries_table:  # the docs' tables, printed or put into --write-doc's block
+        if args.entries_table:
+            block, what, text = "entries-table", "entries", entries_table(Path(entries), runs.name)
+        else:  # printed with the runs still to do below it, written without them
+            block, what, text = "reproduce-table", "run", table(runs, specs, pending=not args.write_doc)
         if args.write_doc:
             try:
-                write_doc_table(args.write_doc, runs.name, text, block="entries-table")
+                write_doc_table(args.write_doc, runs.name, text, block=block)
             except ValueError as e:
                 ap.error(str(e))
-            print(f"{args.write_doc}: entries table for {runs.name} written")
+            print(f"{args.write_doc}: {what} table for {runs.name} written")
         else:
             print(text, end="")
-        return
-    if args.table:
-        if args.write_doc:
-            try:
-                write_doc_table(args.write_doc, runs.name, table(runs, specs, pending=False))
-            except ValueError as e:
-                ap.error(str(e))
-            print(f"{args.write_doc}: run table for {runs.name} written")
-        else:
-            print(table(runs, specs), end="")
         return
     if args.status:
         for name, seeds in specs:
@@ -360,6 +359,9 @@ def main():
     if args.runs_only:
         print(f"{len(jobs)} runs in {runs}; no entry written (--runs-only)")
         return
+    first = done[jobs[0]][0]  # every run is of one dataset and split: the bracket the notes quote, read once
+    bracket = next((e for e in dataset_entries(Path(entries), first["dataset_hash"][:12], first["split"])
+                    if e["kind"] == "bracket" and e["method"] == BRACKET), None)
     for name, seeds in specs:
         results, infos, cmds = (list(x) for x in zip(*(done[(name, s)] for s in seeds)))
         command = shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
@@ -387,8 +389,7 @@ def main():
                   "hardware": hw + (f"; torch threads per seed: {', '.join(per)}" if per else ""),
                   "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
                   "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
-                  "note": " ".join(x for x in (_about(name, results, e["metrics"], Path(entries),
-                                                      results[0]["dataset_hash"][:12], results[0]["split"]),
+                  "note": " ".join(x for x in (_about(name, results, e["metrics"], bracket),
                                                "" if name == "random" else args.note) if x)})
         metrics = e["metrics"]
         check_entry(e)
