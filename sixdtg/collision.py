@@ -10,7 +10,7 @@ import fcl
 import numpy as np
 import trimesh
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.gripper import MAX_WIDTH, collision_boxes
 
 
@@ -99,8 +99,8 @@ class GeometryCollider:
         for key in np.unique(keys):
             sel = keys == key
             cs = np.array([c for _, c in self._boxes(key)])
-            # elementwise (sixdtg.exact): a collision decision must not depend on the BLAS/SIMD kernel
-            centres[sel] = exact.rotate(transforms[sel, None, :3, :3], cs[None]) + transforms[sel, None, :3, 3]
+            # elementwise (sixdtg.detmath): a collision decision must not depend on the BLAS/SIMD kernel
+            centres[sel] = detmath.rotate(transforms[sel, None, :3, :3], cs[None]) + transforms[sel, None, :3, 3]
         objs = self._objs
         collide = fcl.collide
         Transform = fcl.Transform
@@ -137,7 +137,7 @@ class GeometryCollider:
         for key in box_sets:
             sel = keys == key
             e = np.array([ext for ext, _ in collision_boxes(key)], np.float64) / 2  # (3 boxes, 3), as _boxes
-            half[sel] = exact.rotate(absR[sel, None], e[None])
+            half[sel] = detmath.rotate(absR[sel, None], e[None])
         lo, hi = centres - half, centres + half
         return np.all((lo[:, :, None, :] <= ghi[None, None] + AABB_MARGIN)
                       & (hi[:, :, None, :] >= glo[None, None] - AABB_MARGIN), axis=-1)
@@ -190,7 +190,7 @@ def _segments_hit_triangles(p0: np.ndarray, p1: np.ndarray, tri: np.ndarray) -> 
     """True if any segment (S,3)->(S,3) crosses any triangle (F,3,3) (Moller-Trumbore, all pairs)."""
     d = (p1 - p0)[:, None]  # (S,1,3)
     v0, e1, e2 = tri[None, :, 0], tri[None, :, 1] - tri[None, :, 0], tri[None, :, 2] - tri[None, :, 0]
-    a, u, v, t = exact.ray_triangle(d, v0, e1, e2, p0[:, None])
+    a, u, v, t = detmath.ray_triangle(d, v0, e1, e2, p0[:, None])
     with np.errstate(invalid="ignore"):
         hit = (np.abs(a) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
     return bool(hit.any())

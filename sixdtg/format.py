@@ -35,19 +35,33 @@ class ArraySpec:
     doc: str
 
 
+# the arrays of an asset file, by name (ASSET_ARRAYS documents each)
+MESH_VERTICES = "mesh/vertices"
+MESH_FACES = "mesh/faces"
+MESH_FACE_PARTS = "mesh/face_parts"
+GRASP_TRANSFORMS = "grasps/transforms"
+GRASP_SOURCE_INDEX = "grasps/source_index"
+GRASP_QUALITY = "grasps/quality"
+GRASP_WIDTH = "grasps/width"
+GRASP_CONTACTS = "grasps/contacts"
+GRASP_TASK_MASK = "grasps/task_mask"
+TASK_POINTS = "task_points/points"
+TASK_POINT_NORMALS = "task_points/normals"
+TASK_POINT_MASK = "task_points/mask"
+
 ASSET_ARRAYS = (
-    ArraySpec("mesh/vertices", "float64", "(V, 3)", "object mesh vertices, metres, object frame (ACRONYM: scaled, un-centred)"),
-    ArraySpec("mesh/faces", "int32", "(F, 3)", "triangle vertex indices"),
-    ArraySpec("mesh/face_parts", "int16", "(F,)", "part index per face (procedural sources only); names in attr part_names"),
-    ArraySpec("grasps/transforms", "float64", "(G, 4, 4)", "T_obj_gripper, ACRONYM Panda convention"),
-    ArraySpec("grasps/source_index", "int64", "(G,)", "row of the grasp in the source ACRONYM file"),
-    ArraySpec("grasps/quality", "float32", "(G,)", "grasp quality in [0, 1]"),
-    ArraySpec("grasps/width", "float32", "(G,)", "distance between the finger-pad contacts, metres (NaN if a pad misses)"),
-    ArraySpec("grasps/contacts", "float32", "(G, 2, 3)", "finger-pad contact points, object frame, metres"),
-    ArraySpec("grasps/task_mask", "uint8", "(G,)", "bit t set when the grasp is a task-t grasp (task ids from annotations); 0 = stable only"),
-    ArraySpec("task_points/points", "float32", "(P, 3)", "surface sample, object frame, metres"),
-    ArraySpec("task_points/normals", "float32", "(P, 3)", "outward unit normals of the sample"),
-    ArraySpec("task_points/mask", "uint8", "(P,)", "bit t set when the point is a task-t point"),
+    ArraySpec(MESH_VERTICES, "float64", "(V, 3)", "object mesh vertices, metres, object frame (ACRONYM: scaled, un-centred)"),
+    ArraySpec(MESH_FACES, "int32", "(F, 3)", "triangle vertex indices"),
+    ArraySpec(MESH_FACE_PARTS, "int16", "(F,)", "part index per face (procedural sources only); names in attr part_names"),
+    ArraySpec(GRASP_TRANSFORMS, "float64", "(G, 4, 4)", "T_obj_gripper, ACRONYM Panda convention"),
+    ArraySpec(GRASP_SOURCE_INDEX, "int64", "(G,)", "row of the grasp in the source ACRONYM file"),
+    ArraySpec(GRASP_QUALITY, "float32", "(G,)", "grasp quality in [0, 1]"),
+    ArraySpec(GRASP_WIDTH, "float32", "(G,)", "distance between the finger-pad contacts, metres (NaN if a pad misses)"),
+    ArraySpec(GRASP_CONTACTS, "float32", "(G, 2, 3)", "finger-pad contact points, object frame, metres"),
+    ArraySpec(GRASP_TASK_MASK, "uint8", "(G,)", "bit t set when the grasp is a task-t grasp (task ids from annotations); 0 = stable only"),
+    ArraySpec(TASK_POINTS, "float32", "(P, 3)", "surface sample, object frame, metres"),
+    ArraySpec(TASK_POINT_NORMALS, "float32", "(P, 3)", "outward unit normals of the sample"),
+    ArraySpec(TASK_POINT_MASK, "uint8", "(P,)", "bit t set when the point is a task-t point"),
 )
 ASSET_ATTRS = ("format", "format_version", "asset_id", "category", "source", "part_names", "metadata_json")
 

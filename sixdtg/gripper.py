@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.errors import InputError
 
 GRIPPER_DEPTH = 0.1034
@@ -278,7 +278,7 @@ def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_face
     pads = np.zeros((n, 2, 3))
     pads[:, 0, 0], pads[:, 1, 0] = half, -half
     pads[:, :, 2] = GRIPPER_DEPTH
-    origins = exact.transform(T[:, None], pads)  # elementwise: contacts are part of the benchmark identity
+    origins = detmath.transform(T[:, None], pads)  # elementwise: contacts are part of the benchmark identity
     x = T[:, :3, 0]
     dirs = np.stack([-x, x], axis=1)
     pts = np.full((n, 2, 3), np.nan)
@@ -289,9 +289,9 @@ def contacts(T, mesh: trimesh.Trimesh, max_width: float = MAX_WIDTH, return_face
     d = dirs.reshape(-1, 3)
     _, ray_idx, tri_idx = mesh.ray.intersects_location(o, d, multiple_hits=False)
     if len(ray_idx):
-        # the ray caster picks the triangle; the point is solved in float64 on its plane (sixdtg.exact)
-        locs = exact.ray_plane_points(mesh.triangles[tri_idx], o[ray_idx], d[ray_idx])
-        dist = exact.norm3(locs - o[ray_idx])
+        # the ray caster picks the triangle; the point is solved in float64 on its plane (sixdtg.detmath)
+        locs = detmath.ray_plane_points(mesh.triangles[tri_idx], o[ray_idx], d[ray_idx])
+        dist = detmath.norm3(locs - o[ray_idx])
         ok = dist <= max_width
         pts.reshape(-1, 3)[ray_idx[ok]] = locs[ok]
         faces.reshape(-1)[ray_idx[ok]] = tri_idx[ok]

@@ -17,7 +17,7 @@ Two hashes describe a built dataset:
 The hash is built from one digest per asset and one per scene (:func:`scene_digests`), so a build that
 differs from a reference can name the first scene that differs. Version ``IDENTITY_VERSION`` of the
 recipe is part of the hash. The arithmetic that produces these values is machine-independent
-(:mod:`sixdtg.exact`, :mod:`sixdtg.visibility`).
+(:mod:`sixdtg.detmath`, :mod:`sixdtg.visibility`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import numpy as np
 from sixdtg import __version__, store
 from sixdtg import format as fmt
 from sixdtg.errors import InputError
-from sixdtg.util import atomic_write_text, read_json
+from sixdtg.fileio import atomic_write_text, read_json
 
 IDENTITY_VERSION = 1
 

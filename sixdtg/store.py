@@ -33,7 +33,7 @@ def _clean(obj):
 DATASET_ENTRIES = ("zarr.json", fmt.LOCK, fmt.ASSETS_GROUP, fmt.SCENES_GROUP, fmt.VIEWS_GROUP, fmt.TRIPLETS_GROUP,
                    fmt.IDENTITY_GROUP, fmt.RENDER_PENDING)
 """The entries a dataset store holds at its top: nothing else is ever written there, and an output
-folder that holds anything else is refused (:func:`sixdtg.util.check_output`)."""
+folder that holds anything else is refused (:func:`sixdtg.fileio.check_output`)."""
 
 
 def is_dataset_root(zarr_json: Path) -> bool:

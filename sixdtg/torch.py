@@ -15,10 +15,22 @@ dataset (its zarr readers are not pickled). The baselines train on this same loa
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from sixdtg import format as fmt
-from sixdtg.baselines.pointnet2 import torch  # sets the OpenMP wait policy before torch loads
+from sixdtg.baselines.plan import geometry_plan
+from sixdtg.errors import require
+
+# OpenMP threads that wait for work sleep instead of spinning. Spinning threads of a 2-thread torch on a
+# 2-core machine that also runs a loader worker (or anything else) made each step 3 to 6 times slower
+# than one thread (measured in docs/baselines.md); passive waiting keeps both cores' gain when the machine
+# is free and costs little when it is not. libgomp reads it once, when torch is first imported, so this
+# only acts in a process that has not imported torch yet; a value the user set wins. This module is the
+# one place that imports torch: the baselines take it from here.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+torch = require("torch", "baselines")
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import has_task, vocabulary
 
@@ -35,7 +47,7 @@ class TripletDataset(torch.utils.data.Dataset):
     contact widths ``gt_widths`` (K,) and ``stable_widths`` (S,) (metres, NaN where unknown); ``id`` (str). ``n_points`` subsamples the cloud with a per-item seed (None keeps all).
 
     ``plan`` = (levels, n_fp) of a PointNet++ adds ``plan``, the cloud's neighbourhoods
-    (:func:`sixdtg.baselines.pointnet2.geometry_plan`), computed where the item is loaded (a data loader
+    (:func:`sixdtg.baselines.plan.geometry_plan`), computed where the item is loaded (a data loader
     worker). ``index`` (dataset triplet indices) replaces the split. ``cache`` keeps every item in
     memory once loaded: the subsample is seeded by the triplet, so an item never changes.
     """
@@ -98,8 +110,6 @@ class TripletDataset(torch.utils.data.Dataset):
             "stable_widths": torch.from_numpy(t.stable_widths.astype(np.float32)),
         }
         if self.plan is not None:
-            from sixdtg.baselines.pointnet2 import geometry_plan
-
             levels, n_fp = self.plan
             item["plan"] = {k: torch.from_numpy(v) for k, v in geometry_plan(item["points"].numpy(), levels, n_fp).items()}
         return item

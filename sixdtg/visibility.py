@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.render import ZFAR, ZNEAR
 
 
@@ -40,10 +40,10 @@ def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride:
     out = np.full(nx * ny, -1, dtype=np.int64)
     if not meshes or nx == 0 or ny == 0:
         return out.reshape(ny, nx)
-    T_cw = exact.inverse_rigid(T_world_cam)
+    T_cw = detmath.inverse_rigid(T_world_cam)
     verts, faces, inst, base = [], [], [], 0
     for mesh, pose, i in zip(meshes, poses, ids):
-        v = exact.transform(exact.matmul(T_cw, np.asarray(pose, dtype=np.float64)), np.asarray(mesh.vertices, dtype=np.float64))
+        v = detmath.transform(detmath.matmul(T_cw, np.asarray(pose, dtype=np.float64)), np.asarray(mesh.vertices, dtype=np.float64))
         f = np.asarray(mesh.faces, dtype=np.int64)
         verts.append(v)
         faces.append(f + base)
@@ -96,7 +96,7 @@ def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride:
     v0 = vc[fa[pair_tri, 0]]
     e1 = vc[fa[pair_tri, 1]] - v0
     e2 = vc[fa[pair_tri, 2]] - v0
-    det, uu, vv, t = exact.ray_triangle(d, v0, e1, e2)  # rays from the camera centre (the origin)
+    det, uu, vv, t = detmath.ray_triangle(d, v0, e1, e2)  # rays from the camera centre (the origin)
     hit = (det != 0.0) & (uu >= 0.0) & (vv >= 0.0) & (uu + vv <= 1.0) & (t >= ZNEAR) & (t <= ZFAR)
     if not hit.any():
         return out.reshape(ny, nx)

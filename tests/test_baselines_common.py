@@ -158,7 +158,7 @@ def test_validation_split_of_a_real_dataset_partitions_its_train_split(small_dat
 def test_items_carry_the_plan_are_cached_and_survive_pickling(small_dataset):
     import pickle
 
-    from sixdtg.baselines.pointnet2 import geometry_plan
+    from sixdtg.baselines.plan import geometry_plan
 
     levels = ((64, 0.05, 8), (16, 0.1, 8))
     ds = TripletDataset(small_dataset, "train", n_points=512, plan=(levels, 2), cache=True)

@@ -5,7 +5,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from sixdtg.baselines.random_baseline import predict, stable_grasps
-from sixdtg.benchmark.scorer import ScoringContext, score
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.truth import GroundTruth
 from sixdtg.benchmark.two_stage_track import random_expectation, read_two_stage
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
@@ -21,7 +22,7 @@ def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_da
     np.testing.assert_array_equal(pa.labels, pb.labels)
     assert not np.array_equal(pa.labels, pc.labels)
     ds = open_dataset(small_dataset)
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     n = len(vocabulary().tasks)
     # one label per candidate (the target's scene-level grasps), drawn from all the tasks, never none
     for j, tid in enumerate(pa.triplet_ids):

@@ -10,7 +10,8 @@ from sixdtg import gripper
 from sixdtg.benchmark import ValidationError, read_predictions, write_predictions
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import expected_input_format, from_graspnet
-from sixdtg.benchmark.scorer import ScoringContext, ground_truth, score
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.truth import GroundTruth, ground_truth
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
 
@@ -23,7 +24,7 @@ def ds(small_dataset):
 @pytest.fixture(scope="module")
 def truth(ds):
     """Ground truth of every test triplet: ids, gt poses (capped at 200), task points."""
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     idx = ds.split_indices("test")
     out = []
     for i in idx:
@@ -96,7 +97,7 @@ def test_thresholds_are_inclusive_and_sharp(tmp_path, ds, truth):
 
 
 def test_other_task_ground_truth_scores_lower(tmp_path, ds, truth):
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     by_id = {t[0]: t for t in truth}
     swapped = []
     for i in ds.split_indices("test"):

@@ -10,8 +10,9 @@ from scipy.spatial.transform import Rotation
 import sixdtg
 from sixdtg import format as fmt
 from sixdtg.benchmark import write_predictions
-from sixdtg.benchmark.problems import ValidationError
-from sixdtg.benchmark.scorer import ScoringContext, dataset_hash, ground_truth, score
+from sixdtg.problems import ValidationError
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 
@@ -23,7 +24,7 @@ def _split(ds) -> str:
 
 def _predictions(ds, split, n=20, seed=0) -> dict:
     """Ground-truth grasps moved by about 2 cm / 20 deg, random scores; the last triplet gets none."""
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     rng = np.random.default_rng(seed)
     out = {}
     idx = ds.split_indices(split)

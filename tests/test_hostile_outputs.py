@@ -18,7 +18,7 @@ from sixdtg.cli import main
 from sixdtg.render.views import RenderConfig, build_render
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.scenes import SceneConfig, build_scenes
-from sixdtg.util import build_lock
+from sixdtg.fileio import build_lock
 from helpers.tree import snapshot
 
 CFG = SceneConfig(n_scenes=2, scenes_per_shard=1, novel_scene_fraction=0.0, seed=3)
@@ -47,7 +47,7 @@ def test_foreign_entry_in_out_is_refused_and_left_untouched(tmp_path, proc_libra
 def test_atomic_writes_never_touch_a_file_of_the_same_temporary_name(tmp_path):
     """The shared atomic writer creates a fresh temporary file, so a user's ``NAME.tmp`` (the name an
     earlier writer used) survives byte for byte, and a failed write leaves no temporary file behind."""
-    from sixdtg.util import atomic_write, atomic_write_text
+    from sixdtg.fileio import atomic_write, atomic_write_text
 
     mine = tmp_path / "table.md.tmp"
     mine.write_bytes(b"someone else's notes")
@@ -86,7 +86,7 @@ def test_predictions_and_two_stage_writers_never_touch_a_file_of_the_temporary_n
 def test_atomic_writes_keep_the_target_permissions(tmp_path):
     """Replacing a file keeps its mode; a new file gets the mode the umask gives (not the 0600 of a
     temporary file)."""
-    from sixdtg.util import atomic_write, atomic_write_text
+    from sixdtg.fileio import atomic_write, atomic_write_text
 
     doc = tmp_path / "doc.md"
     doc.write_text("old")

@@ -540,10 +540,10 @@ def test_external_link_to_a_valid_file_is_not_scored(tmp_path, ds, test_ids):
 # --- the two-stage reader goes through the same checks ------------------------------------------------
 
 def _valid_two_stage(path, ds):
-    from sixdtg.benchmark.scorer import ScoringContext
+    from sixdtg.benchmark.truth import GroundTruth
 
     idx = ds.split_indices("test")
-    masks = ts.candidate_masks(ScoringContext(ds), idx)
+    masks = ts.candidate_masks(GroundTruth(ds), idx)
     return ts.write_two_stage(path, triplet_ids=[ds.ids[i] for i in idx], labels=[np.full(len(m), -1) for m in masks],
                               dataset_hash=ds.benchmark_hash, split="test", method="hostile")
 

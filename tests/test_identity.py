@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sixdtg import exact, identity
+from sixdtg import detmath, identity
 
 HELPER = Path(__file__).parent / "helpers" / "identity_build.py"
 DISPATCH_GROUPS = ("X86_V3", "X86_V4", "AVX512_ICL", "AVX512_SPR")
@@ -180,12 +180,12 @@ def test_exact_products_match_blas_to_rounding():
     T = np.tile(np.eye(4), (50, 1, 1))
     T[:, :3, :3] = Rotation.random(50, random_state=2).as_matrix()
     T[:, :3, 3] = rng.normal(size=(50, 3))
-    assert np.allclose(exact.matmul(T[0], T), T[0] @ T, atol=1e-14, rtol=0)
+    assert np.allclose(detmath.matmul(T[0], T), T[0] @ T, atol=1e-14, rtol=0)
     p = rng.normal(size=(7, 3))
-    assert np.allclose(exact.transform(T[:, None], p), np.einsum("nij,pj->npi", T[:, :3, :3], p) + T[:, None, :3, 3], atol=1e-14)
-    assert np.allclose(exact.inverse_rigid(T), np.linalg.inv(T), atol=1e-13)
+    assert np.allclose(detmath.transform(T[:, None], p), np.einsum("nij,pj->npi", T[:, :3, :3], p) + T[:, None, :3, 3], atol=1e-14)
+    assert np.allclose(detmath.inverse_rigid(T), np.linalg.inv(T), atol=1e-13)
     # the fixed order: the same inputs give the same bits, also in another memory layout
-    assert exact.matmul(T[0], T).tobytes() == exact.matmul(np.asfortranarray(T[0]), T.copy()).tobytes()
+    assert detmath.matmul(T[0], T).tobytes() == detmath.matmul(np.asfortranarray(T[0]), T.copy()).tobytes()
 
 
 def test_rotation_to_down_and_center_mass():
@@ -194,13 +194,13 @@ def test_rotation_to_down_and_center_mass():
     rng = np.random.default_rng(3)
     for n in list(rng.normal(size=(20, 3))) + [np.array([0, 0, 1.0]), np.array([0, 0, -1.0])]:
         n = n / np.linalg.norm(n)
-        R = exact.rotation_to_down(n)
+        R = detmath.rotation_to_down(n)
         assert np.allclose(R @ n, [0, 0, -1], atol=1e-12)
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(R), 1.0)
     m = trimesh.creation.cylinder(0.03, 0.1)
     m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
     m.apply_translation([0.1, -0.2, 0.3])
-    assert np.allclose(exact.center_mass(m.vertices, m.faces), m.center_mass, atol=1e-12)
+    assert np.allclose(detmath.center_mass(m.vertices, m.faces), m.center_mass, atol=1e-12)
 
 
 def test_stable_poses_are_canonical():
@@ -385,11 +385,11 @@ print(json.dumps({{"digest": h.hexdigest(), "bowl": p.tolist()}}))
 
 
 def test_pairwise_sum_is_numpys_summation_order():
-    """exact.pairwise_sum spells out numpy's own order: the same bits as ``sum`` over contiguous rows."""
+    """detmath.pairwise_sum spells out numpy's own order: the same bits as ``sum`` over contiguous rows."""
     rng = np.random.default_rng(3)
     for n in [*range(0, 140), 255, 256, 257, 1000, 4097, 8192, 8193, 50_001]:
         a = rng.normal(size=(3, n)) * np.exp(rng.normal(size=(3, n)) * 4)
-        assert exact.pairwise_sum(a).tobytes() == a.sum(axis=1).tobytes(), n
+        assert detmath.pairwise_sum(a).tobytes() == a.sum(axis=1).tobytes(), n
 
 
 def test_volume_center_mass_is_trimeshs_bit_for_bit():
@@ -402,7 +402,7 @@ def test_volume_center_mass_is_trimeshs_bit_for_bit():
     m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
     m.apply_translation([0.3, -0.1, 0.2])
     for m in [*meshes, m]:
-        got = exact.volume_center_mass(np.asarray(m.vertices)[np.asarray(m.faces)])
+        got = detmath.volume_center_mass(np.asarray(m.vertices)[np.asarray(m.faces)])
         assert got.tobytes() == np.asarray(m.center_mass, dtype=np.float64).tobytes()
 
 
@@ -412,7 +412,7 @@ def test_resting_facets_agree_with_trimesh_where_trimesh_is_well_posed():
     import trimesh
 
     from sixdtg.assets import procedural
-    from sixdtg.scenes.assets import resting_facets
+    from sixdtg.scenes.stable_poses import resting_facets
 
     rng = np.random.default_rng(5)
     shapes = [trimesh.creation.box(extents=[0.05, 0.08, 0.12]), trimesh.creation.cylinder(0.03, 0.1, sections=11),
@@ -429,7 +429,7 @@ def test_resting_facets_agree_with_trimesh_where_trimesh_is_well_posed():
         for pi, ni in zip(p, n):
             j = int(np.argmin(np.abs(nq - ni).max(1)))
             assert np.abs(nq[j] - ni).max() < 1e-9 and abs(q[j] - pi) < 1e-9
-        assert abs(exact.fsum(p) - 1.0) < 1e-9
+        assert abs(detmath.fsum(p) - 1.0) < 1e-9
 
 
 def test_flat_bottom_bowl_keeps_both_poses_on_every_blas_kernel_and_simd_level():

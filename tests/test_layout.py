@@ -69,7 +69,7 @@ def test_no_private_name_crosses_a_module_boundary():
 def test_the_guard_sees_a_crossing(tmp_path):
     p = PKG / "_layout_probe_tmp.py"
     try:
-        p.write_text("from sixdtg.scenes.assets import _hidden\nimport sixdtg.store as st\nst._cache\n"
+        p.write_text("from sixdtg.scenes.asset_table import _hidden\nimport sixdtg.store as st\nst._cache\n"
                      "def t(monkeypatch):\n    monkeypatch.setattr(st, '_x', 1)\n")
         assert len(private_crossings(p)) == 3
     finally:
@@ -92,7 +92,7 @@ def test_each_stage_has_its_place(stage, where):
 
 def test_stores_are_read_through_the_one_reader():
     """Only the reader, the stage that writes a part and the identity read scene or asset-table groups."""
-    allowed = {"reader.py", "store.py", "identity.py", "scenes/build.py", "scenes/assets.py", "render/views.py"}
+    allowed = {"reader.py", "store.py", "identity.py", "scenes/build.py", "scenes/asset_table.py", "render/views.py"}
     bad = []
     for p in PKG.rglob("*.py"):
         rel = str(p.relative_to(PKG))

@@ -1,4 +1,4 @@
-"""The interactive 3-D pages (sixdtg.viz.html) and the leaderboard page (sixdtg.viz.pages).
+"""The interactive 3-D pages (sixdtg.viz.scene_pages) and the leaderboard page (sixdtg.viz.leaderboard_page).
 
 Browser tests load the pages in headless Chromium (Debian package ``chromium``; they skip when it is
 absent) with ``--dump-dom`` and read what the page's own script wrote into the DOM: ``data-status`` on
@@ -127,7 +127,7 @@ def _counts(data: dict, visible_only: bool = True, hidden_groups=()) -> dict:
 
 @pytest.fixture(scope="module")
 def scene_html(small_dataset, tmp_path_factory):
-    from sixdtg.viz.html import scene_page
+    from sixdtg.viz.scene_pages import scene_page
 
     return scene_page(small_dataset, 0, tmp_path_factory.mktemp("pages") / "scene0.html")
 
@@ -162,7 +162,7 @@ def test_scene_page_is_self_contained_and_small(scene_html, small_dataset):
 
 
 def test_scene_page_respects_budgets(small_dataset, tmp_path):
-    from sixdtg.viz.html import scene_page
+    from sixdtg.viz.scene_pages import scene_page
 
     p = scene_page(small_dataset, 1, tmp_path / "s.html", max_triangles=3000, max_grasps=5)
     data = _payload(p)
@@ -245,7 +245,7 @@ def test_scene_page_mouse_and_checkboxes(scene_html, tmp_path):
 def test_triplet_page_with_predictions(small_dataset, tmp_path):
     from sixdtg.benchmark.predictions import write_predictions
     from sixdtg.dataset import open_dataset
-    from sixdtg.viz.html import triplet_page
+    from sixdtg.viz.scene_pages import triplet_page
 
     ds = open_dataset(small_dataset)
     i = int(np.argmax(ds.table["n_gt"])) if "n_gt" in ds.table else 0
@@ -263,7 +263,7 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
     data = _payload(page)
     by = {L["id"]: L for L in data["layers"]}
     assert by["pred-match"]["n_segments"] == 3 * 4 and by["pred-miss"]["n_segments"] == 3 * 4
-    from sixdtg.viz.html import TRIPLET_GRASPS
+    from sixdtg.viz.scene_pages import TRIPLET_GRASPS
 
     assert by["grasps-gt"]["n_segments"] == 4 * min(len(t.gt_grasps), TRIPLET_GRASPS)
     task_pts = by["cloud-task"]["n_points"]
@@ -296,7 +296,7 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
 def test_page_errors(small_dataset, tmp_path):
     from sixdtg.benchmark.predictions import write_predictions
     from sixdtg.dataset import open_dataset
-    from sixdtg.viz.html import scene_page, triplet_page
+    from sixdtg.viz.scene_pages import scene_page, triplet_page
 
     ds = open_dataset(small_dataset)
     with pytest.raises(InputError, match="scene 99 out of range"):
@@ -321,7 +321,7 @@ def test_decimate_and_markers():
     import trimesh
 
     from sixdtg import gripper
-    from sixdtg.viz.html import decimate, grasp_segments
+    from sixdtg.viz.scene_pages import decimate, grasp_segments
 
     m = trimesh.creation.icosphere(subdivisions=5)
     v, f = decimate(m.vertices, m.faces, 2000)
@@ -337,7 +337,7 @@ def test_decimate_and_markers():
 
 
 def test_render_html_escapes_payload(tmp_path):
-    from sixdtg.viz.html import points_layer, write_page
+    from sixdtg.viz.scene_pages import points_layer, write_page
 
     evil = "</script><script>document.body.dataset.errors='pwned'</script>"
     data = {"title": evil, "subtitle": "<b>x</b>", "info": [("k", evil)], "notes": [evil],
@@ -400,7 +400,7 @@ def test_the_committed_leaderboard_pages_are_what_the_entries_make(tmp_path):
 
 def test_leaderboard_page_reference_entries(tmp_path):
     from sixdtg.benchmark.leaderboard import load_entries
-    from sixdtg.viz.pages import leaderboard_page
+    from sixdtg.viz.leaderboard_page import leaderboard_page
 
     entries = load_entries(ENTRIES)
     page = leaderboard_page(ENTRIES, tmp_path / "lb.html")
@@ -448,7 +448,7 @@ def test_leaderboard_page_reference_entries(tmp_path):
 
 
 def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
-    from sixdtg.viz.pages import leaderboard_page
+    from sixdtg.viz.leaderboard_page import leaderboard_page
 
     d, es = made_entries
     page = leaderboard_page(d, tmp_path / "lb.html")
@@ -481,7 +481,7 @@ def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
 
 
 def test_leaderboard_page_bad_entries(tmp_path):
-    from sixdtg.viz.pages import leaderboard_page
+    from sixdtg.viz.leaderboard_page import leaderboard_page
 
     bad = _entry("x", "a" * 64)
     bad["metrics"] = {"success_rate@1": {"mean": 7}}
@@ -510,7 +510,7 @@ def test_click_commands(small_dataset, tmp_path):
 
 def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
     from sixdtg.benchmark.leaderboard import migrate_entry
-    from sixdtg.viz.pages import leaderboard_page
+    from sixdtg.viz.leaderboard_page import leaderboard_page
 
     h = "c" * 64
     es = [migrate_entry(_entry(m, h, success_rate_at_1=v, success_rate_at_all=0.9)) for m, v in
@@ -536,7 +536,7 @@ def test_pages_carry_no_local_path_and_say_what_they_show(small_dataset):
     """The payload names the dataset by its folder and benchmark hash, never by its absolute path; the
     legend reads "<task> grasps" (not "grasp for grasp") and the subtitle names the benchmark."""
     from sixdtg.dataset import open_dataset
-    from sixdtg.viz.html import scene_data, triplet_data
+    from sixdtg.viz.scene_pages import scene_data, triplet_data
 
     ds = open_dataset(small_dataset)
     for data in (scene_data(ds, 0), triplet_data(ds, ds.ids[0])):

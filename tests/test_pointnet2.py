@@ -80,7 +80,8 @@ LEVELS = [(128, 0.15, 16), (32, 0.3, 8), (8, 0.6, 8)]
 
 
 def test_numpy_plan_equals_torch_plan_on_tie_free_clouds():
-    from sixdtg.baselines.pointnet2 import geometry_plan, plan_keys, torch_plan
+    from sixdtg.baselines.plan import geometry_plan, plan_keys
+    from sixdtg.baselines.pointnet2 import torch_plan
 
     rng = np.random.default_rng(3)
     xyz = rng.random((2, 700, 3))  # float64: no ties, no float32 rounding at the radii
@@ -101,7 +102,7 @@ def test_numpy_plan_equals_torch_plan_on_tie_free_clouds():
 
 def test_fast_fps_is_a_farthest_point_sampling_on_quantised_clouds():
     """Clouds stored to the millimetre repeat distances: any tied farthest point is a valid choice."""
-    from sixdtg.baselines.pointnet2 import fps_numpy
+    from sixdtg.baselines.plan import fps_numpy
 
     rng = np.random.default_rng(4)
     xyz = (np.round(rng.random((600, 3)) * 300) / 1000).astype(np.float32)
@@ -115,7 +116,7 @@ def test_fast_fps_is_a_farthest_point_sampling_on_quantised_clouds():
 
 
 def test_numpy_ball_query_equals_the_naive_loop():
-    from sixdtg.baselines.pointnet2 import ball_query_numpy
+    from sixdtg.baselines.plan import ball_query_numpy
 
     rng = np.random.default_rng(5)
     xyz = rng.random((400, 3))

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from sixdtg import gripper
 from sixdtg.benchmark.brackets import KINDS, run_brackets, triplet_grasps
 from sixdtg.benchmark.metrics import closing_region_hits_dense
-from sixdtg.benchmark.scorer import ScoringContext, ground_truth
+from sixdtg.benchmark.truth import GroundTruth, ground_truth
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
 
@@ -38,7 +38,7 @@ def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
 
 def test_bracket_grasps_are_reproducible_and_where_they_should_be(small_dataset):
     ds = open_dataset(small_dataset)
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     i = int(ds.split_indices("test")[0])
     for kind in KINDS:
         a, b = triplet_grasps(ctx, i, kind, 50, seed=3), triplet_grasps(ctx, i, kind, 50, seed=3)

@@ -179,13 +179,13 @@ def test_scrub_log_drops_this_machines_paths(tmp_path, monkeypatch):
     base = sys.base_prefix.rstrip("/")
     log.write_text(f'train ostg: step 500/6000\n  File "{work}/.venv/bin/sixdtg", line 6\n'
                    f"{base}/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
-                   f"ImportError: cannot import name 'x' ({work}/sixdtg/util.py)\n")
+                   f"ImportError: cannot import name 'x' ({work}/sixdtg/fileio.py)\n")
     mod.scrub_log(log)
     text = log.read_text()
     assert str(work) not in text and base + "/" not in text, text
     assert text == ('train ostg: step 500/6000\n  File ".venv/bin/sixdtg", line 6\n'
                     "PYTHON/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
-                    "ImportError: cannot import name 'x' (sixdtg/util.py)\n")
+                    "ImportError: cannot import name 'x' (sixdtg/fileio.py)\n")
     mod.scrub_log(work / "missing.txt")  # no log (a run that failed to start): nothing to do
     assert not (work / "missing.txt").exists()
 

@@ -288,7 +288,7 @@ def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
     """The world-box pre-checks (GeometryCollider boxes, placement's clearance) only skip pairs that
     cannot touch: on real scenes every asset grasp gets the same verdict with and without them, and a
     gripper box touching a cube face (gap 0) or a hair (0.5 um) away is still asked."""
-    from sixdtg import exact, gripper
+    from sixdtg import detmath, gripper
     from sixdtg.collision import GeometryCollider, bvh
     from sixdtg.scenes.pruning import box_model, table_model
 
@@ -309,11 +309,11 @@ def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
             a = lib_assets[o.asset]
             models.append(a.model)
             poses.append(o.pose)
-            v = exact.transform(o.pose, a.hull)
+            v = detmath.transform(o.pose, a.hull)
             boxes.append((v.min(0), v.max(0)))
         for k, o in enumerate(scene.objects):
             sel = [g for g in range(len(models)) if g != 1 + len(scene.cubes) + k]
-            Tw = exact.matmul(o.pose, lib_assets[o.asset].grasps)
+            Tw = detmath.matmul(o.pose, lib_assets[o.asset].grasps)
             every = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel]).gripper_collides(Tw)
             pre = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel],
                                                [boxes[g] for g in sel]).gripper_collides(Tw)

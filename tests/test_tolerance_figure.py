@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 from sixdtg import gripper
-from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
 from sixdtg.dataset import open_dataset
 from sixdtg.viz import figures as F
 
@@ -27,7 +27,7 @@ def test_tolerance_figure(small_dataset, tmp_path):
     for col in (F.GT_COLOR, F.BOX_COLOR, F.MATCHED_COLOR, F.STRICT_COLOR, F.UNMATCHED_COLOR):
         assert (np.abs(rgb.astype(int) - np.array(col)).sum(-1) < 30).sum() > 20, col
     # the figure's camera projects the shown grasp's point inside the picture
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     gt, pts, _ = ground_truth_object_frame(ctx, i)
     T_wo = ctx.scene(int(ds.table["scene_index"][i]))["pose"][int(ds.table["object"][i])]
     uv = F.project(png, gripper.to_grasp_point(T_wo @ gt)[0])

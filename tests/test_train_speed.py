@@ -95,7 +95,7 @@ def test_validator_scores_like_the_benchmark(small_dataset):
     from sixdtg.baselines.common import seed_everything
     from sixdtg.torch import TripletDataset, collate
     from sixdtg.benchmark import metrics as M
-    from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+    from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
     from sixdtg.dataset import open_dataset
 
     ds = open_dataset(small_dataset)
@@ -107,7 +107,7 @@ def test_validator_scores_like_the_benchmark(small_dataset):
     cfg = _cfg(method="cgn", val_triplets=3)
     v = T.Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
     data = TripletDataset(small_dataset, n_points=cfg.n_points, seed=cfg.seed, index=idx)
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     rows = []
     for k, i in enumerate(idx):
         g, s = m.predict_one(model.eval(), collate([data[k]]), 100)

@@ -8,7 +8,8 @@ from click.testing import CliRunner
 
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import ValidationError
-from sixdtg.benchmark.scorer import ScoringContext, score, validate
+from sixdtg.benchmark.scorer import score, validate
+from sixdtg.benchmark.truth import GroundTruth
 from sixdtg.benchmark.two_stage_track import (NONE, candidate_masks, candidates, read_two_stage, write_two_stage)
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
@@ -22,7 +23,7 @@ def ds(small_dataset):
 
 @pytest.fixture(scope="module")
 def cands(ds):
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     idx = ds.split_indices("test")
     return [(ds.ids[i], int(i), candidates(ctx, int(i))) for i in idx]
 
@@ -50,7 +51,7 @@ def test_candidates_are_the_targets_stable_grasps_in_source_order(ds, cands):
         # the ground-truth task grasps are exactly the candidates with the queried task's bit
         bit = 1 << voc.task_id(t.task)
         np.testing.assert_allclose(c.transforms[(c.task_mask & bit) != 0], t.gt_grasps, atol=1e-9)
-    masks = candidate_masks(ScoringContext(ds), [i for _, i, _ in cands][::-1])
+    masks = candidate_masks(GroundTruth(ds), [i for _, i, _ in cands][::-1])
     for (_, _, c), m in zip(cands[::-1], masks):
         np.testing.assert_array_equal(c.task_mask, m)
 

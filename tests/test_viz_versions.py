@@ -4,7 +4,7 @@ from PIL import Image
 
 from sixdtg import format as fmt
 from sixdtg.viz.figures import task_bar_chart
-from sixdtg.viz.pages import leaderboard_page
+from sixdtg.viz.leaderboard_page import leaderboard_page
 
 
 def test_png_figures_and_pages_record_their_format(tmp_path):

@@ -43,7 +43,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sixdtg.benchmark import write_predictions
-from sixdtg.benchmark.scorer import ScoringContext, dataset_hash, ground_truth, score
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 
 PAPER_TEST_TRIPLETS = 6841
@@ -51,7 +52,7 @@ PAPER_TEST_TRIPLETS = 6841
 
 def make_submission(ds, split: str, n_triplets: int | None, grasps: int, path: Path, seed: int = 0) -> dict:
     """Write the benchmark's submission; returns its statistics."""
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     all_idx = ds.split_indices(split)
     idx = all_idx[: n_triplets] if n_triplets is not None else all_idx
     rng = np.random.default_rng(seed)

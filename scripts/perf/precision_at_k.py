@@ -34,14 +34,14 @@ def main():
     from sixdtg.baselines.common import validation_split
     from sixdtg.baselines.ostg import OSTG
     from sixdtg.benchmark import metrics as M
-    from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+    from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
     from sixdtg.dataset import open_dataset
     from sixdtg.torch import TripletDataset, collate
 
     ds = open_dataset(args.dataset)
     _, val, how = validation_split(ds)
     idx = val[np.unique(np.linspace(0, len(val) - 1, min(args.triplets, len(val))).round().astype(int))]
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     truth = [ground_truth_object_frame(ctx, int(i)) for i in idx]
     top = max(args.k)
     report = {"dataset_hash": ds.benchmark_hash, "validation": how, "triplets": len(idx), "models": {}}

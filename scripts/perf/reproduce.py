@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_result, load_entries
-from sixdtg.util import atomic_write_text
+from sixdtg.fileio import atomic_write_text
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
 NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",

@@ -29,7 +29,7 @@ from sixdtg.errors import FormatVersionError, InputError
 from sixdtg.gripper import MAX_WIDTH as GRIPPER_WIDTH
 from sixdtg.gripper import is_rigid
 from sixdtg.vocab import agd_task_map, vocabulary
-from sixdtg.util import h5_writing
+from sixdtg.fileio import h5_writing
 
 FORMAT = "acronym"
 FORMAT_VERSION = 1

@@ -33,7 +33,7 @@ from sixdtg.assets.source import SourceObject
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.config_check import MAX_SEED, check_fields, check_keys
-from sixdtg.util import atomic_write_text, build_lock, check_output, h5_writing, read_json
+from sixdtg.fileio import atomic_write_text, build_lock, check_output, h5_writing, read_json
 from sixdtg.vocab import agd_task_map, count_task, has_task, load_verification, vocabulary
 
 SOURCES = ("procedural", "acronym")
@@ -178,19 +178,19 @@ def write_asset(path: Path, obj: SourceObject, lab: dict, source: str, config_di
         f.attrs["source"] = source
         f.attrs["part_names"] = json.dumps(list(obj.part_names))
         f.attrs["metadata_json"] = json.dumps(meta, sort_keys=True, default=_json_default)
-        f["mesh/vertices"] = np.asarray(obj.mesh.vertices, dtype=np.float64)
-        f["mesh/faces"] = np.asarray(obj.mesh.faces, dtype=np.int32)
+        f[fmt.MESH_VERTICES] = np.asarray(obj.mesh.vertices, dtype=np.float64)
+        f[fmt.MESH_FACES] = np.asarray(obj.mesh.faces, dtype=np.int32)
         if obj.face_parts is not None:
-            f["mesh/face_parts"] = np.asarray(obj.face_parts, dtype=np.int16)
-        f["grasps/transforms"] = obj.grasps.astype(np.float64)
-        f["grasps/source_index"] = obj.grasp_index.astype(np.int64)
-        f["grasps/quality"] = obj.quality.astype(np.float32)
-        f["grasps/width"] = lab["width"].astype(np.float32)
-        f["grasps/contacts"] = lab["contacts"].astype(np.float32)
-        f["grasps/task_mask"] = lab["task_mask"].astype(np.uint8)
-        f["task_points/points"] = lab["points"]
-        f["task_points/normals"] = lab["normals"]
-        f["task_points/mask"] = lab["point_mask"]
+            f[fmt.MESH_FACE_PARTS] = np.asarray(obj.face_parts, dtype=np.int16)
+        f[fmt.GRASP_TRANSFORMS] = obj.grasps.astype(np.float64)
+        f[fmt.GRASP_SOURCE_INDEX] = obj.grasp_index.astype(np.int64)
+        f[fmt.GRASP_QUALITY] = obj.quality.astype(np.float32)
+        f[fmt.GRASP_WIDTH] = lab["width"].astype(np.float32)
+        f[fmt.GRASP_CONTACTS] = lab["contacts"].astype(np.float32)
+        f[fmt.GRASP_TASK_MASK] = lab["task_mask"].astype(np.uint8)
+        f[fmt.TASK_POINTS] = lab["points"]
+        f[fmt.TASK_POINT_NORMALS] = lab["normals"]
+        f[fmt.TASK_POINT_MASK] = lab["point_mask"]
     os.replace(tmp, path)
 
 
@@ -210,17 +210,17 @@ def read_asset(path) -> Asset:
         fmt.check_version(path, f.attrs.get("format"), f.attrs.get("format_version"),
                           fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
         for spec in fmt.ASSET_ARRAYS:
-            if spec.path not in f and spec.path != "mesh/face_parts":
+            if spec.path not in f and spec.path != fmt.MESH_FACE_PARTS:
                 raise InputError(f"{path}: missing /{spec.path} ({spec.shape} {spec.dtype})")
-        mesh = trimesh.Trimesh(f["mesh/vertices"][()], f["mesh/faces"][()], process=False)
-        fp = f["mesh/face_parts"][()] if "mesh/face_parts" in f else None
+        mesh = trimesh.Trimesh(f[fmt.MESH_VERTICES][()], f[fmt.MESH_FACES][()], process=False)
+        fp = f[fmt.MESH_FACE_PARTS][()] if fmt.MESH_FACE_PARTS in f else None
         return Asset(
             asset_id=str(f.attrs["asset_id"]), category=str(f.attrs["category"]), source=str(f.attrs["source"]),
             mesh=mesh, face_parts=fp, part_names=tuple(json.loads(f.attrs["part_names"])),
-            grasps=f["grasps/transforms"][()], source_index=f["grasps/source_index"][()],
-            quality=f["grasps/quality"][()], width=f["grasps/width"][()], contacts=f["grasps/contacts"][()],
-            task_mask=f["grasps/task_mask"][()], point_xyz=f["task_points/points"][()],
-            point_normals=f["task_points/normals"][()], point_mask=f["task_points/mask"][()],
+            grasps=f[fmt.GRASP_TRANSFORMS][()], source_index=f[fmt.GRASP_SOURCE_INDEX][()],
+            quality=f[fmt.GRASP_QUALITY][()], width=f[fmt.GRASP_WIDTH][()], contacts=f[fmt.GRASP_CONTACTS][()],
+            task_mask=f[fmt.GRASP_TASK_MASK][()], point_xyz=f[fmt.TASK_POINTS][()],
+            point_normals=f[fmt.TASK_POINT_NORMALS][()], point_mask=f[fmt.TASK_POINT_MASK][()],
             metadata=json.loads(f.attrs["metadata_json"]))
 
 
@@ -244,7 +244,7 @@ def _existing(path: Path, digest: str):
             if meta.get("config_digest") != digest:
                 return None
             return _object_summary(str(f.attrs["asset_id"]), str(f.attrs["category"]),
-                                   f["grasps/task_mask"][()], len(f["grasps/task_mask"]), meta)
+                                   f[fmt.GRASP_TASK_MASK][()], len(f[fmt.GRASP_TASK_MASK]), meta)
     except (OSError, KeyError, ValueError):
         return None  # damaged or partial: rebuild it
 
@@ -452,6 +452,22 @@ class AssetLibrary:
     def __getitem__(self, asset_id: str) -> Asset:
         return read_asset(self.path / self.entry(asset_id)["file"])
 
+    def arrays(self, asset_id: str, names) -> dict[str, np.ndarray]:
+        """Only the named arrays of an asset's file (names from :data:`sixdtg.format.ASSET_ARRAYS`, such as
+        :data:`sixdtg.format.TASK_POINTS`), not its whole mesh and grasps; the file's format and version
+        are checked first."""
+        path = self.path / self.entry(asset_id)["file"]
+        try:
+            with h5py.File(path, "r") as f:
+                fmt.check_version(path, f.attrs.get("format"), f.attrs.get("format_version"),
+                                  fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+                missing = [n for n in names if n not in f]
+                if missing:
+                    raise InputError(f"{path}: missing /{missing[0]}; rebuild the library")
+                return {n: f[n][()] for n in names}
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read the asset file ({exc}); rebuild the library") from None
+
     def summary(self) -> dict:
         """:func:`summarize` of the manifest, with the grasps without contacts counted from the object files."""
         return summarize(self.manifest, self.path)
@@ -493,7 +509,7 @@ def summarize(manifest: dict, root=None) -> dict:
             path = Path(root) / o["file"]
             try:
                 with h5py.File(path, "r") as f:
-                    width = f["grasps/width"][()]
+                    width = f[fmt.GRASP_WIDTH][()]
             except (OSError, KeyError) as exc:
                 raise InputError(f"{path}: cannot read /grasps/width ({exc}); rebuild the library") from None
             no_contacts[o["category"]] += int(np.count_nonzero(~np.isfinite(width)))

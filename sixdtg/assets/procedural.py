@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.vocab import procedural_parts, vocabulary
 
@@ -395,9 +395,9 @@ def _zeff(centroids, normals):
 def _superellipse(a: float, b: float, p: float, n: int, z0: float = 0.0) -> np.ndarray:
     """Quarter superellipse from (a, z0) to (0, z0 + b): (n, 2) points (r, z)."""
     th = np.linspace(0.0, np.pi / 2.0, n)
-    # transcendental functions from the C library (sixdtg.exact): numpy's AVX-512 loops round differently
-    c, s = exact.cos(th), exact.sin(th)
-    return np.stack([a * exact.power(np.abs(c), 2.0 / p), z0 + b * exact.power(np.abs(s), 2.0 / p)], axis=1)
+    # transcendental functions from the C library (sixdtg.detmath): numpy's AVX-512 loops round differently
+    c, s = detmath.cos(th), detmath.sin(th)
+    return np.stack([a * detmath.power(np.abs(c), 2.0 / p), z0 + b * detmath.power(np.abs(s), 2.0 / p)], axis=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -427,7 +427,7 @@ def _build_mug(family: str, d: _Draw) -> _Shape:
         bulge = d.u("bulge", 0.002, min(0.005, (0.074 - De) / 2.0))
 
         def ro(z):
-            return De / 2.0 + bulge * exact.sin(np.pi * np.asarray(z, dtype=np.float64) / H)
+            return De / 2.0 + bulge * detmath.sin(np.pi * np.asarray(z, dtype=np.float64) / H)
 
     ch = 0.002
     zs = np.linspace(ch, H, 14)
@@ -606,7 +606,7 @@ def _build_knife(family: str, d: _Draw) -> _Shape:
         k = d.u("belly_exponent", 2.5, 4.0)
         us = np.clip((u - 0.55) / 0.45, 0.0, 1.0)
         spine = ys - (ys - ytip) * us**2
-        edge = ye + (ytip - ye) * exact.power(u, k)
+        edge = ye + (ytip - ye) * detmath.power(u, k)
     elif family == "bread_knife":
         ytip = ye + hb * d.u("tip_height_frac", 0.3, 0.5)
         serr = d.u("serration_depth", 0.0006, 0.001)
@@ -618,7 +618,7 @@ def _build_knife(family: str, d: _Draw) -> _Shape:
         f = 1.0 - np.sqrt(np.clip(1.0 - ur**2, 0.0, 1.0))
         spine = ys - (ys - ytip) * f
         edge = ye + (ytip - ye) * f
-        edge = edge - serr * np.abs(exact.sin(np.pi * (xs - x0) / period)) * (ur == 0.0)
+        edge = edge - serr * np.abs(detmath.sin(np.pi * (xs - x0) / period)) * (ur == 0.0)
     elif family == "cleaver":
         ytip = ye + hb * d.u("tip_height_frac", 0.05, 0.15)
         xr = Lb - 0.008

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import trimesh
 
-from sixdtg import exact, gripper
+from sixdtg import detmath, gripper
 from sixdtg.collision import GeometryCollider, naive_gripper_collides
 from sixdtg.config_check import check_fields
 from sixdtg.errors import ConfigError
@@ -98,9 +98,9 @@ def _basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _pair_quality(n1, n2, axis, cone):
     """Angles of the two contact normals to the squeezing directions, and the quality in [0, 1]."""
-    # the C library's acos (sixdtg.exact): numpy's AVX-512 loops round differently
-    a1 = exact.arccos(np.clip((-n1 * axis).sum(-1), -1, 1))
-    a2 = exact.arccos(np.clip((n2 * axis).sum(-1), -1, 1))
+    # the C library's acos (sixdtg.detmath): numpy's AVX-512 loops round differently
+    a1 = detmath.arccos(np.clip((-n1 * axis).sum(-1), -1, 1))
+    a2 = detmath.arccos(np.clip((n2 * axis).sum(-1), -1, 1))
     worst = np.maximum(a1, a2)
     return worst, 1.0 - worst / cone
 
@@ -111,7 +111,7 @@ def _frames(p1, p2, phases, n_approaches):
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     u, v = _basis(axis)
     ang = phases[:, None] + 2 * np.pi * np.arange(n_approaches)[None] / n_approaches  # (P,K)
-    a = exact.cos(ang)[..., None] * u[:, None] + exact.sin(ang)[..., None] * v[:, None]
+    a = detmath.cos(ang)[..., None] * u[:, None] + detmath.sin(ang)[..., None] * v[:, None]
     mid = np.repeat(((p1 + p2) / 2)[:, None], n_approaches, 1)
     T = gripper.from_grasp_point(mid.reshape(-1, 3), a.reshape(-1, 3), np.repeat(axis[:, None], n_approaches, 1).reshape(-1, 3))
     return T, np.repeat(np.arange(len(p1)), n_approaches)
@@ -129,11 +129,11 @@ def surface_samples(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator, fac
 def _candidates_fast(mesh, pts, nrm, fid, cfg: SamplerConfig):
     origins = pts - cfg.surface_offset * nrm
     _, ray_idx, tri = mesh.ray.intersects_location(origins, -nrm, multiple_hits=True)
-    cone = exact.arctan(cfg.friction_coef)
+    cone = detmath.arctan(cfg.friction_coef)
     p1, n1, f1 = pts[ray_idx], nrm[ray_idx], fid[ray_idx]
-    # embree picks the triangles; the points are solved in float64 on their planes (sixdtg.exact)
-    p2, n2 = exact.ray_plane_points(mesh.triangles[tri], origins[ray_idx], -nrm[ray_idx]), mesh.face_normals[tri]
-    w = exact.norm3(p2 - p1)
+    # embree picks the triangles; the points are solved in float64 on their planes (sixdtg.detmath)
+    p2, n2 = detmath.ray_plane_points(mesh.triangles[tri], origins[ray_idx], -nrm[ray_idx]), mesh.face_normals[tri]
+    w = detmath.norm3(p2 - p1)
     # every exit of the ray from the material is a candidate opposite contact (a hollow mug gives
     # the wall pinch at its inner surface and the whole-body wrap at the far outer surface)
     order = np.lexsort((w, ray_idx))
@@ -173,11 +173,11 @@ def sample_antipodal_naive(mesh: trimesh.Trimesh, pts, nrm, fid, phases, cfg: Sa
     box-versus-mesh tests instead of fcl. Same outputs as :func:`sample_antipodal_from`."""
     tri = mesh.triangles
     v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    cone = exact.arctan(cfg.friction_coef)
+    cone = detmath.arctan(cfg.friction_coef)
     keep_src, P1, P2, W, Q, FF = [], [], [], [], [], []
     for i, (p, n) in enumerate(zip(pts, nrm)):
         o, d = p - cfg.surface_offset * n, -n
-        a, u, v, t = exact.ray_triangle(d, v0, e1, e2, o)
+        a, u, v, t = detmath.ray_triangle(d, v0, e1, e2, o)
         with np.errstate(invalid="ignore"):
             ok = (np.abs(a) > 1e-14) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
         for j in np.nonzero(ok)[0][np.argsort(t[ok])]:

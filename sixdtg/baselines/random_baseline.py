@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg.benchmark.scorer import ScoringContext, dataset_hash
+from sixdtg.benchmark.truth import GroundTruth, dataset_hash
 from sixdtg.benchmark.two_stage_track import candidate_masks, candidates, write_two_stage
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary
@@ -24,7 +24,7 @@ from sixdtg.vocab import vocabulary
 NAME = "random"
 
 
-def stable_grasps(ctx: ScoringContext, i: int) -> np.ndarray:
+def stable_grasps(ctx: GroundTruth, i: int) -> np.ndarray:
     """(S, 4, 4) T_cam_gripper: the candidates of triplet i (every scene-level grasp of its target)."""
     return candidates(ctx, i).transforms
 
@@ -39,7 +39,7 @@ def predict(dataset, out, *, split: str = "test", seed: int = 0, progress: bool 
     over the triplets while their candidates are read)."""
     ds = open_dataset(dataset)
     idx = ds.split_indices(split)
-    masks = candidate_masks(ScoringContext(ds), idx, progress=progress)
+    masks = candidate_masks(GroundTruth(ds), idx, progress=progress)
     n = len(vocabulary().tasks)
     ids = ds.ids
     return write_two_stage(out, triplet_ids=[ids[i] for i in idx],

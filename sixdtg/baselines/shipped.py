@@ -149,7 +149,7 @@ def ship(name: str, run_dir, dest=None, *, probe_dataset, work) -> Path:
     import torch
 
     from sixdtg import format as fmt
-    from sixdtg.util import atomic_write_text
+    from sixdtg.fileio import atomic_write_text
 
     run_dir = Path(run_dir)
     src = run_dir / f"{name}.pt"

@@ -29,7 +29,7 @@ from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg.parallel import progress_bar
-from sixdtg.util import atomic_write, atomic_write_text
+from sixdtg.fileio import atomic_write, atomic_write_text
 
 
 def ostg_step(model, batch, step):
@@ -194,13 +194,13 @@ class Validator:
     """Validation loss and one-stage metrics of a model on a fixed set of held-out triplets."""
 
     def __init__(self, dataset, index, m: Method, mcfg, cfg: TrainConfig, dev):
-        from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+        from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
 
         n = min(cfg.val_triplets, len(index))
         pick = np.asarray(index)[np.unique(np.linspace(0, len(index) - 1, n).round().astype(int))] if n else index[:0]
         plan = m.plan(mcfg) if m.plan else None
         self.data = TripletDataset(dataset, n_points=cfg.n_points, seed=cfg.seed, index=pick, plan=plan, cache=True)
-        ctx = ScoringContext(self.data.ds)
+        ctx = GroundTruth(self.data.ds)
         self.truth = [ground_truth_object_frame(ctx, int(i)) for i in pick]
         self.m, self.dev, self.seed = m, dev, cfg.seed
 

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from sixdtg import gripper
 from sixdtg.benchmark.predictions import write_predictions
-from sixdtg.benchmark.scorer import ScoringContext, dataset_hash, ground_truth
+from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg import seeds
@@ -48,7 +48,7 @@ def _poses(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return T
 
 
-def triplet_grasps(ctx: ScoringContext, i: int, kind: str, n: int = N_GRASPS, seed: int = 0) -> np.ndarray:
+def triplet_grasps(ctx: GroundTruth, i: int, kind: str, n: int = N_GRASPS, seed: int = 0) -> np.ndarray:
     """(<= n, 4, 4) T_cam_gripper: the bracketing grasps of one kind for triplet i."""
     if kind not in KINDS:
         raise InputError(f"unknown bracketing row {kind!r}; valid: {', '.join(KINDS)}")
@@ -69,7 +69,7 @@ def triplet_grasps(ctx: ScoringContext, i: int, kind: str, n: int = N_GRASPS, se
 def write_bracket(dataset, kind: str, out, *, split: str = "test", n: int = N_GRASPS, seed: int = 0) -> Path:
     """Write one bracketing row's predictions file (format ``sixdtg-predictions``) for a split."""
     ds = open_dataset(dataset) if not hasattr(dataset, "table") else dataset
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     idx = ds.split_indices(split)
     T, S = {}, {}
     for i in idx[np.argsort(ds.table["scene_index"][idx], kind="stable")]:  # each scene shard read once

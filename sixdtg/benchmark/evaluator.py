@@ -19,8 +19,9 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.benchmark.predictions import Predictions, check_ids, check_values
-from sixdtg.benchmark.problems import Problem, ValidationError
-from sixdtg.benchmark.scorer import IN_MEMORY, dataset_hash, score_predictions
+from sixdtg.problems import Problem, ValidationError
+from sixdtg.benchmark.scorer import IN_MEMORY, score_predictions
+from sixdtg.benchmark.truth import dataset_hash
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.errors import InputError
 

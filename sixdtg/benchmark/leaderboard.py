@@ -29,7 +29,7 @@ from pathlib import Path
 from sixdtg import __version__
 from sixdtg import format as fmt
 from sixdtg.errors import FormatVersionError, InputError
-from sixdtg.util import atomic_write_text
+from sixdtg.fileio import atomic_write_text
 
 ENTRY_VERSION = fmt.ENTRY_VERSION
 TRACKS = ("two-stage", "one-stage")

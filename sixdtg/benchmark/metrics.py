@@ -55,7 +55,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sixdtg import gripper
-from sixdtg.benchmark import kernels
+from sixdtg.benchmark import pair_tests
 
 TH_DIST = 0.03
 TH_ANGLE = np.deg2rad(30.0)
@@ -167,14 +167,14 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
     when ``(|a| + c - 1) / 2 >= cos(threshold)`` (arccos is decreasing, so no arccos is taken). The
     distance of a pair is :func:`pair_distance` (the KD-tree only proposes the pairs). Every sum is
     written out in a fixed order, so the decisions do not depend on BLAS, SIMD or the KD-tree's own
-    arithmetic, and :func:`sixdtg.benchmark.kernels.match` makes the same ones.
+    arithmetic, and :func:`sixdtg.benchmark.pair_tests.match` makes the same ones.
     """
     out = {k: np.zeros(len(pred), bool) for k in tolerances}
     if len(pred) == 0 or len(gt) == 0:
         return out
     gp, gg = grasp_points(pred), grasp_points(gt)
     tree = cKDTree(gp) if pred_tree is None else pred_tree
-    reach = kernels.outward(max(d for d, _ in tolerances.values()) + EPS)  # a superset of the close pairs
+    reach = pair_tests.outward(max(d for d, _ in tolerances.values()) + EPS)  # a superset of the close pairs
     sp = tree.sparse_distance_matrix(cKDTree(gg), reach, output_type="ndarray")
     if len(sp) == 0:
         return out
@@ -192,7 +192,7 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
 
 
 _BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + EPS
-BOX_RADIUS = kernels.outward(float(np.sqrt((_BOX_HALF ** 2).sum())))
+BOX_RADIUS = pair_tests.outward(float(np.sqrt((_BOX_HALF ** 2).sum())))
 """Metres: a point farther than this from the centre of the (tolerance-grown) closing box is outside it."""
 _SURE_MARGIN = 2e-6
 """Metres: float32 coordinates (about 1e-8 m off at object scale) decide every point farther than this
@@ -275,17 +275,17 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
                     points_tree: cKDTree | None = None, chunks: tuple | None = None, compiled: bool = False) -> dict:
     """Every one-stage metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3),
     all in one frame (every metric is invariant to the choice); ``points_tree`` an optional KD-tree over
-    ``task_points`` (numpy path), ``chunks`` their :func:`sixdtg.benchmark.kernels.chunked` order
+    ``task_points`` (numpy path), ``chunks`` their :func:`sixdtg.benchmark.pair_tests.chunked` order
     (compiled path). ``precision`` and ``strict_precision`` are None when there is no prediction.
 
-    ``compiled``: the pair tests run in :mod:`sixdtg.benchmark.kernels` (numba) rather than numpy; both
+    ``compiled``: the pair tests run in :mod:`sixdtg.benchmark.pair_tests` (numba) rather than numpy; both
     make the same decisions (the kernels' docstring says why), so the metrics do not depend on which
     runs."""
     order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
     pred = np.asarray(pred, np.float64)[order]
     n = len(pred)
     gt = np.asarray(gt, np.float64)
-    if compiled:  # the same decisions, compiled (sixdtg.benchmark.kernels)
+    if compiled:  # the same decisions, compiled (sixdtg.benchmark.pair_tests)
         m, cover, gcov = pair_tests_compiled(pred, gt, task_points, chunks)
     else:
         pred_tree = cKDTree(grasp_points(pred)) if n else None
@@ -319,12 +319,12 @@ def pair_tests_compiled(pred: np.ndarray, gt: np.ndarray, task_points: np.ndarra
     """(matched per tolerance, covering (n,), GT covered (m,)) by the compiled kernels."""
     n = len(pred)
     gp, gg = grasp_points(pred), grasp_points(gt)
-    rows = kernels.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), _TH_D, _COS_TH)
+    rows = pair_tests.match(gp, pred[:, :3, :3].reshape(n, 9), gg, gt[:, :3, :3].reshape(len(gt), 9), _TH_D, _COS_TH)
     m = {p: rows[k] for k, p in enumerate(TOLERANCES)}
     if chunks is None:
-        chunks = kernels.chunked(task_points)
-    cover = kernels.box_hits(pred[:, :3, :3], pred[:, :3, 3], chunks, _LO, _HI)
-    return m, cover, kernels.covered(gg, gp, GT_COVERAGE_RADIUS + EPS)
+        chunks = pair_tests.chunked(task_points)
+    cover = pair_tests.box_hits(pred[:, :3, :3], pred[:, :3, 3], chunks, _LO, _HI)
+    return m, cover, pair_tests.covered(gg, gp, GT_COVERAGE_RADIUS + EPS)
 
 
 def naive_success(pred, scores, gt, k=None, th_d: float = TH_DIST, th_a: float = TH_ANGLE) -> float:

@@ -23,10 +23,10 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg import gripper
-from sixdtg.benchmark import untrusted
-from sixdtg.benchmark.problems import Problem, ValidationError
+from sixdtg import untrusted
+from sixdtg.problems import Problem, ValidationError
 from sixdtg.errors import InputError
-from sixdtg.util import h5_writing, temp_beside
+from sixdtg.fileio import h5_writing, temp_beside
 
 CODES = {
     "E001": "file cannot be read as HDF5",

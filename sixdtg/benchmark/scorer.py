@@ -16,18 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg import format as fmt
-from sixdtg.assets.library import AssetLibrary
-from sixdtg.benchmark import kernels
+from sixdtg.benchmark import pair_tests
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import read_predictions
+from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth_object_frame
 from sixdtg.errors import InputError
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.parallel import run_tasks
-from sixdtg.reader import select_grasps
 from sixdtg.vocab import has_task, vocabulary
-from sixdtg.util import atomic_write, atomic_write_text
+from sixdtg.fileio import atomic_write, atomic_write_text
 
 SCORER_VERSION = "2.0"
 """2.0: two tracks; the strict tolerance; a triplet without predictions has no precision (it was 0 in
@@ -40,110 +39,6 @@ MANY_GRASPS = 100
 success_rate@all rises with the number of grasps sent (random poses: 72% with 100, 92% with 1000)."""
 ONE_STAGE, TWO_STAGE = "one-stage", "two-stage"
 TRACKS = (ONE_STAGE, TWO_STAGE)
-
-
-def dataset_hash(ds: Dataset) -> str:
-    """The identity submissions, results and leaderboard entries key on: the dataset's benchmark hash
-    (independent of the machine and GL driver that rendered it)."""
-    return ds.benchmark_hash
-
-
-class ScoringContext:
-    """What scoring reads, through the dataset's one reader (:class:`sixdtg.reader.StoreReader`): scene
-    objects and grasps (whole-shard reads, cached by the reader), camera poses, and the task points of
-    each asset (the scorer's own cache, read once per asset).
-
-    Public: the baselines, the bracketing rows and the figures read scene grasps and cameras through it."""
-
-    SCENE_NAMES = ("obj_asset", "obj_pose", "grasp_pose", "grasp_object", "grasp_task_mask", "grasp_source")
-
-    def __init__(self, ds: Dataset):
-        self.ds = ds
-        self.reader = ds.reader
-        self.lib = AssetLibrary(ds.attrs["library"])
-        self.asset_ids = self.reader.assets.ids
-        self._points: dict = {}
-        self._trees: dict = {}
-        self._chunks: dict = {}
-        self._raw: dict = {}
-        self._truth = None  # ((scene, object, task), gt, task points, T_obj_world) of the last triplet
-
-    def scene(self, scene: int) -> dict:
-        """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,
-        ``grasp_object``, ``grasp_task_mask``, ``grasp_source``) of one scene, in store order."""
-        rows = self.reader.scene_rows(scene, self.SCENE_NAMES)
-        rows["asset"], rows["pose"] = rows.pop("obj_asset"), rows.pop("obj_pose")
-        return rows
-
-    def camera(self, view: int) -> np.ndarray:
-        return self.ds.camera(view)
-
-    def task_points(self, asset: int, task: int) -> np.ndarray:
-        """(P, 3) task-t points of an asset, object frame (read once per asset): the asset's own surface
-        sample, not the rendered points, so that scoring does not depend on the renderer."""
-        key = (asset, task)
-        if key not in self._points:
-            if asset not in self._raw:
-                self._raw[asset] = _read_task_points(self.lib.path / self.lib.entry(self.asset_ids[asset])["file"])
-            xyz, mask = self._raw[asset]
-            self._points[key] = xyz[has_task(mask, task)]
-        return self._points[key]
-
-    def task_chunks(self, asset: int, task: int) -> tuple:
-        """:meth:`task_points` in the compiled box test's chunk order (:func:`kernels.chunked`; once per
-        asset and task)."""
-        key = (asset, task)
-        if key not in self._chunks:
-            self._chunks[key] = kernels.chunked(self.task_points(asset, task))
-        return self._chunks[key]
-
-    def task_tree(self, asset: int, task: int):
-        """A KD-tree over :meth:`task_points` (built once per asset and task, like the points)."""
-        key = (asset, task)
-        if key not in self._trees:
-            from scipy.spatial import cKDTree
-
-            self._trees[key] = cKDTree(self.task_points(asset, task))
-        return self._trees[key]
-
-
-def _read_task_points(path) -> tuple[np.ndarray, np.ndarray]:
-    """Only the task-oriented points of an asset file (not its mesh and grasps)."""
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        return f["task_points/points"][()].astype(np.float64), f["task_points/mask"][()]
-
-
-def ground_truth_object_frame(ctx: ScoringContext, i: int):
-    """Triplet i in the target object's frame: (gt (m,4,4) T_obj_gripper, task points (P,3), T_obj_cam
-    (4,4)). Every metric is invariant to a rigid change of frame, and in the object frame the ground truth
-    and the task points are shared by all the views of the object (the views of a scene are scored one
-    after another, so the last scene's are kept)."""
-    t = ctx.ds.table
-    scene, view, k, task = int(t["scene_index"][i]), int(t["view_index"][i]), int(t["object"][i]), int(t["task"][i])
-    key = (scene, k, task)
-    if ctx._truth is None or ctx._truth[0] != key:
-        sc = ctx.scene(scene)
-        T_ow = exact.inverse_rigid(sc["pose"][k])
-        sel = select_grasps(sc["grasp_object"], sc["grasp_task_mask"], k, task)
-        gt = exact.matmul(T_ow, sc["grasp_pose"][sel].astype(np.float64))  # no BLAS: the same bits everywhere
-        ctx._truth = (key, gt, ctx.task_points(int(sc["asset"][k]), task), T_ow)
-    _, gt, pts, T_ow = ctx._truth
-    return gt, pts, exact.matmul(T_ow, ctx.camera(view))
-
-
-def _asset_task(ctx: ScoringContext, i: int) -> tuple[int, int]:
-    """(asset, task) of triplet i: the key of its task points."""
-    t = ctx.ds.table
-    return int(ctx.scene(int(t["scene_index"][i]))["asset"][int(t["object"][i])]), int(t["task"][i])
-
-
-def ground_truth(ctx: ScoringContext, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """(gt (m,4,4) T_cam_gripper, task points (P,3) camera frame) of triplet i."""
-    gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-    T_co = exact.inverse_rigid(T_oc)
-    return exact.matmul(T_co, gt), exact.transform(T_co, pts)
 
 
 _SHARED: dict = {}
@@ -165,7 +60,7 @@ def _score_part(task) -> list:
     here = _CONTEXTS.get(path)
     # this process's own context (in-process scoring, the Evaluator's repeated evals) keeps its task-point
     # cache; a forked worker opens the dataset afresh (zarr's reader threads do not survive a fork)
-    ctx = here[1] if here is not None and here[0] == os.getpid() else ScoringContext(open_dataset(path))
+    ctx = here[1] if here is not None and here[0] == os.getpid() else GroundTruth(open_dataset(path))
     out = []
     for i, j in zip(index, rows):
         sl = pred.of(int(j))
@@ -174,21 +69,21 @@ def _score_part(task) -> list:
 
 
 _CONTEXTS: dict = {}
-"""Dataset path -> (pid, ScoringContext) of the dataset being scored in this process."""
+"""Dataset path -> (pid, GroundTruth) of the dataset being scored in this process."""
 
 IN_MEMORY = "<in-memory>"
 """The ``path`` of predictions that come from memory (:class:`sixdtg.benchmark.evaluator.Evaluator`)."""
 
 
-def score_triplet(ctx: ScoringContext, i: int, transforms, scores, *, compiled: bool = False) -> dict:
+def score_triplet(ctx: GroundTruth, i: int, transforms, scores, *, compiled: bool = False) -> dict:
     """Every one-stage metric of triplet ``i`` for its predictions (n, 4, 4) T_cam_gripper and (n,) scores:
     one row of the per-triplet table (with ``index``). ``compiled``: run the pair tests in the numba
-    kernels (the same decisions; :mod:`sixdtg.benchmark.kernels`)."""
+    kernels (the same decisions; :mod:`sixdtg.benchmark.pair_tests`)."""
     T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
-        key = _asset_task(ctx, i)  # each path gets the search structure it uses
-        r = M.triplet_metrics(exact.matmul(T_oc, T), S, gt, pts, compiled=compiled,
+        key = ctx.asset_task(i)  # each path gets the search structure it uses
+        r = M.triplet_metrics(detmath.matmul(T_oc, T), S, gt, pts, compiled=compiled,
                               chunks=ctx.task_chunks(*key) if compiled else None,
                               points_tree=None if compiled else ctx.task_tree(*key))
     else:  # nothing predicted: the ground truth need not be read
@@ -201,7 +96,7 @@ def score_triplet(ctx: ScoringContext, i: int, transforms, scores, *, compiled: 
 def submission_format(path) -> str | None:
     """The ``format`` root attribute of a submission file (None when it is not readable HDF5, or the file
     or the attribute does not pass the untrusted-file checks: the reader then reports why)."""
-    from sixdtg.benchmark import untrusted
+    from sixdtg import untrusted
 
     v = untrusted.peek_attr(path, "format", fmt.MAX_PREDICTIONS_BYTES)
     return v if isinstance(v, str) else None
@@ -209,7 +104,7 @@ def submission_format(path) -> str | None:
 
 def _split_ids(path, ds: Dataset):
     """The ids of the split a file names (None when it names no valid split: the reader reports it)."""
-    from sixdtg.benchmark import untrusted
+    from sixdtg import untrusted
 
     split = untrusted.peek_attr(path, "split", fmt.MAX_PREDICTIONS_BYTES)
     if not isinstance(split, str) or split not in fmt.SPLITS:
@@ -267,16 +162,16 @@ def score_predictions(pred, ds: Dataset, *, per_triplet_csv=None, bootstrap: int
     cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
     parts = split_parts(order, cost, workers)
     key = pred.path if pred.path.startswith(IN_MEMORY) else str(Path(pred.path).resolve())
-    compiled = kernels.use_for(int(n_pred.sum()))  # the same scores either way; numba pays off on big files
+    compiled = pair_tests.use_for(int(n_pred.sum()))  # the same scores either way; numba pays off on big files
     tasks = [(str(ds.path), key, index[p], p, compiled) for p in parts]
     rows = []
     here = _CONTEXTS.get(str(ds.path))
     if here is None or here[0] != os.getpid() or here[1].ds is not ds:
         _CONTEXTS.clear()  # only the dataset being scored is kept
-        _CONTEXTS[str(ds.path)] = (os.getpid(), ScoringContext(ds))
+        _CONTEXTS[str(ds.path)] = (os.getpid(), GroundTruth(ds))
     _SHARED[key] = pred
     if compiled:
-        kernels.warm()  # compiled (or loaded) once here, not in every forked worker
+        pair_tests.warm()  # compiled (or loaded) once here, not in every forked worker
     try:
         for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
             rows.extend(part)

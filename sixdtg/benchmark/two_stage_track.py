@@ -32,12 +32,12 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.benchmark import metrics as M
-from sixdtg.benchmark import untrusted
+from sixdtg import untrusted
 from sixdtg.benchmark.predictions import check_ids, check_offsets, file_sha256, read_checked
-from sixdtg.benchmark.problems import Problem, ValidationError
+from sixdtg.problems import Problem, ValidationError
 from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
-from sixdtg.util import h5_writing, temp_beside
+from sixdtg.fileio import h5_writing, temp_beside
 
 FORMAT = fmt.TWO_STAGE_FORMAT
 VERSION = fmt.TWO_STAGE_VERSION
@@ -90,7 +90,7 @@ def _rows(sc: dict, k: int) -> np.ndarray:
 
 
 def candidates(ctx, i: int) -> Candidates:
-    """The candidates of triplet i (``ctx``: a :class:`sixdtg.benchmark.scorer.ScoringContext`)."""
+    """The candidates of triplet i (``ctx``: a :class:`sixdtg.benchmark.truth.GroundTruth`)."""
     t = ctx.ds.table
     sc = ctx.scene(int(t["scene_index"][i]))
     rows = _rows(sc, int(t["object"][i]))
@@ -123,9 +123,9 @@ def candidate_masks(ctx, indices, *, progress: bool = False) -> list[np.ndarray]
 def random_expectation(ds, split: str = "test") -> dict:
     """What the paper's Random (a class drawn uniformly from all the tasks of the vocabulary for every
     candidate) is expected to score on a split (:func:`sixdtg.benchmark.metrics.random_classifier_expectation`)."""
-    from sixdtg.benchmark.scorer import ScoringContext
+    from sixdtg.benchmark.truth import GroundTruth
 
-    masks = candidate_masks(ScoringContext(ds), ds.split_indices(split))
+    masks = candidate_masks(GroundTruth(ds), ds.split_indices(split))
     n = len(vocabulary().tasks)
     e = M.random_classifier_expectation(masks, n)
     e["n_classes"] = n
@@ -246,13 +246,13 @@ def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | No
 def _expected(ds, path, progress: bool = False) -> tuple[dict | None, np.ndarray | None, list | None]:
     """(``{id: n candidates}``, dataset indices, candidate masks) of the split the file names (all None when
     it names no valid split: the reader reports it)."""
-    from sixdtg.benchmark.scorer import ScoringContext
+    from sixdtg.benchmark.truth import GroundTruth
 
     split = untrusted.peek_attr(path, "split", MAX_BYTES)
     if not isinstance(split, str) or split not in fmt.SPLITS:
         return None, None, None
     idx = ds.split_indices(split)
-    masks = candidate_masks(ScoringContext(ds), idx, progress=progress)
+    masks = candidate_masks(GroundTruth(ds), idx, progress=progress)
     ids = ds.ids
     return {ids[i]: len(m) for i, m in zip(idx, masks)}, idx, masks
 
@@ -270,7 +270,7 @@ def _whole_dataset(ds) -> dict:
 def validate(path, ds) -> TwoStageSubmission:
     """Read and validate a two-stage file against a dataset: ids of its split, one label per candidate,
     the benchmark hash."""
-    from sixdtg.benchmark.scorer import dataset_hash
+    from sixdtg.benchmark.truth import dataset_hash
 
     expected, _, _ = _expected(ds, path)
     return read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds),
@@ -318,7 +318,8 @@ def _pooled(counts: np.ndarray, n_classes: int, tasks, bootstrap: int) -> tuple[
 def score(path, ds, *, per_triplet_csv=None, bootstrap: int = 1000, progress: bool = False) -> dict:
     """Validate and score a two-stage file. Returns the result dict (``docs/benchmark.md``); ``progress``
     shows a bar while the split's candidates are read."""
-    from sixdtg.benchmark.scorer import SCORER_VERSION, TWO_STAGE, label_rows, dataset_hash, write_csv
+    from sixdtg.benchmark.scorer import SCORER_VERSION, TWO_STAGE, label_rows, write_csv
+    from sixdtg.benchmark.truth import dataset_hash
 
     expected, idx, masks = _expected(ds, path, progress)
     sub = read_two_stage(path, expected=expected, dataset_hash=dataset_hash(ds),
@@ -389,9 +390,9 @@ def expected_input_format() -> str:
     lines += ["", "labels: " + ", ".join(f"{i} {t}" for i, t in enumerate(voc.tasks)) + f", {NONE} none",
               "candidates of a triplet: every scene-level stable grasp of the target, ordered by its row in the",
               "asset's object-level grasps. Get them (with their true task masks) from Python:",
-              "  from sixdtg.benchmark.scorer import ScoringContext",
+              "  from sixdtg.benchmark.scorer import GroundTruth",
               "  from sixdtg.benchmark.two_stage_track import candidates, write_two_stage",
-              "  c = candidates(ScoringContext(ds), i)     # c.transforms (S,4,4) T_cam_gripper, c.task_mask (S,)",
+              "  c = candidates(GroundTruth(ds), i)     # c.transforms (S,4,4) T_cam_gripper, c.task_mask (S,)",
               "  write_two_stage(path, triplet_ids=..., labels=[...], dataset_hash=ds.benchmark_hash, split='test',",
               "                  method='mine')",
               "", "error codes:"] + [f"  {k} {v}" for k, v in CODES.items()]

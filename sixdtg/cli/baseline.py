@@ -191,7 +191,7 @@ def _learned_command(name):
         write_result(r, out / f"result-{split}.json")
         run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
                + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
-        from sixdtg.util import atomic_write_text
+        from sixdtg.fileio import atomic_write_text
 
         atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
         click.echo(format_table(r))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import click
 
-from sixdtg.viz.pages import leaderboard_page
+from sixdtg.viz.leaderboard_page import leaderboard_page
 
 
 # --- click commands ------------------------------------------------------------------------------
@@ -24,7 +24,7 @@ def html_scene(dataset, scene, out, max_triangles, max_grasps):
     Example:
       sixdtg show scene-html data 12 --out scene12.html
     """
-    from sixdtg.viz.html import scene_page
+    from sixdtg.viz.scene_pages import scene_page
 
     path = scene_page(dataset, scene, out or f"scene-{scene:06d}.html", max_triangles=max_triangles, max_grasps=max_grasps)
     click.echo(f"page written to {path} ({path.stat().st_size / 1e6:.1f} MB)")
@@ -45,7 +45,7 @@ def html_triplet(dataset, triplet_id, predictions, out, max_predictions, max_tri
     Example:
       sixdtg show triplet-html data s000012-v1-o3-cut --predictions pred.h5 --out t.html
     """
-    from sixdtg.viz.html import triplet_page
+    from sixdtg.viz.scene_pages import triplet_page
 
     path = triplet_page(dataset, triplet_id, out or f"{triplet_id}.html", predictions,
                         max_predictions=max_predictions, max_triangles=max_triangles)

@@ -97,7 +97,7 @@ def leaderboard(ctx, entries, write_path, results):
     if write_path:
         from pathlib import Path
 
-        from sixdtg.util import atomic_write_text
+        from sixdtg.fileio import atomic_write_text
 
         atomic_write_text(Path(write_path), md + "\n")
 

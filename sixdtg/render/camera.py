@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.errors import ConfigError, InputError
 
 log = logging.getLogger("sixdtg")
@@ -180,19 +180,19 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarr
     Image "up" (-y) is the projection of ``up`` (world +z): x = z x up (right), y = z x x (down).
     Raises InputError when the optical axis is parallel to ``up`` or ``eye == target``.
     """
-    # elementwise float64 (sixdtg.exact): camera poses are part of the benchmark identity
+    # elementwise float64 (sixdtg.detmath): camera poses are part of the benchmark identity
     eye = np.asarray(eye, dtype=np.float64)
     forward = np.asarray(target, dtype=np.float64) - eye
-    norm = float(exact.norm3(forward))
+    norm = float(detmath.norm3(forward))
     if norm < 1e-12:
         raise InputError("look_at: the camera position equals the look-at point")
     forward = forward / norm
-    right = exact.cross3(forward, np.asarray(up, dtype=np.float64))
-    rnorm = float(exact.norm3(right))
+    right = detmath.cross3(forward, np.asarray(up, dtype=np.float64))
+    rnorm = float(detmath.norm3(right))
     if rnorm < 1e-9:
         raise InputError("look_at: the optical axis is parallel to the up vector")
     right = right / rnorm
-    down = exact.cross3(forward, right)
+    down = detmath.cross3(forward, right)
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, down, forward, eye
     return T
@@ -215,9 +215,9 @@ def sample_camera_poses(rng: np.random.Generator, cfg: CameraConfig, n: int = 2)
     dist = rng.uniform(*cfg.distance, size=n)
     el = np.deg2rad(rng.uniform(*cfg.elevation_deg, size=n))
     az = np.deg2rad(rng.uniform(*cfg.azimuth_deg, size=n))
-    # the C library's sin/cos per angle: numpy's AVX-512 loops round differently (sixdtg.exact)
-    ce, se = np.array([exact.cos(e) for e in el]), np.array([exact.sin(e) for e in el])
-    ca, sa = np.array([exact.cos(a) for a in az]), np.array([exact.sin(a) for a in az])
+    # the C library's sin/cos per angle: numpy's AVX-512 loops round differently (sixdtg.detmath)
+    ce, se = np.array([detmath.cos(e) for e in el]), np.array([detmath.sin(e) for e in el])
+    ca, sa = np.array([detmath.cos(a) for a in az]), np.array([detmath.sin(a) for a in az])
     offsets = dist[:, None] * np.stack([ce * ca, ce * sa, se], axis=1)
     poses = np.empty((n, 4, 4))
     for i in range(n):

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sixdtg import exact, identity, seeds, store
+from sixdtg import detmath, identity, seeds, store
 from sixdtg import format as fmt
 from sixdtg.config_check import check_fields, check_keys
 from sixdtg.errors import ConfigError, InputError
@@ -39,9 +39,9 @@ from sixdtg.parallel import check_workers, run_dask, run_tasks
 from sixdtg.reader import StoreReader
 from sixdtg.render.camera import CameraConfig, Intrinsics, add_depth_noise, depth_to_points, sample_camera_poses
 from sixdtg.render.renderer import Renderer, available_backend
-from sixdtg.scenes.assets import load_scene_assets
+from sixdtg.scenes.asset_table import load_scene_assets
 from sixdtg.scenes.config import SceneConfig, scene_table
-from sixdtg.util import atomic_write_text, build_lock, read_json
+from sixdtg.fileio import atomic_write_text, build_lock, read_json
 from sixdtg.visibility import visible_ids
 from sixdtg.vocab import count_task, vocabulary
 
@@ -185,7 +185,7 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
         pts, lab = pts[sel], lab[sel]
     category = np.full(N, fmt.NO_CATEGORY, np.int8)
     mask = np.zeros(N, np.uint8)
-    T_cw_points = exact.transform(T_wc, pts.astype(np.float64))  # world frame
+    T_cw_points = detmath.transform(T_wc, pts.astype(np.float64))  # world frame
     triplets = []
     for k, o in enumerate(sc.objects):
         ai, T_obj = o.asset, o.pose
@@ -193,7 +193,7 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
         a = assets[ai]
         category[on] = a.category
         if on.any():
-            p_obj = exact.rotate(T_obj[:3, :3].T, T_cw_points[on] - T_obj[:3, 3])
+            p_obj = detmath.rotate(T_obj[:3, :3].T, T_cw_points[on] - T_obj[:3, 3])
             _, nn = _tree((lib_path, a.asset_id), a.point_xyz).query(p_obj)
             mask[on] = a.point_mask[nn]
         n_on = int(on.sum())

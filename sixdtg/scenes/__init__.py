@@ -24,13 +24,14 @@ Recipe (the paper's, "following ACRONYM", with Contact-GraspNet's table and stab
 
 The world frame has z up, the table top at z = 0 and its centre at the origin.
 
-Modules: :mod:`~sixdtg.scenes.config` (configs and the table), :mod:`~sixdtg.scenes.assets` (the assets as
-the builder sees them, the asset table), :mod:`~sixdtg.scenes.placement` (one scene's objects),
+Modules: :mod:`~sixdtg.scenes.config` (configs and the table), :mod:`~sixdtg.scenes.asset_table` (the assets as
+the builder sees them, the asset table), :mod:`~sixdtg.scenes.stable_poses` (stable resting poses), :mod:`~sixdtg.scenes.placement` (one scene's objects),
 :mod:`~sixdtg.scenes.pruning` (its collision-free grasps) and :mod:`~sixdtg.scenes.build` (the stage).
 Scenes are read back through :class:`sixdtg.reader.StoreReader`.
 """
 
-from sixdtg.scenes.assets import SceneAsset, asset_table, load_scene_assets, stable_poses
+from sixdtg.scenes.asset_table import SceneAsset, asset_table, load_scene_assets
+from sixdtg.scenes.stable_poses import stable_poses
 from sixdtg.scenes.build import build_scenes, build_shard, summarize_scenes
 from sixdtg.scenes.config import SceneConfig, Table, TableConfig, make_table
 from sixdtg.scenes.placement import generate_scene

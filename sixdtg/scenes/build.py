@@ -9,16 +9,16 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg import __version__, exact
+from sixdtg import __version__, detmath
 from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.parallel import check_workers, run_dask, run_tasks
 from sixdtg.reader import SCENE_FIELDS, Scene, StoreReader
-from sixdtg.util import build_lock, check_output
+from sixdtg.fileio import build_lock, check_output
 from sixdtg.vocab import count_task, vocabulary
-from sixdtg.scenes.assets import SceneAsset, asset_table, load_scene_assets
+from sixdtg.scenes.asset_table import SceneAsset, asset_table, load_scene_assets
 from sixdtg.scenes.config import SceneConfig, Table, make_table, scene_table
 from sixdtg.scenes.placement import generate_scene
 from sixdtg.scenes.pruning import prune_grasps
@@ -118,7 +118,7 @@ def _footprints(assets: list[SceneAsset]) -> dict:
     for a in assets:
         best = np.inf
         for T in a.stable:
-            h = exact.rotate(T[:3, :3], a.hull)
+            h = detmath.rotate(T[:3, :3], a.hull)
             ext = h[:, :2].max(0) - h[:, :2].min(0)
             best = min(best, float(ext.min()))
         out[a.asset_id] = (a.category, best)

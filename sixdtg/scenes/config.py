@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.config_check import MAX_SEED, check_fields, check_keys, check_range
 from sixdtg.errors import ConfigError, InputError
 
@@ -157,7 +157,7 @@ def make_table(cfg: TableConfig) -> Table:
     # top face: upward-facing triangles grouped by height (5 mm bands); the top is the largest band
     # within TOP_WINDOW of the highest upward surface, so that a lower shelf (even a larger one) never
     # wins, nor a raised lip or a bump on the top
-    up = np.nonzero(m.face_normals[:, 2] > exact.cos(np.radians(10)))[0]
+    up = np.nonzero(m.face_normals[:, 2] > detmath.cos(np.radians(10)))[0]
     if len(up) == 0:
         raise InputError(f"{path}: table mesh has no upward-facing top face")
     zc = m.triangles_center[up, 2]

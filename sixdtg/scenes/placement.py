@@ -6,14 +6,14 @@ from __future__ import annotations
 import fcl
 import numpy as np
 
-from sixdtg import exact
+from sixdtg import detmath
 from sixdtg.collision import AABB_MARGIN
 from sixdtg import format as fmt
 from sixdtg import seeds
 from sixdtg.reader import Cube, Scene, SceneObject
 from sixdtg.vocab import vocabulary
 from sixdtg.scenes.config import SceneConfig, Table
-from sixdtg.scenes.assets import SceneAsset
+from sixdtg.scenes.asset_table import SceneAsset
 from sixdtg.scenes.pruning import box_model, table_model
 
 
@@ -81,11 +81,11 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
         ok = False
         for _ in range(cfg.max_tries):
             si = int(rng.integers(len(a.stable)))
-            # all pose arithmetic elementwise (sixdtg.exact): placement decisions must not depend on BLAS
-            R = exact.matmul(exact.rot_z(rng.uniform(0, 2 * np.pi)), a.stable[si])
+            # all pose arithmetic elementwise (sixdtg.detmath): placement decisions must not depend on BLAS
+            R = detmath.matmul(detmath.rot_z(rng.uniform(0, 2 * np.pi)), a.stable[si])
             xy = rng.normal(0.0, cfg.sigma, 2)
-            hull = exact.transform(R, a.hull)
-            com = exact.transform(R, a.com)
+            hull = detmath.transform(R, a.hull)
+            com = detmath.transform(R, a.com)
             support = cfg.lift_height if lift else 0.0
             T = R.copy()
             T[:2, 3] += xy - com[:2]
@@ -94,7 +94,7 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
             if not table.contains_xy(foot, cfg.table.margin).all():
                 continue
             new = [_fcl_obj(a.model, T)]
-            new_boxes = [_aabb(exact.transform(T, a.hull))]
+            new_boxes = [_aabb(detmath.transform(T, a.hull))]
             cube = None
             if lift:
                 h = cfg.cube_xy / 2

@@ -9,11 +9,11 @@ import fcl
 import numpy as np
 import trimesh
 
-from sixdtg import exact, gripper
+from sixdtg import detmath, gripper
 from sixdtg.collision import GeometryCollider, bvh
 from sixdtg.reader import Scene
 from sixdtg.scenes.config import Table
-from sixdtg.scenes.assets import SceneAsset
+from sixdtg.scenes.asset_table import SceneAsset
 
 
 _TABLE_MODELS: dict = {}
@@ -67,7 +67,7 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
     poses = [g[3] for g in geo]
     aabbs = []
     for kind, _, mesh, T in geo:
-        v = exact.transform(T, mesh.vertices if kind != "object" else assets[scene.objects[_].asset].hull)
+        v = detmath.transform(T, mesh.vertices if kind != "object" else assets[scene.objects[_].asset].hull)
         aabbs.append((v.min(0), v.max(0)))
     out = {k: [] for k in ("pose", "object", "source", "task_mask", "width")}
     n_checked = 0
@@ -75,11 +75,11 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         a, T_obj = assets[o.asset], o.pose
         if len(a.grasps) == 0:
             continue
-        Tw = exact.matmul(T_obj, a.grasps)
+        Tw = detmath.matmul(T_obj, a.grasps)
         n_checked += len(Tw)
         # corner-major (24, N, 3): the reductions over the corners run over contiguous rows (min and max
         # are exact, so the values are those of any other layout)
-        cw = exact.transform(Tw[None], corners[:, None])
+        cw = detmath.transform(Tw[None], corners[:, None])
         lo, hi = cw.min(0), cw.max(0)
         below = cw[:, :, 2] < 1e-9
         any_below = below.any(0)

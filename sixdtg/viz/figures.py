@@ -34,7 +34,7 @@ from sixdtg.benchmark.leaderboard import metric_label
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.render.camera import CV_TO_GL, Camera, Intrinsics
 from sixdtg.vocab import count_task, has_task, vocabulary
-from sixdtg.util import atomic_write
+from sixdtg.fileio import atomic_write
 from sixdtg.viz.palette import TASK_COLORS  # noqa: F401  (re-exported: figures.TASK_COLORS)
 from sixdtg.viz.palette import (BACKGROUND, CUBE_COLOR, FRUSTUM_COLOR, GT_COLOR, MATCHED_COLOR, NO_TASK_COLOR,
                                 OVERALL_COLOR, TABLE_COLOR, TABLE_POINT_COLOR,
@@ -1094,14 +1094,14 @@ def tolerance_figure(dataset, triplet, out, *, size=DEFAULT_SIZE, backend: str =
     match, red). ``triplet``: an id or an index; the grasp shown is the ground-truth grasp nearest the
     centre of the task points."""
     from sixdtg.benchmark import metrics as M
-    from sixdtg.benchmark.scorer import ScoringContext, ground_truth_object_frame
+    from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
 
     size = parse_size(size)
     ds = _dataset(dataset)
     i = ds.index_of(triplet) if isinstance(triplet, str) else int(triplet)
     if not 0 <= i < len(ds):
         raise InputError(f"{ds.path}: triplet index {i} out of range [0, {len(ds)})")
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     gt, pts, _ = ground_truth_object_frame(ctx, i)
     t = ds.table
     sc = ctx.scene(int(t["scene_index"][i]))

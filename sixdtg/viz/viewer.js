@@ -1,4 +1,4 @@
-/* sixdtg viewer: a small self-contained 3-D viewer for the pages of sixdtg.viz.html.
+/* sixdtg viewer: a small self-contained 3-D viewer for the pages of sixdtg.viz.scene_pages.
  *
  * No dependencies and nothing fetched: the scene is the JSON block with id "sixdtg-data", typed
  * arrays as base64 ({"b64": ..., "dtype": "f4" | "u4" | "u2" | "u1"}). Renders with WebGL 1 when the

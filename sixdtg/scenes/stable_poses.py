@@ -1,47 +1,15 @@
-"""The assets as the scene builder sees them: meshes, hulls, collision models and stable poses, and the
-store's asset table (held-out flags, stable poses) that the scene stage writes first."""
+"""Stable resting poses of a rigid object on a plane: the resting facets of its convex hull, the
+probability that each is the one it lands on, and the rotations, all in machine-independent float64
+(:mod:`sixdtg.detmath`)."""
 
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass
 
-import fcl
 import numpy as np
 import trimesh
 
-from sixdtg import exact
-from sixdtg import seeds
-from sixdtg.assets.library import AssetLibrary
-from sixdtg.collision import bvh
-from sixdtg.parallel import run_tasks
-from sixdtg.reader import StoreReader
-from sixdtg.vocab import vocabulary
-from sixdtg.scenes.config import SceneConfig
-
-
-# --- assets as the scene builder sees them -------------------------------------------------------
-
-@dataclass
-class SceneAsset:
-    asset_id: str
-    category: int
-    mesh: trimesh.Trimesh
-    hull: np.ndarray  # (H, 3) convex hull vertices
-    com: np.ndarray
-    stable: np.ndarray  # (S, 4, 4)
-    grasps: np.ndarray  # (G, 4, 4)
-    task_mask: np.ndarray
-    width: np.ndarray
-    point_xyz: np.ndarray  # (P, 3) task-oriented surface points, object frame
-    point_mask: np.ndarray  # (P,) their task masks
-
-    @functools.cached_property
-    def model(self) -> fcl.BVHModel:
-        """The fcl collision model of the mesh, built on first use (the scene builder's; rendering never
-        needs it)."""
-        return bvh(self.mesh)
+from sixdtg import detmath
 
 
 STABLE_NORMAL_GRID = 1e-6
@@ -55,9 +23,9 @@ def _static_probability(s0: np.ndarray, s1: np.ndarray, s2: np.ndarray) -> float
     uniformly random orientation: the area of the spherical triangle of its corners' unit directions
     ``s0, s1, s2`` from the centre of mass (L'Huilier's formula) over ``4 pi``. NaN for a sliver whose
     rounded angles break the triangle inequality (such a facet then counts for no pose)."""
-    a = math.acos(min(1.0, max(-1.0, float(exact.dot3(s0, s1)))))
-    b = math.acos(min(1.0, max(-1.0, float(exact.dot3(s1, s2)))))
-    c = math.acos(min(1.0, max(-1.0, float(exact.dot3(s2, s0)))))
+    a = math.acos(min(1.0, max(-1.0, float(detmath.dot3(s0, s1)))))
+    b = math.acos(min(1.0, max(-1.0, float(detmath.dot3(s1, s2)))))
+    c = math.acos(min(1.0, max(-1.0, float(detmath.dot3(s2, s0)))))
     s = (a + b + c) / 2.0
     q = math.tan(s / 2) * math.tan((s - a) / 2) * math.tan((s - b) / 2) * math.tan((s - c) / 2)
     if not q >= 0.0:
@@ -78,10 +46,10 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     unsorted, every value computed the same way on every machine.
 
     The method is Goldberg et al.'s topple graph on the convex hull, as trimesh implements it
-    (``compute_stable_poses`` with ``sigma = 0``), re-done in elementwise float64 (:mod:`sixdtg.exact`,
+    (``compute_stable_poses`` with ``sigma = 0``), re-done in elementwise float64 (:mod:`sixdtg.detmath`,
     angles from :mod:`math`) so that no BLAS kernel or SIMD loop decides anything:
     * each hull facet gets the probability of being hit first (:func:`_static_probability`), seen from
-      the centre of mass (:func:`sixdtg.exact.volume_center_mass`);
+      the centre of mass (:func:`sixdtg.detmath.volume_center_mass`);
     * a facet on which the centre of mass projects outside the triangle (a barycentric coordinate < 0)
       topples to the neighbour across the edge the projection leaves through (the first neighbour, in
       the hull's face-adjacency order, whose wedge holds it; else the last neighbour);
@@ -96,18 +64,18 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     cvh = mesh.convex_hull
     V = np.asarray(cvh.vertices, dtype=np.float64)
     tri = V[np.asarray(cvh.faces, dtype=np.int64)]
-    com = exact.volume_center_mass(np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces, dtype=np.int64)])
+    com = detmath.volume_center_mass(np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces, dtype=np.int64)])
     v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        cr = exact.cross3(v1 - v0, v2 - v0)
-        nrm = cr / exact.norm3(cr)[:, None]
-        unit = [(v - com) / exact.norm3(v - com)[:, None] for v in (v0, v1, v2)]
+        cr = detmath.cross3(v1 - v0, v2 - v0)
+        nrm = cr / detmath.norm3(cr)[:, None]
+        unit = [(v - com) / detmath.norm3(v - com)[:, None] for v in (v0, v1, v2)]
         prob = np.array([_static_probability(unit[0][i], unit[1][i], unit[2][i]) for i in range(len(tri))])
         # barycentric coordinates of the centre of mass projected onto each facet's plane (Cramer's rule)
-        proj = com - exact.dot3(nrm, com - v0)[:, None] * nrm
+        proj = com - detmath.dot3(nrm, com - v0)[:, None] * nrm
         e0, e1, w = v1 - v0, v2 - v0, proj - v0
-        d00, d01, d02 = exact.dot3(e0, e0), exact.dot3(e0, e1), exact.dot3(e0, w)
-        d11, d12 = exact.dot3(e1, e1), exact.dot3(e1, w)
+        d00, d01, d02 = detmath.dot3(e0, e0), detmath.dot3(e0, e1), detmath.dot3(e0, w)
+        d11, d12 = detmath.dot3(e1, e1), detmath.dot3(e1, w)
         inv = 1.0 / (d00 * d11 - d01 * d01)
         b2 = (d00 * d12 - d01 * d02) * inv
         b1 = (d11 * d02 - d01 * d12) * inv
@@ -124,7 +92,7 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
         to = None
         for to, edge in neighbours.get(fi, {}).items():
             a, b = V[edge[0]], V[edge[1]]
-            if float(exact.dot3(exact.cross3(a - cen, b - cen), n)) < 0:
+            if float(detmath.dot3(detmath.cross3(a - cen, b - cen), n)) < 0:
                 a, b = b, a
             if _orient(cen, a, a + n, p) >= 0 and _orient(cen, b + n, b, p) >= 0:
                 break
@@ -160,14 +128,14 @@ def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, n
 
     The resting facets and their probabilities come from :func:`resting_facets`. Each pose is built
     from its facet's outward normal ``n`` on a ``STABLE_NORMAL_GRID`` grid as the rotation taking ``n``
-    to -z (:func:`sixdtg.exact.rotation_to_down`, no translation: the scene builder places the object),
+    to -z (:func:`sixdtg.detmath.rotation_to_down`, no translation: the scene builder places the object),
     probabilities are put on a ``STABLE_PROB_GRID`` grid, and the poses are ordered by probability
     (highest first), then by normal.
     """
     p, n = resting_facets(mesh)
-    p = exact.quantize(p, STABLE_PROB_GRID)
-    normals = exact.quantize(n, STABLE_NORMAL_GRID)
-    normals = normals / exact.norm3(normals)[:, None]
+    p = detmath.quantize(p, STABLE_PROB_GRID)
+    normals = detmath.quantize(n, STABLE_NORMAL_GRID)
+    normals = normals / detmath.norm3(normals)[:, None]
     order = np.lexsort((normals[:, 2], normals[:, 1], normals[:, 0], -p))
     p, normals = p[order], normals[order]
     keep = p > threshold
@@ -175,57 +143,5 @@ def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, n
         keep = p >= p.max()
     poses = np.tile(np.eye(4), (int(keep.sum()), 1, 1))
     for i, n in enumerate(normals[keep]):
-        poses[i, :3, :3] = exact.rotation_to_down(n)
-    return poses, p[keep] / exact.fsum(p[keep])
-
-
-def _stable_task(task):
-    lib_path, asset_id, threshold = task
-    a = AssetLibrary(lib_path)[asset_id]
-    return stable_poses(a.mesh, threshold)
-
-
-def asset_table(lib: AssetLibrary, cfg: SceneConfig, *, workers=1, progress=False) -> tuple[dict, dict]:
-    """Arrays and attrs of the asset table (held-out flags and stable poses of every asset)."""
-    voc = vocabulary()
-    ids = lib.ids()
-    cats = np.array([voc.category_id(lib.entry(a)["category"]) for a in ids], dtype=np.int8)
-    held = np.zeros(len(ids), bool)
-    if lib.manifest["source"] == "acronym":
-        held = np.array([lib.entry(a).get("split") == "test" for a in ids])
-    else:
-        for c in np.unique(cats):
-            idx = np.nonzero(cats == c)[0]
-            k = int(round(cfg.novel_object_fraction * len(idx)))
-            rng = np.random.default_rng([cfg.seed, seeds.HELD_OUT_STREAM, int(c)])
-            held[rng.permutation(idx)[:k]] = True
-    res: list = [None] * len(ids)
-    tasks = [(str(lib.path), a, cfg.stable_threshold) for a in ids]
-    for i, r in run_tasks(_stable_task, tasks, workers=workers, progress=progress, desc="stable poses", unit="obj"):
-        res[i] = r
-    offs = np.zeros(len(ids) + 1, dtype=np.int64)
-    offs[1:] = np.cumsum([len(r[1]) for r in res])
-    arrays = {"category": cats, "held_out": held, "stable_offsets": offs,
-              "stable_poses": np.concatenate([r[0] for r in res]).astype(np.float64),
-              "stable_probs": np.concatenate([r[1] for r in res]).astype(np.float64)}
-    return arrays, {"asset_ids": ids, "library": str(lib.path)}
-
-
-@functools.lru_cache(maxsize=4)
-def load_scene_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset], dict]:
-    """Every asset of the store's asset table with its mesh and stable poses, and the table's arrays;
-    once per worker process (cached on the two paths)."""
-    lib = AssetLibrary(lib_path)
-    table = StoreReader(store_path).assets
-    arrays = table.arrays
-    out = []
-    for i, aid in enumerate(table.ids):
-        a = lib[aid]
-        s0, s1 = arrays["stable_offsets"][i], arrays["stable_offsets"][i + 1]
-        hull = a.mesh.convex_hull.vertices if len(a.mesh.vertices) > 3 else a.mesh.vertices
-        com = exact.center_mass(a.mesh.vertices, a.mesh.faces)
-        out.append(SceneAsset(aid, int(arrays["category"][i]), a.mesh, np.asarray(hull, dtype=np.float64), com,
-                              arrays["stable_poses"][s0:s1], a.grasps, a.task_mask, a.width, a.point_xyz, a.point_mask))
-    return out, arrays
-
-
+        poses[i, :3, :3] = detmath.rotation_to_down(n)
+    return poses, p[keep] / detmath.fsum(p[keep])

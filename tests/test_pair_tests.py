@@ -1,4 +1,4 @@
-"""The compiled pair tests (sixdtg.benchmark.kernels) against the numpy path: the same decision for every
+"""The compiled pair tests (sixdtg.benchmark.pair_tests) against the numpy path: the same decision for every
 pair, on real triplets and on pairs placed at the thresholds, the same scores from `score`, and no fused
 multiply-add in the machine code."""
 
@@ -10,19 +10,20 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sixdtg import gripper
-from sixdtg.benchmark import kernels
+from sixdtg.benchmark import pair_tests
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark import write_predictions
-from sixdtg.benchmark.scorer import ScoringContext, ground_truth, score
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.truth import GroundTruth, ground_truth
 from sixdtg.dataset import open_dataset
 
-pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed (the 'fast' extra)")
+pytestmark = pytest.mark.skipif(not pair_tests.available(), reason="numba is not installed (the 'fast' extra)")
 
 
 @pytest.fixture(scope="module")
 def triplets(small_dataset):
     ds = open_dataset(small_dataset)
-    ctx = ScoringContext(ds)
+    ctx = GroundTruth(ds)
     out = []
     for i in ds.split_indices("test"):
         gt, pts = ground_truth(ctx, int(i))
@@ -118,15 +119,15 @@ def test_the_choice_of_path(monkeypatch):
     the environment variable forces either, and a wrong value is an error that names it."""
     from sixdtg.errors import ConfigError
 
-    monkeypatch.delenv(kernels.ENV, raising=False)
-    assert not kernels.use_for(kernels.MIN_GRASPS - 1) and kernels.use_for(kernels.MIN_GRASPS)
-    monkeypatch.setenv(kernels.ENV, "numpy")
-    assert not kernels.use_for(10 ** 9)
-    monkeypatch.setenv(kernels.ENV, "Numba")
-    assert kernels.use_for(1)
-    monkeypatch.setenv(kernels.ENV, "fast")
+    monkeypatch.delenv(pair_tests.ENV, raising=False)
+    assert not pair_tests.use_for(pair_tests.MIN_GRASPS - 1) and pair_tests.use_for(pair_tests.MIN_GRASPS)
+    monkeypatch.setenv(pair_tests.ENV, "numpy")
+    assert not pair_tests.use_for(10 ** 9)
+    monkeypatch.setenv(pair_tests.ENV, "Numba")
+    assert pair_tests.use_for(1)
+    monkeypatch.setenv(pair_tests.ENV, "fast")
     with pytest.raises(ConfigError, match="SIXDTG_KERNELS.*auto, numba or numpy.*'fast'"):
-        kernels.use_for(1)
+        pair_tests.use_for(1)
 
 
 def test_numba_is_not_imported_by_the_scorer_until_used():
@@ -140,17 +141,17 @@ def test_numba_is_not_imported_by_the_scorer_until_used():
 
 
 def exact_world(T, q):
-    from sixdtg import exact
+    from sixdtg import detmath
 
-    return exact.transform(T, q)
+    return detmath.transform(T, q)
 
 
 def test_chunks_hold_every_point_once_within_their_spheres(triplets):
     _, trip = triplets
     pts = trip[0][2]
-    sorted_pts, starts, centres, radii = kernels.chunked(pts)
+    sorted_pts, starts, centres, radii = pair_tests.chunked(pts)
     assert starts[0] == 0 and starts[-1] == len(pts) and (np.diff(starts) > 0).all()
-    assert (np.diff(starts) <= kernels.CHUNK).all()
+    assert (np.diff(starts) <= pair_tests.CHUNK).all()
     np.testing.assert_array_equal(np.sort(sorted_pts.view("f8,f8,f8"), axis=0), np.sort(pts.view("f8,f8,f8"), axis=0))
     for c in range(len(centres)):
         seg = sorted_pts[starts[c]:starts[c + 1]]
@@ -168,11 +169,11 @@ def test_scores_are_identical_with_and_without_the_kernels(tmp_path, triplets, m
         S.append(rng.random(len(t)))
     p = write_predictions(tmp_path / "p.h5", triplet_ids=ids, transforms=T, scores=S, dataset_hash=ds.benchmark_hash,
                           split="test", method="t")
-    monkeypatch.setenv(kernels.ENV, "numpy")
-    assert not kernels.use_for(10 ** 9)
+    monkeypatch.setenv(pair_tests.ENV, "numpy")
+    assert not pair_tests.use_for(10 ** 9)
     a = score(p, ds, bootstrap=100, per_triplet_csv=tmp_path / "a.csv")
-    monkeypatch.setenv(kernels.ENV, "numba")
-    assert kernels.use_for(1)
+    monkeypatch.setenv(pair_tests.ENV, "numba")
+    assert pair_tests.use_for(1)
     b = score(p, ds, bootstrap=100, per_triplet_csv=tmp_path / "b.csv")
     assert a == b
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
@@ -184,18 +185,18 @@ def test_kernels_compile_without_fused_multiply_add():
     at the thresholds. numba contracts none without fastmath; this checks the machine code."""
     import numba
 
-    from sixdtg.benchmark import compiled
+    from sixdtg.benchmark import pair_tests_numba
 
-    kernels.warm()
+    pair_tests.warm()
     fused = re.compile(r"\bv?f(n)?m(add|sub)[0-9a-z]*\b|\bfml[as]\b", re.I)
     assert fused.search("vfmadd231sd %xmm1, %xmm2, %xmm0")  # the pattern finds one
-    for fn in (compiled.box_hits, compiled.match, compiled.covered):
+    for fn in (pair_tests_numba.box_hits, pair_tests_numba.match, pair_tests_numba.covered):
         assert fn.signatures
         # numba cannot show cached machine code: compile the same source with the same options afresh
-        fresh = numba.njit(cache=False, **compiled.OPTIONS)(fn.py_func)
+        fresh = numba.njit(cache=False, **pair_tests_numba.OPTIONS)(fn.py_func)
         for sig in fn.signatures:
             fresh.compile(sig)
             asm = fresh.inspect_asm(sig)
             assert "mul" in asm  # real machine code, not a placeholder
             assert not fused.search(asm), f"{fn.__name__}: {fused.search(asm).group(0)}"
-    assert math.isclose(kernels.CULL_SLACK, 1e-9)
+    assert math.isclose(pair_tests.CULL_SLACK, 1e-9)

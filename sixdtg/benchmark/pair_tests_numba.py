@@ -1,4 +1,4 @@
-"""The numba kernels behind :mod:`sixdtg.benchmark.kernels` (imported only when they are used: numba
+"""The numba kernels behind :mod:`sixdtg.benchmark.pair_tests` (imported only when they are used: numba
 takes seconds to import). Each decision is the numpy path's arithmetic; see that module."""
 
 import math

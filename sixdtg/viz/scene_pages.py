@@ -27,7 +27,7 @@ from sixdtg import format as fmt
 from sixdtg import gripper
 from sixdtg.errors import InputError
 from sixdtg.vocab import has_task, vocabulary
-from sixdtg.viz.pages import ERROR_HOOK, page_head
+from sixdtg.viz.leaderboard_page import ERROR_HOOK, page_head
 from sixdtg.viz.palette import (CUBE_COLOR, GT_COLOR, MATCHED_COLOR, OBJECT_COLORS, TABLE_COLOR,
                                 UNMATCHED_COLOR, object_color, shade, task_color)
 

@@ -9,7 +9,7 @@ the closing-region box and GT coverage, have two implementations that decide eve
 
 Both compute each decision with the same float64 operations in the same order: elementwise ``+ - *``
 and ``sqrt`` (each correctly rounded) and no fused multiply-add (numba contracts none without
-``fastmath``, which is off; ``tests/test_kernels.py`` checks it). So the metrics are the same bits
+``fastmath``, which is off; ``tests/test_pair_tests.py`` checks it). So the metrics are the same bits
 whichever path runs, on every machine, and a machine without numba scores a file exactly as one with
 it. The culls in front of the exact tests are conservative: they reject a pair only when it fails its
 test by more than :data:`CULL_SLACK` (far above any rounding error), so they never change a decision.
@@ -70,9 +70,9 @@ def use_for(n_grasps: int) -> bool:
 
 
 def _k():
-    from sixdtg.benchmark import compiled
+    from sixdtg.benchmark import pair_tests_numba
 
-    return compiled
+    return pair_tests_numba
 
 
 def chunked(points: np.ndarray, leafsize: int = CHUNK) -> tuple:

@@ -24,7 +24,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from sixdtg.benchmark.problems import Problem, ValidationError
+from sixdtg.problems import Problem, ValidationError
 
 MAX_ATTR_BYTES = 4096
 """Largest root attribute read (``method`` names, hashes and split names are far shorter)."""
