@@ -21,7 +21,8 @@ fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -c constraints.txt -e '.[test,baselines,fast]'
+# every extra (pyproject.toml 'all': baselines, dask, fast, test and the dev tools ruff, mypy, pre-commit)
+.venv/bin/python -m pip install -q -c constraints.txt -e '.[all]'
 
 if [ "${1:-}" != "--no-demo" ]; then
   workers=$(nproc 2>/dev/null || echo 2)

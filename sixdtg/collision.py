@@ -13,7 +13,6 @@ import trimesh
 from sixdtg import detmath
 from sixdtg.gripper import MAX_WIDTH, collision_boxes
 
-
 AABB_MARGIN = 1e-6
 """Metres: a gripper box and a geometry whose world boxes are farther apart than this cannot touch, so
 fcl is not asked (a thousand times any rounding of the boxes); placement's clearance test skips the
@@ -52,7 +51,7 @@ class GeometryCollider:
     _aabbs = None
 
     @classmethod
-    def from_models(cls, models, poses, aabbs=None) -> "GeometryCollider":
+    def from_models(cls, models, poses, aabbs=None) -> GeometryCollider:
         """A collider over prebuilt fcl geometries (BVH models or primitives) with poses (4,4).
 
         ``aabbs``: optional ``[(lo (3,), hi (3,))]``, a world-frame box around each geometry. With them,
@@ -141,13 +140,6 @@ class GeometryCollider:
         lo, hi = centres - half, centres + half
         return np.all((lo[:, :, None, :] <= ghi[None, None] + AABB_MARGIN)
                       & (hi[:, :, None, :] >= glo[None, None] - AABB_MARGIN), axis=-1)
-
-    def mesh_collides(self, mesh: trimesh.Trimesh, pose: np.ndarray | None = None) -> bool:
-        """True if ``mesh`` at ``pose`` touches any of the held meshes."""
-        obj = fcl.CollisionObject(bvh(mesh), _tf(np.eye(4) if pose is None else np.asarray(pose, float)))
-        data = fcl.CollisionData(request=fcl.CollisionRequest())
-        self._mgr.collide(obj, data, fcl.defaultCollisionCallback)
-        return bool(data.result.is_collision)
 
 
 def gripper_boxes_mesh(T: np.ndarray, opening: float = MAX_WIDTH) -> trimesh.Trimesh:

@@ -8,21 +8,23 @@ and the triplet table itself. The render stage that writes them is :mod:`sixdtg.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from sixdtg import store
 from sixdtg import format as fmt
+from sixdtg import store
 from sixdtg.errors import InputError
 from sixdtg.reader import StoreReader, grasp_object_rows, select_grasps
-from sixdtg.render.views import RenderConfig, decode_points
+from sixdtg.render.config import RenderConfig, decode_points
 from sixdtg.scenes.config import SceneConfig
 from sixdtg.vocab import count_task, vocabulary
 
 
-def dataset_summary(path) -> dict:
+def dataset_summary(path: store.StrPath) -> dict[str, Any]:
     ds = open_dataset(path)
     voc = vocabulary()
     per_split = {s: int(np.count_nonzero(ds.table["split"] == i)) for i, s in enumerate(fmt.SPLITS)}
@@ -70,7 +72,7 @@ class Dataset:
     not grow with the dataset; iterating a split streams in view order with bounded caches.
     """
 
-    def __init__(self, path):
+    def __init__(self, path: store.StrPath) -> None:
         self.path = Path(path)
         self.reader = StoreReader(self.path).require("render")
         """The store's reader: scenes, their grasps and the asset table (:mod:`sixdtg.reader`)."""
@@ -84,10 +86,10 @@ class Dataset:
         self.table, _ = store.read_group(self.path / fmt.TRIPLETS_GROUP)
         self.n_scenes = self.scene_cfg.n_scenes
         self.n_views = self.n_scenes * self.render_cfg.views_per_scene
-        self._ids = None
-        self._index = None
-        self._handles: dict = {}
-        self._cameras = (None, None)
+        self._ids: list[str] | None = None
+        self._index: dict[str, int] | None = None
+        self._handles: dict[int, tuple[Path, dict[str, Any]]] = {}
+        self._cameras: tuple[int | None, np.ndarray | None] = (None, None)
 
     def __len__(self) -> int:
         return len(self.table["task"])
@@ -116,7 +118,7 @@ class Dataset:
             raise InputError(f"unknown split {split!r}; valid splits: {', '.join(fmt.SPLITS)}")
         return np.nonzero(self.table["split"] == fmt.SPLITS.index(split))[0]
 
-    def _shard(self, view: int):
+    def _shard(self, view: int) -> tuple[Path, dict[str, Any]]:
         s = view // self.render_cfg.views_per_shard
         if s not in self._handles:
             if len(self._handles) > 8:
@@ -129,7 +131,7 @@ class Dataset:
                 raise InputError(f"{exc}; rebuild it: delete {sp} and rerun 'sixdtg render {self.path}'") from None
         return self._handles[s]
 
-    def view(self, view: int) -> dict:
+    def view(self, view: int) -> dict[str, np.ndarray]:
         """Arrays of one view (points decoded to float32 metres)."""
         if not 0 <= view < self.n_views:
             raise InputError(f"view {view} out of range [0, {self.n_views})")
@@ -145,12 +147,14 @@ class Dataset:
     def camera(self, view: int) -> np.ndarray:
         """(4, 4) T_world_cam of a view (each view shard's cameras are read once, whole)."""
         s, r = divmod(int(view), self.render_cfg.views_per_shard)
-        if self._cameras[0] != s:
+        shard, cameras = self._cameras
+        if shard != s or cameras is None:
             a, _ = store.read_group(self.path / fmt.VIEWS_GROUP / store.shard_name(s), ["T_world_cam"])
-            self._cameras = (s, a["T_world_cam"])
-        return self._cameras[1][r]
+            cameras = a["T_world_cam"]
+            self._cameras = (s, cameras)
+        return cameras[r]
 
-    def __getitem__(self, key) -> Triplet:
+    def __getitem__(self, key: int | np.integer | str) -> Triplet:
         i = self.index_of(key) if isinstance(key, str) else int(key)
         if not 0 <= i < len(self):
             raise IndexError(f"triplet index {i} out of range [0, {len(self)})")
@@ -158,7 +162,7 @@ class Dataset:
         v = int(t["view_index"][i])
         return self._make(i, self.view(v))
 
-    def _make(self, i: int, vw: dict) -> Triplet:
+    def _make(self, i: int, vw: dict[str, np.ndarray]) -> Triplet:
         voc = vocabulary()
         t = self.table
         scene, k, task = int(t["scene_index"][i]), int(t["object"][i]), int(t["task"][i])
@@ -175,11 +179,12 @@ class Dataset:
             gt_grasps=to_cam(g["pose"][gt]), gt_widths=g["width"][gt],
             stable_grasps=to_cam(g["pose"][mine]), stable_widths=g["width"][mine])
 
-    def iter_split(self, split: str):
+    def iter_split(self, split: str) -> Iterator[Triplet]:
         """Yield the triplets of a split in view order, reading each view once."""
         idx = self.split_indices(split)
         order = idx[np.argsort(self.table["view_index"][idx], kind="stable")]
-        cur, vw = -1, None
+        cur: int = -1
+        vw: dict[str, np.ndarray] = {}  # read at the first triplet (its view is never -1)
         for i in order:
             v = int(self.table["view_index"][i])
             if v != cur:
@@ -187,13 +192,13 @@ class Dataset:
             yield self._make(int(i), vw)
 
 
-def open_dataset(path) -> Dataset:
+def open_dataset(path: store.StrPath) -> Dataset:
     """Open a finished sixdtg dataset for reading."""
     return Dataset(path)
 
 
 
-def grasps_per_category_task(path) -> dict:
+def grasps_per_category_task(path: store.StrPath) -> dict[str, dict[str, int]]:
     """Scene-level task grasps per category and task: ``{category: {task: count}}``."""
     voc = vocabulary()
     out = {c: {t: 0 for t in voc.tasks_of(c)} for c in voc.categories}

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from sixdtg.errors import FormatVersionError, InputError
 
 # --- asset library -------------------------------------------------------------------------------
@@ -23,8 +22,6 @@ SOURCE_DIR = "source"
 """For generated sources (procedural): the ACRONYM-layout folder the library was read from."""
 LOCK = ".lock"
 
-NO_TASK = 0
-"""Task mask of a stable grasp with no task."""
 
 
 @dataclass(frozen=True)
@@ -63,10 +60,10 @@ ASSET_ARRAYS = (
     ArraySpec(TASK_POINT_NORMALS, "float32", "(P, 3)", "outward unit normals of the sample"),
     ArraySpec(TASK_POINT_MASK, "uint8", "(P,)", "bit t set when the point is a task-t point"),
 )
-ASSET_ATTRS = ("format", "format_version", "asset_id", "category", "source", "part_names", "metadata_json")
 
 
-def check_version(path, found_format, found_version, expected_format: str, expected_version: int):
+def check_version(path: object, found_format: object, found_version: object, expected_format: str,
+                  expected_version: int) -> None:
     """Raise a clear error when a file is of another format or version."""
     if found_format != expected_format:
         raise InputError(f"{path}: format is {found_format!r}, expected {expected_format!r}")
@@ -181,6 +178,7 @@ def triplet_id(scene: int, view: int, obj: int, task: str) -> str:
 
 
 def parse_triplet_id(tid: str) -> tuple[int, int, int, str]:
+    """``(scene, view in scene, object, task)`` of a triplet id (:func:`triplet_id`); InputError if malformed."""
     try:
         s, v, o, task = tid.split("-", 3)
         if s[0] != "s" or v[0] != "v" or o[0] != "o":
@@ -189,6 +187,17 @@ def parse_triplet_id(tid: str) -> tuple[int, int, int, str]:
     except (ValueError, IndexError):
         raise InputError(f"triplet id {tid!r} is not of the form s<scene>-v<view>-o<object>-<task>") from None
 
+
+# --- the benchmark's two tracks ----------------------------------------------------------------------
+ONE_STAGE = "one-stage"
+"""Grasp poses predicted from the cloud (a predictions file)."""
+TWO_STAGE = "two-stage"
+"""A task label for each given candidate grasp (a two-stage file)."""
+TRACKS = (TWO_STAGE, ONE_STAGE)
+"""The tracks, in the order the leaderboard, its pages and its tables list them (the paper's order)."""
+MANY_GRASPS = 100
+"""A one-stage submission with more grasps than this for some triplet is flagged on the leaderboard:
+success_rate@all rises with the number of grasps sent (random poses: 72% with 100, 92% with 1000)."""
 
 # --- predictions file (benchmark submissions) ------------------------------------------------------
 PREDICTIONS_FORMAT = "sixdtg-predictions"
@@ -216,7 +225,7 @@ TWO_STAGE_ARRAYS = (
     ArraySpec("labels", "integer", "(M,)", "task id assigned to each candidate, in candidate order; -1 = none"),
     ArraySpec("scores", "float", "(M,)", "optional: confidence of each label (not scored)"),
 )
-"""Arrays and attributes are read and checked by :mod:`sixdtg.benchmark.two_stage_track`."""
+"""Arrays and attributes are read and checked by :mod:`sixdtg.benchmark.two_stage_file`."""
 
 # --- leaderboard entries ---------------------------------------------------------------------------
 ENTRY_FORMAT = "sixdtg-leaderboard-entry"

@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg import __version__, store
 from sixdtg import format as fmt
+from sixdtg import store
+from sixdtg._version import __version__
 from sixdtg.errors import InputError
 from sixdtg.fileio import atomic_write_text, read_json
 

@@ -6,10 +6,11 @@ from pathlib import Path
 
 from sixdtg import identity, store
 from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library
-from sixdtg.render.views import RenderConfig, build_render
 from sixdtg.config_check import check_keys
 from sixdtg.errors import ConfigError
 from sixdtg.parallel import check_workers
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render
 from sixdtg.scenes import SceneConfig, build_scenes
 
 SECTIONS = ("assets", "scenes", "render", "reference")

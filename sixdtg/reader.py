@@ -19,9 +19,10 @@ arrays and the triplet table are read by :class:`sixdtg.dataset.Dataset`, which 
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -34,8 +35,6 @@ SCENE_FIELDS = tuple(a.path for a in fmt.SCENE_ARRAYS)
 """Every array of a scene shard, in :data:`sixdtg.format.SCENE_ARRAYS` order."""
 GRASP_FIELDS = tuple(n.removeprefix("grasp_") for n in SCENE_FIELDS if n.startswith("grasp_") and n != "grasp_offsets")
 """The per-grasp arrays of a scene, without their ``grasp_`` prefix: pose, object, task_mask, source, width."""
-OBJECT_FIELDS = tuple(n for n in SCENE_FIELDS if n.startswith("obj_") and n != "obj_offsets")
-ASSET_TABLE_FIELDS = tuple(a.path for a in fmt.ASSET_TABLE_ARRAYS)
 
 
 # --- records ----------------------------------------------------------------------------------------
@@ -88,7 +87,7 @@ class AssetTable:
     category: np.ndarray
     """(A,) int category id per row."""
     library: str
-    arrays: dict
+    arrays: dict[str, np.ndarray]
     """Every array of :data:`sixdtg.format.ASSET_TABLE_ARRAYS` by name."""
 
     def __len__(self) -> int:
@@ -109,20 +108,20 @@ class StoreReader:
     handles. Builders that write a store open a new reader once its scenes are complete.
     """
 
-    def __init__(self, path, *, shard_cache: int = 4):
+    def __init__(self, path: store.StrPath, *, shard_cache: int = 4) -> None:
         self.path = Path(path)
         self.attrs = store.root_attrs(self.path)
         if self.attrs.get("format") is None:
             raise InputError(f"{self.path}: not a sixdtg dataset store")
         fmt.check_version(self.path, self.attrs.get("format"), self.attrs.get("format_version"),
                           fmt.DATASET_FORMAT, fmt.DATASET_VERSION)
-        self._shards: OrderedDict = OrderedDict()
+        self._shards: OrderedDict[tuple[int, tuple[str, ...]], dict[str, np.ndarray]] = OrderedDict()
         self._shard_cache = shard_cache
-        self._handles: OrderedDict = OrderedDict()
+        self._handles: OrderedDict[int, dict[str, Any]] = OrderedDict()
         self._assets: AssetTable | None = None
 
     # --- stages and configs
-    def require(self, stage: str) -> "StoreReader":
+    def require(self, stage: str) -> StoreReader:
         """Raise InputError naming the command to run when ``stage`` ("scenes" or "render") is not complete."""
         if stage == "scenes" and not self.attrs.get("scenes_complete"):
             raise InputError(f"{self.path}: scenes are not complete; finish them first with 'sixdtg build-scenes' "
@@ -139,7 +138,7 @@ class StoreReader:
         return int(self.scene_config["scenes_per_shard"])
 
     @property
-    def scene_config(self) -> dict:
+    def scene_config(self) -> dict[str, Any]:
         """The scene stage's config as stored (a dict of :class:`sixdtg.scenes.SceneConfig` fields)."""
         return self.attrs["config"]["scenes"]
 
@@ -161,7 +160,7 @@ class StoreReader:
         """The complete scene shards, in order."""
         return store.complete_groups(self.path / fmt.SCENES_GROUP)
 
-    def scene_shard(self, shard: int, names=None) -> dict:
+    def scene_shard(self, shard: int, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
         """Arrays of one whole scene shard (``names``: a subset of :data:`SCENE_FIELDS`, default all)."""
         key = (int(shard), tuple(names) if names is not None else SCENE_FIELDS)
         if key in self._shards:
@@ -176,7 +175,7 @@ class StoreReader:
             self._shards.popitem(last=False)
         return arrays
 
-    def iter_scene_shards(self, names=None):
+    def iter_scene_shards(self, names: Iterable[str] | None = None) -> Iterator[tuple[str, dict[str, np.ndarray]]]:
         """Yield ``(shard name, arrays)`` of every complete scene shard (not cached: one pass)."""
         sdir = self.path / fmt.SCENES_GROUP
         for name in self.shard_names():
@@ -194,7 +193,7 @@ class StoreReader:
         shard, k = self.locate(index)
         return scene_from_shard(self.scene_shard(shard), k)
 
-    def scene_rows(self, index: int, names) -> dict:
+    def scene_rows(self, index: int, names: Collection[str]) -> dict[str, np.ndarray]:
         """The rows of scene ``index`` of the named arrays (``obj_*``, ``grasp_*``, ``cube_*``, ``skip_*``),
         sliced by their offsets out of the cached whole shard."""
         shard, k = self.locate(index)
@@ -203,7 +202,8 @@ class StoreReader:
         return {n: a[n][slice(*_bounds(a, _group_of(n), k))] for n in names}
 
     # --- scene-level grasps
-    def grasps(self, scene: int, object: int | None = None, task: int | None = None, names=GRASP_FIELDS) -> dict:
+    def grasps(self, scene: int, object: int | None = None, task: int | None = None,
+               names: Collection[str] = GRASP_FIELDS) -> dict[str, np.ndarray]:
         """The grasp arrays (``names`` of :data:`GRASP_FIELDS`) of one scene, of object ``object`` and task
         ``task`` when given, reading only the chunks that hold the scene."""
         shard, k = self.locate(scene)
@@ -216,13 +216,13 @@ class StoreReader:
         sel = select_grasps(g["object"], g["task_mask"] if task is not None else None, object, task)
         return {n: g[n][sel] for n in names}
 
-    def _grasp_handles(self, shard: int) -> dict:
+    def _grasp_handles(self, shard: int) -> dict[str, Any]:
         if shard in self._handles:
             self._handles.move_to_end(shard)
             return self._handles[shard]
         sp = self.path / fmt.SCENES_GROUP / store.shard_name(shard)
         arrs = store.open_arrays(sp, ["grasp_offsets", *(f"grasp_{n}" for n in GRASP_FIELDS)])
-        out = {n.removeprefix("grasp_"): a for n, a in arrs.items()}
+        out: dict[str, Any] = {n.removeprefix("grasp_"): a for n, a in arrs.items()}
         out["offsets"] = out["offsets"][...]
         self._handles[shard] = out
         while len(self._handles) > 64:
@@ -236,14 +236,14 @@ def _group_of(name: str) -> str:
     return name.split("_", 1)[0] if name.split("_", 1)[0] in ("obj", "cube", "skip", "grasp") else "scene"
 
 
-def _bounds(a: dict, group: str, k: int) -> tuple:
+def _bounds(a: dict[str, np.ndarray], group: str, k: int) -> tuple[int, int]:
     if group == "scene":
         return k, k + 1
     o = a[f"{group}_offsets"]
     return int(o[k]), int(o[k + 1])
 
 
-def scene_from_shard(a: dict, k: int) -> Scene:
+def scene_from_shard(a: dict[str, np.ndarray], k: int) -> Scene:
     """Scene row ``k`` of a whole shard's arrays as records."""
     o0, o1 = _bounds(a, "obj", k)
     c0, c1 = _bounds(a, "cube", k)
@@ -263,7 +263,7 @@ def select_grasps(objects: np.ndarray, task_masks: np.ndarray | None, object: in
     return sel
 
 
-def grasp_object_rows(a: dict) -> np.ndarray:
+def grasp_object_rows(a: dict[str, np.ndarray]) -> np.ndarray:
     """(G,) int64 row in the shard's ``obj_*`` arrays of each grasp of a whole shard."""
     counts = np.diff(a["grasp_offsets"])
     return np.repeat(np.asarray(a["obj_offsets"][:-1], np.int64), counts) + np.asarray(a["grasp_object"], np.int64)

@@ -13,7 +13,9 @@ import json
 import os
 import shutil
 import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import zarr
@@ -24,8 +26,11 @@ from sixdtg.errors import InputError
 
 _COMPRESSOR = ZstdCodec(level=3)
 
+StrPath = str | os.PathLike[str]
+"""A path argument: a string or a :class:`pathlib.Path`."""
 
-def _clean(obj):
+
+def _clean(obj: Any) -> Any:
     """JSON-able copy (zarr attributes are JSON)."""
     return json.loads(json.dumps(obj, default=lambda o: o.item() if isinstance(o, np.generic) else o.tolist()))
 
@@ -36,7 +41,7 @@ DATASET_ENTRIES = ("zarr.json", fmt.LOCK, fmt.ASSETS_GROUP, fmt.SCENES_GROUP, fm
 folder that holds anything else is refused (:func:`sixdtg.fileio.check_output`)."""
 
 
-def is_dataset_root(zarr_json: Path) -> bool:
+def is_dataset_root(zarr_json: StrPath) -> bool:
     """``zarr_json`` is the root metadata of a sixdtg dataset store (format attribute)."""
     try:
         meta = json.loads(Path(zarr_json).read_text())
@@ -46,8 +51,10 @@ def is_dataset_root(zarr_json: Path) -> bool:
             and isinstance(meta.get("attributes"), dict) and meta["attributes"].get("format") == fmt.DATASET_FORMAT)
 
 
-def create_or_open_root(path: Path, attrs: dict, *, compare_keys=("format", "format_version", "config"),
-                        reset_entries=None) -> dict:
+def create_or_open_root(path: StrPath, attrs: Mapping[str, Any], *,
+                        compare_keys: Sequence[str] = ("format", "format_version", "config"),
+                        reset_entries: Callable[[dict[str, Any]], Iterable[str] | None] | None = None
+                        ) -> dict[str, Any]:
     """Create the store's root group with ``attrs``, or check that an existing root matches them.
 
     Returns the root attributes. A store built with another config is refused (name the keys), unless
@@ -82,12 +89,12 @@ def create_or_open_root(path: Path, attrs: dict, *, compare_keys=("format", "for
     return attrs
 
 
-def update_root_attrs(path: Path, **attrs) -> None:
+def update_root_attrs(path: StrPath, **attrs: Any) -> None:
     g = zarr.open_group(str(path), mode="r+")
     g.attrs.update(_clean(attrs))
 
 
-def root_attrs(path: Path) -> dict:
+def root_attrs(path: StrPath) -> dict[str, Any]:
     path = Path(path)
     if not (path / "zarr.json").is_file():
         raise InputError(f"{path}: not a sixdtg dataset store (zarr.json missing)")
@@ -99,8 +106,8 @@ _ROW_COMPRESSOR = ZstdCodec(level=3)
 raw float32; scripts/perf/bench_dataset.py --backends)."""
 
 
-def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked: tuple = (),
-                chunk_rows: dict | None = None) -> None:
+def write_group(path: StrPath, arrays: Mapping[str, Any], attrs: Mapping[str, Any] | None = None,
+                row_chunked: Sequence[str] = (), chunk_rows: Mapping[str, int] | None = None) -> None:
     """Write a complete group atomically: every array whole, then rename the folder into place.
 
     Arrays are one chunk each (Zstd level 3), except those named in ``row_chunked``: one chunk per row
@@ -134,29 +141,29 @@ def write_group(path: Path, arrays: dict, attrs: dict | None = None, row_chunked
     os.replace(tmp, path)
 
 
-def read_group(path: Path, names=None) -> tuple[dict, dict]:
+def read_group(path: StrPath, names: Iterable[str] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """``(arrays, attrs)`` of a group; a damaged group raises InputError naming it."""
     path = Path(path)
     try:
         g = zarr.open_group(str(path), mode="r")
         keys = names if names is not None else sorted(g.array_keys())
-        arrays = {k: g[k][...] for k in keys}
+        arrays = {k: cast(np.ndarray, cast(zarr.Array, g[k])[...]) for k in keys}
         return arrays, dict(g.attrs)
     except Exception as exc:  # zarr raises many types for damaged data
         raise InputError(f"{path}: damaged or missing shard ({type(exc).__name__}: {exc})") from exc
 
 
-def open_arrays(path: Path, names) -> dict:
+def open_arrays(path: StrPath, names: Iterable[str]) -> dict[str, zarr.Array]:
     """Lazy zarr array handles of a group (for row reads); a damaged group raises InputError."""
     path = Path(path)
     try:
         g = zarr.open_group(str(path), mode="r")
-        return {k: g[k] for k in names}
+        return {k: cast(zarr.Array, g[k]) for k in names}
     except Exception as exc:
         raise InputError(f"{path}: damaged or missing shard ({type(exc).__name__}: {exc})") from exc
 
 
-def read_row(arr, i: int, path: Path | None = None):
+def read_row(arr: zarr.Array, i: int, path: StrPath | None = None) -> Any:
     """Row ``i`` of a lazy array; errors name the shard."""
     try:
         return arr[i]
@@ -164,7 +171,7 @@ def read_row(arr, i: int, path: Path | None = None):
         raise InputError(f"{path or arr}: damaged shard ({type(exc).__name__}: {exc})") from exc
 
 
-def complete_groups(parent: Path) -> list[str]:
+def complete_groups(parent: StrPath) -> list[str]:
     """Names of the complete groups under ``parent`` (temporary folders excluded), sorted."""
     parent = Path(parent)
     if not parent.is_dir():
@@ -172,7 +179,7 @@ def complete_groups(parent: Path) -> list[str]:
     return sorted(p.name for p in parent.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "zarr.json").is_file())
 
 
-def remove_partial(parent: Path) -> int:
+def remove_partial(parent: StrPath) -> int:
     """Delete temporary folders left by killed writers; returns how many."""
     parent = Path(parent)
     n = 0

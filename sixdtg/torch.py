@@ -21,7 +21,9 @@ import numpy as np
 
 from sixdtg import format as fmt
 from sixdtg.baselines.plan import geometry_plan
+from sixdtg.dataset import open_dataset
 from sixdtg.errors import require
+from sixdtg.vocab import has_task, vocabulary
 
 # OpenMP threads that wait for work sleep instead of spinning. Spinning threads of a 2-thread torch on a
 # 2-core machine that also runs a loader worker (or anything else) made each step 3 to 6 times slower
@@ -31,8 +33,6 @@ from sixdtg.errors import require
 # one place that imports torch: the baselines take it from here.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 torch = require("torch", "baselines")
-from sixdtg.dataset import open_dataset
-from sixdtg.vocab import has_task, vocabulary
 
 RAGGED = ("id", "gt_grasps", "gt_widths", "stable_grasps", "stable_widths")
 """Item fields of varying length, kept as lists by :func:`collate`."""

@@ -1,5 +1,6 @@
-"""Checked access to an untrusted submission file (HDF5): the one place where the two benchmark readers
-(:mod:`sixdtg.benchmark.predictions`, :mod:`sixdtg.benchmark.two_stage_track`) open a file.
+"""Checked access to an untrusted HDF5 file: the one untrusted-HDF5 reader of the package. Submission
+files (:mod:`sixdtg.benchmark.submission`) and ACRONYM grasp files (:mod:`sixdtg.assets.acronym_h5`) are
+opened and read through it.
 
 Every check happens before the data it guards is read, and each refusal has its own error code
 (``docs/benchmark.md``):
@@ -211,18 +212,37 @@ def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -
     return out
 
 
-def peek_attr(path, name: str, max_bytes: int):
-    """One root attribute of a file (str, int or float), or None when the file or the attribute does not
-    pass the checks above (the full reader then reports why). Never opens a non-regular file."""
-    try:
-        f, size = open_file(Path(path), max_bytes)
-    except ValidationError:
+def member(group: h5py.Group, name: str, where: str, problems: list):
+    """The hard-linked member ``name`` of ``group``, or None: absent, or an external link (E005) or a soft
+    link (E006), reported as ``/where`` in ``problems`` and never followed. The counterpart of
+    :func:`root_members` for one member of any group (a grasp file's keys are nested)."""
+    link = group.get(name, getlink=True)
+    if link is None:
+        return None
+    if isinstance(link, h5py.ExternalLink):
+        problems.append(Problem("E005", f"/{where} is an external link to another file; refused"))
+        return None
+    if isinstance(link, h5py.SoftLink):
+        problems.append(Problem("E006", f"/{where} is a soft link; refused"))
         return None
     try:
-        with f:
-            problems: list = []
-            members = root_members(f, problems)
-            datasets = {k: v for k, v in members.items() if isinstance(v, h5py.Dataset)}
-            return read_attrs(f, (name,), size, datasets, problems)[name]
-    except Exception:  # noqa: BLE001 - anything odd: the full reader reports it
+        return group[name]
+    except Exception as exc:  # noqa: BLE001 - a damaged object header
+        problems.append(Problem("E020", f"/{where} cannot be opened ({type(exc).__name__})"))
         return None
+
+
+def all_datasets(f: h5py.File) -> dict:
+    """``{path: dataset}`` of every dataset reachable through hard links, each once (links are not
+    followed): what :func:`read_attrs` needs to account for the bytes of a file with nested groups."""
+    out: dict = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            out[name] = obj
+
+    try:
+        f.visititems(visit)
+    except Exception:  # noqa: BLE001 - a damaged group: what was found is counted, the rest is slack
+        pass
+    return out

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sixdtg.errors import InputError
-
-_PKG = Path(__file__).resolve().parent
+from sixdtg.package_data import PACKAGE, data_dir
 
 
 def annotations_dir() -> Path:
@@ -23,10 +22,10 @@ def annotations_dir() -> Path:
     Installed wheels carry a copy as ``sixdtg/_annotations``; a source checkout (editable install)
     reads the top-level ``annotations/`` folder directly.
     """
-    for cand in (_PKG / "_annotations", _PKG.parent / "annotations"):
-        if (cand / "vocabulary.json").is_file():
-            return cand
-    raise InputError(f"annotations folder not found next to the sixdtg package ({_PKG})")
+    found = data_dir("annotations", marker="vocabulary.json")
+    if found is None:
+        raise InputError(f"annotations folder not found next to the sixdtg package ({PACKAGE})")
+    return found
 
 
 def _load_json(name: str) -> dict:
@@ -71,9 +70,6 @@ class Vocabulary:
         for n in names:
             m |= task_bit(self.task_id(n))
         return m
-
-    def mask_names(self, mask: int) -> list[str]:
-        return [t for i, t in enumerate(self.tasks) if mask >> i & 1]
 
 
 def task_bit(task) -> int:

@@ -1,4 +1,5 @@
-"""Tests of sixdtg.assets.acronym on the real AGD files and on a corpus of broken copies."""
+"""Tests of sixdtg.assets.acronym (with its HDF5 reader acronym_h5 and its writer acronym_writer) on the real AGD
+files and on a corpus of broken copies."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from sixdtg.assets.acronym import (
-    MAX_ROWS,
     UnknownCategoryError,
     load_acronym_dir,
     load_acronym_file,
@@ -22,8 +22,9 @@ from sixdtg.assets.acronym import (
     parse_grasp_filename,
     read_agd_splits,
     scan_acronym_dir,
-    write_acronym_file,
 )
+from sixdtg.assets.acronym_h5 import MAX_ROWS
+from sixdtg.assets.acronym_writer import write_acronym_file
 from sixdtg.errors import FormatVersionError, InputError
 from sixdtg.gripper import contacts, is_rigid
 from sixdtg.vocab import agd_task_map
@@ -290,6 +291,11 @@ def _external(f):
     f["grasps/transforms_adjust"] = h5py.ExternalLink(str(target), "T")
 
 
+def _soft(f):
+    del f["grasps/transforms_adjust"]
+    f["grasps/transforms_adjust"] = h5py.SoftLink("/grasps/transforms")
+
+
 def _huge(f):
     for k in ("grasps/transforms", "grasps/transforms_adjust"):
         del f[k]
@@ -335,6 +341,7 @@ BAD_CASES = {
                                     dtype=h5py.string_dtype()), "/object/file", "absolute"),
     "file not a string": (lambda f: _replace(f, "object/file", np.int64(3)), "/object/file", "expected a string"),
     "external link": (_external, "grasps/transforms_adjust", "external link"),
+    "soft link": (_soft, "/grasps/transforms_adjust", "is a soft link; refused"),
     "too many rows": (_huge, "/grasps/transforms", "more than the"),
     "face parts": (_face_parts, "/object/face_parts", "has 5 entries"),
     "part names alone": (lambda f: f.__setitem__("object/part_names", np.array([b"a"], dtype=h5py.string_dtype())),
@@ -373,7 +380,7 @@ def test_missing_mesh_and_missing_file(knife_copy, tmp_path):
         load_acronym_file(gone)
     junk = knife_copy.with_name("Knife_junk_0.1.h5")
     junk.write_bytes(b"not hdf5 at all")
-    with pytest.raises(InputError, match="not a readable HDF5 file"):
+    with pytest.raises(InputError, match="not an HDF5 file"):
         load_acronym_file(junk)
 
 
@@ -486,6 +493,22 @@ def test_writer_is_atomic_and_validates(tmp_path):
         f.attrs["sixdtg_format_version"] = 2
     with pytest.raises(FormatVersionError, match="sixdtg_format_version"):
         load_acronym_file(path, mesh_root=tmp_path)
+
+
+def test_format_attributes_are_checked_before_they_are_read(tmp_path):
+    """The root attributes go through sixdtg.untrusted's checks: sizes first, never echoed when too long."""
+    T, success, _ = _synthetic(5)
+    trimesh.creation.box().export(tmp_path / "m.obj")
+    cases = [("x" * 10000, "sixdtg_format is 10000 characters"), (np.bytes_(b"\xff\xfe"), "sixdtg_format is not valid UTF-8"),
+             (np.array([b"acronym", b"x"]), "sixdtg_format is an array of shape (2,)")]
+    for value, text in cases:
+        path = write_acronym_file(tmp_path / "Mug_a_0.5.h5", mesh_file="m.obj", scale=0.5, transforms=T, success=success)
+        with h5py.File(path, "r+") as f:
+            f.attrs["sixdtg_format"] = value
+        with pytest.raises(InputError) as exc:
+            load_acronym_file(path, mesh_root=tmp_path)
+        msg = str(exc.value)
+        assert msg.startswith(str(path)) and text in msg and "x" * 100 not in msg, msg
 
 
 def test_unparsed_name_needs_a_category(tmp_path):

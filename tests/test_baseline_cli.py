@@ -26,7 +26,7 @@ def test_train_predict_score(name, small_dataset, tmp_path):
     assert f"trained {name} 4 steps" in r.output and "s per triplet" in r.output
     res = json.loads((out / "result-test.json").read_text())
     if name == "two-stage":  # the two-stage track: a task label (or none) for every candidate
-        from sixdtg.benchmark.two_stage_track import read_two_stage
+        from sixdtg.benchmark.two_stage_file import read_two_stage
 
         assert "task_precision" in r.output and res["track"] == "two-stage"
         p = read_two_stage(out / "two-stage-test.h5")

@@ -6,7 +6,7 @@ import pytest
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
 from sixdtg import gripper  # noqa: E402
-from sixdtg.baselines.common import grasp_loss, grasps_from_heads, gram_schmidt  # noqa: E402
+from sixdtg.baselines.losses import gram_schmidt, grasp_loss, grasps_from_heads  # noqa: E402
 from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
@@ -68,7 +68,7 @@ def test_triplet_dataset_items_and_collate(small_dataset):
 
 def _naive_grasp_loss(pred, gt, confidence=None):
     """The plain formula: every prediction against every candidate and its flip, minimum with gradient."""
-    from sixdtg.baselines.common import control_points
+    from sixdtg.baselines.losses import control_points
 
     p = control_points(pred)
     cand = torch.cat([control_points(gt), control_points(gt, flip=True)])
@@ -82,10 +82,10 @@ def _naive_grasp_loss(pred, gt, confidence=None):
 def test_grasp_loss_value_and_gradient_equal_the_plain_minimum(chunk, monkeypatch):
     from scipy.spatial.transform import Rotation
 
-    from sixdtg.baselines import common
+    from sixdtg.baselines import losses
 
     if chunk is not None:  # several blocks of predictions in nearest_grasp
-        monkeypatch.setattr(common, "LABEL_CHUNK", chunk)
+        monkeypatch.setattr(losses, "LABEL_CHUNK", chunk)
     rng = np.random.default_rng(6)
     gt = np.tile(np.eye(4), (40, 1, 1))
     gt[:, :3, :3] = Rotation.random(40, random_state=6).as_matrix()
@@ -121,7 +121,7 @@ class _Table:
 
 
 def test_validation_split_holds_out_the_last_tenth_of_the_train_scenes():
-    from sixdtg.baselines.common import validation_split
+    from sixdtg.baselines.validation import validation_split
 
     rng = np.random.default_rng(7)
     scene = np.sort(rng.integers(0, 40, 300))
@@ -144,7 +144,7 @@ def test_validation_split_holds_out_the_last_tenth_of_the_train_scenes():
 
 
 def test_validation_split_of_a_real_dataset_partitions_its_train_split(small_dataset):
-    from sixdtg.baselines.common import validation_split
+    from sixdtg.baselines.validation import validation_split
     from sixdtg.dataset import open_dataset
 
     ds = open_dataset(small_dataset)

@@ -7,7 +7,8 @@ from click.testing import CliRunner
 from sixdtg.baselines.random_baseline import predict, stable_grasps
 from sixdtg.benchmark.scorer import score
 from sixdtg.benchmark.truth import GroundTruth
-from sixdtg.benchmark.two_stage_track import random_expectation, read_two_stage
+from sixdtg.benchmark.two_stage_file import read_two_stage
+from sixdtg.benchmark.two_stage_track import random_expectation
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
 from sixdtg.reader import StoreReader

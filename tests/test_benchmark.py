@@ -215,7 +215,7 @@ def test_box_test_paths_agree_and_are_both_taken(truth):
 
 
 def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, truth):
-    from sixdtg.benchmark.scorer import split_parts
+    from sixdtg.benchmark.one_stage_track import split_parts
 
     for n in (2, 3, 40, 926, 7000):
         parts = split_parts(np.arange(n), np.full(n, 101.0), 2)

@@ -5,7 +5,7 @@ import pytest
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
 from sixdtg.baselines.cgn import CGN, CGNConfig, losses, predict_one  # noqa: E402
-from sixdtg.baselines.common import seed_everything  # noqa: E402
+from sixdtg.baselines.runtime import seed_everything  # noqa: E402
 from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
@@ -82,7 +82,7 @@ def test_the_ablation_variants_see_what_their_rows_say(batch):
     selection (which reads the task) but its grasp head has no task input."""
     from sixdtg.baselines.cgn import CGNPlainConfig
     from sixdtg.baselines.ostg import OSTG, OSTGConfig, TPSConfig
-    from sixdtg.baselines.train import method
+    from sixdtg.baselines.registry import method
 
     seed_everything(0)
     other = batch["task_onehot"].roll(1, dims=1)

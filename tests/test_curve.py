@@ -11,7 +11,7 @@ from PIL import Image
 
 from sixdtg.cli.show import show
 from sixdtg.errors import InputError
-from sixdtg.viz import figures as F
+from sixdtg.viz import charts as F
 
 SIZE = (640, 480)
 

@@ -16,7 +16,8 @@ from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
-from sixdtg.render.views import RenderConfig, build_render, camera_poses
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render, camera_poses
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.reader import StoreReader
 from sixdtg.scenes import SceneConfig, build_scenes, load_scene_assets

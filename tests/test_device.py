@@ -9,29 +9,30 @@ torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) t
 
 from click.testing import CliRunner  # noqa: E402
 
+from sixdtg.baselines import runtime as RT  # noqa: E402
 from sixdtg.baselines import train as T  # noqa: E402
 from sixdtg.errors import InputError  # noqa: E402
 
 
 def test_device_names_resolve_or_fail_clearly(monkeypatch):
-    assert T.resolve_device("cpu") == torch.device("cpu")
+    assert RT.resolve_device("cpu") == torch.device("cpu")
     with pytest.raises(InputError, match="valid: cpu, cuda"):
-        T.resolve_device("tpu")
+        RT.resolve_device("tpu")
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     with pytest.raises(InputError, match="--device cuda: no CUDA device"):
-        T.resolve_device("cuda")
+        RT.resolve_device("cuda")
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
-    dev = T.resolve_device("cuda")
+    dev = RT.resolve_device("cuda")
     assert dev == torch.device("cuda")
     # what a cuda run gets: float16 autocast with gradient scaling, the larger batch, several loader workers
-    assert T.amp_dtype(T.TrainConfig(device="cuda"), dev) == torch.float16
-    assert T.amp_dtype(T.TrainConfig(device="cuda", amp=False), dev) is None
+    assert RT.amp_dtype(T.TrainConfig(device="cuda").amp, dev) == torch.float16
+    assert RT.amp_dtype(T.TrainConfig(device="cuda", amp=False).amp, dev) is None
     assert T.TrainConfig.for_device("cuda").batch_size == T.GPU_BATCH_SIZE
     assert T.TrainConfig.for_device("cuda", batch_size=8).batch_size == 8
     assert T.TrainConfig.for_device("cpu").batch_size == 4
-    assert T.loader_workers(T.TrainConfig(), dev) >= 1
-    assert T.amp_dtype(T.TrainConfig(), torch.device("cpu")) is None
-    assert T.amp_dtype(T.TrainConfig(amp=True), torch.device("cpu")) == torch.bfloat16
+    assert RT.loader_workers(T.TrainConfig().workers, dev) >= 1
+    assert RT.amp_dtype(T.TrainConfig().amp, torch.device("cpu")) is None
+    assert RT.amp_dtype(T.TrainConfig(amp=True).amp, torch.device("cpu")) == torch.bfloat16
 
 
 def test_batches_move_to_the_device_they_are_told():
@@ -39,7 +40,7 @@ def test_batches_move_to_the_device_they_are_told():
     ('meta': a device other than cpu that exists without a GPU)."""
     batch = {"points": torch.zeros(2, 5, 3), "gt_grasps": [torch.eye(4)[None], torch.eye(4)[None]], "id": ["a", "b"],
              "plan": {"fps0": torch.zeros(2, 3, dtype=torch.long), "w0": torch.ones(2, 5, 3)}}
-    out = T.to_device(batch, torch.device("meta"))
+    out = RT.to_device(batch, torch.device("meta"))
     assert out["points"].device.type == "meta" and all(g.device.type == "meta" for g in out["gt_grasps"])
     assert all(v.device.type == "meta" for v in out["plan"].values()) and out["id"] == ["a", "b"]
     assert batch["points"].device.type == "cpu"  # the input is left as it was

@@ -1,4 +1,5 @@
-"""PNG figures of ``sixdtg show`` (sixdtg.viz.figures, sixdtg.cli.show) on the small rendered dataset.
+"""PNG figures of ``sixdtg show`` (sixdtg.viz.figures, sixdtg.viz.charts, sixdtg.cli.show) on the small
+rendered dataset.
 
 The checks read pixels: palette colours must appear where the figure draws them (the figure's camera
 is in its PNG text chunk, so grasps can be projected onto it) and must be absent where nothing of
@@ -22,7 +23,10 @@ from sixdtg.cli.show import show
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg.reader import StoreReader
+from sixdtg.viz import charts as C
 from sixdtg.viz import figures as F
+from sixdtg.viz import palette
+from sixdtg.viz.offscreen import project
 from sixdtg.vocab import vocabulary
 
 SMALL = (320, 240)
@@ -67,7 +71,7 @@ def _grasp_box(ds, scene, obj, cam_png, pad=8):
     pts = [T[:, :3, 3], gripper.to_grasp_point(T)[0]]
     for x in (-gripper.MAX_WIDTH / 2, gripper.MAX_WIDTH / 2):
         pts.append((T @ np.array([x, 0, gripper.FINGERTIP_Z, 1.0]))[:, :3])
-    uv = F.project(cam_png, np.concatenate(pts))
+    uv = project(cam_png, np.concatenate(pts))
     return uv.min(0) - pad, uv.max(0) + pad
 
 
@@ -79,7 +83,7 @@ def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
     lo, hi = _grasp_box(ds, scene, obj, out)
     vv, uu = np.mgrid[0:img.shape[0], 0:img.shape[1]]
     inside = (uu + 0.5 >= lo[0]) & (uu + 0.5 <= hi[0]) & (vv + 0.5 >= lo[1]) & (vv + 0.5 <= hi[1])
-    for t, rgb in enumerate(F.TASK_COLORS[:len(vocabulary().tasks)]):
+    for t, rgb in enumerate(palette.TASK_COLORS[:len(vocabulary().tasks)]):
         px = _near(img, rgb)
         if t in counts:
             assert px.sum() >= 15, f"task {t} has {counts[t]} grasps but only {px.sum()} pixels of its colour"
@@ -91,7 +95,7 @@ def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
     name = vocabulary().tasks[keep]
     img1 = _rgb(F.grasps_figure(ds, scene, obj, tmp_path / "g1.png", tasks=[name], size=SMALL, legend=False))
     for t in counts:
-        n = _near(img1, F.TASK_COLORS[t]).sum()
+        n = _near(img1, palette.TASK_COLORS[t]).sum()
         assert (n >= 15) if t == keep else (n <= 2), (t, n)
 
 
@@ -111,23 +115,23 @@ def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
     out = F.scene_figure(ds, scene, tmp_path / "s.png", size=(400, 300))
     img = _rgb(out)
     assert img.shape == (300, 400, 3)
-    for t, rgb in enumerate(F.TASK_COLORS):
+    for t, rgb in enumerate(palette.TASK_COLORS):
         assert _near(img, rgb).sum() <= 2, f"scene figure has no grasps but shows task {t}'s colour"
     assert not np.all(img == img[0, 0]), "empty picture"
     # the picture frames the objects: every object's origin projects inside it
     sc = ds.reader.scene(scene)
-    uv = F.project(out, np.array([np.asarray(o.pose)[:3, 3] for o in sc.objects]))
+    uv = project(out, np.array([np.asarray(o.pose)[:3, 3] for o in sc.objects]))
     assert ((uv >= 0) & (uv < [400, 300])).all(), uv
     # both cameras are drawn: their optical axes (camera -> table) run along frustum-coloured pixels
     # (the cameras themselves may stand outside the picture)
-    frustum = _near(img, F.FRUSTUM_COLOR, tol=4)
+    frustum = _near(img, palette.FRUSTUM_COLOR, tol=4)
     vv, uu = np.nonzero(frustum)
     vps = ds.render_cfg.views_per_scene
     for k in range(vps):
         T = ds.view(scene * vps + k)["T_world_cam"]
         c, z = T[:3, 3], T[:3, 2]
         axis = c[None] + np.linspace(0, -c[2] / z[2], 60)[:, None] * z[None]
-        q = F.project(out, axis)
+        q = project(out, axis)
         q = q[(q[:, 0] > 5) & (q[:, 0] < 395) & (q[:, 1] > 40) & (q[:, 1] < 295)]
         assert len(q), f"camera {k}'s axis does not cross the picture"
         # where it enters the picture (farther on, the objects it points at may hide it)
@@ -140,8 +144,8 @@ def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
     shutil.copytree(ds.path, copy, ignore=shutil.ignore_patterns("views", "triplets"))
     store.update_root_attrs(copy, render_complete=False)
     img = _rgb(F.scene_figure(copy, scene, tmp_path / "s0.png", size=(400, 300), legend=False))
-    assert _near(img[30:], F.FRUSTUM_COLOR, tol=4).sum() == 0  # below the caption
-    assert _near(img, F.CUBE_COLOR, tol=60).sum() + _near(img, F.TABLE_COLOR, tol=60).sum() > 1000
+    assert _near(img[30:], palette.FRUSTUM_COLOR, tol=4).sum() == 0  # below the caption
+    assert _near(img, palette.CUBE_COLOR, tol=60).sum() + _near(img, palette.TABLE_COLOR, tol=60).sum() > 1000
 
 
 def test_cloud_figure_by_task_and_instance(ds, tmp_path):
@@ -157,17 +161,17 @@ def test_cloud_figure_by_task_and_instance(ds, tmp_path):
     img = _rgb(F.cloud_figure(ds, view, tmp_path / "c.png", "task", size=SMALL, legend=False))
     assert img.shape == (SMALL[1], SMALL[0], 3)
     for t in range(len(voc.tasks)):
-        n = _near(img, F.TASK_COLORS[t]).sum()
+        n = _near(img, palette.TASK_COLORS[t]).sum()
         if t in expected:
             assert n >= 5, f"task {t}: {np.count_nonzero(lowest == t)} points, {n} pixels"
         elif not np.any(lowest == t):
             assert n <= 2, f"task {t} is absent from the view but has {n} pixels of its colour"
-    assert _near(img, F.NO_TASK_COLOR).sum() > 100
+    assert _near(img, palette.NO_TASK_COLOR).sum() > 100
     # by instance: every visible object in its colour
     img = _rgb(F.cloud_figure(ds, str(view), tmp_path / "ci.png", "instance", size=SMALL, legend=False))
     objs = [int(i) - 16 for i in np.unique(vw["instance"]) if i >= 16 and np.count_nonzero(vw["instance"] == i) >= 30]
     for k in objs:
-        assert _near(img, F.object_color(k), tol=6).sum() >= 5, f"object {k}"
+        assert _near(img, palette.object_color(k), tol=6).sum() >= 5, f"object {k}"
     # a triplet: only its target's points of its task are coloured
     i = int(np.argmax(ds.table["n_points"]))
     trip = ds[i]
@@ -175,9 +179,9 @@ def test_cloud_figure_by_task_and_instance(ds, tmp_path):
     tid = voc.task_id(trip.task)
     n_target = np.count_nonzero((trip.instance_labels == trip.instance) & ((trip.task_mask.astype(int) & (1 << tid)) != 0))
     if n_target >= 20:
-        assert _near(img, F.TASK_COLORS[tid]).sum() >= 5
+        assert _near(img, palette.TASK_COLORS[tid]).sum() >= 5
     for t in set(range(len(voc.tasks))) - {tid}:
-        assert _near(img, F.TASK_COLORS[t]).sum() <= 2
+        assert _near(img, palette.TASK_COLORS[t]).sum() <= 2
 
 
 @pytest.fixture(scope="module")
@@ -207,8 +211,8 @@ def test_prediction_figure_matched_green_unmatched_red(ds, prediction_case, tmp_
     for name, path in files.items():
         img = _rgb(F.prediction_figure(ds, path, t.id, tmp_path / f"{name}.png", size=SMALL, legend=False))
         assert img.shape == (SMALL[1], SMALL[0], 3)
-        counts[name] = (_near(img, F.MATCHED_COLOR).sum(), _near(img, F.UNMATCHED_COLOR).sum(),
-                        _near(img, F.GT_COLOR, tol=3).sum())
+        counts[name] = (_near(img, palette.MATCHED_COLOR).sum(), _near(img, palette.UNMATCHED_COLOR).sum(),
+                        _near(img, palette.GT_COLOR, tol=3).sum())
     g, r, gt = counts["both"]
     assert g >= 15 and r >= 15 and gt >= 5, counts
     assert counts["good"][0] >= 15 and counts["good"][1] == 0, counts
@@ -232,29 +236,29 @@ def test_prediction_figure_errors(ds, prediction_case, tmp_path):
 
 def _result(values: dict) -> dict:
     return {"method": "m", "split": "test", "n_triplets": 9,
-            "metrics": {m: {"mean": 0.5} for m in F.DEFAULT_METRICS},
-            "breakdowns": {"task": {t: {m: v for m in F.DEFAULT_METRICS} for t, v in values.items()}}}
+            "metrics": {m: {"mean": 0.5} for m in C.DEFAULT_METRICS},
+            "breakdowns": {"task": {t: {m: v for m in C.DEFAULT_METRICS} for t, v in values.items()}}}
 
 
 def test_task_bar_chart_bars(tmp_path):
     voc = vocabulary()
     a, b = voc.tasks[0], voc.tasks[4]
-    out = F.task_bar_chart(_result({a: 0.8, b: 0.2}), tmp_path / "chart.png", size=(800, 500))
+    out = C.task_bar_chart(_result({a: 0.8, b: 0.2}), tmp_path / "chart.png", size=(800, 500))
     img = _rgb(out)
     assert img.shape == (500, 800, 3)
-    na, nb = _near(img, F.TASK_COLORS[0], 2).sum(), _near(img, F.TASK_COLORS[4], 2).sum()
+    na, nb = _near(img, palette.TASK_COLORS[0], 2).sum(), _near(img, palette.TASK_COLORS[4], 2).sum()
     assert nb > 100 and 2.5 < na / nb < 5.5, (na, nb)  # bar areas follow the values (plus legend swatches)
-    assert _near(img, F.OVERALL_COLOR, 2).sum() > 100
+    assert _near(img, palette.OVERALL_COLOR, 2).sum() > 100
     for t in (1, 2, 3, 5, 6):
-        assert _near(img, F.TASK_COLORS[t], 2).sum() == 0
+        assert _near(img, palette.TASK_COLORS[t], 2).sum() == 0
     with pytest.raises(InputError, match=r"breakdowns\.task"):
-        F.task_bar_chart({"metrics": {}}, tmp_path / "x.png")
+        C.task_bar_chart({"metrics": {}}, tmp_path / "x.png")
     with pytest.raises(InputError, match=rf"breakdowns\.task\.{a}\.nope"):
-        F.task_bar_chart(_result({a: 0.1}), tmp_path / "x.png", metrics=["nope"])
+        C.task_bar_chart(_result({a: 0.1}), tmp_path / "x.png", metrics=["nope"])
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     with pytest.raises(InputError, match="bad.json: not valid JSON"):
-        F.task_bar_chart(bad, tmp_path / "x.png")
+        C.task_bar_chart(bad, tmp_path / "x.png")
 
 
 def test_input_errors(ds, tmp_path):
@@ -310,7 +314,7 @@ def test_prediction_figure_frames_every_near_prediction(ds, prediction_case, tmp
     pred = read_predictions(files["both"])
     P = t.T_world_cam @ np.asarray(pred.transforms[pred.of(pred.triplet_ids.index(t.id))], np.float64)
     pts = gripper.control_points(P).reshape(-1, 3)
-    uv = F.project(out, pts)
+    uv = project(out, pts)
     top = 3 * round(34 * min(SMALL) / 720) - 2  # the two caption rows and the legend row
     assert ((uv[:, 0] >= 0) & (uv[:, 0] < SMALL[0]) & (uv[:, 1] >= top) & (uv[:, 1] < SMALL[1])).all()
 
@@ -318,18 +322,18 @@ def test_prediction_figure_frames_every_near_prediction(ds, prediction_case, tmp
 def test_methods_chart_one_bar_per_method_with_intervals(tmp_path):
     def res(method, v):
         return {"method": method, "split": "test", "track": "one-stage",
-                "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in F.DEFAULT_METRICS}}
+                "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in C.DEFAULT_METRICS}}
 
-    out = F.methods_chart([res("a", 0.8), res("b", 0.2)], tmp_path / "m.png", size=(800, 500))
+    out = C.methods_chart([res("a", 0.8), res("b", 0.2)], tmp_path / "m.png", size=(800, 500))
     img = _rgb(out)
-    na, nb = _near(img, F.METHOD_COLORS[0], 2).sum(), _near(img, F.METHOD_COLORS[1], 2).sum()
+    na, nb = _near(img, C.METHOD_COLORS[0], 2).sum(), _near(img, C.METHOD_COLORS[1], 2).sum()
     assert nb > 100 and 2.5 < na / nb < 5.5, (na, nb)  # bar areas follow the values
-    assert _near(img, F.METHOD_COLORS[2], 2).sum() == 0  # two results: two colours
+    assert _near(img, C.METHOD_COLORS[2], 2).sum() == 0  # two results: two colours
     two = dict(res("c", 0.5), track="two-stage")
     with pytest.raises(InputError, match="both tracks"):
-        F.methods_chart([res("a", 0.8), two], tmp_path / "x.png")
+        C.methods_chart([res("a", 0.8), two], tmp_path / "x.png")
     with pytest.raises(InputError, match="metrics.success_rate@1"):
-        F.methods_chart([{"method": "z", "metrics": {"success_rate@1": 3}}], tmp_path / "y.png")
+        C.methods_chart([{"method": "z", "metrics": {"success_rate@1": 3}}], tmp_path / "y.png")
 
 
 def test_metric_labels_are_one_scheme():

@@ -13,8 +13,8 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 
-from sixdtg.assets import acronym
-from sixdtg.assets.acronym import write_acronym_file
+from sixdtg.assets.acronym_writer import write_acronym_file
+from sixdtg.assets.meshes import ScaleError, check_scaled_extent
 from sixdtg.cli import main
 from helpers.tree import snapshot
 
@@ -99,6 +99,36 @@ def _transforms(root, T):
     _set(root, "grasps/transforms", T)
 
 
+def _soft_link(root):
+    with h5py.File(root / "grasps" / NAME, "r+") as f:
+        f["grasps/transforms_adjust"] = h5py.SoftLink("/grasps/transforms")
+
+
+def _unregistered_filter(root, key="grasps/transforms", code=32015):
+    with h5py.File(root / "grasps" / NAME, "r+") as f:
+        data = f[key][()]
+        del f[key]
+        dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+        dcpl.set_chunk(data.shape)
+        dcpl.set_filter(code, h5py.h5z.FLAG_OPTIONAL)  # HDF5 writes the data unfiltered; the reader must refuse
+        dsid = h5py.h5d.create(f.id, key.encode(), h5py.h5t.py_create(data.dtype), h5py.h5s.create_simple(data.shape),
+                               dcpl=dcpl)
+        dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, np.ascontiguousarray(data))
+
+
+def _corrupt_chunk(root, key="grasps/transforms"):
+    path = root / "grasps" / NAME
+    with h5py.File(path, "r+") as f:
+        data = f[key][()]
+        del f[key]
+        f.create_dataset(key, data=data, chunks=data.shape, compression="gzip")
+    with h5py.File(path, "r") as f:
+        info = f[key].id.get_chunk_info(0)
+    with open(path, "r+b") as fh:
+        fh.seek(info.byte_offset + 2)
+        fh.write(b"\x00garbage\xff" * max(1, info.size // 10 - 1))
+
+
 # name -> (mutation, words the one error line must hold)
 CASES = {
     "scale_zero": (lambda r: _rename(r, "Mug_box_0.h5"), ["Mug_box_0.h5", "scale '0'", "positive finite"]),
@@ -132,12 +162,15 @@ CASES = {
     "mesh_missing": (lambda r: (r / MESH).unlink(), [NAME, "mesh not found"]),
     "mesh_is_a_folder": (lambda r: _set(r, "object/file", "meshes/Mug"), [NAME, "not a regular file"]),
     "grasp_file_random_bytes": (lambda r: (r / "grasps" / NAME).write_bytes(_random()),
-                                [NAME, "not a readable HDF5 file"]),
-    "grasp_file_is_a_fifo": (_fifo, [NAME, "not a regular file"]),
+                                [NAME, "not an HDF5 file"]),
+    "grasp_file_is_a_fifo": (_fifo, [NAME, "is a FIFO, expected a regular file"]),
     "grasp_file_without_transforms": (lambda r: _set(r, "grasps/transforms", None), [NAME, "/grasps/transforms"]),
     "grasp_transforms_nan": (lambda r: _transforms(r, np.full((6, 4, 4), np.nan)), [NAME, "non-finite"]),
     "grasp_transforms_shape": (lambda r: _transforms(r, np.zeros((6, 3, 3))), [NAME, "(N, 4, 4)"]),
     "grasp_transforms_external_link": (_external_link, [NAME, "external link"]),
+    "grasp_transforms_soft_link": (_soft_link, [NAME, "/grasps/transforms_adjust is a soft link"]),
+    "grasp_transforms_unregistered_filter": (_unregistered_filter, [NAME, "/grasps/transforms uses filter 32015"]),
+    "grasp_transforms_corrupt_chunk": (_corrupt_chunk, [NAME, "/grasps/transforms cannot be decoded"]),
     "gripper_type_other": (lambda r: _set(r, "gripper/type", "robotiq"), [NAME, "panda"]),
     "split_file_not_json": (lambda r: (r / "splits").mkdir() or (r / "splits" / "Mug.json").write_text("{"),
                             ["Mug.json", "cannot read split file"]),
@@ -184,12 +217,12 @@ def test_at_least_twenty_hostile_asset_folders():
 
 def test_scale_checks_keep_every_real_scale_and_refuse_absurd_ones():
     box = trimesh.creation.box(extents=(80.0, 80.0, 100.0))  # a mesh in millimetres
-    acronym.check_scaled_extent(box, 0.001, "f.h5", "box")
+    check_scaled_extent(box, 0.001, "f.h5", "box")
     huge = trimesh.creation.box(extents=(1e8, 1e8, 1e8))  # AGD's smallest scale is 5e-10
-    acronym.check_scaled_extent(huge, 5e-10, "f.h5", "box")
+    check_scaled_extent(huge, 5e-10, "f.h5", "box")
     for s in (1e-300, 1e300, 1e6, 1e-6):
-        with pytest.raises(acronym.ScaleError, match="f.h5: scale"):
-            acronym.check_scaled_extent(box, s, "f.h5", "box")
+        with pytest.raises(ScaleError, match="f.h5: scale"):
+            check_scaled_extent(box, s, "f.h5", "box")
 
 
 def test_sample_grasps_refuses_an_unparsable_mesh_and_an_absurd_scale(tmp_path):

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from sixdtg.assets.library import AssetBuildConfig
 from sixdtg.cli import main
-from sixdtg.render.views import RenderConfig
+from sixdtg.render.config import RenderConfig
 from sixdtg.errors import ConfigError
 from sixdtg.parallel import available_cores, check_workers
 from sixdtg.pipeline import build_all

@@ -15,7 +15,8 @@ from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetBuildConfig, build_library
 from sixdtg.cli import main
-from sixdtg.render.views import RenderConfig, build_render
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.scenes import SceneConfig, build_scenes
 from sixdtg.fileio import build_lock
@@ -68,7 +69,7 @@ def test_predictions_and_two_stage_writers_never_touch_a_file_of_the_temporary_n
     import numpy as np
 
     from sixdtg.benchmark.predictions import write_predictions
-    from sixdtg.benchmark.two_stage_track import write_two_stage
+    from sixdtg.benchmark.two_stage_file import write_two_stage
 
     ids, h = ["s000000-v0-o0-grasp"], "ab" * 32
     for name, write in (

@@ -19,6 +19,7 @@ import pytest
 from click.testing import CliRunner
 
 from sixdtg.benchmark import ValidationError, write_predictions
+from sixdtg.benchmark import two_stage_file
 from sixdtg.benchmark import two_stage_track as ts
 from sixdtg.benchmark.scorer import score, validate
 from sixdtg.cli import main
@@ -544,7 +545,7 @@ def _valid_two_stage(path, ds):
 
     idx = ds.split_indices("test")
     masks = ts.candidate_masks(GroundTruth(ds), idx)
-    return ts.write_two_stage(path, triplet_ids=[ds.ids[i] for i in idx], labels=[np.full(len(m), -1) for m in masks],
+    return two_stage_file.write_two_stage(path, triplet_ids=[ds.ids[i] for i in idx], labels=[np.full(len(m), -1) for m in masks],
                               dataset_hash=ds.benchmark_hash, split="test", method="hostile")
 
 

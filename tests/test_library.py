@@ -8,7 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from sixdtg import gripper
-from sixdtg.assets.acronym import write_acronym_file
+from sixdtg.assets.acronym_writer import write_acronym_file
 from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library, read_asset, summarize
 from sixdtg.cli import main
 from sixdtg.errors import ConfigError, FormatVersionError, InputError

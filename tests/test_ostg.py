@@ -4,9 +4,9 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
-from sixdtg.baselines.common import seed_everything  # noqa: E402
-from sixdtg.torch import TripletDataset, collate  # noqa: E402
 from sixdtg.baselines.ostg import OSTG, OSTGConfig, losses  # noqa: E402
+from sixdtg.baselines.runtime import seed_everything  # noqa: E402
+from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,8 @@ import pytest
 import trimesh
 
 from sixdtg.assets import procedural as P
+from sixdtg.assets import procedural_families as PF
+from sixdtg.assets.procedural_geometry import split_z
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.gripper import MAX_WIDTH
 from sixdtg.vocab import procedural_parts
@@ -58,7 +60,7 @@ def part_faces(o, name):
 
 
 def test_every_category_has_families():
-    assert set(CATEGORIES) == set(P.FAMILIES)
+    assert set(CATEGORIES) == set(PF.FAMILIES)
     for cat in CATEGORIES:
         fams = P.families(cat)
         assert len(fams) >= 3 and len(set(fams)) == len(fams)
@@ -81,7 +83,7 @@ def test_mesh_is_closed_volume_and_labelled(cat, index, seed):
     assert o.face_parts.shape == (len(m.faces),) and o.face_parts.dtype == np.int16
     assert o.face_parts.min() >= 0 and o.face_parts.max() < len(o.part_names)
     area = np.bincount(o.face_parts, weights=m.area_faces, minlength=len(o.part_names))
-    optional = P.OPTIONAL_PARTS.get(cat, frozenset())
+    optional = PF.OPTIONAL_PARTS.get(cat, frozenset())
     for name, a in zip(o.part_names, area):
         if name not in optional:
             assert a > 1e-6, f"{o.asset_id} ({o.family}): part {name} has no faces"
@@ -97,7 +99,7 @@ def test_mesh_is_closed_volume_and_labelled(cat, index, seed):
 
 
 def test_optional_parts_appear_in_some_family():
-    for cat, names in P.OPTIONAL_PARTS.items():
+    for cat, names in PF.OPTIONAL_PARTS.items():
         for name in names:
             fams = P.families(cat)
             got = [len(part_faces(obj(cat, i), name)) > 0 for i in range(len(fams))]
@@ -150,10 +152,10 @@ def test_mug_has_cavity_handle_and_rim_band():
         assert o.face_parts[tri[0]] == o.part_names.index("inner")
         # rim faces lie in the top band; body and inner faces below it
         zmin = m.vertices[m.faces[rim]][:, :, 2].min()
-        assert zmin >= top - P.MUG_RIM_BAND - 1e-6
+        assert zmin >= top - PF.MUG_RIM_BAND - 1e-6
         for name in ("body", "inner"):
             f = part_faces(o, name)
-            assert m.vertices[m.faces[f]][:, :, 2].max() <= top - P.MUG_RIM_BAND + 1e-6
+            assert m.vertices[m.faces[f]][:, :, 2].max() <= top - PF.MUG_RIM_BAND + 1e-6
         # the body can be wrapped: outer diameter across the handle-free axis
         assert m.extents[1] < CONTACT_MAX
 
@@ -164,7 +166,7 @@ def test_bowl_rim_band_and_open_top():
         m = o.mesh
         top = m.vertices[:, 2].max()
         rim = part_faces(o, "rim")
-        assert m.vertices[m.faces[rim]][:, :, 2].min() >= top - P.BOWL_RIM_BAND - 1e-6
+        assert m.vertices[m.faces[rim]][:, :, 2].min() >= top - PF.BOWL_RIM_BAND - 1e-6
         assert m.volume < 0.5 * m.convex_hull.volume
         loc, _, tri = m.ray.intersects_location([[0.0, 0.0, top + 0.05]], [[0.0, 0.0, -1.0]],
                                                 multiple_hits=False)
@@ -231,7 +233,7 @@ def test_every_task_region_is_graspable(cat):
         o = obj(cat, i)
         for k, name in enumerate(o.part_names):
             if not np.any(o.face_parts == k):
-                assert name in P.OPTIONAL_PARTS.get(cat, ())
+                assert name in PF.OPTIONAL_PARTS.get(cat, ())
                 continue
             frac = _antipodal_fraction(o, k)
             assert frac >= 0.15, f"{o.asset_id} ({o.family}): part {name} graspable at {frac:.2f}"
@@ -277,7 +279,7 @@ def test_split_keeps_mesh_closed():
     V, F = box.vertices.copy(), box.faces.copy()
     g = np.arange(len(F))
     for z in (-0.25, 0.0, 0.3):
-        V, F, g = P.split_z(V, F, g, z)
+        V, F, g = split_z(V, F, g, z)
     m = trimesh.Trimesh(V, F, process=False)
     assert m.is_watertight and m.is_volume
     assert abs(m.volume - 1.0) < 1e-12

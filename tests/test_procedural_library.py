@@ -3,7 +3,7 @@
 import numpy as np
 
 from sixdtg import gripper
-from sixdtg.assets import acronym
+from sixdtg.assets.acronym import load_acronym_file, scan_acronym_dir
 from sixdtg.assets.library import AssetBuildConfig, AssetLibrary, build_library
 from sixdtg.vocab import procedural_parts, vocabulary
 
@@ -55,9 +55,9 @@ def test_grasps_are_collision_free_at_the_pregrasp_opening(proc_library):
 
 
 def test_source_folder_is_acronym_layout_read_by_the_same_loader(proc_library):
-    files = acronym.scan_acronym_dir(proc_library / "source")
+    files = scan_acronym_dir(proc_library / "source")
     assert len(files) == 2 * len(VOC.categories)
-    obj = acronym.load_acronym_file(files[0][0])
+    obj = load_acronym_file(files[0][0])
     lib = AssetLibrary(proc_library)
     a = next(lib[i] for i in lib.ids() if lib[i].metadata["grasp_file"] == files[0][0].name)
     np.testing.assert_array_equal(obj.grasps, a.grasps)

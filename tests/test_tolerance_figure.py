@@ -9,6 +9,8 @@ from sixdtg import gripper
 from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
 from sixdtg.dataset import open_dataset
 from sixdtg.viz import figures as F
+from sixdtg.viz import palette
+from sixdtg.viz.offscreen import project
 
 
 def test_tolerance_figure(small_dataset, tmp_path):
@@ -24,13 +26,13 @@ def test_tolerance_figure(small_dataset, tmp_path):
         assert im.size == (480, 360) and im.text["sixdtg:figure"] == "tolerance"
         rgb = np.asarray(im.convert("RGB"))
     # every colour of the legend is drawn
-    for col in (F.GT_COLOR, F.BOX_COLOR, F.MATCHED_COLOR, F.STRICT_COLOR, F.UNMATCHED_COLOR):
+    for col in (palette.GT_COLOR, F.BOX_COLOR, palette.MATCHED_COLOR, F.STRICT_COLOR, palette.UNMATCHED_COLOR):
         assert (np.abs(rgb.astype(int) - np.array(col)).sum(-1) < 30).sum() > 20, col
     # the figure's camera projects the shown grasp's point inside the picture
     ctx = GroundTruth(ds)
     gt, pts, _ = ground_truth_object_frame(ctx, i)
     T_wo = ctx.scene(int(ds.table["scene_index"][i]))["pose"][int(ds.table["object"][i])]
-    uv = F.project(png, gripper.to_grasp_point(T_wo @ gt)[0])
+    uv = project(png, gripper.to_grasp_point(T_wo @ gt)[0])
     assert ((uv[:, 0] > 0) & (uv[:, 0] < 480) & (uv[:, 1] > 0) & (uv[:, 1] < 360)).any()
     # the moved copies are the scorer's verdicts (the figure refuses to draw otherwise)
     g = gt[0]

@@ -10,7 +10,9 @@ import pytest
 
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
+from sixdtg.baselines import registry as R  # noqa: E402
 from sixdtg.baselines import train as T  # noqa: E402
+from sixdtg.baselines import validation as V  # noqa: E402
 from sixdtg.baselines.train import TrainConfig, history_path, train  # noqa: E402
 
 
@@ -35,18 +37,18 @@ def test_training_is_the_same_for_any_number_of_workers_and_deterministic(small_
 
 def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_dataset):
     """One OSTG step on a batch with the loader's plan gives the losses of the model computing it."""
-    from sixdtg.baselines.common import seed_everything
-    from sixdtg.torch import TripletDataset, collate
     from sixdtg.baselines.ostg import OSTG, OSTGConfig
+    from sixdtg.baselines.runtime import seed_everything
+    from sixdtg.torch import TripletDataset, collate
 
     cfg = OSTGConfig.tiny()
-    plan = T.backbone_plan(cfg)
+    plan = R.backbone_plan(cfg)
     data = TripletDataset(small_dataset, "train", n_points=256, plan=plan)
     batch = collate([data[0], data[len(data) - 1]])
     seed_everything(0)
     model = OSTG(cfg)
-    with_plan = T.ostg_step(model, batch, 0)
-    without = T.ostg_step(model, {k: v for k, v in batch.items() if k != "plan"}, 0)
+    with_plan = R.ostg_step(model, batch, 0)
+    without = R.ostg_step(model, {k: v for k, v in batch.items() if k != "plan"}, 0)
     for k in with_plan:
         assert with_plan[k].item() == pytest.approx(without[k].item(), rel=1e-4, abs=1e-6), k
 
@@ -69,7 +71,7 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
     assert h["validation"]["triplets"] == 4 and "test split" in h["validation"]["how"]
     for v in h["val"]:
         assert np.isfinite(v["loss"]) and v["loss"] > 0
-        for m in T.VAL_METRICS:
+        for m in V.VAL_METRICS:
             assert v[m] is None or 0.0 <= v[m] <= 1.0, (m, v[m])
     assert st["validation"] == h["val"][-1] and st["validation_seconds"] > 0
     # without a bar, a line at every validation: the step, the mean loss since the last line, the metrics
@@ -77,14 +79,14 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
     assert [ln.split(",")[0] for ln in lines] == ["train ostg: step 2/5", "train ostg: step 4/5"]
     for ln, a, v in zip(lines, (0, 2), h["val"]):
         assert f"loss {np.mean(h['loss']['total'][a:a + 2]):.4f} (last 2 steps)" in ln and "it/s" in ln
-        for m in T.VAL_METRICS:
+        for m in V.VAL_METRICS:
             assert f"{m} " + ("-" if v[m] is None else f"{100 * v[m]:.1f}%") in ln, (m, ln)
     # validation leaves training alone: the same losses as a run without it
     plain = train(small_dataset, tmp_path / "plain.pt", _cfg(steps=5, workers=0))
     assert json.loads(history_path(tmp_path / "plain.pt").read_text())["loss"]["total"] == h["loss"]["total"]
     assert plain["validation"] is None
     # the figure reads the same history
-    from sixdtg.viz.figures import HISTORY_FORMAT, training_curve
+    from sixdtg.viz.charts import HISTORY_FORMAT, training_curve
 
     assert HISTORY_FORMAT == T.HISTORY_FORMAT
     assert training_curve(history_path(tmp_path / "run" / "ostg.pt"), tmp_path / "c.png", size=(320, 240)).is_file()
@@ -92,20 +94,20 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
 
 def test_validator_scores_like_the_benchmark(small_dataset):
     """The validation metrics of a triplet are the benchmark's one-stage metrics of its predictions."""
-    from sixdtg.baselines.common import seed_everything
-    from sixdtg.torch import TripletDataset, collate
+    from sixdtg.baselines.runtime import seed_everything
     from sixdtg.benchmark import metrics as M
     from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
     from sixdtg.dataset import open_dataset
+    from sixdtg.torch import TripletDataset, collate
 
     ds = open_dataset(small_dataset)
     idx = ds.split_indices("test")[:3]
-    m = T.method("cgn")
+    m = R.method("cgn")
     seed_everything(0)
     mcfg = m.config.tiny()
     model = m.model(mcfg)
     cfg = _cfg(method="cgn", val_triplets=3)
-    v = T.Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
+    v = V.Validator(small_dataset, idx, m, mcfg, cfg, torch.device("cpu"))(model, 7)
     data = TripletDataset(small_dataset, n_points=cfg.n_points, seed=cfg.seed, index=idx)
     ctx = GroundTruth(ds)
     rows = []
@@ -114,7 +116,7 @@ def test_validator_scores_like_the_benchmark(small_dataset):
         gt, pts, T_oc = ground_truth_object_frame(ctx, int(i))
         rows.append(M.triplet_metrics(T_oc @ g.double().numpy(), s.double().numpy(), gt, pts))
     assert v["step"] == 7
-    for name in T.VAL_METRICS:
+    for name in V.VAL_METRICS:
         vals = [r[name] for r in rows if r[name] is not None]
         assert v[name] == pytest.approx(float(np.mean(vals)) if vals else None, abs=1e-9), name
 
@@ -133,7 +135,7 @@ def test_an_interrupted_run_resumes_to_the_same_weights_and_history(small_datase
     whole = train(small_dataset, tmp_path / "whole.pt", cfg, save_every=2)
     assert not T.resume_path(tmp_path / "whole.pt").exists()
 
-    real = T.METHODS["ostg"]
+    real = R.METHODS["ostg"]
     calls = {"n": 0}
 
     def dies_at_step_5(model, batch, step):
@@ -142,12 +144,12 @@ def test_an_interrupted_run_resumes_to_the_same_weights_and_history(small_datase
             raise KeyboardInterrupt
         return real.step(model, batch, step)
 
-    monkeypatch.setitem(T.METHODS, "ostg", dataclasses.replace(real, step=dies_at_step_5))
+    monkeypatch.setitem(R.METHODS, "ostg", dataclasses.replace(real, step=dies_at_step_5))
     ck = tmp_path / "cut.pt"
     with pytest.raises(KeyboardInterrupt):
         train(small_dataset, ck, cfg, save_every=2)
     assert T.resume_path(ck).is_file() and not ck.exists()
-    monkeypatch.setitem(T.METHODS, "ostg", real)
+    monkeypatch.setitem(R.METHODS, "ostg", real)
     with pytest.raises(InputError, match="other settings .*lr"):
         train(small_dataset, ck, dataclasses.replace(cfg, lr=0.5), resume=True, save_every=2)
     resumed = train(small_dataset, ck, cfg, resume=True, save_every=2)

@@ -5,9 +5,9 @@ import pytest
 torch = pytest.importorskip("torch", reason="install sixdtg[baselines] (torch) to test the baselines")
 
 from sixdtg import gripper  # noqa: E402
-from sixdtg.baselines.common import seed_everything  # noqa: E402
-from sixdtg.torch import TripletDataset  # noqa: E402
+from sixdtg.baselines.runtime import seed_everything  # noqa: E402
 from sixdtg.baselines.two_stage import EvaluatorConfig, TaskEvaluator, crops, labels_of, loss  # noqa: E402
+from sixdtg.torch import TripletDataset  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +65,8 @@ def test_labels_find_every_ground_truth_grasp_among_the_stable_ones(small_datase
 def test_argmax_rule_assigns_every_stable_grasp_to_exactly_one_task(item):
     """Default prediction: each scored grasp goes to the category's task of highest probability, so the
     kept sets of the category's tasks partition the candidates (as the Random baseline's draw does)."""
-    from sixdtg.torch import collate
     from sixdtg.baselines.two_stage import predict_one
+    from sixdtg.torch import collate
     from sixdtg.vocab import vocabulary
 
     seed_everything(0)

@@ -10,7 +10,8 @@ from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import ValidationError
 from sixdtg.benchmark.scorer import score, validate
 from sixdtg.benchmark.truth import GroundTruth
-from sixdtg.benchmark.two_stage_track import (NONE, candidate_masks, candidates, read_two_stage, write_two_stage)
+from sixdtg.benchmark.two_stage_file import NONE, read_two_stage, write_two_stage
+from sixdtg.benchmark.two_stage_track import candidate_masks, candidates
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary

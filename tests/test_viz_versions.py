@@ -3,7 +3,7 @@
 from PIL import Image
 
 from sixdtg import format as fmt
-from sixdtg.viz.figures import task_bar_chart
+from sixdtg.viz.charts import task_bar_chart
 from sixdtg.viz.leaderboard_page import leaderboard_page
 
 

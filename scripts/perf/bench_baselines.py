@@ -19,9 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from sixdtg.baselines.common import torch
-from sixdtg.torch import TripletDataset, collate
-from sixdtg.baselines.train import TrainConfig, to_device, load, method, train
+from sixdtg.baselines.registry import load_model, method
+from sixdtg.baselines.runtime import to_device
+from sixdtg.baselines.train import TrainConfig, train
+from sixdtg.torch import TripletDataset, collate, torch
 
 
 def main():
@@ -44,7 +45,7 @@ def main():
         cfg = TrainConfig.for_device(args.device, method=name, steps=args.steps, batch_size=args.batch_size,
                                      n_points=args.n_points, workers=args.workers, amp=args.amp, val_every=0)
         st = train(args.dataset, ck, cfg)
-        model, _ = load(ck, args.device)
+        model, _ = load_model(ck, args.device)
         m = method(name)
         data = TripletDataset(args.dataset, "test", n_points=args.n_points, plan=m.plan(model.cfg) if m.plan else None)
         n = min(args.triplets, len(data))

@@ -44,7 +44,8 @@ def _du(path: Path) -> int:
 
 def full_build(args, out: Path) -> dict:
     from sixdtg.dataset import open_dataset
-    from sixdtg.render.views import RenderConfig, build_render
+    from sixdtg.render.config import RenderConfig
+    from sixdtg.render.views import build_render
     from sixdtg.scenes import SceneConfig, build_scenes
 
     t0 = time.perf_counter()
@@ -76,7 +77,8 @@ def full_build(args, out: Path) -> dict:
 
 _BACKEND_SNIPPET = """
 import json, shutil, sys, time
-from sixdtg.render.views import RenderConfig, build_render
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render
 src, dst, backend, encoding = sys.argv[1:5]
 shutil.copytree(src, dst)
 t = time.perf_counter()

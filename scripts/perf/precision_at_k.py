@@ -28,15 +28,13 @@ def main():
     ap.add_argument("--k", type=int, nargs="+", default=[1, 10, 30, 100])
     args = ap.parse_args()
 
-    import torch
-
-    from sixdtg.baselines import train as T
-    from sixdtg.baselines.common import validation_split
     from sixdtg.baselines.ostg import OSTG
+    from sixdtg.baselines.registry import load_model, method
+    from sixdtg.baselines.validation import validation_split
     from sixdtg.benchmark import metrics as M
     from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
     from sixdtg.dataset import open_dataset
-    from sixdtg.torch import TripletDataset, collate
+    from sixdtg.torch import TripletDataset, collate, torch
 
     ds = open_dataset(args.dataset)
     _, val, how = validation_split(ds)
@@ -46,8 +44,8 @@ def main():
     top = max(args.k)
     report = {"dataset_hash": ds.benchmark_hash, "validation": how, "triplets": len(idx), "models": {}}
     for path in args.checkpoint:
-        model, ck = T.load(path)
-        m = T.method(ck["method"])
+        model, ck = load_model(path)
+        m = method(ck["method"])
         if m.plan is None:
             raise SystemExit(f"{path}: a {m.name} checkpoint; this script measures the one-stage models")
         cfg = ck["train_config"]

@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from sixdtg.config_check import check_fields
 from sixdtg.errors import InputError
 from sixdtg.vocab import Verification, affordancenet_map, procedural_parts, task_bit
 
@@ -40,8 +41,6 @@ class LabelConfig:
     """A surface point within this distance (m) of a task-t grasp contact is a task-t point."""
 
     def __post_init__(self):
-        from sixdtg.config_check import check_fields
-
         check_fields(self, "assets.labels", {"n_task_points": (1, 10**7), "contact_radius": (0, 1, "lo_open")})
 
     def to_dict(self) -> dict:

@@ -25,16 +25,20 @@ import h5py
 import numpy as np
 import trimesh
 
-from sixdtg import __version__, gripper
 from sixdtg import format as fmt
-from sixdtg.assets import acronym, labels
+from sixdtg import gripper
+from sixdtg._version import __version__
+from sixdtg.assets import labels, procedural
+from sixdtg.assets.acronym import folder_layout, load_acronym_file, preflight_file, read_agd_splits, scan_acronym_dir
+from sixdtg.assets.acronym_writer import write_acronym_file
+from sixdtg.assets.meshes import check_scaled_extent, parse_mesh
 from sixdtg.assets.sampler import SamplerConfig, sample_antipodal, select_grasps
 from sixdtg.assets.source import SourceObject
-from sixdtg.errors import ConfigError, InputError
-from sixdtg.parallel import check_workers, run_tasks
 from sixdtg.config_check import MAX_SEED, check_fields, check_keys
+from sixdtg.errors import ConfigError, InputError
 from sixdtg.fileio import atomic_write_text, build_lock, check_output, h5_writing, read_json
-from sixdtg.vocab import agd_task_map, count_task, has_task, load_verification, vocabulary
+from sixdtg.parallel import check_workers, run_tasks
+from sixdtg.vocab import agd_task_map, annotations_dir, count_task, has_task, load_verification, vocabulary
 
 SOURCES = ("procedural", "acronym")
 
@@ -92,8 +96,6 @@ class AssetBuildConfig:
     def digest(self) -> str:
         """Hash of the config and of the verification list's content: an object file from an earlier
         run is reused only when both are unchanged."""
-        from sixdtg.vocab import annotations_dir
-
         vpath = Path(self.verification) if self.verification else annotations_dir() / "verification.csv"
         h = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode())
         h.update(vpath.read_bytes() if vpath.is_file() else b"")
@@ -250,8 +252,6 @@ def _existing(path: Path, digest: str):
 
 
 def _build_procedural_one(task) -> dict:
-    from sixdtg.assets import procedural
-
     out, category, index, cfg = task
     out = Path(out)
     digest = cfg.digest()
@@ -276,7 +276,7 @@ def _build_procedural_one(task) -> dict:
     src = out / fmt.SOURCE_DIR
     h5 = write_sampled_object(src, category, po.asset_id, po.asset_id.replace("_", "-"), po.mesh, sampled,
                               face_parts=po.face_parts, part_names=list(po.part_names))
-    obj = acronym.load_acronym_file(h5, src)
+    obj = load_acronym_file(h5, src)
     obj = dataclasses.replace(obj, asset_id=po.asset_id,
                               metadata=dict(obj.metadata, family=po.family, params=po.params, split="unknown"))
     lab = label_object(obj, cfg, rng, _verification(cfg))
@@ -294,7 +294,7 @@ def _build_acronym_one(task) -> dict:
     done = _existing(target, digest)
     if done is not None:
         return done
-    obj = acronym.load_acronym_file(h5, split=splits.get(stem, "unknown"))
+    obj = load_acronym_file(h5, split=splits.get(stem, "unknown"))
     idx = int(hashlib.sha256(stem.encode()).hexdigest()[:8], 16)
     rng = np.random.default_rng([cfg.seed, idx])
     lab = label_object(obj, cfg, rng, _verification(cfg))
@@ -328,10 +328,10 @@ def write_sampled_object(root: Path, category: str, mesh_stem: str, grasp_stem: 
     mesh.export(tmp, file_type="ply")
     os.replace(tmp, root / rel)
     h5 = root / "grasps" / f"{acr}_{grasp_stem}_1.0.h5"
-    acronym.write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=grasps.transforms,
-                               success=np.ones(len(grasps.quality), np.int64), quality=grasps.quality,
-                               widths=grasps.widths, mass=float(mesh.volume * 150.0), com=mesh.center_mass,
-                               face_parts=face_parts, part_names=part_names)
+    write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=grasps.transforms,
+                       success=np.ones(len(grasps.quality), np.int64), quality=grasps.quality,
+                       widths=grasps.widths, mass=float(mesh.volume * 150.0), com=mesh.center_mass,
+                       face_parts=face_parts, part_names=part_names)
     return h5
 
 
@@ -344,17 +344,17 @@ def _scan_acronym(root: Path, categories) -> tuple[list[Path], dict]:
     """Grasp files of the wanted categories, and a report of the files left out and of the splits."""
     names = agd_task_map()["acronym_category_names"]
     keep, skipped = [], []
-    for path, acr in acronym.scan_acronym_dir(root):
+    for path, acr in scan_acronym_dir(root):
         if acr is None:
             skipped.append({"file": path.name, "reason": "file name does not follow <Category>_<id>_<scale>.h5"})
         elif acr not in names:
             skipped.append({"file": path.name, "reason": f"category {acr!r} is not a 6DTG category"})
         elif names[acr] in categories:
             keep.append(path)
-    data_root = root if (root / "grasps").is_dir() else root.parent
+    _, data_root = folder_layout(root)
     for path in keep:  # every file's name, keys and mesh path, before anything is written
-        acronym.preflight_file(path, data_root)
-    split_of, conflicts = acronym.read_agd_splits(data_root)
+        preflight_file(path, data_root)
+    split_of, conflicts = read_agd_splits(data_root)
     return keep, {"skipped": skipped, "split_conflicts": conflicts, "_split_of": split_of}
 
 
@@ -534,9 +534,9 @@ def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, s
         raise InputError(f"--scale must be a positive number, got {scale}")
     if not mesh_path.is_file():
         raise InputError(f"{mesh_path}: not a regular file; expected a mesh")
-    mesh = acronym.parse_mesh(mesh_path, str(mesh_path))
+    mesh = parse_mesh(mesh_path, str(mesh_path))
     mesh.merge_vertices()  # files that repeat a vertex per face (STL) are closed surfaces once merged
-    acronym.check_scaled_extent(mesh, scale, "--scale", mesh_path)
+    check_scaled_extent(mesh, scale, "--scale", mesh_path)
     mesh.apply_scale(scale)
     if not mesh.is_watertight:
         raise InputError(f"{mesh_path}: mesh is not watertight; antipodal sampling needs a closed surface")

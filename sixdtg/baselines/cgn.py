@@ -20,9 +20,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from sixdtg.baselines.common import grasp_loss, sample_points, torch
+from sixdtg.baselines.losses import grasp_loss, sample_points
 from sixdtg.baselines.ostg import head_mlp, heads_to_grasps
 from sixdtg.baselines.pointnet2 import PointNet2
+from sixdtg.torch import torch
 from sixdtg.vocab import vocabulary
 
 nn = torch.nn

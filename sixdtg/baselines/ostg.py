@@ -14,7 +14,7 @@
 
 Loss: L = L_o + L_to + L_task + L_g(task) + L_g(stable). The point losses are BCE; each grasp loss is the
 5-control-point distance to the nearest ground-truth grasp, minimum over the 180-degree flip
-(:func:`sixdtg.baselines.common.grasp_loss`), weighted by the confidence label, plus a BCE on the
+(:func:`sixdtg.baselines.losses.grasp_loss`), weighted by the confidence label, plus a BCE on the
 confidence (label: the point is a task point of the target, for the task head; on the target, for the
 stable head, whose grasp loss takes up to ``stable_samples`` target points against the target's stable
 grasps: a triplet carries the stable grasps of its target only).
@@ -24,8 +24,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from sixdtg.baselines.common import grasp_loss, grasps_from_heads, sample_points, torch
+from sixdtg.baselines.losses import grasp_loss, grasps_from_heads, sample_points
 from sixdtg.baselines.pointnet2 import PointNet2, PointwiseConv1d, gather, gather_channels
+from sixdtg.torch import torch
 from sixdtg.vocab import vocabulary
 
 nn = torch.nn

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from sixdtg.benchmark.truth import GroundTruth, dataset_hash
-from sixdtg.benchmark.two_stage_track import candidate_masks, candidates, write_two_stage
+from sixdtg.benchmark.two_stage_file import write_two_stage
+from sixdtg.benchmark.two_stage_track import candidate_masks, candidates
 from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary
 

@@ -13,10 +13,28 @@ still predicts and scores what it did, as BOP re-scores its reference submission
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
-from sixdtg.benchmark.predictions import file_sha256
+import numpy as np
+
+from sixdtg import format as fmt
+from sixdtg.assets.library import AssetBuildConfig, build_library
+from sixdtg.benchmark.leaderboard import benchmark_dir
+from sixdtg.benchmark.predictions import file_sha256, read_predictions
+from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.two_stage_file import read_two_stage
+from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
+from sixdtg.fileio import atomic_write_text
+from sixdtg.package_data import CHECKOUT
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render
+from sixdtg.scenes import SceneConfig, build_scenes
+
+# The cards, the probe dataset and the shipped files need no torch (the test suite builds the probe
+# dataset without it): the functions that predict or load a checkpoint import torch and the learned
+# baselines when they run.
 
 CARD_FORMAT = "sixdtg-shipped-checkpoint"
 CARD_VERSION = 1
@@ -24,15 +42,12 @@ METHODS = ("ostg", "cgn", "two-stage", "cgn-plain", "cgn-tps")
 PROBE_TRIPLETS = 4
 """Triplets of the probe's test split whose predictions the card keeps (the top :data:`PROBE_GRASPS`)."""
 PROBE_GRASPS = 5
-_PKG = Path(__file__).resolve().parents[1]
 
 
 def checkpoints_dir() -> Path:
     """``benchmark/checkpoints`` of a source checkout, or the copy in a wheel (where :func:`ship` writes
     when there is neither yet)."""
-    from sixdtg.benchmark.leaderboard import benchmark_dir
-
-    return benchmark_dir("checkpoints") or _PKG.parent / "benchmark" / "checkpoints"
+    return benchmark_dir("checkpoints") or CHECKOUT / "benchmark" / "checkpoints"
 
 
 def stem(name: str, dataset_hash: str) -> str:
@@ -88,10 +103,6 @@ def build_probe_dataset(out, *, library=None, workers: int = 2) -> Path:
     """The probe dataset, into ``out/data`` (its library into ``out/lib`` unless ``library``, built with
     :data:`PROBE_LIBRARY`, is given): 2 procedural objects per category, 6 scenes of seed 11 in shards of
     3, 12 views of 4000 points. Returns the dataset path."""
-    from sixdtg.assets.library import AssetBuildConfig, build_library
-    from sixdtg.render.views import RenderConfig, build_render
-    from sixdtg.scenes import SceneConfig, build_scenes
-
     out = Path(out)
     lib = library
     if lib is None:
@@ -109,25 +120,18 @@ def probe(name: str, checkpoint, dataset, work) -> dict:
     score it: ``{"dataset_hash", "metrics" (means), "sample"}``; the sample holds the first
     :data:`PROBE_TRIPLETS` triplets' top :data:`PROBE_GRASPS` predictions (one-stage) or labels
     (two-stage)."""
-    import numpy as np
-
-    from sixdtg.benchmark.scorer import score
-    from sixdtg.dataset import open_dataset
-
     work = Path(work)
     work.mkdir(parents=True, exist_ok=True)
     ds = open_dataset(dataset)
     if name == "two-stage":
-        from sixdtg.baselines.two_stage import predict_track
-        from sixdtg.benchmark.two_stage_track import read_two_stage
+        from sixdtg.baselines.two_stage import predict_track  # needs torch: see the imports above
 
         path, _ = predict_track(dataset, checkpoint, work / "probe.h5", allow_other_dataset=True)
         sub = read_two_stage(path)
         sample = {"ids": list(sub.triplet_ids[:PROBE_TRIPLETS]),
                   "labels": [sub.labels[sub.of(k)].tolist() for k in range(min(PROBE_TRIPLETS, len(sub.triplet_ids)))]}
     else:
-        from sixdtg.baselines.train import predict
-        from sixdtg.benchmark.predictions import read_predictions
+        from sixdtg.baselines.train import predict  # needs torch: see the imports above
 
         path, _ = predict(dataset, checkpoint, work / "probe.h5", allow_other_dataset=True, expect=name)
         pr = read_predictions(path)
@@ -144,12 +148,7 @@ def probe(name: str, checkpoint, dataset, work) -> dict:
 def ship(name: str, run_dir, dest=None, *, probe_dataset, work) -> Path:
     """Copy a finished run's checkpoint into ``dest`` (default :func:`checkpoints_dir`) as
     ``NAME-HASH12.pt`` and write its card. Refuses to replace a shipped file with other bytes."""
-    import shutil
-
-    import torch
-
-    from sixdtg import format as fmt
-    from sixdtg.fileio import atomic_write_text
+    from sixdtg.torch import torch  # needs torch: see the imports above
 
     run_dir = Path(run_dir)
     src = run_dir / f"{name}.pt"

@@ -9,11 +9,17 @@ split: positives are the target's task grasps, negatives its other stable grasps
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass, field
 
 from sixdtg import gripper
-from sixdtg.baselines.common import torch
 from sixdtg.baselines.pointnet2 import PointNet2
+from sixdtg.baselines.runtime import read_checkpoint, resolve_device, restore_model, to_device
+from sixdtg.benchmark.metrics import NONE_LABEL
+from sixdtg.benchmark.two_stage_file import write_two_stage
+from sixdtg.errors import InputError
+from sixdtg.parallel import progress_bar
+from sixdtg.torch import TripletDataset, torch
 from sixdtg.vocab import vocabulary
 
 nn = torch.nn
@@ -141,8 +147,6 @@ def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: flo
     task's probability is >= threshold. The ``top_k`` most probable are kept. Triplets with more than
     ``max_candidates`` stable grasps are scored on a seeded random subset of that size.
     """
-    from sixdtg.vocab import vocabulary
-
     it = _item(batch, 0)
     st = it["stable_grasps"]
     if len(st) > max_candidates:
@@ -178,9 +182,6 @@ def classify_one(model: TaskEvaluator, item: dict, *, threshold: float | None = 
     ``threshold`` set, only when that probability is >= threshold, else none (-1). With ``max_candidates`` set, only a seeded random subset of that size is classified and
     the others get none. Returns (labels (S,) int64 task ids or -1, confidence (S,) float64).
     """
-    from sixdtg.benchmark.metrics import NONE_LABEL
-    from sixdtg.vocab import vocabulary
-
     it = {k: item[k] for k in ("stable_grasps", "category_onehot", "task_onehot")}
     it["points"] = object_points(item["points"], item["target"])
     st = it["stable_grasps"]
@@ -212,16 +213,9 @@ def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: f
     """Write the evaluator's two-stage submission for a split (format ``sixdtg-two-stage``): a label for
     every candidate of every triplet. The labels do not depend on the queried task, so the triplets of
     one object in one view share one classification. Returns (path, statistics)."""
-    import time
-
-    from sixdtg.torch import TripletDataset
-    from sixdtg.baselines.train import resolve_device, to_device, load
-    from sixdtg.benchmark.two_stage_track import write_two_stage
-    from sixdtg.errors import InputError
-    from sixdtg.parallel import progress_bar
-
     dev = resolve_device(device)
-    model, ck = load(checkpoint, dev, "two-stage")
+    ck = read_checkpoint(checkpoint, dev, "two-stage")
+    model = restore_model(TaskEvaluator, EvaluatorConfig, ck, dev)
     data = TripletDataset(dataset, split, n_points=n_points, seed=seed)
     ds = data.ds
     if ck["dataset_hash"] != ds.benchmark_hash and not allow_other_dataset:

@@ -22,12 +22,13 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sixdtg import gripper
+from sixdtg import gripper, seeds
 from sixdtg.benchmark.predictions import write_predictions
+from sixdtg.benchmark.results import write_result
+from sixdtg.benchmark.scorer import score
 from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
-from sixdtg import seeds
 
 KINDS = ("ground-truth", "task-points", "uniform")
 METHOD_NAMES = {
@@ -86,8 +87,6 @@ def run_brackets(dataset, out_dir, *, split: str = "test", n: int = N_GRASPS, se
                  bootstrap: int = 1000) -> list[tuple[str, Path, dict]]:
     """Write and score every bracketing row: ``[(kind, predictions path, result), ...]``; the files are
     ``<out_dir>/<kind>-<split>.h5`` and the results ``<kind>-<split>.json`` beside them."""
-    from sixdtg.benchmark.scorer import score, write_result
-
     ds = open_dataset(dataset)
     out_dir = Path(out_dir)
     rows = []

@@ -8,7 +8,7 @@
 It applies the rules of a predictions file (``docs/benchmark.md``: finite rigid ``T_cam_gripper``, at
 most ``MAX_GRASPS_PER_TRIPLET`` grasps a triplet, ids of the split) and returns the result dict of
 ``sixdtg score`` for the same predictions, metric for metric: transforms are rounded to float32 as a
-predictions file stores them, and the scoring is the scorer's own (:func:`sixdtg.benchmark.scorer.score_predictions`).
+predictions file stores them, and the scoring is the scorer's own (:func:`sixdtg.benchmark.one_stage_track.score_predictions`).
 """
 
 from __future__ import annotations
@@ -18,12 +18,13 @@ import hashlib
 import numpy as np
 
 from sixdtg import format as fmt
-from sixdtg.benchmark.predictions import Predictions, check_ids, check_values
-from sixdtg.problems import Problem, ValidationError
-from sixdtg.benchmark.scorer import IN_MEMORY, score_predictions
+from sixdtg.benchmark.one_stage_track import IN_MEMORY, score_predictions
+from sixdtg.benchmark.predictions import Predictions, check_values
+from sixdtg.benchmark.submission import check_ids
 from sixdtg.benchmark.truth import dataset_hash
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.errors import InputError
+from sixdtg.problems import Problem, ValidationError
 
 
 class Evaluator:
@@ -99,7 +100,7 @@ class Evaluator:
         if with_widths:
             data["widths"] = np.concatenate(W)
         attrs = {"split": self.split}
-        got = check_ids(data, attrs, problems, self.triplet_ids if complete else None, None)
+        got = check_ids(data, attrs, problems, self.triplet_ids if complete else None, None) or []
         if not complete:
             extra = sorted(set(got) - set(self.triplet_ids))
             if extra:
@@ -111,9 +112,10 @@ class Evaluator:
         for k in sorted(data):
             h.update(k.encode())
             h.update(np.ascontiguousarray(data[k]).tobytes())
-        return Predictions(f"{IN_MEMORY}:{id(data)}", method, self.split, dataset_hash(self.ds), got, offsets,
-                           data["transforms"], data["scores"].astype(np.float64),
-                           data["widths"].astype(np.float64) if with_widths else None, h.hexdigest())
+        return Predictions(path=f"{IN_MEMORY}:{id(data)}", method=method, split=self.split,
+                           dataset_hash=dataset_hash(self.ds), triplet_ids=got, offsets=offsets, sha256=h.hexdigest(),
+                           transforms=data["transforms"], scores=data["scores"].astype(np.float64),
+                           widths=data["widths"].astype(np.float64) if with_widths else None)
 
 
 def _unpack(tid: str, p, label: str):

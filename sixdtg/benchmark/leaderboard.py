@@ -26,23 +26,23 @@ import json
 import re
 from pathlib import Path
 
-from sixdtg import __version__
 from sixdtg import format as fmt
+from sixdtg._version import __version__
 from sixdtg.errors import FormatVersionError, InputError
 from sixdtg.fileio import atomic_write_text
+from sixdtg.package_data import PACKAGE, data_dir
 
 ENTRY_VERSION = fmt.ENTRY_VERSION
-TRACKS = ("two-stage", "one-stage")
+TRACKS = fmt.TRACKS
 KINDS = ("reference", "reproduced", "submitted", "bracket")
 VERIFICATION = ("verified", "self-reported")
 REQUIRED = ("format", "format_version", "method", "paper", "code", "dataset", "scorer_version", "split", "track",
             "uses_gt_grasps", "metrics", "kind", "verification", "command")
 NOT_COMPARABLE = "reported on the original 6DTG data, not comparable to this dataset"
-MANY_GRASPS = 100
+MANY_GRASPS = fmt.MANY_GRASPS
 """One-stage entries with more grasps than this for some triplet are flagged beside success_rate@all."""
 LEGACY_NOTE = ("scored by scorer 1.0 as one-stage predictions (the kept candidates matched at 3 cm / 30 deg), "
                "not by the two-stage task classification: rerun it to get the two-stage metrics")
-_PKG = Path(__file__).resolve().parents[1]
 
 ONE_STAGE_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
                      ("strict_success_rate@1", "SR@1 strict"), ("strict_success_rate@10", "SR@10 strict"),
@@ -50,7 +50,7 @@ ONE_STAGE_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), (
                      ("gt_coverage", "GT cov"))
 TWO_STAGE_COLUMNS = (("task_precision", "Task precision (SR)"), ("task_precision_macro", "Macro precision"),
                      ("task_accuracy", "Accuracy"), ("task_recall", "Recall"))
-TRACK_COLUMNS = {"one-stage": ONE_STAGE_COLUMNS, "two-stage": TWO_STAGE_COLUMNS}
+TRACK_COLUMNS = {fmt.ONE_STAGE: ONE_STAGE_COLUMNS, fmt.TWO_STAGE: TWO_STAGE_COLUMNS}
 COLUMNS = TWO_STAGE_COLUMNS + ONE_STAGE_COLUMNS
 """Every metric the tables know, with its column label."""
 _LABEL_WORDS = (("task_precision_macro", "Macro precision"), ("task_precision", "Task precision (SR)"),
@@ -73,14 +73,14 @@ def metric_label(metric: str) -> str:
             return f"{label}{at}{k}" + (" strict" if strict else "")
     return metric
 TRACK_TITLES = {
-    "two-stage": "Two-stage track: task classification of the given ground-truth stable grasps",
-    "one-stage": "One-stage track: task-oriented grasps predicted from the point cloud",
+    fmt.TWO_STAGE: "Two-stage track: task classification of the given ground-truth stable grasps",
+    fmt.ONE_STAGE: "One-stage track: task-oriented grasps predicted from the point cloud",
 }
 TRACK_LEGENDS = {
-    "two-stage": ("Each method is handed every stable grasp of the target (the candidates) and assigns each a task "
+    fmt.TWO_STAGE: ("Each method is handed every stable grasp of the target (the candidates) and assigns each a task "
                   "class or none; Task precision is the paper's two-stage Success Rate (right labels / labels given), "
                   "pooled over all candidates."),
-    "one-stage": ("No method here is handed ground-truth grasps. Headline: SR@1, SR@10 and precision at the paper's "
+    fmt.ONE_STAGE: ("No method here is handed ground-truth grasps. Headline: SR@1, SR@10 and precision at the paper's "
                   "3 cm / 30 deg, then the strict 1.5 cm / 15 deg variant. SR@all rises with the number of grasps sent: "
                   "it shows the most grasps sent for one triplet, and more than 100 is flagged. Bracketing rows "
                   "(computed by the toolkit, not methods) follow the methods in italics: the ground truth (upper "
@@ -92,23 +92,20 @@ TRACK_LEGENDS = {
 def benchmark_dir(name: str) -> Path | None:
     """``benchmark/NAME`` of a source checkout, or its copy in a wheel (``sixdtg/_benchmark/NAME``);
     None when neither exists."""
-    for cand in (_PKG / "_benchmark" / name, _PKG.parent / "benchmark" / name):
-        if cand.is_dir():
-            return cand
-    return None
+    return data_dir(f"benchmark/{name}")
 
 
 def entries_dir() -> Path:
     """The curated entries: ``benchmark/entries`` of a source checkout, or the copy in a wheel."""
     found = benchmark_dir("entries")
     if found is None:
-        raise InputError(f"benchmark/entries not found next to the sixdtg package ({_PKG})")
+        raise InputError(f"benchmark/entries not found next to the sixdtg package ({PACKAGE})")
     return found
 
 
 def _v1_two_stage(e: dict) -> bool:
     cmd = str(e.get("command", ""))
-    return "two-stage" in str(e.get("method", "")).lower() or cmd.startswith(("sixdtg baseline random",
+    return fmt.TWO_STAGE in str(e.get("method", "")).lower() or cmd.startswith(("sixdtg baseline random",
                                                                             "sixdtg baseline two-stage"))
 
 
@@ -124,7 +121,7 @@ def migrate_entry(e: dict, where: str = "entry") -> dict:
                                  f"{ENTRY_VERSION} and migrates version 1")
     e = dict(e)
     two = _v1_two_stage(e)
-    e["track"] = "two-stage" if two else "one-stage"
+    e["track"] = fmt.TWO_STAGE if two else fmt.ONE_STAGE
     e["uses_gt_grasps"] = two
     if two and isinstance(e.get("metrics"), dict):
         if e.get("kind") == "reference" and set(e["metrics"]) == {"precision"}:
@@ -159,13 +156,13 @@ def check_entry(e: dict, where: str = "entry") -> None:
         problems.append(f"track is {e['track']!r}, expected one of {', '.join(TRACKS)}")
     if "uses_gt_grasps" in e and not isinstance(e["uses_gt_grasps"], bool):
         problems.append("uses_gt_grasps must be true or false")
-    elif e.get("track") == "one-stage" and e.get("uses_gt_grasps") is True:
+    elif e.get("track") == fmt.ONE_STAGE and e.get("uses_gt_grasps") is True:
         problems.append("uses_gt_grasps is true on the one-stage track: a method handed the ground-truth stable grasps "
                         "belongs to the two-stage track")
-    elif e.get("track") == "two-stage" and e.get("uses_gt_grasps") is False:
+    elif e.get("track") == fmt.TWO_STAGE and e.get("uses_gt_grasps") is False:
         problems.append("uses_gt_grasps is false on the two-stage track, whose methods are all handed the ground-truth "
                         "stable grasps")
-    if e.get("kind") == "bracket" and e.get("track") != "one-stage":
+    if e.get("kind") == "bracket" and e.get("track") != fmt.ONE_STAGE:
         problems.append("kind 'bracket' (the toolkit's bracketing rows) exists on the one-stage track only")
     g = e.get("grasps_per_triplet")
     if g is not None and (not isinstance(g, dict) or not isinstance(g.get("max"), int) or isinstance(g.get("max"), bool)
@@ -224,11 +221,11 @@ def entry_from_result(result: dict, *, method: str, paper: str, code: str, comma
     e = {"format": fmt.ENTRY_FORMAT, "format_version": ENTRY_VERSION, "method": method, "paper": paper,
          "code": code, "dataset": {"name": dataset_name, "hash": result["dataset_hash"]},
          "scorer_version": result["scorer_version"], "split": result["split"], "track": track,
-         "uses_gt_grasps": track == "two-stage",
+         "uses_gt_grasps": track == fmt.TWO_STAGE,
          "metrics": {k: {"mean": v["mean"]} for k, v in result["metrics"].items() if v.get("mean") is not None},
          "kind": kind, "verification": verification, "command": command, "toolkit_version": __version__,
          "submission_sha256": result.get("submission_sha256")}
-    if track == "one-stage" and isinstance(result.get("grasps_per_triplet"), dict):
+    if track == fmt.ONE_STAGE and isinstance(result.get("grasps_per_triplet"), dict):
         e["grasps_per_triplet"] = result["grasps_per_triplet"]
     if isinstance(result.get("breakdowns"), dict) and "task" in result["breakdowns"]:
         e["breakdowns"] = {"task": {t: {m: v for m, v in row.items() if v is not None}
@@ -292,7 +289,8 @@ def rank_key(e: dict) -> tuple:
     """Sort key inside a group: methods before bracketing rows, then the headline metric, best first
     (two-stage: task precision; one-stage: SR@1, else SR@all for the paper's rows)."""
     m = e["metrics"]
-    if e["track"] == "two-stage":
+    order: tuple[str, ...]
+    if e["track"] == fmt.TWO_STAGE:
         order = ("task_precision", "precision")
     else:
         order = ("success_rate@1", "success_rate@all", "precision")

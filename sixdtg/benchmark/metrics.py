@@ -113,13 +113,12 @@ def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarra
         return out
     lo, hi = _LO, _HI
     t = pred[:, :3, 3]
-    inside = None
+    inside = np.ones((len(points), len(pred)), bool)
     for axis in range(3):
         a = pred[:, :3, axis]  # (n, 3) gripper axis in the parent frame
         c = points @ a.T - (t * a).sum(1)  # (P, n) coordinate along that axis
-        ok = (c >= lo[axis]) & (c <= hi[axis])
-        inside = ok if inside is None else inside & ok
-    return inside.any(axis=0)
+        inside &= (c >= lo[axis]) & (c <= hi[axis])
+    return np.asarray(inside.any(axis=0), bool)
 
 
 # --- one-stage: fast implementations ------------------------------------------------------------
@@ -204,11 +203,10 @@ def in_box(R: np.ndarray, t: np.ndarray, points: np.ndarray, i: np.ndarray, j: n
     R, translation t). Elementwise, in a fixed order: the same bits on every machine."""
     d = np.take(points, j, axis=0) - np.take(t, i, axis=0)
     Ri = np.take(R, i, axis=0)
-    ok = None
+    ok = np.ones(len(d), bool)
     for k in (1, 2, 0):  # thinnest axis first
         loc = d[:, 0] * Ri[:, 0, k] + d[:, 1] * Ri[:, 1, k] + d[:, 2] * Ri[:, 2, k]
-        o = (loc >= _LO[k]) & (loc <= _HI[k])
-        ok = o if ok is None else ok & o
+        ok &= (loc >= _LO[k]) & (loc <= _HI[k])
     return ok
 
 
@@ -219,20 +217,20 @@ def closing_region_hits_full(pred: np.ndarray, points: np.ndarray) -> np.ndarray
     neither float32 rounding nor the BLAS kernel ever changes the result."""
     R, t = pred[:, :3, :3], pred[:, :3, 3]
     p32 = points.astype(np.float32)
-    sure = maybe = None
-    for k in (1, 2, 0):  # y (2.1 cm), z (5.4 cm), x (8 cm)
+
+    def distance(k: int) -> np.ndarray:  # (P, n) float32 |coordinate along axis k - box centre|
         a = R[:, :, k]
         c = p32 @ a.T.astype(np.float32)
         c -= ((t * a).sum(1) + BOX_CENTRE[k]).astype(np.float32)
-        np.abs(c, out=c)
-        s = c <= np.float32(_BOX_HALF[k] - _SURE_MARGIN)
-        m = c <= np.float32(_BOX_HALF[k] + _SURE_MARGIN)
-        if sure is None:
-            sure, maybe = s, m
-        else:
-            sure &= s
-            maybe &= m
-    out = sure.any(0)
+        return np.abs(c, out=c)
+
+    c = distance(1)  # y (2.1 cm), then z (5.4 cm), then x (8 cm): thinnest first
+    sure, maybe = c <= np.float32(_BOX_HALF[1] - _SURE_MARGIN), c <= np.float32(_BOX_HALF[1] + _SURE_MARGIN)
+    for k in (2, 0):
+        c = distance(k)
+        sure &= c <= np.float32(_BOX_HALF[k] - _SURE_MARGIN)
+        maybe &= c <= np.float32(_BOX_HALF[k] + _SURE_MARGIN)
+    out = np.asarray(sure.any(0), bool)
     # a prediction without a sure hit whose grown box holds a point: its pairs in the grown box are the
     # undecided ones (almost never any, so reduce first and look at those columns only)
     cand = np.flatnonzero(maybe.any(0) & ~out)
@@ -292,7 +290,7 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
         m = matched(pred, gt, pred_tree=pred_tree)
         cover = closing_region_hits(pred, task_points, tree=points_tree)
         gcov = gt_covered(grasp_points(gt), grasp_points(pred), pred_tree=pred_tree) if len(gt) and n else None
-    out = {}
+    out: dict[str, float | int | None] = {}
     first = {p: (int(np.argmax(m[p])) if m[p].any() else n) for p in TOLERANCES}  # rank of the first match
     hits = np.cumsum(cover)  # covering predictions among the top k: hits[k - 1]
     for k in TOPK:

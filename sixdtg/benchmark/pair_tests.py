@@ -27,7 +27,6 @@ import os
 
 import numpy as np
 
-
 ENV = "SIXDTG_KERNELS"
 """``numpy``: never use the kernels; ``numba``: always (when installed); unset or ``auto``: for
 submissions of at least :data:`MIN_GRASPS` grasps."""

@@ -6,7 +6,7 @@ import math
 import numba
 import numpy as np
 
-OPTIONS = dict(nogil=True, boundscheck=False, fastmath=False)
+OPTIONS: dict = dict(nogil=True, boundscheck=False, fastmath=False)
 """numba's options for every kernel (besides ``cache=True``); the machine-code test recompiles with them."""
 _jit = numba.njit(cache=True, **OPTIONS)
 

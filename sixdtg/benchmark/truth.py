@@ -42,7 +42,8 @@ class GroundTruth:
         self._trees: dict = {}
         self._chunks: dict = {}
         self._raw: dict = {}
-        self._last = None  # ((scene, object, task), gt, task points, T_obj_world) of the last triplet
+        # ((scene, object, task), gt, task points, T_obj_world) of the last triplet
+        self._last: tuple[tuple[int, int, int], np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def scene(self, scene: int) -> dict:
         """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,

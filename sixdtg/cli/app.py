@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from sixdtg import __version__
+from sixdtg._version import __version__
 from sixdtg.cli.group import ErrorGroup
 
 

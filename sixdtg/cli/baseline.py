@@ -1,16 +1,25 @@
-"""``sixdtg baseline ...``: the paper's baselines (random, two-stage, cgn, ostg): train, predict, score."""
+"""``sixdtg baseline ...``: the paper's baselines (random, two-stage, cgn, ostg): train, predict, score.
+
+The commands import the baselines, the benchmark and datasets when they run, not with this module:
+every ``sixdtg`` command loads this module, and the learned baselines need torch, an optional extra
+(``sixdtg[baselines]``) that ``sixdtg --help`` and the other commands do without.
+"""
 
 from __future__ import annotations
 
 import functools
+import json
 import os
+import platform
 from pathlib import Path
 
 import click
+from click.core import ParameterSource
 
 from sixdtg.cli.app import main
-from sixdtg.errors import InputError
 from sixdtg.cli.score import print_leaderboard_rows
+from sixdtg.errors import InputError
+from sixdtg.fileio import atomic_write_text
 
 
 @main.group("baseline")
@@ -162,9 +171,6 @@ def _learned_command(name):
     @click.pass_context
     def cmd(ctx, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, resume, split,
             top_k, allow_other_dataset, out_dir, skip_train, pretrained, threshold=None, max_candidates=512):
-        import json
-        import platform
-
         from sixdtg.benchmark.scorer import format_table, score, write_result
 
         out = Path(out_dir or f"runs/{name}-seed{seed}")
@@ -191,8 +197,6 @@ def _learned_command(name):
         write_result(r, out / f"result-{split}.json")
         run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
                + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
-        from sixdtg.fileio import atomic_write_text
-
         atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
         click.echo(format_table(r))
         print_leaderboard_rows(out / f"result-{split}.json")
@@ -205,8 +209,6 @@ _TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume"
 
 def _pretrained(ctx, name, dataset):
     """(shipped checkpoint, its training record) for ``--pretrained``; the training options do not apply."""
-    from click.core import ParameterSource
-
     from sixdtg.baselines.shipped import shipped
     from sixdtg.dataset import open_dataset
 
@@ -234,7 +236,7 @@ def _pretrained(ctx, name, dataset):
 
 
 def _cuda_name() -> str:
-    import torch
+    from sixdtg.torch import torch
 
     return torch.cuda.get_device_name(0)
 

@@ -163,7 +163,7 @@ def _reference_for_info(reference_file, attrs):
 
 
 def _render_cfg(config_file):
-    from sixdtg.render.views import RenderConfig
+    from sixdtg.render.config import RenderConfig
 
     d = _load_config_file(config_file) if config_file else {}
     return RenderConfig.from_dict(d.get("render", d) if config_file else {})
@@ -215,9 +215,8 @@ def build_cmd(config_file, out, workers, backend, progress):
     Example:
       sixdtg build --config configs/small.json --out out/dataset --workers 2
     """
-    from sixdtg.pipeline import build_all
-
     from sixdtg.identity import describe
+    from sixdtg.pipeline import build_all
 
     cfg = _load_config_file(config_file) if config_file else {}
     s = build_all(cfg, out, workers=workers, backend=backend, progress=progress, config_path=config_file)

@@ -1,12 +1,15 @@
-"""The HTML pages' commands: ``sixdtg show scene-html``, ``show triplet-html`` and ``leaderboard html``."""
+"""The HTML pages' commands: ``sixdtg show scene-html``, ``show triplet-html`` and ``leaderboard html``.
+
+Thin click commands over :mod:`sixdtg.viz.scene_pages` (imported when a command runs, so that
+``sixdtg --help`` stays quick) and :mod:`sixdtg.viz.leaderboard_page`.
+"""
 
 from __future__ import annotations
 
-
 import click
 
+from sixdtg.benchmark.leaderboard import load_entries, local_rows
 from sixdtg.viz.leaderboard_page import leaderboard_page
-
 
 # --- click commands ------------------------------------------------------------------------------
 
@@ -66,8 +69,6 @@ def leaderboard_html(out, entries, results):
       sixdtg leaderboard html --result runs/ostg-seed0/result-test.json --out mine.html
     """
     if results:
-        from sixdtg.benchmark.leaderboard import load_entries, local_rows
-
         entries = load_entries(entries) + local_rows(results)
     path = leaderboard_page(entries, out)
     click.echo(f"leaderboard page written to {path}")

@@ -28,7 +28,8 @@ def validate_cmd(predictions, dataset):
     from sixdtg.dataset import open_dataset
 
     p = validate(predictions, open_dataset(dataset))
-    what = f"{len(p.labels)} candidate labels, two-stage track" if hasattr(p, "labels") else f"{len(p.scores)} grasps, one-stage track"
+    n_rows = int(p.offsets[-1]) if len(p.offsets) else 0
+    what = f"{n_rows} candidate labels, {p.track} track" if p.track == "two-stage" else f"{n_rows} grasps, {p.track} track"
     click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {what}, method {p.method!r}, split {p.split!r})")
 
 
@@ -154,7 +155,7 @@ def brackets_cmd(dataset, split, grasps, seed, out_dir, entries, dataset_name):
     if entries and not dataset_name:
         raise InputError("--entries needs --dataset-name (a readable name of the dataset)")
     rows = run_brackets(dataset, out_dir, split=split, n=grasps, seed=seed)
-    for kind, path, r in rows:
+    for _kind, path, r in rows:
         m = r["metrics"]
         click.echo(f"{r['method']:<48} SR@1 {100 * m['success_rate@1']['mean']:6.2f}  SR@10 {100 * m['success_rate@10']['mean']:6.2f}  "
                    f"precision {100 * m['precision']['mean']:6.2f}  SR@all {100 * m['success_rate@all']['mean']:6.2f}  "

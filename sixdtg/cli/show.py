@@ -1,16 +1,18 @@
 """``sixdtg show``: PNG figures of a dataset, its grasps and a scored submission (``docs/figures.md``).
 
-Thin click commands over :mod:`sixdtg.viz.figures`; registered in the main CLI with
-``main.add_command(show)``.
+Thin click commands over :mod:`sixdtg.viz.figures` (the 3-D figures) and :mod:`sixdtg.viz.charts` (the
+charts), imported when a command runs so that ``sixdtg --help`` stays quick; registered in the main CLI
+with ``main.add_command(show)``.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 
 import click
 
 from sixdtg.cli.group import ErrorGroup
-
+from sixdtg.errors import InputError
 
 _BACKENDS = click.Choice(["auto", "egl", "osmesa"])
 
@@ -137,9 +139,7 @@ def show_chart(result_json, metrics, out, size):
       sixdtg show chart runs/ostg-seed0/result-test.json   # writes result-test.chart.png beside it
       sixdtg show chart runs/ostg-seed0/result-test.json runs/cgn-seed0/result-test.json --out methods.png
     """
-    from pathlib import Path
-
-    from sixdtg.viz.figures import methods_chart, task_bar_chart
+    from sixdtg.viz.charts import methods_chart, task_bar_chart
 
     first = Path(result_json[0])
     if len(result_json) > 1:
@@ -164,10 +164,7 @@ def show_curve(run, out, size):
     Example:
       sixdtg show curve runs/ostg-seed0
     """
-    from pathlib import Path
-
-    from sixdtg.errors import InputError
-    from sixdtg.viz.figures import training_curve
+    from sixdtg.viz.charts import training_curve
 
     run = Path(run)
     histories = sorted(run.glob("*.history.json")) if run.is_dir() else [run]

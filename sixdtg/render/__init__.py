@@ -29,8 +29,21 @@ Modules: :mod:`~sixdtg.render.camera` (intrinsics, camera poses, projection, poi
 (the render stage: ``sixdtg render DATASET`` turns scenes into labelled views and triplets).
 """
 
-from sixdtg.render.camera import (CV_TO_GL, PRESETS, ZFAR, ZNEAR, Camera, CameraConfig, Intrinsics, add_depth_noise,
-                                  depth_to_points, look_at, project_points, sample_camera_poses, world_to_pixels)
+from sixdtg.render.camera import (
+                                  CV_TO_GL,
+                                  PRESETS,
+                                  ZFAR,
+                                  ZNEAR,
+                                  Camera,
+                                  CameraConfig,
+                                  Intrinsics,
+                                  add_depth_noise,
+                                  depth_to_points,
+                                  look_at,
+                                  project_points,
+                                  sample_camera_poses,
+                                  world_to_pixels,
+)
 from sixdtg.render.renderer import BACKENDS, GL_BACKENDS, MAX_INSTANCE_ID, Renderer, available_backend
 
 __all__ = ["BACKENDS", "CV_TO_GL", "GL_BACKENDS", "MAX_INSTANCE_ID", "PRESETS", "ZFAR", "ZNEAR", "Camera", "CameraConfig",

@@ -60,7 +60,7 @@ class Intrinsics:
                 raise InputError(f"intrinsics: {name} must be > 0 pixels, got {getattr(self, name)!r}")
 
     @staticmethod
-    def preset(name: str) -> "Intrinsics":
+    def preset(name: str) -> Intrinsics:
         """The intrinsics of a named camera (see ``PRESETS``); an unknown name raises InputError."""
         try:
             return PRESETS[name]

@@ -15,10 +15,9 @@ import numpy as np
 import trimesh
 
 from sixdtg.errors import ConfigError, InputError, MissingDependencyError
+from sixdtg.render.camera import CV_TO_GL, ZFAR, ZNEAR, Intrinsics
 
 log = logging.getLogger("sixdtg")
-
-from sixdtg.render.camera import CV_TO_GL, ZFAR, ZNEAR, Intrinsics
 
 BACKENDS = ("egl", "osmesa", "raycast")
 """Backends a :class:`Renderer` can use; ``"auto"`` picks the first that works, in this order."""

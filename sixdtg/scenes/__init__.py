@@ -31,11 +31,11 @@ Scenes are read back through :class:`sixdtg.reader.StoreReader`.
 """
 
 from sixdtg.scenes.asset_table import SceneAsset, asset_table, load_scene_assets
-from sixdtg.scenes.stable_poses import stable_poses
 from sixdtg.scenes.build import build_scenes, build_shard, summarize_scenes
 from sixdtg.scenes.config import SceneConfig, Table, TableConfig, make_table
 from sixdtg.scenes.placement import generate_scene
 from sixdtg.scenes.pruning import prune_grasps, scene_geometry
+from sixdtg.scenes.stable_poses import stable_poses
 
 __all__ = ["SceneAsset", "SceneConfig", "Table", "TableConfig", "asset_table", "build_scenes", "build_shard",
            "generate_scene", "load_scene_assets", "make_table", "prune_grasps", "scene_geometry", "stable_poses",

@@ -10,8 +10,7 @@ import fcl
 import numpy as np
 import trimesh
 
-from sixdtg import detmath
-from sixdtg import seeds
+from sixdtg import detmath, seeds
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.collision import bvh
 from sixdtg.parallel import run_tasks

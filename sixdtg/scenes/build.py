@@ -9,20 +9,19 @@ from pathlib import Path
 
 import numpy as np
 
-from sixdtg import __version__, detmath
+from sixdtg import detmath, store
 from sixdtg import format as fmt
-from sixdtg import store
+from sixdtg._version import __version__
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.errors import ConfigError, InputError
+from sixdtg.fileio import build_lock, check_output
 from sixdtg.parallel import check_workers, run_dask, run_tasks
 from sixdtg.reader import SCENE_FIELDS, Scene, StoreReader
-from sixdtg.fileio import build_lock, check_output
-from sixdtg.vocab import count_task, vocabulary
 from sixdtg.scenes.asset_table import SceneAsset, asset_table, load_scene_assets
 from sixdtg.scenes.config import SceneConfig, Table, make_table, scene_table
 from sixdtg.scenes.placement import generate_scene
 from sixdtg.scenes.pruning import prune_grasps
-
+from sixdtg.vocab import count_task, vocabulary
 
 # --- shards ----------------------------------------------------------------------------------------
 
@@ -106,7 +105,7 @@ def check_config(cfg: SceneConfig, assets_arrays: dict, hulls: dict, table: Tabl
     if cfg.novel_scene_fraction > 0 and not assets_arrays["held_out"].any():
         raise ConfigError("novel_scene_fraction > 0 but no object is held out; set novel_scene_fraction = 0 or hold objects out")
     top = table.bounds_xy[1] - table.bounds_xy[0] - 2 * cfg.table.margin
-    for aid, (cat, foot) in hulls.items():
+    for aid, (_cat, foot) in hulls.items():
         if foot > top.min():
             raise ConfigError(f"table top ({top[0]:.3f} x {top[1]:.3f} m inside the margin) is smaller than object {aid} "
                               f"(footprint {foot:.3f} m in its flattest stable pose)")

@@ -90,7 +90,7 @@ class SceneConfig:
         return json.loads(json.dumps(asdict(self)))
 
     @staticmethod
-    def from_dict(d: dict) -> "SceneConfig":
+    def from_dict(d: dict) -> SceneConfig:
         d = check_keys(SceneConfig, d, "scenes")
         t = check_keys(TableConfig, d.pop("table", None) or {}, "scenes.table")
         size = t.get("size", TableConfig.size)

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-
 import fcl
 import numpy as np
 
-from sixdtg import detmath
-from sixdtg.collision import AABB_MARGIN
+from sixdtg import detmath, seeds
 from sixdtg import format as fmt
-from sixdtg import seeds
+from sixdtg.collision import AABB_MARGIN
 from sixdtg.reader import Cube, Scene, SceneObject
-from sixdtg.vocab import vocabulary
-from sixdtg.scenes.config import SceneConfig, Table
 from sixdtg.scenes.asset_table import SceneAsset
+from sixdtg.scenes.config import SceneConfig, Table
 from sixdtg.scenes.pruning import box_model, table_model
-
+from sixdtg.vocab import vocabulary
 
 # --- one scene -------------------------------------------------------------------------------------
 

@@ -12,9 +12,8 @@ import trimesh
 from sixdtg import detmath, gripper
 from sixdtg.collision import GeometryCollider, bvh
 from sixdtg.reader import Scene
-from sixdtg.scenes.config import Table
 from sixdtg.scenes.asset_table import SceneAsset
-
+from sixdtg.scenes.config import Table
 
 _TABLE_MODELS: dict = {}
 

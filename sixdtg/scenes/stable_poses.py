@@ -11,7 +11,6 @@ import trimesh
 
 from sixdtg import detmath
 
-
 STABLE_NORMAL_GRID = 1e-6
 """Stable resting facets are identified by their outward normal (object frame) rounded to this grid."""
 STABLE_PROB_GRID = 1e-6
@@ -88,9 +87,9 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     centre = ((v0 + v1) + v2) / 3.0
     topples_to: dict[int, int] = {}
     for fi in unstable.tolist():
-        p, cen, n = proj[fi], centre[fi], nrm[fi]
-        to = None
-        for to, edge in neighbours.get(fi, {}).items():
+        p, cen, n, to = proj[fi], centre[fi], nrm[fi], None
+        for nb, edge in neighbours.get(fi, {}).items():
+            to = nb  # the neighbour it topples to: the one whose wedge holds it, else the last one
             a, b = V[edge[0]], V[edge[1]]
             if float(detmath.dot3(detmath.cross3(a - cen, b - cen), n)) < 0:
                 a, b = b, a

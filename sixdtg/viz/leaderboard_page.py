@@ -1,4 +1,4 @@
-"""The leaderboard as a static, self-contained web page, and the click commands of the HTML pages.
+"""The leaderboard as a static, self-contained web page, and the page head every generated page shares.
 
 ``leaderboard_page(entries, out)`` writes one HTML file from the leaderboard entries
 (:mod:`sixdtg.benchmark.leaderboard`): the two tracks as separate parts, as in the paper's Table 3
@@ -13,8 +13,7 @@ the methods, which sorting leaves in place. Nothing is fetched from the network.
 A per-task breakdown is read from ``breakdowns.task`` (the form ``sixdtg score`` writes:
 ``{task: {metric: value}}``) or ``per_task`` (``{task: {metric: value or {"mean": value}}}``).
 
-The commands ``html_scene``, ``html_triplet`` and ``leaderboard_html`` are standalone click commands
-(``register(show_group, leaderboard_group)`` attaches them).
+The pages' click commands live in :mod:`sixdtg.cli.pages`.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from sixdtg import __version__
+from sixdtg._version import __version__
 from sixdtg import format as fmt
 from sixdtg.benchmark.leaderboard import (COLUMNS, MANY_GRASPS, NOT_COMPARABLE, TRACK_COLUMNS, TRACK_LEGENDS, TRACK_TITLES,
                                           TRACKS, check_entry, load_entries, metric_label, migrate_entry, rank_key)

@@ -22,14 +22,29 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from sixdtg import format as fmt
 from sixdtg import gripper
+from sixdtg.assets.library import AssetLibrary
+from sixdtg.benchmark.metrics import match_matrix
+from sixdtg.benchmark.predictions import Predictions, read_predictions
 from sixdtg.errors import InputError
-from sixdtg.vocab import has_task, vocabulary
+from sixdtg.scenes import make_table
+from sixdtg.viz.figure_data import as_dataset
 from sixdtg.viz.leaderboard_page import ERROR_HOOK, page_head
-from sixdtg.viz.palette import (CUBE_COLOR, GT_COLOR, MATCHED_COLOR, OBJECT_COLORS, TABLE_COLOR,
-                                UNMATCHED_COLOR, object_color, shade, task_color)
+from sixdtg.viz.palette import (
+    CUBE_COLOR,
+    GT_COLOR,
+    MATCHED_COLOR,
+    OBJECT_COLORS,
+    TABLE_COLOR,
+    UNMATCHED_COLOR,
+    object_color,
+    shade,
+    task_color,
+)
+from sixdtg.vocab import has_task, vocabulary
 
 MAX_TRIANGLES = 60000
 """Default triangle budget of all meshes of a page together (objects, cubes, table)."""
@@ -39,7 +54,6 @@ MAX_PREDICTIONS = 100
 """Default number of predictions drawn (the top-scored)."""
 TRIPLET_GRASPS = 60
 """Default number of ground-truth grasps drawn on a triplet page (more bury the target)."""
-"""Default number of predictions drawn (the top-scored)."""
 
 STABLE_COLOR = (120, 120, 120)
 CAMERA_COLOR = (40, 40, 40)
@@ -175,23 +189,12 @@ def lines_layer(layer_id: str, group: str, label: str, segments: np.ndarray, col
 
 # --- reading a scene's geometry ------------------------------------------------------------------
 
-def _open(dataset):
-    from sixdtg.dataset import Dataset, open_dataset
-
-    return dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
-
-
 def scene_meshes(ds, scene_obj, max_triangles: int = MAX_TRIANGLES, highlight: int | None = None) -> tuple[list, list]:
     """Mesh layers of a scene in the world frame (objects, lift cubes, table) and notes.
 
     The object meshes share ``max_triangles`` (minus the cubes' and table's) in proportion to their
     size; ``highlight`` (an object index) puts that object in its own layer ("target object").
     """
-    import trimesh
-
-    from sixdtg.assets.library import AssetLibrary
-    from sixdtg.scenes import make_table
-
     notes = []
     table = make_table(ds.scene_cfg.table).mesh
     tv, tf = decimate(table.vertices, table.faces, max(200, max_triangles // 10))
@@ -264,7 +267,7 @@ def _bounds(layers_pts: list, pad: float = 0.05) -> list:
 
 def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_grasps: int = MAX_GRASPS) -> dict:
     """The viewer payload of a scene (see :func:`scene_page`)."""
-    ds = _open(dataset)
+    ds = as_dataset(dataset)
     voc = vocabulary()
     try:
         scene = int(scene)
@@ -310,8 +313,6 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
 
 def _load_predictions(predictions, ds, tid: str):
     """(transforms (n,4,4) camera frame, scores (n,), widths or None, label) of one triplet."""
-    from sixdtg.benchmark.predictions import Predictions, read_predictions
-
     if isinstance(predictions, (str, Path)):
         pred = read_predictions(predictions, dataset_hash=ds.benchmark_hash)
     elif isinstance(predictions, Predictions):
@@ -337,9 +338,7 @@ def _load_predictions(predictions, ds, tid: str):
 def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = MAX_TRIANGLES,
                  max_grasps: int = TRIPLET_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> dict:
     """The viewer payload of a triplet (see :func:`triplet_page`)."""
-    from sixdtg.benchmark.metrics import match_matrix
-
-    ds = _open(dataset)
+    ds = as_dataset(dataset)
     key = triplet_id
     if isinstance(key, str) and key.strip().isdigit():
         key = int(key)

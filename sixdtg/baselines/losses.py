@@ -1,6 +1,7 @@
-"""Parts shared by the learned baselines (their torch dataset is the public :mod:`sixdtg.torch`): the held-out
-validation triplets, grasp parametrisation and the control-point grasp
-loss. Needs the optional extra ``sixdtg[baselines]`` (torch, fpsample).
+"""The grasp parametrisation and the grasp loss shared by the learned baselines: rotations and grasps
+from head outputs (Gram-Schmidt, Contact-GraspNet's formula), the gripper's control points, the
+control-point grasp loss (minimum over the ground truth and its 180-degree flips) and the seeded
+sampling of labelled points. Needs the optional extra ``sixdtg[baselines]`` (torch).
 """
 
 from __future__ import annotations
@@ -8,21 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from sixdtg import gripper
-from sixdtg.baselines.pointnet2 import torch  # sets the OpenMP wait policy before torch loads
-from sixdtg.errors import InputError
-
+from sixdtg.torch import torch
 
 _CONTROL = torch.tensor(gripper.CONTROL_POINTS, dtype=torch.float32)
 _CONTROL_FLIP = torch.tensor(gripper.CONTROL_POINTS @ np.diag([-1.0, -1.0, 1.0]), dtype=torch.float32)
-
-
-def seed_everything(seed: int) -> None:
-    """Seed torch and numpy's legacy global state (our own code passes explicit generators)."""
-    import random
-
-    random.seed(seed)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
 
 
 def gram_schmidt(approach: "torch.Tensor", baseline: "torch.Tensor") -> "torch.Tensor":
@@ -102,34 +92,3 @@ def sample_points(label: "torch.Tensor", k: int, gen: "torch.Generator") -> "tor
     """Indices of up to k points with label > 0 (N,), drawn without replacement with ``gen``."""
     pos = torch.nonzero(label > 0).flatten()
     return pos[torch.randperm(len(pos), generator=gen)[:k].to(pos.device)]
-
-
-VAL_SCENE_FRACTION = 0.1
-"""Share of the train split's scenes held out for validation while the dataset has no ``val`` split."""
-
-
-def validation_split(ds) -> tuple[np.ndarray, np.ndarray, str]:
-    """(train indices, validation indices, how the validation set was chosen) of a dataset.
-
-    The dataset's ``val`` split when it has a non-empty one. Otherwise the train split's scenes of
-    highest index, ``ceil(VAL_SCENE_FRACTION x`` the number of train scenes``)`` of them (none when the
-    split has a single scene), are held out whole: the validation triplets never share a scene, and so
-    an object placement, with a training triplet. Scenes are drawn independently, so the last ones are
-    as random as any.
-    """
-    train = ds.split_indices("train")
-    try:
-        val = ds.split_indices("val")
-    except InputError:  # a dataset format without a val split
-        val = np.zeros(0, np.int64)
-    if len(val):
-        return train, val, "the dataset's val split"
-    scene = np.asarray(ds.table["scene_index"])[train]
-    scenes = np.unique(scene)
-    n_val = int(np.ceil(VAL_SCENE_FRACTION * len(scenes))) if len(scenes) >= 2 else 0
-    held = scenes[len(scenes) - n_val:]
-    is_val = np.isin(scene, held)
-    how = f"train-split scenes held out: {', '.join(str(int(s)) for s in held)}" if n_val else "none (one train scene)"
-    return train[~is_val], train[is_val], how
-
-
