@@ -26,8 +26,8 @@ from sixdtg.errors import require
 from sixdtg.vocab import has_task, vocabulary
 
 # OpenMP threads that wait for work sleep instead of spinning. Spinning threads of a 2-thread torch on a
-# 2-core machine that also runs a loader worker (or anything else) made each step 3 to 6 times slower
-# than one thread (measured in docs/baselines.md); passive waiting keeps both cores' gain when the machine
+# 2-core machine that also runs a loader worker (or anything else) made each step several times slower
+# than one thread (scripts/perf/bench_baselines.py measures a step); passive waiting keeps both cores' gain when the machine
 # is free and costs little when it is not. libgomp reads it once, when torch is first imported, so this
 # only acts in a process that has not imported torch yet; a value the user set wins. This module is the
 # one place that imports torch: the baselines take it from here.

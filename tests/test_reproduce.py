@@ -1,6 +1,7 @@
-"""scripts/perf/reproduce.py, the maker of the reproduced entries: runs into RUNS/HASH12/NAME-seedS, a
-status listing, an entry from finished runs read back, and a refusal to average seeds trained with
-different options (tiny networks, a few steps)."""
+"""scripts/perf/reproduce.py, the maker of the reproduced entries and of docs/baselines.md's tables: runs
+into RUNS/HASH12/NAME-seedS, a status listing, an entry from finished runs read back, a refusal to average
+seeds trained with different options (tiny networks, a few steps), the docs' generated tables against the
+committed records and entries, and the docs' reading of the results against the entries."""
 
 from __future__ import annotations
 
@@ -91,18 +92,21 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
 
 
 def test_the_docs_tables_of_reference_runs_are_the_committed_records():
-    """docs/baselines.md's tables of the runs at the reference budget (one per dataset) are what --table makes
-    of the records in reproduction/HASH12 (so a new run's numbers cannot be left out of, or misquoted in,
-    the docs)."""
+    """docs/baselines.md's per-run tables (one per dataset: each seed's test numbers, training seconds, it/s
+    and torch threads) are what --table --write-doc makes of the records in reproduction/HASH12, for the
+    methods its regeneration command names (so a run's numbers or training time cannot be left out of,
+    or misquoted in, the docs)."""
     root, doc, blocks = _doc_blocks("reproduce-table")
     mod = _script()
-    cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table", doc)
-    assert cmd, "docs/baselines.md: the --table command above the tables is missing"
+    cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table --write-doc docs/baselines.md", doc)
+    assert cmd, "docs/baselines.md: the --table --write-doc command that regenerates the run tables is missing"
     specs = [(n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())]
+    assert {n for n, _ in specs} >= {"ostg", "cgn", "cgn-tps", "cgn-plain", "two-stage"}, specs
     for h, got in blocks:
-        want = mod.table(root / "reproduction" / h, specs, pending=False)
+        want = mod.table(root / "reproduction" / h, specs, pending=False, means=False)
         assert got == want, f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
-    assert blocks[0][1].count("\n") > 4, "the records of the finished reference runs are missing"
+        assert got.count("\n") == 2 + sum(len(seeds) for _, seeds in specs), f"a reference run of {h} is not finished"
+        assert got.startswith("| run | SR@1 |") and "| training s | it/s | threads |" in got.splitlines()[0], got
 
 
 def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
@@ -200,34 +204,142 @@ def test_committed_run_logs_name_no_machine_folders():
     assert not found, f"absolute paths in committed run logs (scrub them with reproduce.py's scrub_log): {found[:5]}"
 
 
-def test_the_docs_three_seed_summaries_are_the_entries_numbers():
-    """The targets' three-seed table and the two-stage table's 3-seed row in docs/baselines.md quote the
-    procedural entries (mean ± std over seeds): they are checked here, not trusted as typed."""
+def test_run_table_carries_each_runs_training_time_speed_and_threads(tmp_path):
+    """--table's row of a run shows its test numbers and, from its run.json, its training seconds, it/s and
+    torch threads ("-" where the record has none, as for Random); the mean ± std rows come only with
+    ``means`` and runs not finished are left out (listed only with ``pending``)."""
+    mod = _script()
+
+    def put(name, seed, metrics, train=None):
+        out = tmp_path / f"{name}-seed{seed}"
+        out.mkdir()
+        (out / "result-test.json").write_text(json.dumps({"metrics": {k: {"mean": v} for k, v in metrics.items()}}))
+        (out / "wall.json").write_text(json.dumps({"wall_seconds": 1.0}))
+        if train is not None:
+            (out / "run.json").write_text(json.dumps({"train": train}))
+
+    put("ostg", 0, {"success_rate@1": 0.14, "coverage@all": 0.25},
+        {"seconds": 6026.07, "iterations_per_second": 0.99567, "torch_threads": 1})
+    put("ostg", 1, {"success_rate@1": 0.09, "coverage@all": 0.26},
+        {"seconds": 1452.77, "iterations_per_second": 4.13, "torch_threads": 2})
+    put("random", 0, {"task_precision": 0.1427})
+    specs = [("ostg", [0, 1, 2]), ("random", [0])]
+    lines = mod.table(tmp_path, specs, pending=False, means=False).splitlines()
+    assert lines[0] == ("| run | SR@1 | SR@10 | SR@all | Prec | Cov@all | Task prec. (two-stage) | training s | it/s "
+                        "| threads |"), lines
+    assert lines[2:] == ["| ostg seed 0 | 14.00 | - | - | - | 25.00 | - | 6026 | 1.00 | 1 |",
+                         "| ostg seed 1 | 9.00 | - | - | - | 26.00 | - | 1453 | 4.13 | 2 |",
+                         "| random seed 0 | - | - | - | - | - | 14.27 | - | - | - |"], lines
+    full = mod.table(tmp_path, specs, pending=False).splitlines()
+    assert full[4] == "| **ostg mean ± std (2 seeds)** | 11.50 ± 3.54 | - | - | - | 25.50 ± 0.71 | - |  |  |  |", full
+
+
+def test_hash_makes_the_docs_tables_without_the_dataset(tmp_path):
+    """--hash HASH12 names the dataset by its benchmark hash, so --table and --entries-table --write-doc
+    regenerate the docs' tables from the committed records and entries without building the dataset; a run
+    needs --dataset, and a hash that is not 12 hex digits is refused."""
+    mod = _script()
+    root = SCRIPT.parents[2]
+    h = "884b629744c4"
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"a\n<!-- reproduce-table {h} -->\nold\n<!-- /reproduce-table -->\nb\n"
+                   f"<!-- entries-table {h} -->\nold\n<!-- /entries-table -->\n")
+
+    def script(*args):
+        return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300,
+                              cwd=root)
+
+    specs = [("ostg", [0, 1, 2]), ("two-stage", [0, 1, 2])]
+    r = script("--hash", h, "--methods", "ostg:0,1,2", "two-stage:0,1,2", "--table", "--write-doc", str(doc))
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = script("--hash", h, "--entries-table", "--write-doc", str(doc))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert doc.read_text() == (f"a\n<!-- reproduce-table {h} -->\n"
+                               + mod.table(root / "reproduction" / h, specs, pending=False, means=False)
+                               + f"<!-- /reproduce-table -->\nb\n<!-- entries-table {h} -->\n"
+                               + mod.entries_table(root / "benchmark" / "entries", h) + "<!-- /entries-table -->\n")
+    r = script("--hash", h, "--methods", "ostg:0")
+    assert r.returncode != 0 and "running needs --dataset" in r.stderr, r.stderr
+    r = script("--hash", "884b", "--methods", "ostg:0", "--status")
+    assert r.returncode != 0 and "12 hex digits" in r.stderr, r.stderr
+
+
+def _entries(h):
+    """{method slug: entry} of the reproduced entries, and {bracket method: entry}, of one dataset."""
+    mod = _script()
+    slug = {v: k for k, v in mod.NAMES.items()}
+    got = mod.dataset_entries(SCRIPT.parents[2] / "benchmark" / "entries", h)
+    return ({slug[e["method"]]: e for e in got if e["kind"] == "reproduced"},
+            {e["method"]: e for e in got if e["kind"] == "bracket"})
+
+
+def test_the_docs_reading_of_the_targets_holds_of_the_entries():
+    """Each bold statement of docs/baselines.md's reading against the paper's targets is still in the doc
+    and still true of the entries of both small datasets (and of the paper's reference entries), so the
+    reading cannot drift from the numbers when the entries are regenerated."""
     root = SCRIPT.parents[2]
     doc = (root / "docs" / "baselines.md").read_text()
-    entries = root / "benchmark" / "entries"
+    reading = doc[doc.index("### Reading against the paper's targets"):]
 
-    def cell(e, k):
-        m = e["metrics"][k]
-        return f"{100 * m['mean']:.2f} ± {100 * m['std']:.2f}"
+    def mean(e, k):
+        return e["metrics"][k]["mean"]
 
-    def entry(slug):
-        return json.loads((entries / f"reproduced-{slug}-4f5c91f8d8be-test.json").read_text())
+    def ref(name):
+        return json.loads((root / "benchmark" / "entries" / f"reference-{name}.json").read_text())
 
-    table = re.search(r"\| method \| SR@1 \| Prec \| Cov@all \|\n\|---\|---\|---\|---\|\n((?:\|.*\n)+)", doc)
-    assert table, "docs/baselines.md: the targets' three-seed table is missing"
-    seen = set()
-    for row in table.group(1).splitlines():
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        slug = "ostg" if cells[0].startswith("OSTG") else (re.search(r"\(`([a-z-]+)`\)", cells[0]) or [None, None])[1]
-        if slug is None:
-            continue
-        e = entry(slug)
-        assert cells[1:4] == [cell(e, "success_rate@1"), cell(e, "precision"), cell(e, "coverage@all")], row
-        seen.add(slug)
-    assert seen == {"ostg", "cgn", "cgn-tps", "cgn-plain"}, seen
-    two = re.search(r"\| evaluator, 6000 steps, 3 seeds \(mean ± std\) \|(.*)\|\n", doc)
-    assert two, "docs/baselines.md: the two-stage evaluator's 3-seed row is missing"
-    e = entry("two-stage")
-    assert [c.strip() for c in two.group(1).split("|")] == [
-        cell(e, k) for k in ("task_precision", "task_precision_macro", "task_accuracy", "task_recall")]
+    learned = ("ostg", "cgn", "cgn-tps", "cgn-plain")
+    data = {h: _entries(h) for h in ("4f5c91f8d8be", "884b629744c4")}
+    (proc, proc_b), (agd, agd_b) = data["4f5c91f8d8be"], data["884b629744c4"]
+    bracket = "bracket: random orientation at the task points"
+    for phrase in ("**OSTG SR@1 at least 30% and precision at least 25%: not met** on either dataset",
+                   "**OSTG above `cgn` by 10 coverage points: not met**: above it on both datasets, by less than 10",
+                   "On\n  the procedural data `cgn` leads OSTG on SR@1 and precision",
+                   "on AGD the two are within OSTG's seed-to-seed spread on SR@1",
+                   "and precision: met on the procedural data**; on AGD all on SR@1, and all but `cgn-tps` on precision",
+                   "**The ablation's coverage rises row by row**",
+                   "TPS adding more than TGPD",
+                   "the TPS step and OSTG's lead\n  over Baseline 2 are many times larger",
+                   "**Two-stage track: the evaluator is above Random on both datasets.**",
+                   "the evaluator stays below it"):
+        assert phrase in reading, f"docs/baselines.md's reading no longer says: {phrase!r}"
+    for e, b in data.values():
+        o, c = e["ostg"], e["cgn"]
+        assert mean(o, "success_rate@1") < 0.30 and mean(o, "precision") < 0.25
+        assert 0 < mean(o, "coverage@all") - mean(c, "coverage@all") < 0.10
+        cov = [mean(e[n], "coverage@all") for n in ("cgn-plain", "cgn-tps", "ostg")]
+        assert cov[0] < cov[1] < cov[2] and cov[1] - cov[0] > cov[2] - cov[1], cov
+        assert mean(e["two-stage"], "task_precision") > mean(e["random"], "task_precision")
+        assert all(mean(e[n], "success_rate@1") > mean(b[bracket], "success_rate@1") for n in learned)
+    assert all(mean(proc[n], "precision") > mean(proc_b[bracket], "precision") for n in learned)
+    assert [n for n in learned if mean(agd[n], "precision") <= mean(agd_b[bracket], "precision")] == ["cgn-tps"]
+    po, pc = proc["ostg"], proc["cgn"]
+    assert mean(pc, "success_rate@1") > mean(po, "success_rate@1") and mean(pc, "precision") > mean(po, "precision")
+    ao, ac = agd["ostg"], agd["cgn"]
+    assert abs(mean(ao, "success_rate@1") - mean(ac, "success_rate@1")) < ao["metrics"]["success_rate@1"]["std"]
+    tps = ref("ablation-cgn-tps")["metrics"]["coverage@all"]["mean"] - ref("ablation-cgn")["metrics"]["coverage@all"]["mean"]
+    lead = ref("ostg")["metrics"]["coverage@all"]["mean"] - ref("baseline2-cgn-onehot")["metrics"]["coverage@all"]["mean"]
+    for e, _ in data.values():
+        assert tps > 5 * (mean(e["cgn-tps"], "coverage@all") - mean(e["cgn-plain"], "coverage@all"))
+        assert lead > 5 * (mean(e["ostg"], "coverage@all") - mean(e["cgn"], "coverage@all"))
+    # AGD: most candidates carry no task, and the evaluator stays below the share that do
+    share = json.loads((root / "reproduction" / "884b629744c4" / "random-seed0" / "result-test.json").read_text())[
+        "random_expectation"]["labelled_share"]
+    assert share < 0.5 and mean(agd["two-stage"], "task_precision") < share, share
+
+
+def test_the_budgets_reading_holds_of_the_committed_histories():
+    """docs/baselines.md says the budget was chosen on the val split because the first reference runs'
+    validation curves (OSTG and cgn, seed 0, procedural) still improved at the last step: in their
+    committed histories the last validation's precision and coverage are above, and its loss below, those
+    at step 3000, and the validation set is the dataset's val split."""
+    root = SCRIPT.parents[2]
+    doc = (root / "docs" / "baselines.md").read_text()
+    assert "**How 6000 was chosen: on the val split.**" in doc and "**The first reference runs' curves still rose" in doc
+    for name in ("ostg", "cgn"):
+        h = json.loads((root / "reproduction" / "4f5c91f8d8be" / f"{name}-seed0" / f"{name}.history.json").read_text())
+        assert h["validation"]["how"] == "the dataset's val split" and h["train_config"]["steps"] == 6000
+        val = {r["step"]: r for r in h["val"]}
+        mid, last = val[3000], val[max(val)]
+        assert max(val) == 6000
+        assert last["precision"] > mid["precision"] and last["coverage@all"] > mid["coverage@all"], (name, mid, last)
+        assert last["loss"] < mid["loss"], (name, mid, last)

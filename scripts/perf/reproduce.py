@@ -19,7 +19,13 @@ run.json, training histories) in ``reproduction/HASH12/NAME-seedS/``; commit eac
 threads makes a little more progress than two at one thread each). ``--runs-only`` does the runs and
 writes no entry, for a reproduction done over several sessions whose entries are written once, when every
 run is there; ``--status`` lists what is done, resumable or not started, and ``--table`` prints the
-finished runs as a markdown table (docs/baselines.md).
+finished runs as a markdown table (test numbers, training seconds, it/s and torch threads of each run).
+
+The docs' tables (docs/baselines.md) are written in place by ``--table --write-doc`` (the runs) and
+``--entries-table --write-doc`` (the entries). ``--hash HASH12`` names the dataset by its benchmark hash
+instead of ``--dataset`` for these (and ``--status``), so they are regenerated from the committed records
+and entries without building the dataset:
+  python scripts/perf/reproduce.py --hash 4f5c91f8d8be --methods ostg:0,1,2 cgn:0,1,2 --table --write-doc docs/baselines.md
 
 Random and the two-stage evaluator are scored on the two-stage track (a task label per ground-truth stable
 grasp), cgn and OSTG on the one-stage track; ``--brackets`` adds the one-stage bracketing rows.
@@ -180,12 +186,14 @@ def _status(out: Path, name: str) -> str:
     return "not started" if not out.exists() else "started, nothing saved yet (--reuse restarts it)"
 
 
-def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) -> str:
-    """A markdown table of the finished runs, in %: one row per seed, then a mean ± std row per method of
-    two or more finished seeds. The two tracks keep their own columns (a one-stage run has no
-    task_precision, a two-stage run none of the others). With ``pending``, the runs not finished are
-    listed below it (docs/baselines.md keeps the table without them: tests/test_reproduce.py checks it
-    against the committed records)."""
+def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True, means: bool = True) -> str:
+    """A markdown table of the finished runs, in %: one row per seed with its test numbers and, from its
+    run.json, its training seconds, iterations per second and torch threads; then, with ``means``, a
+    mean ± std row per method of two or more finished seeds. The two tracks keep their own columns (a
+    one-stage run has no task_precision, a two-stage run none of the others). With ``pending``, the runs not
+    finished are listed below it. docs/baselines.md keeps the table without the runs to do and without the
+    means (its entries table carries those); tests/test_reproduce.py checks it against the committed
+    records."""
     rows, todo = [], []
     for name, seeds in specs:
         got = []
@@ -198,17 +206,25 @@ def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True) 
             m = json.loads((out / "result-test.json").read_text())["metrics"]
             r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
             got.append({k: m[k]["mean"] for k in HEADLINE_METRICS if m.get(k, {}).get("mean") is not None})
-            secs = r.get("train", {}).get("seconds")
-            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in HEADLINE_METRICS]
-                        + ["-" if secs is None else f"{secs:.0f}"])
-        if len(got) > 1:
+            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in HEADLINE_METRICS] + _speed(r.get("train")))
+        if means and len(got) > 1:
             ms = _mean_std(got)
             rows.append([f"**{name} mean ± std ({len(got)} seeds)**"]
                         + [("-" if k not in ms else f"{100 * ms[k]['mean']:.2f} ± {100 * ms[k]['std']:.2f}")
-                           for k in HEADLINE_METRICS] + [""])
-    head = ["run", "SR@1", "SR@10", "SR@all", "Prec", "Cov@all", "Task prec. (two-stage)", "training s"]
+                           for k in HEADLINE_METRICS] + ["", "", ""])
+    head = ["run", "SR@1", "SR@10", "SR@all", "Prec", "Cov@all", "Task prec. (two-stage)", "training s", "it/s",
+            "threads"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
+
+
+def _speed(train: dict | None) -> list[str]:
+    """A run's training seconds, iterations per second and torch threads (of its last segment, for a resumed
+    run) as table cells, from its run.json's ``train`` record; "-" for what it lacks (Random trains nothing)."""
+    t = train or {}
+    secs, its, threads = t.get("seconds"), t.get("iterations_per_second"), t.get("torch_threads")
+    return ["-" if secs is None else f"{secs:.0f}", "-" if its is None else f"{its:.2f}",
+            "-" if threads is None else str(threads)]
 
 
 ENTRY_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
@@ -275,8 +291,12 @@ def _mean_std(rows: list[dict]) -> dict:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", required=True)
-    ap.add_argument("--dataset-name", required=True)
+    ap.add_argument("--dataset", help="The dataset folder (required to run; or --hash for the tables and --status).")
+    ap.add_argument("--hash", metavar="HASH12",
+                    help="With --table, --entries-table or --status instead of --dataset: the dataset's benchmark hash "
+                         "(its first 12 hex digits, the name of its folder under --runs), so the docs' tables are made "
+                         "from the committed records and entries without the dataset.")
+    ap.add_argument("--dataset-name", help="The dataset's name in the entries (required to write entries).")
     ap.add_argument("--methods", nargs="+", default=["random:0,1,2", "two-stage:0", "cgn:0", "ostg:0"],
                     help="NAME:SEED,SEED,...")
     ap.add_argument("--runs", type=Path, default=Path("reproduction"),
@@ -298,7 +318,8 @@ def main():
                     help="Print a markdown table of this dataset's reproduced and bracket entries (in --entries); "
                          "run nothing.")
     ap.add_argument("--write-doc", type=Path, default=None, metavar="MARKDOWN",
-                    help="With --table (or --entries-table): put the table (without the runs still to do) into MARKDOWN between its "
+                    help="With --table (or --entries-table): put the table (without the runs still to do and the "
+                         "means, which the entries table carries) into MARKDOWN between its "
                          "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset "
                          "('entries-table' for --entries-table), "
                          "instead of printing it.")
@@ -309,16 +330,26 @@ def main():
         ap.error("--table and --entries-table: give one")
     if args.jobs < 1:
         ap.error("--jobs must be at least 1")
+    listing = args.table or args.entries_table or args.status
+    if (args.dataset is None) == (args.hash is None):
+        ap.error("give --dataset or --hash (one of them)")
+    if args.hash is not None and not listing:
+        ap.error("--hash goes with --table, --entries-table or --status; running needs --dataset")
+    if args.hash is not None and not re.fullmatch(r"[0-9a-f]{12}", args.hash):
+        ap.error(f"--hash: {args.hash!r} should be the first 12 hex digits of a benchmark hash")
+    if not listing and not args.runs_only and not args.dataset_name:
+        ap.error("--dataset-name is required to write entries")
     os.environ.setdefault("PYTHONHASHSEED", "0")
     entries = args.entries or entries_dir()
     threads = max(1, (os.cpu_count() or 1) // args.jobs) if args.jobs > 1 else None  # OMP_NUM_THREADS of each run
-    hw = args.hardware or f"{_cpu()}, {os.cpu_count()} cores"
-    hw += f", CPU only (torch {__import__('torch').__version__})"
     summary = []
     # runs of one dataset, keyed by its benchmark hash: two datasets in folders of the same name never share runs
-    from sixdtg.dataset import open_dataset
+    if args.hash is not None:
+        runs = args.runs / args.hash
+    else:
+        from sixdtg.dataset import open_dataset
 
-    runs = args.runs / open_dataset(args.dataset).benchmark_hash[:12]
+        runs = args.runs / open_dataset(args.dataset).benchmark_hash[:12]
     specs = []
     for spec in args.methods:
         name, _, seeds = spec.partition(":")
@@ -328,8 +359,9 @@ def main():
     if args.table or args.entries_table:  # the docs' tables, printed or put into --write-doc's block
         if args.entries_table:
             block, what, text = "entries-table", "entries", entries_table(Path(entries), runs.name)
-        else:  # printed with the runs still to do below it, written without them
-            block, what, text = "reproduce-table", "run", table(runs, specs, pending=not args.write_doc)
+        else:  # printed with the means and the runs still to do, written without them
+            block, what, text = "reproduce-table", "run", table(runs, specs, pending=not args.write_doc,
+                                                                means=not args.write_doc)
         if args.write_doc:
             try:
                 write_doc_table(args.write_doc, runs.name, text, block=block)
@@ -344,6 +376,8 @@ def main():
             for s in seeds:
                 print(f"{name} seed {s}: {_status(runs / f'{name}-seed{s}', name)}")
         return
+    hw = args.hardware or f"{_cpu()}, {os.cpu_count()} cores"
+    hw += f", CPU only (torch {__import__('torch').__version__})"
     jobs = [(name, s) for name, seeds in specs for s in seeds]
     done = {}
 

@@ -49,8 +49,8 @@ HISTORY_FORMAT, HISTORY_VERSION = fmt.HISTORY_FORMAT, fmt.HISTORY_VERSION
 class TrainConfig:
     method: str = "ostg"
     steps: int = 6000
-    """The CPU reference budget: 6000 steps of batch 4 at 2048 points, chosen from learning curves; about
-    41 minutes for OSTG on a free 2-core CPU (docs/baselines.md, "Budget")."""
+    """The CPU reference budget: 6000 steps of batch 4 at 2048 points, chosen from the learning curves on
+    the val split (docs/baselines.md, "Budget"; each run's record gives its time)."""
     batch_size: int = 4
     n_points: int = 2048
     lr: float = 1e-3
