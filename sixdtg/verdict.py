@@ -1,0 +1,524 @@
+"""The physical verdict of a parallel-jaw grasp in a scene: would the Panda gripper, placed at the grasp,
+open, close on the target and hold it?
+
+A grasp ``T_world_gripper`` (4, 4) is judged against every mesh of the scene (objects, lift cubes, the
+table), all as triangles in the world frame, in four steps (``docs/benchmark.md``, "The physical
+verdict"):
+
+(a) **Collision.** The palm box must touch nothing. The fingers are opened to the widest opening, up to
+    ``MAX_WIDTH`` (8 cm), at which neither finger box overlaps any triangle: the opening the ground
+    truth stores. A prediction's width is not used: the gripper opens as far as the scene lets it.
+(b) **Closing.** Each finger then closes along the baseline (gripper x). The first triangle each finger
+    meets must belong to the target (a lift cube or a neighbour met first fails), and each finger must
+    meet something (a finger that closes on air fails).
+(c) **Friction.** A pad touches over an area. Each finger's contact patch is where the target's surface
+    lies within ``PAD_DEPTH`` of the pad face at first contact, sampled by a ``PAD_GRID`` of rays cast
+    from the pad face along the closing direction (plus the exact first-contact point). A pair of
+    contacts, one per finger, is antipodal at friction coefficient mu when the line joining them lies
+    inside both friction cones: the angle between each contact's inward normal and the line is at most
+    ``atan(mu)``. The grasp's quality is the smallest mu of ``MU`` at which some pair of its patches is
+    antipodal.
+(d) **Task.** Both contacts of that pair lie on the target's region for the triplet's task: the nearest
+    point of the asset's surface sample (``task_points``) to each carries the task's bit.
+
+Every decision is float64 arithmetic written out elementwise in a fixed order (:mod:`sixdtg.detmath`),
+with no BLAS and no KD-tree arithmetic on a decision path, so a verdict is the same on every machine.
+
+Geometry in the gripper frame (:mod:`sixdtg.gripper`): the palm is the box ``PALM_BOUNDS``; finger k at
+inner-face position ``s`` (0 <= s <= ``FINGER_INNER_X``; the opening is ``s * MAX_WIDTH /
+FINGER_INNER_X``) is the box ``x in [s, s + FINGER_THICKNESS_X]`` (the other finger mirrored in x),
+``|y| <= FINGER_HALF_Y``, ``z in FINGER_Z``. A box and a triangle collide when they share a point
+strictly inside both in x (touching faces do not collide), which :func:`slab_x_ranges` decides exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sixdtg import detmath
+from sixdtg import gripper as G
+
+MU = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
+"""The friction coefficients of the verdict (GraspNet's list); a grasp's quality is the smallest that holds."""
+MU_SUCCESS = 0.8
+"""The coefficient at which a grasp counts as working for the physical success rates."""
+PAD_DEPTH = 0.001
+"""Metres: the target's surface within this distance of the pad face at first contact is in the contact
+patch (the pad's compliance)."""
+PAD_GRID = (5, 9)
+"""Rays across the pad face (y, z) that sample each finger's contact patch."""
+MIN_OPENING = 0.001
+"""Metres: a grasp whose widest collision-free opening is narrower cannot take the object."""
+TIE = 1e-9
+"""Metres: first contacts of two bodies this close are met at once (neither is first)."""
+
+S_MAX = G.FINGER_INNER_X
+"""The inner-face position of a finger at the full opening (m)."""
+THICK = G.FINGER_THICKNESS_X
+HALF_Y = G.FINGER_HALF_Y
+Z0, Z1 = G.FINGER_Z
+
+REASONS = ("ok", "collision-palm", "collision-fingers", "closing-air", "closing-other", "friction", "task")
+"""Why a verdict fails, first failing step first; ``ok`` when it passes at ``MU_SUCCESS``."""
+
+
+def opening_of(s: np.ndarray) -> np.ndarray:
+    """Opening (m) between the finger inner faces of inner-face position ``s`` (m)."""
+    return np.asarray(s, np.float64) * (G.MAX_WIDTH / S_MAX)
+
+
+def inner_of(opening: np.ndarray) -> np.ndarray:
+    """Inner-face position (m) of an opening (m): :func:`opening_of` inverted."""
+    return np.asarray(opening, np.float64) * (S_MAX / G.MAX_WIDTH)
+
+
+# --- exact geometry ---------------------------------------------------------------------------------
+
+def to_gripper(T: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) triangles of the world frame in the frame of the gripper ``T`` (4, 4): ``R^T (p - t)``,
+    elementwise."""
+    R, t = T[:3, :3], T[:3, 3]
+    d = tri - t
+    return (d[..., 0, None] * R[0] + d[..., 1, None] * R[1]) + d[..., 2, None] * R[2]
+
+
+def slab_candidates(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float):
+    """The candidate extreme points of each triangle's part inside the slab ``y0 <= y <= y1, z0 <= z <= z1``.
+
+    tri : (K, 3, 3) float64. Returns ``(P (K, 19, 3), ok (K, 19) bool)``. The part of a triangle inside
+    the slab is a convex polygon; its extreme x is reached at one of its vertices, which are triangle
+    vertices inside the slab, crossings of triangle edges with the slab's four faces, and crossings of
+    the triangle with the slab's four edges (lines parallel to x): the 19 candidates.
+    """
+    pts, oks = [], []
+
+    def inside(y, z):
+        return (y >= y0) & (y <= y1) & (z >= z0) & (z <= z1)
+
+    for i in range(3):  # vertices
+        p = tri[:, i]
+        pts.append(p)
+        oks.append(inside(p[:, 1], p[:, 2]))
+    for i, j in ((0, 1), (1, 2), (2, 0)):  # edges against the four faces
+        a, b = tri[:, i], tri[:, j]
+        d = b - a
+        for axis, c in ((1, y0), (1, y1), (2, z0), (2, z1)):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = (c - a[:, axis]) / d[:, axis]
+                p = a + u[:, None] * d
+            p[:, axis] = c
+            pts.append(p)
+            oks.append((u >= 0.0) & (u <= 1.0) & inside(p[:, 1], p[:, 2]))
+    n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    for yc in (y0, y1):  # the slab's four edges against the triangle
+        for zc in (z0, z1):
+            x, ok = line_hits(tri, n, yc, zc)
+            pts.append(np.stack([x, np.full_like(x, yc), np.full_like(x, zc)], 1))
+            oks.append(ok)
+    P = np.stack(pts, 1)
+    OK = np.stack(oks, 1) & np.isfinite(P).all(-1)
+    return P, OK
+
+
+def slab_x_ranges(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float):
+    """The x-extent of each triangle's part inside the slab ``y0 <= y <= y1, z0 <= z <= z1``:
+    ``(lo (K,), hi (K,), hit (K,) bool)`` from :func:`slab_candidates` (exact up to the rounding of the
+    candidate points)."""
+    P, OK = slab_candidates(tri, y0, y1, z0, z1)
+    X = P[..., 0]
+    lo = np.where(OK, X, np.inf).min(1) if len(tri) else np.zeros(0)
+    hi = np.where(OK, X, -np.inf).max(1) if len(tri) else np.zeros(0)
+    return lo, hi, OK.any(1)
+
+
+def line_hits(tri: np.ndarray, n: np.ndarray, yc, zc):
+    """Where the lines ``{(x, yc, zc)}`` (parallel to x) cross the triangles: ``(x (K,), hit (K,))``.
+
+    n : (K, 3) the triangles' (unnormalised) normals. A line hits when its (yc, zc) lies in the
+    triangle's projection onto the y-z plane (edges included); a triangle parallel to x is never hit
+    (its crossings are its edges', which :func:`slab_x_ranges` counts)."""
+    v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
+
+    def side(a, b):  # 2-D cross product in (y, z) of (b - a) and (q - a)
+        return (b[:, 1] - a[:, 1]) * (zc - a[:, 2]) - (b[:, 2] - a[:, 2]) * (yc - a[:, 1])
+
+    s0, s1, s2 = side(v0, v1), side(v1, v2), side(v2, v0)
+    inside = ((s0 >= 0) & (s1 >= 0) & (s2 >= 0)) | ((s0 <= 0) & (s1 <= 0) & (s2 <= 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = v0[:, 0] - ((n[:, 1] * (yc - v0[:, 1])) + n[:, 2] * (zc - v0[:, 2])) / n[:, 0]
+    return x, inside & (n[:, 0] != 0.0)
+
+
+def box_hits(tri: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(K,) bool: triangle k overlaps the box ``lo < p < hi`` (gripper frame) with a positive overlap in
+    x (strictly inside in x; on or inside in y and z)."""
+    a, b, hit = slab_x_ranges(tri, lo[1], hi[1], lo[2], hi[2])
+    return hit & (a < hi[0]) & (b > lo[0])
+
+
+def widest_inner(lo: np.ndarray, hi: np.ndarray) -> float:
+    """The largest finger inner-face position ``s`` in [0, S_MAX] at which neither finger overlaps any
+    of the slab pieces with x-ranges ``[lo, hi]`` (K,): the left finger ``[s, s + THICK]`` overlaps a
+    piece when ``lo < s + THICK`` and ``hi > s``, the right finger ``[-s - THICK, -s]`` when
+    ``hi > -s - THICK`` and ``lo < -s``. So s is blocked on the open intervals ``(lo - THICK, hi)`` and
+    ``(-hi - THICK, -lo)``; the answer is the top of the free set below S_MAX (-1.0 when none)."""
+    a = np.concatenate([lo - THICK, -hi - THICK])
+    b = np.concatenate([hi, -lo])
+    s = S_MAX
+    while True:
+        inside = (a < s) & (b > s)
+        if not inside.any():
+            return float(s)
+        s = float(a[inside].min())  # every point between that and s is blocked: the intervals hold s
+        if s < 0.0:
+            return -1.0
+
+
+# --- the scene ----------------------------------------------------------------------------------------
+
+@dataclass
+class SceneMeshes:
+    """Every mesh of a scene as world-frame triangles: ``tri`` (F, 3, 3) float64 and ``body`` (F,) int32,
+    the body index of each (``kinds[body]`` is ``"table"``, ``"cube"`` or ``"object"``, ``objects[k]`` the
+    body of scene object k). The broad phase keeps the objects' triangle centres in a KD-tree (it only
+    proposes triangles: the exact tests decide); the table's and cubes' few large triangles are always
+    candidates."""
+
+    tri: np.ndarray
+    body: np.ndarray
+    kinds: list
+    objects: list
+    _tree: cKDTree | None = field(default=None, repr=False)
+    _small: np.ndarray | None = field(default=None, repr=False)
+    _big: np.ndarray | None = field(default=None, repr=False)
+    _reach: float = 0.0
+
+    @classmethod
+    def from_parts(cls, parts) -> SceneMeshes:
+        """From ``[(kind, triangles (F_i, 3, 3) world frame)]`` in body order."""
+        tris, bodies, kinds, objects = [], [], [], []
+        for b, (kind, t) in enumerate(parts):
+            t = np.asarray(t, np.float64).reshape(-1, 3, 3)
+            tris.append(t)
+            bodies.append(np.full(len(t), b, np.int32))
+            kinds.append(kind)
+            if kind == "object":
+                objects.append(b)
+        return cls(np.concatenate(tris), np.concatenate(bodies), kinds, objects)
+
+    def _index(self) -> None:
+        if self._tree is not None:
+            return
+        obj = np.isin(self.body, [b for b, k in enumerate(self.kinds) if k == "object"])
+        self._small = np.nonzero(obj)[0]
+        self._big = np.nonzero(~obj)[0]
+        centre = self.tri[self._small].mean(1)
+        self._tree = cKDTree(centre if len(centre) else np.zeros((0, 3)))
+        r = np.sqrt(((self.tri[self._small] - centre[:, None]) ** 2).sum(-1)).max() if len(centre) else 0.0
+        self._reach = float(r) * (1 + 1e-6) + 1e-6
+
+    def spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centres (F, 3), radii (F,)) of a sphere around each triangle (grown past any rounding)."""
+        c = self.tri.mean(1)
+        r = np.sqrt(((self.tri - c[:, None]) ** 2).sum(-1)).max(1)
+        return c, r * (1 + 1e-6) + 1e-7
+
+    def clusters(self, size: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The triangles grouped into spatially close clusters for the compiled broad phase: ``(order (F,)
+        triangle indices cluster by cluster, cluster start (C+1,) into order, cluster body (C,), centres
+        (C, 3), radii (C,))``. Each body's triangles are sorted along a Morton curve of their centres and cut
+        into runs of ``size``. (Only which triangles are looked at depends on this; the kernel sorts the
+        ones it keeps back into index order, so no decision does.)"""
+        centre, radius = self.spheres()
+        start, _, _ = self.body_spheres()
+        order, cstart, cbody, cc, cr = [], [0], [], [], []
+        for b in range(len(start) - 1):
+            idx = np.arange(start[b], start[b + 1])
+            if not len(idx):
+                continue
+            c = centre[idx]
+            q = np.floor((c - c.min(0)) / max(float((c.max(0) - c.min(0)).max()), 1e-9) * 1023).astype(np.int64)
+            code = np.zeros(len(idx), np.int64)
+            for bit in range(10):
+                for k in range(3):
+                    code |= ((q[:, k] >> bit) & 1) << (3 * bit + k)
+            idx = idx[np.argsort(code, kind="stable")]
+            for i in range(0, len(idx), size):
+                run = idx[i:i + size]
+                v = self.tri[run].reshape(-1, 3)
+                m = (v.min(0) + v.max(0)) / 2
+                order.extend(run.tolist())
+                cstart.append(len(order))
+                cbody.append(b)
+                cc.append(m)
+                cr.append(np.sqrt(((v - m) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7)
+        return (np.asarray(order, np.int64), np.asarray(cstart, np.int64), np.asarray(cbody, np.int64),
+                np.asarray(cc, np.float64).reshape(-1, 3), np.asarray(cr, np.float64))
+
+    def body_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first triangle of each body (B+1,), centres (B, 3), radii (B,)): a sphere around each body
+        (the triangles are stored body by body)."""
+        B = len(self.kinds)
+        start = np.searchsorted(self.body, np.arange(B + 1)).astype(np.int64)
+        c, r = np.zeros((B, 3)), np.zeros(B)
+        for b in range(B):
+            v = self.tri[start[b]:start[b + 1]].reshape(-1, 3)
+            if len(v):
+                c[b] = (v.min(0) + v.max(0)) / 2
+                r[b] = np.sqrt(((v - c[b]) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7
+        return start, c, r
+
+    def near(self, T: np.ndarray) -> np.ndarray:
+        """Indices of the triangles that may touch the gripper ``T`` (4, 4) at any opening: within the
+        gripper's bounding sphere (grown by the largest object triangle), and every table and cube
+        triangle."""
+        self._index()
+        centre_g, radius = _gripper_sphere()
+        c = detmath.transform(T, centre_g[None])[0]
+        idx = self._tree.query_ball_point(c, radius + self._reach)
+        return np.sort(np.concatenate([self._small[np.asarray(idx, np.int64)], self._big]))
+
+
+PALM = (np.asarray(G.PALM_BOUNDS[0], np.float64), np.asarray(G.PALM_BOUNDS[1], np.float64))
+FINGER_REGION = (np.array([-(S_MAX + THICK), -HALF_Y, Z0]), np.array([S_MAX + THICK, HALF_Y, Z1]))
+"""The box that both fingers sweep at every opening (gripper frame): nothing outside it and the palm
+can change a verdict (the compiled path skips such triangles; the reference does not need to)."""
+
+
+def _gripper_sphere() -> tuple[np.ndarray, float]:
+    """(centre (3,), radius) of a sphere around the palm and the fingers' region, gripper frame."""
+    lo = np.minimum(PALM[0], FINGER_REGION[0])
+    hi = np.maximum(PALM[1], FINGER_REGION[1])
+    return (lo + hi) / 2, float(np.sqrt((((hi - lo) / 2) ** 2).sum()))
+
+
+# --- the verdict ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict of one grasp. ``reason`` is one of :data:`REASONS` (at ``MU_SUCCESS``); ``quality`` the
+    smallest mu of :data:`MU` that holds (None when none does, or an earlier step fails); ``opening``
+    the widest collision-free opening (m; NaN when the palm collides or no opening is free); ``contacts``
+    (2, 3) the pair of contacts in the gripper frame (NaN when there is none); ``on_task`` whether both
+    lie on the task region (None without a task region)."""
+
+    reason: str
+    quality: float | None
+    opening: float
+    contacts: np.ndarray
+    on_task: bool | None
+
+    @property
+    def ok(self) -> bool:
+        return self.reason == "ok"
+
+    def holds(self, mu: float) -> bool:
+        """(a) to (d) pass at friction coefficient ``mu``."""
+        return self.quality is not None and self.quality <= mu + 1e-12 and self.on_task is not False \
+            and self.reason in ("ok", "friction")
+
+
+_NAN2 = np.full((2, 3), np.nan)
+
+
+def _inward(n: np.ndarray, sign: float) -> np.ndarray:
+    """Unit normals (m, 3) turned to point along the closing direction of a finger (-x for sign +1)."""
+    u = n / detmath.norm3(n)[:, None]
+    along = u[:, 0] * (-sign) >= 0
+    return np.where(along[:, None], u, -u)
+
+
+def best_pair(PL, NL, PR, NR) -> tuple[float, int, int]:
+    """The most antipodal pair of contacts, one per finger: ``(tan of its larger cone angle, i, j)``.
+
+    P* (m, 3) points and N* (m, 3) inward unit normals. For a pair, the line runs from the left contact to
+    the right one; its angle to the left inward normal and (reversed) to the right one must both be at
+    most atan(mu). Returns (inf, -1, -1) when no pair has both angles under 90 degrees."""
+    d = PR[None, :, :] - PL[:, None, :]  # (mL, mR, 3)
+    L = detmath.norm3(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cl = detmath.dot3(d, NL[:, None, :]) / L
+        cr = -detmath.dot3(d, NR[None, :, :]) / L
+    c = np.minimum(cl, cr)
+    c = np.where(np.isfinite(c), c, -1.0)
+    if c.size == 0 or c.max() <= 0.0:
+        return float("inf"), -1, -1
+    k = int(np.argmax(c))  # the first of the best, in a fixed order
+    i, j = divmod(k, c.shape[1])
+    cm = min(max(float(c[i, j]), 0.0), 1.0)
+    return float(np.sqrt(max(0.0, 1.0 - cm * cm)) / cm), i, j
+
+
+def quality_of(tan: float) -> float | None:
+    """The smallest mu of MU whose cone holds a pair of larger cone-angle tangent ``tan``."""
+    for mu in MU:
+        if tan <= mu:
+            return mu
+    return None
+
+
+def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) -> Verdict:
+    """The verdict of the grasp ``T`` (4, 4) world frame on scene object ``target`` (its body is
+    ``meshes.objects[target]``).
+
+    task_region : optional ``(T_world_obj (4, 4), points (P, 3) object frame, on_task (P,) bool)``: the
+    asset's surface sample and which of its points carry the task; both contacts' nearest points must.
+    """
+    T = np.asarray(T, np.float64)
+    idx = meshes.near(T)
+    tri = to_gripper(T, meshes.tri[idx])
+    body = meshes.body[idx]
+    tbody = meshes.objects[target]
+    if box_hits(tri, PALM[0], PALM[1]).any():
+        return Verdict("collision-palm", None, float("nan"), _NAN2, None)
+    lo, hi, hit = slab_x_ranges(tri, -HALF_Y, HALF_Y, Z0, Z1)
+    tri, body, lo, hi = tri[hit], body[hit], lo[hit], hi[hit]
+    s = widest_inner(lo, hi)
+    if s * (G.MAX_WIDTH / S_MAX) < MIN_OPENING:
+        return Verdict("collision-fingers", None, float("nan"), _NAN2, None)
+    opening = float(opening_of(s))
+    # (b) closing: the left finger meets the piece of largest hi in (0, s], the right the smallest lo
+    left = (hi > 0.0) & (hi <= s)
+    right = (lo < 0.0) & (lo >= -s)
+    if not left.any() or not right.any():
+        return Verdict("closing-air", None, opening, _NAN2, None)
+    xl = float(hi[left].max())
+    xr = float(lo[right].min())
+    first_l = left & (hi >= xl - TIE)
+    first_r = right & (lo <= xr + TIE)
+    if (body[first_l] != tbody).any() or (body[first_r] != tbody).any():
+        return Verdict("closing-other", None, opening, _NAN2, None)
+    # (c) friction over the contact patches
+    on = body == tbody
+    n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    PL, NL = _rays(tri[on], n[on], 1.0, s, xl)
+    PR, NR = _rays(tri[on], n[on], -1.0, s, xr)
+    tan, i, j = best_pair(PL, NL, PR, NR)
+    q = quality_of(tan)
+    contacts = np.stack([PL[i], PR[j]]) if i >= 0 else _NAN2
+    on_task = None
+    if task_region is not None and i >= 0:
+        on_task = _on_task(T, contacts, *task_region)
+    if q is None or q > MU_SUCCESS:
+        return Verdict("friction", q, opening, contacts, on_task)
+    if on_task is False:
+        return Verdict("task", q, opening, contacts, on_task)
+    return Verdict("ok", q, opening, contacts, on_task)
+
+
+def _rays(tri, n, sign: float, s: float, x_first: float):
+    """The contact patch of one finger: ``(points (m, 3), inward unit normals (m, 3))`` (gripper frame).
+
+    Rays on the pad face grid (:data:`PAD_GRID`) are cast along the closing direction; the hits on the
+    target within PAD_DEPTH of the first contact ``x_first`` are the patch. The exact first contact (the
+    extreme vertex of the first piece met) is always one of its contacts, so a patch is never empty."""
+    ny, nz = PAD_GRID
+    P, N = [], []
+    for yc in np.linspace(-HALF_Y, HALF_Y, ny):
+        for zc in np.linspace(Z0, Z1, nz):
+            x, hit = line_hits(tri, n, yc, zc)
+            keep = hit & (sign * x <= s) & (sign * x >= sign * x_first - PAD_DEPTH)
+            for k in np.nonzero(keep)[0]:
+                P.append((float(x[k]), float(yc), float(zc)))
+                N.append(n[k])
+    lo, hi, hit = slab_x_ranges(tri, -HALF_Y, HALF_Y, Z0, Z1)
+    ext = np.where(hit & (sign * np.where(sign > 0, hi, lo) <= s), np.where(sign > 0, hi, -lo), -np.inf)
+    k = int(np.argmax(ext))
+    P.append(tuple(_extreme_point(tri[k], sign)))
+    N.append(n[k])
+    return np.asarray(P, np.float64), _inward(np.asarray(N, np.float64), sign)
+
+
+def _extreme_point(tri: np.ndarray, sign: float) -> np.ndarray:
+    """(3,) the point of one triangle's slab piece farthest along +x (sign +1) or -x: its first contact."""
+    P, OK = slab_candidates(tri[None], -HALF_Y, HALF_Y, Z0, Z1)
+    x = np.where(OK[0], P[0, :, 0] * sign, -np.inf)
+    return P[0, int(np.argmax(x))]
+
+
+def _on_task(T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray) -> bool:
+    """Both contacts (2, 3) gripper frame have, as their nearest surface-sample point, a task point."""
+    T_og = detmath.matmul(detmath.inverse_rigid(T_wo), T)
+    c = detmath.transform(T_og, contacts)
+    tree = cKDTree(points)
+    for p in c:
+        d0, _ = tree.query(p)
+        cand = tree.query_ball_point(p, float(d0) * (1 + 1e-9) + 1e-12)
+        cand = np.sort(np.asarray(cand, np.int64))
+        diff = points[cand] - p
+        dd = (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]) + diff[:, 2] * diff[:, 2]
+        nearest = cand[int(np.argmin(dd))]  # exact distances decide, the lowest index on a tie
+        if not on_task[nearest]:
+            return False
+    return True
+
+
+# --- many grasps ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Verdicts:
+    """The verdicts of N grasps as arrays: ``reason`` (N,) int8 index into :data:`REASONS`, ``quality``
+    (N,) float64 (NaN where :attr:`Verdict.quality` is None), ``opening`` (N,) float64, ``contacts``
+    (N, 2, 3) gripper frame, ``on_task`` (N,) int8 (1 yes, 0 no, -1 not asked)."""
+
+    reason: np.ndarray
+    quality: np.ndarray
+    opening: np.ndarray
+    contacts: np.ndarray
+    on_task: np.ndarray
+
+    def holds(self, mu: float = MU_SUCCESS) -> np.ndarray:
+        """(N,) bool: (a) to (d) pass at ``mu``."""
+        ok = (self.reason == 0) | (self.reason == REASONS.index("friction")) | (self.reason == REASONS.index("task"))
+        with np.errstate(invalid="ignore"):
+            return ok & (self.quality <= mu + 1e-12) & (self.on_task != 0)
+
+
+def judge_many(meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None) -> Verdicts:
+    """The verdicts of grasps ``T`` (N, 4, 4) world frame on scene objects ``targets`` (N,) (or one int).
+
+    compiled : run the steps in the numba twin (:mod:`sixdtg.verdict_numba`; the same decisions), or
+    one :func:`judge` call per grasp; None uses numba when it is installed.
+    task_region : as in :func:`judge`, for every grasp (one target and task).
+    """
+    T = np.asarray(T, np.float64).reshape(-1, 4, 4)
+    tg = np.broadcast_to(np.asarray(targets, np.int64), (len(T),))
+    if compiled is None:
+        import importlib.util
+
+        compiled = importlib.util.find_spec("numba") is not None
+    if not compiled:
+        vs = [judge(meshes, t, int(k), task_region=task_region) for t, k in zip(T, tg)]
+        return Verdicts(np.array([REASONS.index(v.reason) for v in vs], np.int8),
+                        np.array([np.nan if v.quality is None else v.quality for v in vs], np.float64),
+                        np.array([v.opening for v in vs], np.float64),
+                        np.stack([v.contacts for v in vs]) if vs else np.zeros((0, 2, 3)),
+                        np.array([-1 if v.on_task is None else int(v.on_task) for v in vs], np.int8))
+    from sixdtg import verdict_numba as K
+
+    N = len(T)
+    reason = np.zeros(N, np.int8)
+    quality = np.full(N, np.nan)
+    opening = np.full(N, np.nan)
+    contacts = np.full((N, 2, 3), np.nan)
+    tbody = np.asarray(meshes.objects, np.int32)[tg] if N else np.zeros(0, np.int32)
+    ny, nz = PAD_GRID
+    centre, radius = meshes.spheres()
+    start, bc, br = meshes.body_spheres()
+    order, cstart, cbody, cc, cr = meshes.clusters()
+    K.judge_all(T, meshes.tri, meshes.body, bc, br, order, cstart, cbody, cc, cr, tbody, centre, radius,
+                FINGER_REGION[0], FINGER_REGION[1],
+                PALM[0], PALM[1], HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH,
+                np.linspace(-HALF_Y, HALF_Y, ny), np.linspace(Z0, Z1, nz), np.asarray(MU, np.float64), MU_SUCCESS,
+                reason, quality, opening, contacts)
+    on_task = np.full(N, -1, np.int8)
+    if task_region is not None:
+        has = np.isfinite(contacts[:, 0, 0])
+        for g in np.nonzero(has)[0]:
+            on_task[g] = int(_on_task(T[g], contacts[g], *task_region))
+        ok_but_off = (reason == 0) & (on_task == 0)
+        reason[ok_but_off] = REASONS.index("task")
+    return Verdicts(reason, quality, opening, contacts, on_task)
