@@ -1,8 +1,22 @@
 #!/usr/bin/env bash
-# Installs sixdtg (no demo) and the headless browser the page tests use, and runs the whole test suite.
+# Installs sixdtg (no demo) and the headless browser the page tests use, and runs the whole test suite,
+# printing its 25 slowest tests (CI runs this, through .ci/run).
+#   --fast   the fast lane: the suite without the slow, agd, browser, train and dask tests (markers in
+#            pyproject.toml), a few minutes on two cores; for the edit-and-test loop, not a replacement
+#            for the whole suite
+# Other arguments go to pytest (e.g. a test file, -k NAME, -x).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+fast=0
+args=()
+for a in "$@"; do
+  if [ "$a" = "--fast" ]; then fast=1; else args+=("$a"); fi
+done
 bash scripts/setup.sh --no-demo
+if [ "$fast" = 1 ]; then
+  exec .venv/bin/python -m pytest -q --durations=25 -m "not slow and not agd and not browser and not train and not dask" \
+    ${args[@]+"${args[@]}"}
+fi
 # Debian chromium loads the generated web pages in tests/test_pages.py (they skip, saying why, without it)
 if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then
@@ -11,4 +25,4 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
     echo "sixdtg tests: the page tests need Debian's chromium: sudo apt-get install chromium" >&2
   fi
 fi
-exec .venv/bin/python -m pytest -q "$@"
+exec .venv/bin/python -m pytest -q --durations=25 ${args[@]+"${args[@]}"}

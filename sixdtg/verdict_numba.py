@@ -140,6 +140,129 @@ def _near(R, x, y, z, r, B):  # pragma: no cover - compiled
 
 
 @_jit
+def _gather(R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre,
+            radius):  # pragma: no cover - compiled
+    """The triangles that may touch the gripper R, into cand as ``index * 4 + (bit 1: palm, bit 2: fingers)``
+    in index order (the reference's); returns how many."""
+    K = 0
+    for bb in range(len(body_centre)):
+        near_body[bb] = 0 != _near(R, body_centre[bb, 0], body_centre[bb, 1], body_centre[bb, 2], body_radius[bb], B)
+    for c in range(len(cbody)):
+        if not near_body[cbody[c]] or _near(R, ccentre[c, 0], ccentre[c, 1], ccentre[c, 2], cradius[c], B) == 0:
+            continue
+        for q in range(cstart[c], cstart[c + 1]):
+            f = order[q]
+            w = _near(R, centre[f, 0], centre[f, 1], centre[f, 2], radius[f], B)
+            if w:
+                cand[K] = f * 4 + w
+                K += 1
+    cand[:K] = np.sort(cand[:K])
+    return K
+
+
+@_jit
+def _to_gripper(R, tri, idx):  # pragma: no cover - compiled
+    """(K, 3, 3) triangles idx in the frame of the gripper R: R^T (p - t), as verdict.to_gripper."""
+    gt = np.empty((len(idx), 3, 3))
+    for q in range(len(idx)):
+        f = idx[q]
+        for v in range(3):
+            d0 = tri[f, v, 0] - R[0, 3]
+            d1 = tri[f, v, 1] - R[1, 3]
+            d2 = tri[f, v, 2] - R[2, 3]
+            for j in range(3):
+                gt[q, v, j] = (d0 * R[0, j] + d1 * R[1, j]) + d2 * R[2, j]
+    return gt
+
+
+@_jit
+def _palm_hit(gt, where, B, P, OK):  # pragma: no cover - compiled
+    """Some triangle overlaps the palm box B[0]."""
+    for q in range(len(gt)):
+        if where[q] & 1:
+            lo, hi, hit = _range(gt[q], B[0, 0, 1], B[0, 1, 1], B[0, 0, 2], B[0, 1, 2], P, OK)
+            if hit and lo < B[0, 1, 0] and hi > B[0, 0, 0]:
+                return True
+    return False
+
+
+@_jit
+def _pieces(gt, where, half_y, z0, z1, P, OK, los, his, keep):  # pragma: no cover - compiled
+    """The finger slab pieces' x-ranges into los, his (and their triangle in keep); returns how many."""
+    m = 0
+    for q in range(len(gt)):
+        if where[q] & 2:
+            lo, hi, hit = _range(gt[q], -half_y, half_y, z0, z1, P, OK)
+            if hit:
+                los[m], his[m], keep[m] = lo, hi, q
+                m += 1
+    return m
+
+
+@_jit
+def _widest(los, his, m, s_max, thick):  # pragma: no cover - compiled
+    """verdict.widest_inner over the first m pieces."""
+    s = s_max
+    while True:
+        best = INF
+        found = False
+        for q in range(m):
+            for side in range(2):
+                lo_i = los[q] - thick if side == 0 else -his[q] - thick
+                hi_i = his[q] if side == 0 else -los[q]
+                if lo_i < s and hi_i > s:
+                    found = True
+                    if lo_i < best:
+                        best = lo_i
+        if not found:
+            return s
+        s = best
+        if s < 0.0:
+            return -1.0
+
+
+@_jit
+def _closing(los, his, keep, m, s, bodies, target, tie):  # pragma: no cover - compiled
+    """Step (b): (code, xl, xr): 3 a finger closes on air, 4 another body is met first, else 0."""
+    xl, xr = -INF, INF
+    anyl, anyr = False, False
+    for q in range(m):
+        if his[q] > 0.0 and his[q] <= s:
+            anyl = True
+            xl = max(xl, his[q])
+        if los[q] < 0.0 and los[q] >= -s:
+            anyr = True
+            xr = min(xr, los[q])
+    if not anyl or not anyr:
+        return 3, xl, xr
+    for q in range(m):
+        other = bodies[keep[q]] != target
+        if other and his[q] > 0.0 and his[q] <= s and his[q] >= xl - tie:
+            return 4, xl, xr
+        if other and los[q] < 0.0 and los[q] >= -s and los[q] <= xr + tie:
+            return 4, xl, xr
+    return 0, xl, xr
+
+
+@_jit
+def _best_pair(PL, NL, nl, PR, NR, nr):  # pragma: no cover - compiled
+    """verdict.best_pair: (largest cosine of the pair's worse cone angle, i, j); -1.0 when none."""
+    best_c, bi, bj = -1.0, -1, -1
+    for i in range(nl):
+        for j in range(nr):
+            d0, d1, d2 = PR[j, 0] - PL[i, 0], PR[j, 1] - PL[i, 1], PR[j, 2] - PL[i, 2]
+            L = _norm3(d0, d1, d2)
+            cl = ((d0 * NL[i, 0] + d1 * NL[i, 1]) + d2 * NL[i, 2]) / L
+            cr = (-((d0 * NR[j, 0] + d1 * NR[j, 1]) + d2 * NR[j, 2])) / L
+            c = cl if cl < cr else cr
+            if cl != cl or cr != cr or not math.isfinite(c):
+                c = -1.0
+            if c > best_c:
+                best_c, bi, bj = c, i, j
+    return best_c, bi, bj
+
+
+@_jit
 def judge_all(T, tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, tbody, centre, radius,
               reg_lo, reg_hi, palm_lo, palm_hi, half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, ys,
               zs, mus, mu_success, reason, quality, opening, contacts):  # pragma: no cover - compiled
@@ -149,138 +272,45 @@ def judge_all(T, tri, body, body_centre, body_radius, order, cstart, cbody, ccen
     P = np.empty((19, 3))
     OK = np.empty(19, np.bool_)
     cand = np.empty(tri.shape[0], np.int64)
-    nb = len(body_centre)
-    near_body = np.empty(nb, np.bool_)
+    near_body = np.empty(len(body_centre), np.bool_)
     B = np.empty((2, 2, 3))
     B[0, 0], B[0, 1], B[1, 0], B[1, 1] = palm_lo, palm_hi, reg_lo, reg_hi
     for g in range(T.shape[0]):
         R = T[g]
-        K = 0
-        for bb in range(nb):
-            near_body[bb] = 0 != _near(R, body_centre[bb, 0], body_centre[bb, 1], body_centre[bb, 2], body_radius[bb], B)
-        for c in range(len(cbody)):
-            if not near_body[cbody[c]] or _near(R, ccentre[c, 0], ccentre[c, 1], ccentre[c, 2], cradius[c], B) == 0:
-                continue
-            for q in range(cstart[c], cstart[c + 1]):
-                f = order[q]
-                w = _near(R, centre[f, 0], centre[f, 1], centre[f, 2], radius[f], B)
-                if w:
-                    cand[K] = f * 4 + w
-                    K += 1
-        cand[:K] = np.sort(cand[:K])  # index order, as the reference's
+        K = _gather(R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre,
+                    radius)
         where = cand[:K] & 3
-        cand[:K] >>= 2
-        a = 0
-        gt = np.empty((K, 3, 3))
-        for q in range(K):
-            f = cand[a + q]
-            for v in range(3):
-                d0 = tri[f, v, 0] - R[0, 3]
-                d1 = tri[f, v, 1] - R[1, 3]
-                d2 = tri[f, v, 2] - R[2, 3]
-                for j in range(3):
-                    gt[q, v, j] = (d0 * R[0, j] + d1 * R[1, j]) + d2 * R[2, j]
+        idx = cand[:K] >> 2
+        gt = _to_gripper(R, tri, idx)
         reason[g], quality[g], opening[g] = 0, math.nan, math.nan
         contacts[g, :, :] = math.nan
-        # (a) the palm
-        palm = False
-        for q in range(K):
-            if not where[q] & 1:
-                continue
-            lo, hi, hit = _range(gt[q], palm_lo[1], palm_hi[1], palm_lo[2], palm_hi[2], P, OK)
-            if hit and lo < palm_hi[0] and hi > palm_lo[0]:
-                palm = True
-                break
-        if palm:
+        if _palm_hit(gt, where, B, P, OK):  # (a) the palm
             reason[g] = 1
             continue
-        # the finger slab pieces
-        los = np.empty(K)
-        his = np.empty(K)
-        keep = np.empty(K, np.int64)
-        m = 0
-        for q in range(K):
-            if not where[q] & 2:
-                continue
-            lo, hi, hit = _range(gt[q], -half_y, half_y, z0, z1, P, OK)
-            if hit:
-                los[m], his[m], keep[m] = lo, hi, q
-                m += 1
-        s = s_max
-        while True:
-            best = INF
-            found = False
-            for q in range(m):
-                for side in range(2):
-                    lo_i = los[q] - thick if side == 0 else -his[q] - thick
-                    hi_i = his[q] if side == 0 else -los[q]
-                    if lo_i < s and hi_i > s:
-                        found = True
-                        if lo_i < best:
-                            best = lo_i
-            if not found:
-                break
-            s = best
-            if s < 0.0:
-                s = -1.0
-                break
+        los, his, keep = np.empty(K), np.empty(K), np.empty(K, np.int64)
+        m = _pieces(gt, where, half_y, z0, z1, P, OK, los, his, keep)
+        s = _widest(los, his, m, s_max, thick)
         if s * ratio < min_opening:
             reason[g] = 2
             continue
         opening[g] = s * ratio
-        # (b) closing
-        xl, xr = -INF, INF
-        anyl, anyr = False, False
-        for q in range(m):
-            if his[q] > 0.0 and his[q] <= s:
-                anyl = True
-                if his[q] > xl:
-                    xl = his[q]
-            if los[q] < 0.0 and los[q] >= -s:
-                anyr = True
-                if los[q] < xr:
-                    xr = los[q]
-        if not anyl or not anyr:
-            reason[g] = 3
+        code, xl, xr = _closing(los, his, keep, m, s, body[idx], tbody[g], tie)  # (b) closing
+        if code:
+            reason[g] = code
             continue
-        other = False
-        for q in range(m):
-            bq = body[cand[keep[q]]]
-            if his[q] > 0.0 and his[q] <= s and his[q] >= xl - tie and bq != tbody[g]:
-                other = True
-            if los[q] < 0.0 and los[q] >= -s and los[q] <= xr + tie and bq != tbody[g]:
-                other = True
-        if other:
-            reason[g] = 4
-            continue
-        # (c) friction: the patches of the target's slab pieces
-        on = np.empty(m, np.int64)
+        on = np.empty(m, np.int64)  # (c) friction: the patches of the target's slab pieces
         mo = 0
         for q in range(m):
-            if body[cand[keep[q]]] == tbody[g]:
+            if body[idx[keep[q]]] == tbody[g]:
                 on[mo] = keep[q]
                 mo += 1
         cap = len(ys) * len(zs) * mo + 1
-        PL = np.empty((cap, 3))
-        NL = np.empty((cap, 3))
-        PR = np.empty((cap, 3))
-        NR = np.empty((cap, 3))
+        PL, NL, PR, NR = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
         nl = _patch(gt, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
         nr = _patch(gt, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
-        best_c, bi, bj = -1.0, -1, -1
-        for i in range(nl):
-            for j in range(nr):
-                d0, d1, d2 = PR[j, 0] - PL[i, 0], PR[j, 1] - PL[i, 1], PR[j, 2] - PL[i, 2]
-                L = _norm3(d0, d1, d2)
-                cl = ((d0 * NL[i, 0] + d1 * NL[i, 1]) + d2 * NL[i, 2]) / L
-                cr = (-((d0 * NR[j, 0] + d1 * NR[j, 1]) + d2 * NR[j, 2])) / L
-                c = cl if cl < cr else cr
-                if cl != cl or cr != cr or not math.isfinite(c):
-                    c = -1.0
-                if c > best_c:
-                    best_c, bi, bj = c, i, j
+        best_c, bi, bj = _best_pair(PL, NL, nl, PR, NR, nr)
+        reason[g] = 5
         if best_c <= 0.0:
-            reason[g] = 5
             continue
         cm = min(max(best_c, 0.0), 1.0)
         tan = math.sqrt(max(0.0, 1.0 - cm * cm)) / cm
@@ -290,9 +320,7 @@ def judge_all(T, tri, body, body_centre, body_radius, order, cstart, cbody, ccen
             if tan <= mu:
                 quality[g] = mu
                 break
-        if quality[g] != quality[g] or quality[g] > mu_success:
-            reason[g] = 5
-        else:
+        if quality[g] == quality[g] and quality[g] <= mu_success:
             reason[g] = 0
 
 

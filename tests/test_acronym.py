@@ -1,5 +1,6 @@
-"""Tests of sixdtg.assets.acronym (with its HDF5 reader acronym_h5 and its writer acronym_writer) on the real AGD
-files and on a corpus of broken copies."""
+"""sixdtg.assets.acronym (with its HDF5 reader acronym_h5 and its writer acronym_writer): file names, the real
+AGD files against the AGD reference counts, a corpus of broken copies of one real file, and the writer's
+round trip. The tests marked ``agd`` need the real AGD data."""
 
 from __future__ import annotations
 
@@ -31,8 +32,8 @@ from sixdtg.vocab import agd_task_map
 
 ACRONYM_CATEGORIES = ["Bottle", "Bowl", "Hat", "Knife", "Mug", "Scissors"]
 
-# facts.md section 4 [checked]: good_* rows per AGD category and set, over all 194 object files.
-FACTS_GOOD_ROWS = {
+# the AGD reference counts: good_* rows per AGD category and set, over all 194 object files, and files per category
+AGD_GOOD_ROWS = {
     "Mug": {"good_pour": 27433, "good_grasp": 2677, "good_wrap": 1703, "good_contain": 1197},
     "Bowl": {"good_wrap": 13575, "good_grasp": 259},
     "Bottle": {"good_pour": 3451, "good_wrap": 2423, "good_contain": 1493},
@@ -40,13 +41,13 @@ FACTS_GOOD_ROWS = {
     "Hat": {"good_wear": 851, "good_grasp": 129},
     "Scissors": {"good_tooluse": 407, "good_grasp": 343},
 }
-FACTS_FILES = {"Bottle": 33, "Bowl": 50, "Hat": 7, "Knife": 39, "Mug": 60, "Scissors": 5}
+AGD_FILES = {"Bottle": 33, "Bowl": 50, "Hat": 7, "Knife": 39, "Mug": 60, "Scissors": 5}
 
 
 def _mapped(acr_cat: str) -> tuple[str, dict]:
     tm = agd_task_map()
     cat = tm["acronym_category_names"][acr_cat]
-    return cat, {tm["sets"][cat][s]: n for s, n in FACTS_GOOD_ROWS[acr_cat].items()}
+    return cat, {tm["sets"][cat][s]: n for s, n in AGD_GOOD_ROWS[acr_cat].items()}
 
 
 def _sorted_rows(T: np.ndarray) -> np.ndarray:
@@ -62,6 +63,7 @@ def _first_file(root: Path, acr_cat: str) -> Path:
 
 
 def test_parse_grasp_filename_full_precision():
+    """An AGD grasp file name parses into category, shape id and the scale at full float precision."""
     cat, sid, scale = parse_grasp_filename("Mug_10f6e09036350e92b3f21f1137c3c347_0.0008565924686492948.h5")
     assert (cat, sid) == ("Mug", "10f6e09036350e92b3f21f1137c3c347")
     assert scale == 0.0008565924686492948
@@ -71,6 +73,7 @@ def test_parse_grasp_filename_full_precision():
 @pytest.mark.parametrize("bad", ["Mug.h5", "Mug_abc.h5", "Mug_abc_nan.h5", "Mug_abc_-1.0.h5", "Mug_abc_x.h5",
                                  "Mug_abc_inf.h5", "Mug__0.1.h5"])
 def test_parse_grasp_filename_rejects(bad):
+    """A file name without a shape id or with a scale that is not a positive finite number is refused, naming it."""
     with pytest.raises(InputError, match=bad.replace(".", r"\.")):
         parse_grasp_filename(bad)
 
@@ -78,8 +81,11 @@ def test_parse_grasp_filename_rejects(bad):
 # -------------------------------------------------------------------------------- real AGD files
 
 
+@pytest.mark.agd
 @pytest.mark.parametrize("acr_cat", ACRONYM_CATEGORIES)
 def test_one_real_file_per_category(agd_root, acr_cat):
+    """One real AGD file per category loads with the successful transforms_adjust rows, a mesh of object size, JSON-
+    able metadata, and every good_* set mapped to its task rows."""
     path = _first_file(agd_root, acr_cat)
     obj = load_acronym_file(path)
     cat = agd_task_map()["acronym_category_names"][acr_cat]
@@ -124,7 +130,9 @@ def test_one_real_file_per_category(agd_root, acr_cat):
         assert md["unmatched_task_grasps"][sets[s]] == 0
 
 
+@pytest.mark.agd
 def test_raw_transforms_keep_the_same_task_rows(agd_root):
+    """Loading the raw transforms instead of transforms_adjust keeps the same rows and task sets, with other poses."""
     path = _first_file(agd_root, "Knife")
     adj = load_acronym_file(path)
     raw = load_acronym_file(path, use_adjusted=False)
@@ -139,19 +147,24 @@ def test_raw_transforms_keep_the_same_task_rows(agd_root):
     assert not np.array_equal(raw.grasps, adj.grasps)
 
 
+@pytest.mark.agd
 def test_table_is_an_unknown_category(agd_root):
+    """AGD's Table file is refused as an unknown category, naming it."""
     table = next(p for p, c in scan_acronym_dir(agd_root) if c == "Table")
     with pytest.raises(UnknownCategoryError, match="Table"):
         load_acronym_file(table)
 
 
+@pytest.mark.agd
 def test_scan_and_table_mesh(agd_root):
+    """The AGD folder scan lists 195 files sorted, per category as the AGD reference counts, and the table mesh loads
+    at table size."""
     files = scan_acronym_dir(agd_root)
     assert len(files) == 195 and files == sorted(files)
     counts = {}
     for _, c in files:
         counts[c] = counts.get(c, 0) + 1
-    assert counts == {**FACTS_FILES, "Table": 1}
+    assert counts == {**AGD_FILES, "Table": 1}
     table = load_table_mesh(agd_root)
     assert isinstance(table, trimesh.Trimesh) and len(table.faces) > 0
     assert np.isfinite(table.vertices).all() and 0.05 < table.extents.max() < 3.0
@@ -160,7 +173,10 @@ def test_scan_and_table_mesh(agd_root):
 # ------------------------------------------------------------------------------- whole AGD folder
 
 
+@pytest.mark.agd
 def test_whole_folder_counts(agd_library):
+    """The whole AGD folder loads (within two minutes) to 194 objects, with the AGD reference counts of files and
+    good_* rows per category and task, nothing unmatched."""
     objects, report, seconds = agd_library
     assert seconds < 120, f"loading the AGD folder took {seconds:.1f} s"
     assert len(objects) == report["n_loaded"] == 194 and report["n_files"] == 195
@@ -168,7 +184,7 @@ def test_whole_folder_counts(agd_library):
     assert "unknown category" in report["skipped"][0]["reason"]
     assert len({o.asset_id for o in objects}) == 194
     names = agd_task_map()["acronym_category_names"]
-    assert report["objects_per_category"] == {names[c]: n for c, n in FACTS_FILES.items()}
+    assert report["objects_per_category"] == {names[c]: n for c, n in AGD_FILES.items()}
     for acr_cat in ACRONYM_CATEGORIES:
         cat, expected = _mapped(acr_cat)
         found = {t: sum(len(o.task_sets.get(t, ())) for o in objects if o.category == cat) for t in expected}
@@ -188,7 +204,10 @@ def test_whole_folder_counts(agd_library):
             assert len(idx) == 0 or (idx.min() >= 0 and idx.max() < len(o.grasps))
 
 
+@pytest.mark.agd
 def test_whole_folder_data_quirks(agd_library):
+    """The AGD data's quirks are reported, not hidden: two mugs lack a set (absent, not empty), and mugs' bad_* sets
+    are listed but not read."""
     objects, report, _ = agd_library
     # Two mug files lack one set entirely (no good_wrap in one, no good_contain in another): such
     # tasks are absent from task_sets (unlabelled), not empty.
@@ -201,8 +220,10 @@ def test_whole_folder_data_quirks(agd_library):
     assert all("bad_pour" in o.metadata["other_grasp_sets"] for o in objects if o.category == "mug")
 
 
+@pytest.mark.agd
 def test_knife_cut_grasps_hold_the_thick_handle(agd_library):
-    """facts.md: the knife good_cut region is the handle (thick), good_grasp the blade (thin)."""
+    """In the AGD data the knife's good_cut grasps hold the handle (thick) and its good_grasp grasps the blade
+    (thin): the cut grasps' finger gap is more than twice the handover grasps'."""
     objects, _, _ = agd_library
     widths = {"cut": [], "handover": []}
     for o in objects:
@@ -216,7 +237,10 @@ def test_knife_cut_grasps_hold_the_thick_handle(agd_library):
     assert np.median(cut) > 2 * np.median(hand), (np.median(cut), np.median(hand))
 
 
+@pytest.mark.agd
 def test_splits_are_read(agd_root, agd_library):
+    """AGD's split files are applied: category lists and mug.json, test.json winning a conflict, and objects in no
+    list reported as unknown."""
     objects, report, _ = agd_library
     by_id = {o.asset_id: o for o in objects}
     knife = json.loads((agd_root / "splits" / "Knife.json").read_text())
@@ -239,7 +263,10 @@ def test_splits_are_read(agd_root, agd_library):
         assert "test" in c and split_of[c["asset_id"]] == "test" == by_id[c["asset_id"]].metadata["split"]
 
 
+@pytest.mark.agd
 def test_category_filter(agd_root):
+    """Loading the AGD folder for one category loads only its objects, counts the rest as filtered, and refuses an
+    unknown category."""
     objs, rep = load_acronym_dir(agd_root, categories=["Hat"])
     assert len(objs) == 7 and {o.category for o in objs} == {"hat"}
     assert rep["filtered"] == 195 - 7 - 1
@@ -349,8 +376,11 @@ BAD_CASES = {
 }
 
 
+@pytest.mark.agd
 @pytest.mark.parametrize("case", list(BAD_CASES))
 def test_bad_input(knife_copy, case):
+    """Each broken copy of a real knife file is one input error that starts with the file's path and names the field
+    and what is wrong."""
     mutate, field, text = BAD_CASES[case]
     with h5py.File(knife_copy, "r+") as f:
         mutate(f)
@@ -361,14 +391,19 @@ def test_bad_input(knife_copy, case):
     assert field in msg and text in msg, msg
 
 
+@pytest.mark.agd
 def test_the_copy_itself_loads(knife_copy, agd_root):
+    """The unbroken copy of the knife file loads to the same grasps and mesh as the original (so the corpus tests the
+    breakage)."""
     a = load_acronym_file(knife_copy)
     b = load_acronym_file(agd_root / "grasps" / knife_copy.name)
     np.testing.assert_array_equal(a.grasps, b.grasps)
     np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
 
 
+@pytest.mark.agd
 def test_missing_mesh_and_missing_file(knife_copy, tmp_path):
+    """A missing mesh, a missing grasp file and a file that is not HDF5 are each an input error naming the file."""
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(InputError) as exc:
@@ -384,7 +419,10 @@ def test_missing_mesh_and_missing_file(knife_copy, tmp_path):
         load_acronym_file(junk)
 
 
+@pytest.mark.agd
 def test_dir_skip_mode_reports_bad_files(knife_copy):
+    """Loading a folder with a broken file fails by default, and with on_error='skip' loads the rest and reports the
+    skipped file and why."""
     bad = knife_copy.with_name("Knife_broken_0.001.h5")
     shutil.copyfile(knife_copy, bad)
     with h5py.File(bad, "r+") as f:
@@ -416,6 +454,8 @@ def _synthetic(n=50, seed=0):
 
 
 def test_writer_round_trip(tmp_path):
+    """A file written by write_acronym_file (atomically, with every field) loads back to the same grasps, qualities,
+    parts, task sets and scaled mesh."""
     root = tmp_path / "lib"
     (root / "meshes" / "Mug").mkdir(parents=True)
     box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
@@ -465,6 +505,8 @@ def test_writer_round_trip(tmp_path):
 
 
 def test_writer_is_atomic_and_validates(tmp_path):
+    """A failed write leaves the old file and no temporary file; non-rigid transforms, absolute mesh paths and
+    overwritten keys are refused; another format version is refused on reading."""
     T, success, quality = _synthetic(10)
     path = tmp_path / "Mug_x_0.5.h5"
     write_acronym_file(path, mesh_file="m.obj", scale=0.5, transforms=T, success=success, quality=None)
@@ -512,6 +554,8 @@ def test_format_attributes_are_checked_before_they_are_read(tmp_path):
 
 
 def test_unparsed_name_needs_a_category(tmp_path):
+    """A grasp file whose name does not parse needs category=, and then loads with the given category and the file's
+    scale."""
     T, success, _ = _synthetic(5)
     trimesh.creation.box().export(tmp_path / "m.obj")
     path = write_acronym_file(tmp_path / "sampled.h5", mesh_file="m.obj", scale=0.25, transforms=T, success=success)

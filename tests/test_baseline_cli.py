@@ -18,8 +18,11 @@ from sixdtg.dataset import open_dataset  # noqa: E402
 TINY = ["--steps", "4", "--batch-size", "2", "--n-points", "512", "--tiny", "--no-progress"]
 
 
+@pytest.mark.train
 @pytest.mark.parametrize("name", ["two-stage", "cgn"])
 def test_train_predict_score(name, small_dataset, tmp_path):
+    """`sixdtg baseline two-stage|cgn` trains, predicts, validates and scores its track end to end, writing the
+    predictions, the result and run.json."""
     out = tmp_path / name
     r = CliRunner().invoke(main, ["baseline", name, "--dataset", str(small_dataset), "--out-dir", str(out), *TINY])
     assert r.exit_code == 0, r.output
@@ -41,6 +44,8 @@ def test_train_predict_score(name, small_dataset, tmp_path):
     assert run["seed"] == 0 and run["train"]["steps"] == 4 and run["predict"]["triplets"] == len(p.triplet_ids)
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path):
     """Two-stage predictions are a subset of the target's stable grasps, so its precision is that of a
     classifier of them; with threshold 0 and top-k large it keeps every stable grasp it scores (at most --max-candidates)."""
@@ -64,7 +69,10 @@ def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path
         assert d.max() < 1e-5
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_subcommands_are_deterministic_for_a_seed(small_dataset, tmp_path):
+    """`baseline train` then `baseline predict` with one seed give identical predictions twice, and the file scores."""
     files = []
     for run in ("a", "b"):
         ck = tmp_path / run / "cgn.pt"
@@ -81,7 +89,10 @@ def test_subcommands_are_deterministic_for_a_seed(small_dataset, tmp_path):
     assert 0 <= s["metrics"]["coverage@all"]["mean"] <= 1
 
 
+@pytest.mark.train
 def test_bad_checkpoints_are_refused(small_dataset, tmp_path):
+    """Predicting from a file that is no checkpoint, or from another method's checkpoint, is refused naming it, and
+    writes nothing."""
     bad = tmp_path / "junk.pt"
     bad.write_bytes(b"not a checkpoint")
     r = CliRunner().invoke(main, ["baseline", "predict", "cgn", "--dataset", str(small_dataset), "--checkpoint", str(bad),
@@ -97,6 +108,7 @@ def test_bad_checkpoints_are_refused(small_dataset, tmp_path):
 
 
 def test_cuda_request_without_a_gpu_is_a_clear_error(small_dataset, tmp_path):
+    """`--device cuda` on a machine without a GPU is a clear error."""
     import torch
 
     if torch.cuda.is_available():

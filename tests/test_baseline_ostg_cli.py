@@ -1,4 +1,5 @@
-"""OSTG end to end: train a few steps, predict the test split, validate and score through the CLI."""
+"""OSTG end to end: train a few steps, predict the test split, validate and score through the CLI; a checkpoint
+of another dataset is refused."""
 
 import pytest
 
@@ -11,7 +12,11 @@ from sixdtg.cli import main  # noqa: E402
 from sixdtg.errors import InputError  # noqa: E402
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_ostg_train_predict_score(small_dataset, tmp_path):
+    """`sixdtg baseline ostg` trains, predicts, validates and scores, and predicting again with --skip-train gives
+    the same file content."""
     out = tmp_path / "run"
     r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--out-dir", str(out),
                                   "--steps", "4", "--batch-size", "2", "--n-points", "512", "--tiny", "--no-progress"])
@@ -29,13 +34,17 @@ def test_ostg_train_predict_score(small_dataset, tmp_path):
 
 
 def test_checkpoint_of_another_dataset_is_refused(small_dataset, tmp_path):
+    """Predicting with a checkpoint trained on another dataset is refused before predicting (a shipped OSTG
+    checkpoint, its dataset hash changed: no training needed)."""
     import torch
 
-    from sixdtg.baselines.train import TrainConfig, predict, train
+    from sixdtg.baselines import shipped
+    from sixdtg.baselines.train import predict
 
+    card = next(c for c in map(shipped.read_card, shipped.cards()) if c["method"] == "ostg")
+    src, _ = shipped.shipped("ostg", card["dataset_hash"])
     ck = tmp_path / "ostg.pt"
-    train(small_dataset, ck, TrainConfig(steps=1, batch_size=1, n_points=256, tiny=True))
-    d = torch.load(ck, weights_only=True)
+    d = torch.load(src, weights_only=True)
     d["dataset_hash"] = "0" * 64
     torch.save(d, ck)
     with pytest.raises(InputError, match="trained on dataset"):

@@ -11,6 +11,7 @@ from sixdtg.torch import TripletDataset, collate  # noqa: E402
 
 
 def test_gram_schmidt_gives_orthonormal_rotations():
+    """Gram-Schmidt of two vectors gives proper rotations whose third column is the first vector's direction."""
     g = torch.Generator().manual_seed(0)
     a, b = torch.randn(1000, 3, generator=g), torch.randn(1000, 3, generator=g)
     R = gram_schmidt(a, b)
@@ -21,6 +22,7 @@ def test_gram_schmidt_gives_orthonormal_rotations():
 
 
 def test_heads_match_the_numpy_contact_formula():
+    """The torch grasp heads build the poses of gripper.from_contact, the numpy contact formula."""
     g = torch.Generator().manual_seed(1)
     c, a, b = torch.randn(20, 3, generator=g, dtype=torch.float64), torch.randn(20, 3, generator=g, dtype=torch.float64), torch.randn(20, 3, generator=g, dtype=torch.float64)
     w = torch.rand(20, generator=g, dtype=torch.float64) * 0.08
@@ -31,6 +33,8 @@ def test_heads_match_the_numpy_contact_formula():
 
 
 def test_grasp_loss_is_flip_invariant_zero_on_ground_truth_and_grows_with_error():
+    """The grasp loss is zero on the ground truth and on its flip, grows with the error, and weights predictions by
+    confidence."""
     from scipy.spatial.transform import Rotation
 
     R = Rotation.random(30, random_state=2).as_matrix()
@@ -53,6 +57,8 @@ def test_grasp_loss_is_flip_invariant_zero_on_ground_truth_and_grows_with_error(
 
 
 def test_triplet_dataset_items_and_collate(small_dataset):
+    """TripletDataset items have the stated shapes and nested masks, their subsampling is seeded, and collate batches
+    them with ragged grasp lists."""
     ds = TripletDataset(small_dataset, "train", n_points=1024)
     assert len(ds) > 0
     it = ds[0]
@@ -80,6 +86,8 @@ def _naive_grasp_loss(pred, gt, confidence=None):
 
 @pytest.mark.parametrize("chunk", [None, 64])
 def test_grasp_loss_value_and_gradient_equal_the_plain_minimum(chunk, monkeypatch):
+    """The chunked nearest-grasp loss equals the plain minimum over every candidate and its flip, in value and
+    gradient, with and without weights."""
     from scipy.spatial.transform import Rotation
 
     from sixdtg.baselines import losses
@@ -121,6 +129,8 @@ class _Table:
 
 
 def test_validation_split_holds_out_the_last_tenth_of_the_train_scenes():
+    """validation_split holds out the last tenth of the train scenes (deterministically), nothing with one scene, and
+    uses a val split when the dataset has one."""
     from sixdtg.baselines.validation import validation_split
 
     rng = np.random.default_rng(7)
@@ -144,6 +154,8 @@ def test_validation_split_holds_out_the_last_tenth_of_the_train_scenes():
 
 
 def test_validation_split_of_a_real_dataset_partitions_its_train_split(small_dataset):
+    """On the small dataset, the validation split and the training triplets share no scene and together are the train
+    split."""
     from sixdtg.baselines.validation import validation_split
     from sixdtg.dataset import open_dataset
 
@@ -156,6 +168,8 @@ def test_validation_split_of_a_real_dataset_partitions_its_train_split(small_dat
 
 
 def test_items_carry_the_plan_are_cached_and_survive_pickling(small_dataset):
+    """Items carry the precomputed neighbourhood plan, are cached, survive pickling for spawned loader workers, and
+    collate batches the plan."""
     import pickle
 
     from sixdtg.baselines.plan import geometry_plan

@@ -16,6 +16,8 @@ from sixdtg.vocab import vocabulary
 
 
 def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_dataset, tmp_path):
+    """The Random baseline is seeded, labels every candidate with a uniform task, and scores within 3 points of its
+    expectation counted from the scene store."""
     a = predict(small_dataset, tmp_path / "a.h5", seed=0)
     b = predict(small_dataset, tmp_path / "b.h5", seed=0)
     c = predict(small_dataset, tmp_path / "c.h5", seed=1)
@@ -43,7 +45,7 @@ def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_da
     assert abs(exp["precision"] - tasks / pairs / n) < 1e-12
     r = score(a, ds, bootstrap=200)
     prec = r["metrics"]["task_precision"]["mean"]
-    assert abs(prec - exp["precision"]) < 0.03  # the issue's bar: within 3 points of the expectation
+    assert abs(prec - exp["precision"]) < 0.03  # within 3 points of the expectation
     lo, hi = r["metrics"]["task_precision"]["ci95"]
     assert lo <= prec <= hi
     assert r["random_expectation"]["task_precision"] == exp["precision"]
@@ -52,6 +54,7 @@ def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_da
 
 
 def test_cli_baseline_random(small_dataset, tmp_path):
+    """`sixdtg baseline random` writes its result and prints the two-stage board with the Random expectation."""
     r = CliRunner().invoke(main, ["baseline", "random", "--dataset", str(small_dataset), "--out", str(tmp_path / "r.h5"),
                                   "--result", str(tmp_path / "r.json")])
     assert r.exit_code == 0, r.output
@@ -61,6 +64,8 @@ def test_cli_baseline_random(small_dataset, tmp_path):
 
 
 def test_cli_baseline_random_shows_progress_unless_told_not_to(small_dataset, tmp_path):
+    """`baseline random` shows a progress bar while it reads and while it scores the candidates, and none with --no-
+    progress."""
     import subprocess
     import sys
 

@@ -41,6 +41,8 @@ def _train(batch, steps, seed=0):
 
 
 def test_per_point_heads_and_one_hot_conditioning(batch):
+    """The Contact-GraspNet-style model gives a rigid task grasp and a confidence per point, the task head reading
+    the task one-hot and the stable head not."""
     seed_everything(0)
     model = CGN(CGNConfig.tiny())
     out = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
@@ -56,6 +58,7 @@ def test_per_point_heads_and_one_hot_conditioning(batch):
 
 
 def test_overfits_a_fixed_mini_batch(batch):
+    """Training on one fixed mini-batch lowers the loss and makes the most confident points the target's task points."""
     model, hist = _train(batch, 60)
     first, last = hist[0], hist[-1]
     assert last["total"] < 0.35 * first["total"], (first, last)
@@ -71,6 +74,7 @@ def test_overfits_a_fixed_mini_batch(batch):
 
 
 def test_training_is_deterministic_on_cpu(batch):
+    """Two training runs with the same seed give the same losses on CPU."""
     _, h1 = _train(batch, 3, seed=5)
     _, h2 = _train(batch, 3, seed=5)
     assert h1 == h2
@@ -101,7 +105,11 @@ def test_the_ablation_variants_see_what_their_rows_say(batch):
     assert method("cgn-plain").config is CGNPlainConfig and method("cgn-tps").config is TPSConfig
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_ablation_variants_train_predict_and_score_from_the_cli(small_dataset, tmp_path):
+    """The cgn-plain and cgn-tps ablations train, predict and score through the CLI, and their checkpoints name their
+    method."""
     import json
 
     from click.testing import CliRunner

@@ -1,4 +1,4 @@
-"""One CLI grammar (issue 16, part 2): options only where they mean something, defaults for outputs,
+"""One CLI grammar: options only where they mean something, defaults for outputs,
 a plan printed before long work, and no silent no-op."""
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ def _help(*args) -> str:
 
 
 def test_two_stage_options_only_on_the_two_stage_command():
+    """--threshold and --max-candidates are options of `baseline two-stage` only, not of the one-stage methods."""
     for name in ("cgn", "ostg"):
         h = _help("baseline", name)
         assert "--threshold" not in h and "--max-candidates" not in h, name
@@ -29,6 +30,7 @@ def test_two_stage_options_only_on_the_two_stage_command():
 
 @pytest.mark.parametrize("cmd", [("render",), ("build",), ("build-scenes",), ("assets", "build")])
 def test_every_workers_option_says_what_it_does(cmd):
+    """Every --workers option's help says what the workers do."""
     h = _help(*cmd)
     line = h[h.index("--workers"):].split("\n--")[0]
     assert "worker" in line.lower() and len(line.split()) > 3, line
@@ -36,6 +38,7 @@ def test_every_workers_option_says_what_it_does(cmd):
 
 @pytest.mark.parametrize("cmd", ["scene", "cloud", "grasps", "prediction", "chart", "curve"])
 def test_every_png_show_command_has_an_example_and_a_default_out(cmd):
+    """Every PNG `show` command's help has an example and its --out has a default."""
     h = _help("show", cmd)
     assert "Example" in h, cmd
     assert "[required]" not in h.split("--out")[1].split("--")[0], f"show {cmd} --out should have a default"
@@ -52,6 +55,8 @@ def _triplet_of_other_category(ds):
 
 
 def test_show_cloud_task_without_color_by_task_is_an_error(small_dataset, tmp_path):
+    """`show cloud --task` without `--color-by task` is an error (exit 2) naming the missing option, and writes
+    nothing."""
     ds = open_dataset(small_dataset)
     r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), ds.ids[0], "--task", "cut",
                                   "--out", str(tmp_path / "c.png"), "--backend", "egl"])
@@ -59,6 +64,7 @@ def test_show_cloud_task_without_color_by_task_is_an_error(small_dataset, tmp_pa
 
 
 def test_show_cloud_task_the_target_cannot_have_is_an_error(small_dataset, tmp_path):
+    """`show cloud --task` with a task the target's category cannot have is an error saying it would colour nothing."""
     ds = open_dataset(small_dataset)
     tid, cat, task = _triplet_of_other_category(ds)
     r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), tid, "--color-by", "task", "--task", task,
@@ -67,6 +73,7 @@ def test_show_cloud_task_the_target_cannot_have_is_an_error(small_dataset, tmp_p
 
 
 def test_show_scene_writes_a_default_png_name(small_dataset, tmp_path, monkeypatch):
+    """`show scene` without --out writes scene-NNNNNN.png in the current folder."""
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(main, ["show", "scene", str(small_dataset), "0", "--size", "320x240", "--backend", "egl"])
     if r.exit_code != 0 and "GL render backend" in r.output:
@@ -76,6 +83,8 @@ def test_show_scene_writes_a_default_png_name(small_dataset, tmp_path, monkeypat
 
 
 def test_long_work_says_what_it_will_do_and_how_long_first(tmp_path, proc_library, capsys):
+    """A long build first prints what it will build and about how long it takes; a short one prints nothing, and the
+    checks come before the notice."""
     from sixdtg.cli.data import SECONDS_PER_SCENE, plan_notice
 
     plan_notice(4391, "scenes", SECONDS_PER_SCENE, 2, default_note=" (the paper scale: the default)")
@@ -92,6 +101,7 @@ def test_long_work_says_what_it_will_do_and_how_long_first(tmp_path, proc_librar
 
 
 def test_the_other_dataset_spelling_is_accepted_with_a_hint(small_dataset):
+    """`info --dataset PATH` works as `info PATH`, with a hint about the command's own spelling."""
     r = CliRunner().invoke(main, ["info", "--dataset", str(small_dataset)])
     assert r.exit_code == 0 and "benchmark hash:" in r.output, r.output
     assert "takes the dataset first" in r.output
@@ -100,6 +110,8 @@ def test_the_other_dataset_spelling_is_accepted_with_a_hint(small_dataset):
 
 
 def test_dataset_grammar_rewrites_only_what_it_should(small_dataset, tmp_path):
+    """The dataset-argument rewriting turns the other spelling into the command's own and leaves everything else
+    untouched."""
     from sixdtg.cli.group import dataset_grammar
 
     d = str(small_dataset)
@@ -115,6 +127,8 @@ def test_dataset_grammar_rewrites_only_what_it_should(small_dataset, tmp_path):
 
 
 def test_baseline_random_writes_into_its_run_folder_like_the_others(small_dataset, tmp_path, monkeypatch):
+    """`baseline random` without output options writes into runs/random-seedS like the other baselines, nothing into
+    the current folder."""
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(main, ["baseline", "random", "--dataset", str(small_dataset), "--seed", "3"])
     assert r.exit_code == 0, r.output
@@ -125,4 +139,5 @@ def test_baseline_random_writes_into_its_run_folder_like_the_others(small_datase
 
 @pytest.mark.parametrize("cmd", [("show", "grasps"), ("show", "prediction"), ("show", "scene-html"), ("show", "triplet-html")])
 def test_every_marker_limit_has_one_name(cmd):
+    """Every command that draws grasp markers limits them with the one option --max-markers."""
     assert "--max-markers" in _help(*cmd)

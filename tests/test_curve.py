@@ -43,6 +43,8 @@ def _ys(mask, cols):
 
 
 def test_curve_draws_falling_loss_and_each_metric_where_it_is(tmp_path):
+    """The training curve draws the loss falling across the step axis, each validation metric in its colour below it
+    from the first validation step, and one marker per validation."""
     out = F.training_curve(_history(), tmp_path / "c.png", size=SIZE, legend=False)
     img = _rgb(out)
     assert img.shape == (SIZE[1], SIZE[0], 3)
@@ -70,6 +72,8 @@ def test_curve_draws_falling_loss_and_each_metric_where_it_is(tmp_path):
 
 
 def test_curve_without_validation_and_input_errors(tmp_path):
+    """A history without validation draws the loss only; a file that is no history, unequal lengths, a missing file
+    and a too small size are refused."""
     h = _history()
     h["val"] = []
     img = _rgb(F.training_curve(h, tmp_path / "n.png", size=SIZE, legend=False))
@@ -89,6 +93,8 @@ def test_curve_without_validation_and_input_errors(tmp_path):
 
 
 def test_show_curve_cli_one_png_per_run(tmp_path):
+    """`show curve` writes one PNG beside each history of a run folder, refuses one --out for two histories, takes a
+    single history file, and refuses a folder without one."""
     run = tmp_path / "run"
     run.mkdir()
     (run / "ostg.history.json").write_text(json.dumps(_history()))

@@ -1,7 +1,7 @@
 """Rendered views, per-point labels, triplets, the reader, resume and damage handling."""
 
+import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -15,12 +15,12 @@ from click.testing import CliRunner
 from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.cli import main
-from sixdtg.dataset import open_dataset
-from sixdtg.render.config import RenderConfig
-from sixdtg.render.views import build_render, camera_poses
+from sixdtg.dataset import dataset_summary, open_dataset
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.reader import StoreReader
-from sixdtg.scenes import SceneConfig, build_scenes, load_scene_assets
+from sixdtg.render.config import RenderConfig
+from sixdtg.render.views import build_render, camera_poses
+from sixdtg.scenes import SceneConfig, load_scene_assets
 from sixdtg.vocab import vocabulary
 
 VOC = vocabulary()
@@ -28,27 +28,18 @@ SCFG = SceneConfig(n_scenes=4, scenes_per_shard=2, novel_object_fraction=0.5, no
 RCFG = RenderConfig(views_per_shard=3, n_points=5000, min_target_points=50)
 
 
-def _scenes_only(proc_library, dst):
-    build_scenes(proc_library, dst, SCFG)
-    return dst
-
-
 @pytest.fixture(scope="module")
-def scenes_store(proc_library, tmp_path_factory):
-    return _scenes_only(proc_library, tmp_path_factory.mktemp("ds") / "scenes")
-
-
-@pytest.fixture(scope="module")
-def dataset(scenes_store, tmp_path_factory):
-    dst = tmp_path_factory.mktemp("ds") / "full"
-    shutil.copytree(scenes_store, dst)
-    s = build_render(dst, RCFG, backend="egl")
-    return dst, s
+def dataset(store_cache):
+    """The store of SCFG rendered with RCFG (egl), built once per session and only read here."""
+    return store_cache.get(SCFG, RCFG)
 
 
 def test_views_and_arrays(dataset):
-    path, s = dataset
+    """A rendered store has the views of its config with the stored dtypes and the RealSense intrinsics, the scene's
+    seeded cameras, the triplets its summary counts, and its backend recorded."""
+    path = dataset
     ds = open_dataset(path)
+    s = dataset_summary(path)
     assert ds.n_views == 8 and s["views"] == 8 and len(ds) == s["triplets"] > 0
     v = ds.view(3)
     assert v["points"].shape == (5000, 3) and v["points"].dtype == np.float32
@@ -61,7 +52,9 @@ def test_views_and_arrays(dataset):
 
 
 def test_points_lie_on_the_surfaces_their_labels_name(dataset, proc_library):
-    path, _ = dataset
+    """Every stored point lies on the surface its instance label names (table top at z = 0, objects within 2 mm) with
+    that object's category and task bits."""
+    path = dataset
     ds = open_dataset(path)
     assets, _ = load_scene_assets(str(proc_library), str(path))
     checked = 0
@@ -92,7 +85,9 @@ def test_points_lie_on_the_surfaces_their_labels_name(dataset, proc_library):
 
 
 def test_triplets_and_ground_truth(dataset, proc_library):
-    path, _ = dataset
+    """Every triplet has enough target points, a task of its category, ground truth that is the scene's task grasps
+    in the camera frame, and a split that agrees with the held-out objects."""
+    path = dataset
     ds = open_dataset(path)
     held = store.read_group(path / fmt.ASSETS_GROUP)[0]["held_out"]
     for i in range(len(ds)):
@@ -115,7 +110,9 @@ def test_triplets_and_ground_truth(dataset, proc_library):
 
 
 def test_iterating_a_split_streams_every_triplet_once(dataset):
-    path, _ = dataset
+    """iter_split yields every triplet of a split once; an unknown split, an unknown id and a malformed id are
+    refused."""
+    path = dataset
     ds = open_dataset(path)
     for split in fmt.SPLITS:
         got = [t.index for t in ds.iter_split(split)]
@@ -128,12 +125,10 @@ def test_iterating_a_split_streams_every_triplet_once(dataset):
         ds["nonsense"]
 
 
-def test_render_backends_give_the_same_labels(scenes_store, dataset, tmp_path):
+def test_render_backends_give_the_same_labels(make_store, dataset):
     """Ray casting as the cross-check of GL, through the whole pipeline."""
-    dst = tmp_path / "rc"
-    shutil.copytree(scenes_store, dst)
-    build_render(dst, RCFG, backend="raycast")
-    a, b = open_dataset(dataset[0]), open_dataset(dst)
+    dst = make_store(SCFG, RCFG, backend="raycast", name="rc")
+    a, b = open_dataset(dataset), open_dataset(dst)
     assert len(a) == len(b)
     np.testing.assert_array_equal(a.table["task"], b.table["task"])
     for v in range(a.n_views):
@@ -142,12 +137,12 @@ def test_render_backends_give_the_same_labels(scenes_store, dataset, tmp_path):
         assert (np.abs(va["points"] - vb["points"]).max(1) <= 0.0015).mean() > 0.995
 
 
-def test_kill_minus_9_then_rerun_gives_the_same_content_hash(scenes_store, dataset, tmp_path):
-    dst = tmp_path / "killed"
-    shutil.copytree(scenes_store, dst)
+@pytest.mark.slow
+def test_kill_minus_9_then_rerun_gives_the_same_content_hash(make_store, dataset, tmp_path):
+    """A render killed with SIGKILL leaves a store that refuses to open as rendered, and the rerun resumes to the
+    uninterrupted content hash."""
+    dst = make_store(SCFG, name="killed")
     cfg = tmp_path / "r.json"
-    import json
-
     cfg.write_text(json.dumps(RCFG.to_dict()))
     cmd = [sys.executable, "-m", "sixdtg", "render", str(dst), "--config", str(cfg), "--backend", "egl", "--no-progress"]
     p = subprocess.Popen(cmd, start_new_session=True)
@@ -161,12 +156,13 @@ def test_kill_minus_9_then_rerun_gives_the_same_content_hash(scenes_store, datas
         open_dataset(dst)
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset[0])["content_hash"]
+    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset)["content_hash"]
 
 
-def test_damaged_shard_names_itself_and_the_rebuild_command(dataset, tmp_path):
-    dst = tmp_path / "damaged"
-    shutil.copytree(dataset[0], dst)
+def test_damaged_shard_names_itself_and_the_rebuild_command(make_store):
+    """Reading a view from a damaged shard is an error naming the shard and the command that rebuilds it; other
+    shards still read."""
+    dst = make_store(SCFG, RCFG, name="damaged")
     shard = dst / fmt.VIEWS_GROUP / store.shard_name(1)
     for f in (shard / "points" / "c").rglob("*"):
         if f.is_file():
@@ -178,27 +174,27 @@ def test_damaged_shard_names_itself_and_the_rebuild_command(dataset, tmp_path):
     ds.view(0)  # other shards still read
 
 
-def test_depth_noise_is_seeded_and_bounded(scenes_store, tmp_path):
+def test_depth_noise_is_seeded_and_bounded(make_store):
+    """Depth noise is seeded (two renders, one content hash), keeps the chosen pixels, and moves depths by about 1
+    mm, never beyond its clip."""
     cfgn = RenderConfig(views_per_shard=8, n_points=3000, depth_noise=True)
     out = []
-    for name in ("n1", "n2"):
-        dst = tmp_path / name
-        shutil.copytree(scenes_store, dst)
+    for name in ("n1", "n2"):  # two renders of their own: the same noise from the same seed
+        dst = make_store(SCFG, name=name)
         build_render(dst, cfgn, backend="egl")
         out.append(open_dataset(dst))
     assert out[0].content_hash == out[1].content_hash
-    clean = tmp_path / "clean"
-    shutil.copytree(scenes_store, clean)
-    build_render(clean, RenderConfig(views_per_shard=8, n_points=3000), backend="egl")
+    clean = make_store(SCFG, RenderConfig(views_per_shard=8, n_points=3000), name="clean")
     a, b = open_dataset(clean).view(0), out[0].view(0)
     np.testing.assert_array_equal(a["instance"], b["instance"])  # same pixels chosen
     dz = b["points"][:, 2] - a["points"][:, 2]
     assert 0.0005 < dz.std() < 0.0015 and np.abs(dz).max() <= 0.0051
 
 
-def test_info_render_and_build_commands(scenes_store, tmp_path):
-    dst = tmp_path / "cli"
-    shutil.copytree(scenes_store, dst)
+def test_info_render_and_build_commands(make_store):
+    """`sixdtg info` says a scenes-only store is not rendered, `sixdtg render` renders it, and info then shows its
+    views, triplets and grasps."""
+    dst = make_store(SCFG, name="cli")
     r = CliRunner().invoke(main, ["info", str(dst)])
     assert r.exit_code == 0 and "not rendered yet" in r.output
     r = CliRunner().invoke(main, ["render", str(dst), "--backend", "egl", "--no-progress"])
@@ -210,8 +206,7 @@ def test_info_render_and_build_commands(scenes_store, tmp_path):
 
 
 def test_one_shot_build(tmp_path):
-    import json
-
+    """`sixdtg build --config` runs assets, scenes and render into one store, and a rerun reuses everything."""
     cfg = tmp_path / "b.json"
     cfg.write_text(json.dumps({"assets": {"per_category": 1, "categories": ["knife", "mug", "bowl"]},
                                "scenes": {"n_scenes": 2, "novel_scene_fraction": 0.0, "min_objects": 2, "max_objects": 3},
@@ -224,17 +219,19 @@ def test_one_shot_build(tmp_path):
     assert r.exit_code == 0  # rerun: everything reused
 
 
-def test_config_errors(scenes_store):
+def test_config_errors(make_store):
+    """An unknown point encoding is a config error, and rendering a folder that is not a store is refused."""
     with pytest.raises(ConfigError, match="point_encoding"):
         RenderConfig(point_encoding="jpeg")
     with pytest.raises(InputError, match="not a sixdtg dataset store"):
-        build_render(scenes_store.parent, RCFG)
+        build_render(make_store(SCFG).parent, RCFG)  # the folder that holds a store
 
 
-def test_dask_render_equals_local(scenes_store, dataset, tmp_path):
+@pytest.mark.dask
+def test_dask_render_equals_local(make_store, dataset):
+    """Rendering on a local Dask cluster gives the content hash of the local render."""
     distributed = pytest.importorskip("distributed", reason="install sixdtg[dask] to test the Dask path")
-    dst = tmp_path / "dask"
-    shutil.copytree(scenes_store, dst)
+    dst = make_store(SCFG, name="dask")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         build_render(dst, RCFG, backend="egl", dask_scheduler=cl.scheduler_address)
-    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset[0])["content_hash"]
+    assert store.root_attrs(dst)["content_hash"] == store.root_attrs(dataset)["content_hash"]

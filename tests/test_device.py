@@ -15,6 +15,8 @@ from sixdtg.errors import InputError  # noqa: E402
 
 
 def test_device_names_resolve_or_fail_clearly(monkeypatch):
+    """Device names resolve (an unknown one or cuda without a GPU is refused), and a cuda run gets float16 autocast,
+    the larger batch and loader workers, a cpu run bfloat16 only when asked."""
     assert RT.resolve_device("cpu") == torch.device("cpu")
     with pytest.raises(InputError, match="valid: cpu, cuda"):
         RT.resolve_device("tpu")
@@ -46,7 +48,10 @@ def test_batches_move_to_the_device_they_are_told():
     assert batch["points"].device.type == "cpu"  # the input is left as it was
 
 
+@pytest.mark.train
 def test_training_runs_on_the_device_it_is_told_with_and_without_mixed_precision(small_dataset, tmp_path):
+    """Training runs on the CPU with and without bfloat16 mixed precision, with finite losses and float32 weights
+    saved."""
     cfg = dict(method="cgn", steps=2, batch_size=2, n_points=256, tiny=True, val_every=0, workers=0)
     st = T.train(small_dataset, tmp_path / "a.pt", T.TrainConfig(device="cpu", **cfg))
     assert st["device"] == "cpu" and st["amp"] is None
@@ -59,6 +64,7 @@ def test_training_runs_on_the_device_it_is_told_with_and_without_mixed_precision
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error of a machine without a GPU")
 def test_cli_device_cuda_without_a_gpu_is_a_clear_error(small_dataset, tmp_path):
+    """`baseline train --device cuda` without a GPU is a clear error and writes no checkpoint."""
     from sixdtg.cli import main
 
     r = CliRunner().invoke(main, ["baseline", "train", "ostg", "--dataset", str(small_dataset), "--device", "cuda",

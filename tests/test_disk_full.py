@@ -1,7 +1,7 @@
-"""A full disk (issue 15, item 5), played for real: each stage command runs in a subprocess whose file
-size limit (``RLIMIT_FSIZE``, with ``SIGXFSZ`` ignored) makes the kernel refuse a write, as a full disk
-does. The command must end in one ``Error:`` line, no traceback, and a rerun with room to write must
-resume and give the same bytes as a build that never failed.
+"""A full disk, played for real: each stage command runs in a subprocess whose file size limit
+(``RLIMIT_FSIZE``, with ``SIGXFSZ`` ignored) makes the kernel refuse a write, as a full disk does. The
+command must end in one ``Error:`` line, no traceback, and a rerun with room to write must resume and
+give the same bytes as a build that never failed.
 
 Two limits per stage: 0 bytes (the first write fails) and half of the largest file that stage writes in
 a clean run (a write fails part-way through). The second is measured from the clean run itself, so the
@@ -81,8 +81,11 @@ def clean(tmp_path_factory, proc_library):
                   "render": _largest_file(root / "data" / "views")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("when", ["first_write", "part_way"])
 def test_asset_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_library(tmp_path, clean, when):
+    """An asset build that hits a full disk ends in one error line, and the rerun gives the clean build's object
+    files and manifest."""
     root, largest = clean
     limit = 0 if when == "first_write" else largest["assets"] // 2
     out = tmp_path / "lib"
@@ -97,8 +100,11 @@ def test_asset_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_library(
     assert json.loads(a["manifest.json"])["objects"] == json.loads(b["manifest.json"])["objects"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("when", ["first_write", "part_way"])
 def test_scene_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_store(tmp_path, clean, proc_library, when):
+    """A scene build that hits a full disk ends in one error line, and the rerun completes the store with the clean
+    build's config and shards."""
     root, largest = clean
     limit = 0 if when == "first_write" else largest["scenes"] // 2
     out = tmp_path / "data"
@@ -114,8 +120,11 @@ def test_scene_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_store(tm
     assert sorted(os.listdir(out / "scenes")) == sorted(os.listdir(root / "data" / "scenes"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("when", ["first_write", "part_way"])
 def test_render_on_a_full_disk_is_one_line_and_resumes_to_the_same_benchmark(tmp_path, clean, proc_library, when):
+    """A render that hits a full disk ends in one error line, and the rerun gives the clean build's benchmark and
+    content hashes."""
     root, largest = clean
     limit = 0 if when == "first_write" else largest["render"] // 2
     out = tmp_path / "data"
@@ -128,7 +137,10 @@ def test_render_on_a_full_disk_is_one_line_and_resumes_to_the_same_benchmark(tmp
     assert got["content_hash"] == ref["content_hash"]
 
 
+@pytest.mark.slow
 def test_whole_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_benchmark(tmp_path, clean, proc_library):
+    """`sixdtg build` that hits a full disk while rendering ends in one error line, and the rerun gives the clean
+    build's benchmark hash."""
     root, largest = clean
     cfg = tmp_path / "c.json"
     cfg.write_text(json.dumps({"assets": {"library": str(proc_library)}, "scenes": SCENE_CFG}))
@@ -145,9 +157,10 @@ def _temporaries(folder):
     return [p.name for p in folder.iterdir() if p.name.endswith(".tmp") or p.name.startswith(".tmp-")]
 
 
-def test_baseline_and_score_on_a_full_disk_are_one_line_and_leave_no_half_file(tmp_path, clean):
-    root, _ = clean
-    data = root / "data"
+def test_baseline_and_score_on_a_full_disk_are_one_line_and_leave_no_half_file(tmp_path, small_dataset):
+    """`baseline random` and `score` on a full disk end in one error line and leave no half-written or temporary
+    file, and succeed with room to write."""
+    data = small_dataset
     pred = tmp_path / "random.h5"
     args = ["baseline", "random", "--dataset", data, "--split", "train", "--out", pred, "--result", tmp_path / "r.json"]
     _check_refused(_sixdtg(args, 0))

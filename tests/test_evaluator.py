@@ -10,11 +10,11 @@ from scipy.spatial.transform import Rotation
 import sixdtg
 from sixdtg import format as fmt
 from sixdtg.benchmark import write_predictions
-from sixdtg.problems import ValidationError
 from sixdtg.benchmark.scorer import score
 from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
+from sixdtg.problems import ValidationError
 
 
 def _split(ds) -> str:
@@ -41,12 +41,9 @@ def _predictions(ds, split, n=20, seed=0) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def ds(small_dataset):
-    return open_dataset(small_dataset)
-
-
 def test_evaluator_matches_sixdtg_score_metric_for_metric(ds, tmp_path):
+    """The in-memory Evaluator gives the metrics, breakdowns and triplet count that `sixdtg score` gives for the same
+    predictions written to a file."""
     split = _split(ds)
     preds = _predictions(ds, split)
     path = write_predictions(tmp_path / "p.h5", triplet_ids=list(preds), transforms=[p["transforms"] for p in preds.values()],
@@ -63,6 +60,8 @@ def test_evaluator_matches_sixdtg_score_metric_for_metric(ds, tmp_path):
 
 
 def test_evaluator_takes_tuples_and_scores_a_subset(ds):
+    """Predictions as (transforms, scores) tuples score as the dict form does, and complete=False scores a subset
+    without confidence intervals."""
     split = _split(ds)
     preds = _predictions(ds, split)
     ev = sixdtg.Evaluator(ds.path, split)
@@ -76,6 +75,7 @@ def test_evaluator_takes_tuples_and_scores_a_subset(ds):
 @pytest.mark.parametrize("case, code", [("missing", "E010"), ("unknown", "E011"), ("nan", "E030"), ("not_rigid", "E031"),
                                         ("too_many", "E050")])
 def test_evaluator_applies_the_rules_of_a_predictions_file(ds, case, code):
+    """The Evaluator refuses what a predictions file would be refused for, with the same error code."""
     split = _split(ds)
     preds = _predictions(ds, split, n=3)
     first = next(iter(preds))
@@ -99,6 +99,8 @@ def test_evaluator_applies_the_rules_of_a_predictions_file(ds, case, code):
                                         ({"transforms": np.zeros((2, 4, 4))}, "expected keys"),
                                         ("grasps", "expected a dict or a (transforms, scores) tuple")])
 def test_evaluator_refuses_malformed_entries_naming_the_triplet(ds, bad, words):
+    """A malformed entry (wrong shape, missing key, wrong type) is an input error naming the triplet and what was
+    expected."""
     split = _split(ds)
     tid = ds.ids[ds.split_indices(split)[0]]
     with pytest.raises(InputError) as e:
@@ -107,6 +109,8 @@ def test_evaluator_refuses_malformed_entries_naming_the_triplet(ds, bad, words):
 
 
 def test_evaluator_explains_its_input_and_refuses_a_bad_split(ds):
+    """Evaluator.expected_input describes the entries it takes, and an unknown split is refused naming the valid
+    ones."""
     text = sixdtg.Evaluator.expected_input()
     assert "'transforms'" in text and "'scores'" in text and "T_cam_gripper" in text
     with pytest.raises(InputError, match="valid splits"):
@@ -114,6 +118,8 @@ def test_evaluator_explains_its_input_and_refuses_a_bad_split(ds):
 
 
 def test_public_torch_dataset_in_a_two_worker_dataloader(small_dataset):
+    """sixdtg.torch.TripletDataset batches through a two-worker DataLoader with ragged grasp lists, and its widths
+    equal the reader's."""
     torch = pytest.importorskip("torch")
     from sixdtg.torch import RAGGED, TripletDataset, collate
 

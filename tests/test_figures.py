@@ -20,7 +20,6 @@ from sixdtg import gripper, store
 from sixdtg.benchmark import metrics as M
 from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.cli.show import show
-from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 from sixdtg.reader import StoreReader
 from sixdtg.viz import charts as C
@@ -41,11 +40,6 @@ def _rgb(path) -> np.ndarray:
 def _near(img, rgb, tol=10) -> np.ndarray:
     """(H, W) bool: pixels within ``tol`` of ``rgb`` in every channel."""
     return np.abs(img - np.asarray(rgb)).max(-1) <= tol
-
-
-@pytest.fixture(scope="module")
-def ds(small_dataset):
-    return open_dataset(small_dataset)
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +70,8 @@ def _grasp_box(ds, scene, obj, cam_png, pad=8):
 
 
 def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
+    """The grasps figure draws each task's grasps in that task's colour, only where the grasps project, no colour of
+    an absent task, and one task alone when asked."""
     scene, obj, counts = rich_object
     out = F.grasps_figure(ds, scene, obj, tmp_path / "g.png", size=SMALL, legend=False)
     img = _rgb(out)
@@ -100,6 +96,7 @@ def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
 
 
 def test_grasps_subsample_is_seeded_and_capped():
+    """The grasp markers are a seeded sample, capped at max_markers (each grasp drawn once), that keeps every task."""
     mask = np.array([1] * 500 + [2] * 40 + [3] * 7, np.uint8)  # task 0, task 1, both
     a = F.select_task_grasps(mask, [0, 1], max_markers=50, seed=3)
     b = F.select_task_grasps(mask, [0, 1], max_markers=50, seed=3)
@@ -111,6 +108,8 @@ def test_grasps_subsample_is_seeded_and_capped():
 
 
 def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
+    """The scene figure frames every object, draws each camera's frustum along its optical axis and no task colour,
+    and a store without rendered views draws the scene without frusta."""
     scene = rich_object[0]
     out = F.scene_figure(ds, scene, tmp_path / "s.png", size=(400, 300))
     img = _rgb(out)
@@ -149,6 +148,8 @@ def test_scene_figure_frusta_and_no_task_colours(ds, rich_object, tmp_path):
 
 
 def test_cloud_figure_by_task_and_instance(ds, tmp_path):
+    """The cloud figure colours points by their lowest task or by their object, and a triplet's cloud colours only
+    its target's points of its task."""
     voc = vocabulary()
     view = int(np.argmax([np.count_nonzero(ds.view(v)["task_mask"]) for v in range(ds.n_views)]))
     vw = ds.view(view)
@@ -206,6 +207,8 @@ def prediction_case(ds, tmp_path_factory):
 
 
 def test_prediction_figure_matched_green_unmatched_red(ds, prediction_case, tmp_path):
+    """The prediction figure draws matched predictions in the matched colour, unmatched ones in the unmatched colour,
+    beside the ground truth."""
     t, files = prediction_case
     counts = {}
     for name, path in files.items():
@@ -220,6 +223,8 @@ def test_prediction_figure_matched_green_unmatched_red(ds, prediction_case, tmp_
 
 
 def test_prediction_figure_errors(ds, prediction_case, tmp_path):
+    """The prediction figure refuses an unknown or malformed triplet id, a triplet the file has no entry for, and a
+    file of another dataset (E060)."""
     t, files = prediction_case
     with pytest.raises(InputError, match="no triplet 's000000-v0-o9-cut'"):
         F.prediction_figure(ds, files["both"], "s000000-v0-o9-cut", tmp_path / "x.png")
@@ -241,6 +246,8 @@ def _result(values: dict) -> dict:
 
 
 def test_task_bar_chart_bars(tmp_path):
+    """The per-task bar chart's bar areas follow the values, absent tasks have no bar, and a result without per-task
+    breakdowns or the asked metric is refused."""
     voc = vocabulary()
     a, b = voc.tasks[0], voc.tasks[4]
     out = C.task_bar_chart(_result({a: 0.8, b: 0.2}), tmp_path / "chart.png", size=(800, 500))
@@ -262,6 +269,8 @@ def test_task_bar_chart_bars(tmp_path):
 
 
 def test_input_errors(ds, tmp_path):
+    """Out-of-range scenes, objects and views, an unknown colouring, a bad size and a folder that is no store are
+    refused, and nothing is written."""
     with pytest.raises(InputError, match=rf"scene 99 out of range: the dataset has {ds.n_scenes} scenes"):
         F.scene_figure(ds, 99, tmp_path / "x.png")
     with pytest.raises(InputError, match="scene 0 has .* objects .*got object 40"):
@@ -278,6 +287,8 @@ def test_input_errors(ds, tmp_path):
 
 
 def test_cli(ds, prediction_case, tmp_path):
+    """`sixdtg show scene|cloud|grasps|prediction|chart` write their PNGs, and a bad argument is one `Error:` line
+    with exit status 2."""
     t, files = prediction_case
     run = CliRunner().invoke
     r = run(show, ["scene", str(ds.path), "0", "--out", str(tmp_path / "a" / "s.png"), "--size", "200x150"])
@@ -320,6 +331,8 @@ def test_prediction_figure_frames_every_near_prediction(ds, prediction_case, tmp
 
 
 def test_methods_chart_one_bar_per_method_with_intervals(tmp_path):
+    """The methods chart draws one bar per result in its own colour with heights following the values, and refuses
+    results of both tracks or with a malformed metric."""
     def res(method, v):
         return {"method": method, "split": "test", "track": "one-stage",
                 "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in C.DEFAULT_METRICS}}
@@ -337,6 +350,8 @@ def test_methods_chart_one_bar_per_method_with_intervals(tmp_path):
 
 
 def test_metric_labels_are_one_scheme():
+    """Every metric key maps to its one human-readable label (SR@1, Cov@all, Prec strict, ...), an unknown key to
+    itself."""
     from sixdtg.benchmark.leaderboard import metric_label
 
     assert [metric_label(m) for m in ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@all",

@@ -113,6 +113,8 @@ def _inside_some_panda_box(lo, hi, opening, tol=1e-9):
 
 @pytest.mark.parametrize("width", [0.08, 0.05, 0.02])
 def test_graspnet_boxes_sit_inside_the_panda_boxes(width):
+    """At any opening, GraspNet's gripper boxes of a converted grasp lie inside the Panda's collision boxes (palm
+    face and fingertips shared), where the former mapping put the palm between the fingers."""
     boxes = _graspnet_boxes_in_panda_frame(gripper.to_graspnet, width)
     # the palm face and the fingertips are the Panda's
     assert boxes["bottom"][1][2] == pytest.approx(gripper.PALM_BOUNDS[1, 2], abs=1e-12)
@@ -128,6 +130,8 @@ def test_graspnet_boxes_sit_inside_the_panda_boxes(width):
 
 
 def test_graspnet_check_sees_points_in_each_box():
+    """The numpy rebuild of GraspNet's check flags a point in each finger, palm and tail box, and counts points
+    between the fingers (empty below the threshold)."""
     rows = gripper.to_graspnet(np.eye(4)[None], 0.08)
     # points in our gripper frame: inside the left finger, the palm (bottom), the tail, between the fingers
     probes = {"left": [0.045, 0, 0.1], "bottom": [0.0, 0, 0.06], "tail": [0.0, 0, 0.03]}
@@ -148,6 +152,7 @@ def _successes(agd_root, acr_cat, use_adjusted=True):
     return obj, points
 
 
+@pytest.mark.agd
 @pytest.mark.parametrize("acr_cat", CATEGORIES)
 def test_converted_successes_do_not_collide(agd_root, acr_cat):
     """On the first AGD file of each category: GraspNet's check accepts every converted success that

@@ -1,3 +1,7 @@
+"""The Panda gripper model (sixdtg.gripper) and the collider (sixdtg.collision): collision boxes, the grasp
+point, contact and GraspNet conventions and their round trips, flips, control points, markers, and the
+FCL collider against the exact slow test."""
+
 import numpy as np
 import pytest
 import trimesh
@@ -17,6 +21,8 @@ def random_grasps(n, seed=0):
 
 
 def test_collision_boxes_match_acronym_full_opening():
+    """The palm and finger collision boxes at full opening are ACRONYM's, the fingers move in at a smaller opening,
+    and an opening beyond the gripper's is refused."""
     (pe, pc), (le, lc), (re, rc) = gripper.collision_boxes(0.08)
     np.testing.assert_allclose(pc - pe / 2, [-0.1004, -0.0316, -0.0259])
     np.testing.assert_allclose(pc + pe / 2, [0.104, 0.0316, 0.066])
@@ -30,6 +36,8 @@ def test_collision_boxes_match_acronym_full_opening():
 
 
 def test_grasp_point_round_trip():
+    """Poses round-trip through (grasp point, approach, closing), and the grasp point is the finger-pad centre 0.1034
+    m along the approach."""
     T = random_grasps(50)
     p, a, b = gripper.to_grasp_point(T)
     np.testing.assert_allclose(gripper.from_grasp_point(p, a, b), T, atol=1e-12)
@@ -38,6 +46,8 @@ def test_grasp_point_round_trip():
 
 
 def test_contact_round_trip_and_cgn_formula():
+    """Poses round-trip through (contact, approach, closing, width) and follow Contact-GraspNet's formula for the
+    translation."""
     T = random_grasps(20, 1)
     w = np.linspace(0.01, 0.08, 20)
     c, a, b = gripper.to_contact(T, w)
@@ -46,6 +56,8 @@ def test_contact_round_trip_and_cgn_formula():
 
 
 def test_from_grasp_point_orthonormalises_baseline():
+    """from_grasp_point makes a non-orthogonal closing direction orthogonal to the approach, and refuses a parallel
+    one."""
     a = np.array([[0, 0, 1.0]])
     b = np.array([[1.0, 0, 0.3]])  # not orthogonal to a
     T = gripper.from_grasp_point(np.zeros((1, 3)), a, b)
@@ -56,6 +68,8 @@ def test_from_grasp_point_orthonormalises_baseline():
 
 
 def test_graspnet_round_trip_and_frame():
+    """Poses round-trip through GraspNet rows (width, score, object id kept), with GraspNet's axes, translation and
+    depth placed on the Panda's palm and fingertips."""
     T = random_grasps(30, 2)
     w = np.full(30, 0.05)
     rows = gripper.to_graspnet(T, w, score=0.7, object_id=3)
@@ -78,6 +92,7 @@ def test_graspnet_round_trip_and_frame():
 
 
 def test_graspnet_constants_follow_the_two_grippers():
+    """The GraspNet translation and depth constants are derived from the Panda's palm face and fingertips."""
     # graspnetAPI's palm box ends depth_base = 0.02 m behind the translation; the Panda's palm face is
     # the top of its palm box, and the fingertips are where the depth ends
     assert gripper.GRASPNET_TRANSLATION_Z == pytest.approx(gripper.PALM_BOUNDS[1, 2] + gripper.GRASPNET_DEPTH_BASE, abs=1e-12)
@@ -85,6 +100,8 @@ def test_graspnet_constants_follow_the_two_grippers():
 
 
 def test_from_graspnet_keeps_the_fingertips_of_other_depths():
+    """GraspNet rows of another depth keep their rotation and fingertips: the grasp point moves along the approach by
+    the depth difference."""
     T = random_grasps(8, 6)
     rows = gripper.to_graspnet(T, 0.08)
     a = T[:, :3, 2]
@@ -101,6 +118,8 @@ def test_from_graspnet_keeps_the_fingertips_of_other_depths():
 
 
 def test_flip_is_an_involution_and_keeps_grasp_point():
+    """Flipping a grasp twice gives it back; a flip keeps the grasp point and approach and reverses the closing
+    direction."""
     T = random_grasps(10, 3)
     F = gripper.flip(T)
     np.testing.assert_allclose(gripper.flip(F), T, atol=1e-12)
@@ -110,6 +129,8 @@ def test_flip_is_an_involution_and_keeps_grasp_point():
 
 
 def test_control_points_flip_invariance():
+    """A flipped grasp's control points are the original's symmetric ones, and the control-point distance is 0 to the
+    flip and positive between different grasps."""
     T = random_grasps(10, 4)
     # the flipped grasp's control points are the original's symmetric control points
     np.testing.assert_allclose(gripper.control_points(gripper.flip(T)), gripper.control_points(T, symmetric=True), atol=1e-12)
@@ -120,6 +141,8 @@ def test_control_points_flip_invariance():
 
 
 def test_contacts_on_a_box():
+    """Pad contacts on a box land on its faces across the thin side and are invalid across a side wider than the
+    opening or for a grasp that misses."""
     box = trimesh.creation.box(extents=[0.04, 0.1, 0.1])
     T = gripper.from_grasp_point(np.zeros((2, 3)), [[0, 0, -1.0], [0, 0, -1.0]], [[1.0, 0, 0], [0, 1.0, 0]])
     pts, valid, faces = gripper.contacts(T, box, return_faces=True)
@@ -132,6 +155,8 @@ def test_contacts_on_a_box():
 
 
 def test_marker_meshes():
+    """A grasp marker reaches the fingertips, is as wide as the opening plus the fingers, takes its colour, and
+    markers of several grasps concatenate."""
     m = gripper.marker_mesh(np.eye(4), width=0.06, color=(255, 0, 0, 255))
     assert m.bounds[1][2] == pytest.approx(gripper.FINGERTIP_Z, abs=3e-3)
     assert m.extents[0] == pytest.approx(0.06 + 0.004, abs=1e-3)
@@ -142,6 +167,8 @@ def test_marker_meshes():
 
 @pytest.mark.filterwarnings("ignore:invalid value")
 def test_is_rigid():
+    """is_rigid accepts a rotation with translation and rejects a scaled rotation, a bottom row that is not (0, 0, 0,
+    1) and a NaN."""
     T = random_grasps(4)
     T[1, :3, :3] *= 1.1
     T[2, 3, 0] = 0.2
@@ -150,6 +177,8 @@ def test_is_rigid():
 
 
 def test_fcl_collider_agrees_with_exact_slow_test():
+    """The FCL collider gives the exact slow test's verdict on every grasp of a sample with both outcomes, and the
+    boxes drawn as a mesh sit where it tests."""
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
     mesh.apply_translation([0.01, 0, 0])
     rng = np.random.default_rng(0)

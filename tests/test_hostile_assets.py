@@ -1,6 +1,6 @@
-"""Hostile asset folders (issue 15, item 7): every bad ACRONYM-layout folder is one ``Error:`` line that
-names the file and what was expected, never a traceback, and the folder and its neighbours are left as
-they were. One valid folder builds, so the corpus cannot pass by refusing everything."""
+"""Hostile asset folders: every bad ACRONYM-layout folder is one ``Error:`` line that names the file and
+what was expected, never a traceback, and the folder and its neighbours are left as they were. One valid
+folder builds, so the corpus cannot pass by refusing everything."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
+from helpers.tree import snapshot
 
 from sixdtg.assets.acronym_writer import write_acronym_file
 from sixdtg.assets.meshes import ScaleError, check_scaled_extent
 from sixdtg.cli import main
-from helpers.tree import snapshot
 
 NAME = "Mug_box_1.0.h5"
 MESH = "meshes/Mug/box.obj"
@@ -183,6 +183,7 @@ def _build(root, out):
 
 
 def test_the_valid_folder_builds(tmp_path):
+    """The unedited folder builds its one object, so the hostile cases are refused for their edit."""
     root = _folder(tmp_path)
     r = _build(root, tmp_path / "lib")
     assert r.exit_code == 0, r.output
@@ -191,6 +192,8 @@ def test_the_valid_folder_builds(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_hostile_asset_folder_is_one_error_line_naming_the_file(tmp_path, name):
+    """Each hostile edit of the folder makes `assets build` exit 2 with one `Error:` line holding the expected words,
+    no traceback, nothing changed outside the output and no object written."""
     mutate, words = CASES[name]
     root = _folder(tmp_path)
     mutate(root)
@@ -212,10 +215,13 @@ def test_hostile_asset_folder_is_one_error_line_naming_the_file(tmp_path, name):
 
 
 def test_at_least_twenty_hostile_asset_folders():
+    """The corpus keeps at least twenty hostile folders."""
     assert len(CASES) >= 20
 
 
 def test_scale_checks_keep_every_real_scale_and_refuse_absurd_ones():
+    """The scale check accepts millimetre meshes and AGD's smallest scale and refuses scales that make an object
+    absurdly large or small."""
     box = trimesh.creation.box(extents=(80.0, 80.0, 100.0))  # a mesh in millimetres
     check_scaled_extent(box, 0.001, "f.h5", "box")
     huge = trimesh.creation.box(extents=(1e8, 1e8, 1e8))  # AGD's smallest scale is 5e-10
@@ -226,6 +232,7 @@ def test_scale_checks_keep_every_real_scale_and_refuse_absurd_ones():
 
 
 def test_sample_grasps_refuses_an_unparsable_mesh_and_an_absurd_scale(tmp_path):
+    """`assets sample-grasps` refuses an unparsable mesh and an absurd scale with one error, writing nothing."""
     bad = tmp_path / "junk.obj"
     bad.write_bytes(_random())
     r = CliRunner().invoke(main, ["assets", "sample-grasps", str(bad), "--category", "mug", "--out", str(tmp_path / "o")])

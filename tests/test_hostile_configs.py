@@ -1,5 +1,5 @@
-"""Hostile configs (issue 15, items 4 and 9): every wrong field is refused before any work starts, with
-its name, and leaves nothing behind; valid configs keep exactly their stored form."""
+"""Hostile configs: every wrong field is refused before any work starts, with its name, and leaves
+nothing behind; valid configs keep exactly their stored form."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from click.testing import CliRunner
 
 from sixdtg.assets.library import AssetBuildConfig
 from sixdtg.cli import main
-from sixdtg.render.config import RenderConfig
 from sixdtg.errors import ConfigError
 from sixdtg.parallel import available_cores, check_workers
 from sixdtg.pipeline import build_all
+from sixdtg.render.config import RenderConfig
 from sixdtg.scenes import SceneConfig
 
 # (section, config dict, words the error must hold)
@@ -68,6 +68,8 @@ def _build_config(section, value):
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_hostile_config_is_refused_naming_the_field_and_writes_nothing(tmp_path, name):
+    """Each hostile config value is refused by build_all before any work, naming its field, and leaves no file
+    behind."""
     section, value, words = CASES[name]
     out = tmp_path / "run" / "data"
     with pytest.raises(ConfigError) as e:
@@ -78,6 +80,8 @@ def test_hostile_config_is_refused_naming_the_field_and_writes_nothing(tmp_path,
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_hostile_config_through_the_cli_is_one_error_line(tmp_path, name):
+    """Each hostile config given to `sixdtg build` is one `Error:` line naming its field, exit status 2, and nothing
+    written."""
     section, value, words = CASES[name]
     cfg = tmp_path / "c.json"
     cfg.write_text(json.dumps(_build_config(section, value), allow_nan=True))
@@ -101,6 +105,8 @@ def test_valid_configs_keep_their_stored_form():
 @pytest.mark.parametrize("args", [["--seed", "-1"], ["--n-scenes", "0"], ["--scenes-per-shard", "-3"], ["--workers", "0"],
                                   ["--workers", "-2"]])
 def test_build_scenes_refuses_bad_options_before_writing(tmp_path, proc_library, args):
+    """`build-scenes` refuses a negative seed, zero scenes, a negative shard size and bad worker counts before
+    creating the output."""
     out = tmp_path / "data"
     r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(out), "--no-progress", *args])
     assert r.exit_code == 2 and r.output.startswith("Error: ") and "Traceback" not in r.output, r.output
@@ -108,6 +114,7 @@ def test_build_scenes_refuses_bad_options_before_writing(tmp_path, proc_library,
 
 
 def test_workers_above_the_cores_are_capped_with_a_notice(capsys):
+    """More workers than cores are capped with a notice, and non-integer or non-positive worker counts are refused."""
     n = available_cores()
     assert check_workers(n + 10) == n
     assert "available cores" in capsys.readouterr().err

@@ -1,6 +1,6 @@
-"""Hostile output folders (issue 15, items 1, 2, 5, 6 and 8): a stage never destroys what it did not
-write, never writes into its own input, holds its lock from the first byte, turns OS errors into one
-error line, does not let a failed run block the next, and never mixes two render backends."""
+"""Hostile output folders: a stage never destroys what it did not write, never writes into its own input,
+holds its lock from the first byte, turns OS errors into one error line, does not let a failed run block
+the next, and never mixes two render backends."""
 
 from __future__ import annotations
 
@@ -10,17 +10,17 @@ import shutil
 
 import pytest
 from click.testing import CliRunner
+from helpers.tree import snapshot
 
 from sixdtg import format as fmt
 from sixdtg import store
 from sixdtg.assets.library import AssetBuildConfig, build_library
 from sixdtg.cli import main
+from sixdtg.errors import ConfigError, InputError
+from sixdtg.fileio import build_lock
 from sixdtg.render.config import RenderConfig
 from sixdtg.render.views import build_render
-from sixdtg.errors import ConfigError, InputError
 from sixdtg.scenes import SceneConfig, build_scenes
-from sixdtg.fileio import build_lock
-from helpers.tree import snapshot
 
 CFG = SceneConfig(n_scenes=2, scenes_per_shard=1, novel_scene_fraction=0.0, seed=3)
 SMALL_CFG = SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5, novel_scene_fraction=0.2, seed=11)
@@ -31,10 +31,12 @@ def _cli(*args):
     return CliRunner().invoke(main, [*args])
 
 
-# --- item 1: never destroy what the toolkit did not write ---------------------------------------------
+# --- never destroy what the toolkit did not write -----------------------------------------------------
 
 @pytest.mark.parametrize("entry", ["notes.txt", "sub/data.bin", ".hidden", "zarr.json"])
 def test_foreign_entry_in_out_is_refused_and_left_untouched(tmp_path, proc_library, entry):
+    """An output folder holding anything the toolkit did not write is refused with one error line, and left byte for
+    byte as it was."""
     out = tmp_path / "V"
     (out / entry).parent.mkdir(parents=True, exist_ok=True)
     (out / entry).write_text('{"zarr_format": 3, "node_type": "group", "attributes": {}}' if entry == "zarr.json" else "x")
@@ -105,6 +107,7 @@ def test_atomic_writes_keep_the_target_permissions(tmp_path):
 
 
 def test_out_equal_to_the_library_is_refused_and_the_library_survives(proc_library):
+    """`build-scenes` into its own asset library is refused and the library is unchanged."""
     before = snapshot(proc_library)
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(proc_library), "--n-scenes", "2", "--no-progress")
     assert r.exit_code == 2 and "own input" in r.output, r.output
@@ -112,6 +115,7 @@ def test_out_equal_to_the_library_is_refused_and_the_library_survives(proc_libra
 
 
 def test_out_inside_the_library_is_refused(proc_library):
+    """A scene store inside the asset library it reads is refused and the library is unchanged."""
     before = snapshot(proc_library)
     with pytest.raises(InputError, match="own input"):
         build_scenes(proc_library, proc_library / "objects" / "data", CFG)
@@ -119,6 +123,7 @@ def test_out_inside_the_library_is_refused(proc_library):
 
 
 def test_library_inside_out_is_refused(tmp_path, proc_library):
+    """A scene store whose folder holds the asset library it reads is refused."""
     lib = tmp_path / "out" / "lib"
     shutil.copytree(proc_library, lib)
     with pytest.raises(InputError, match="holds the asset library"):
@@ -126,6 +131,8 @@ def test_library_inside_out_is_refused(tmp_path, proc_library):
 
 
 def test_asset_build_into_a_foreign_folder_or_its_source_is_refused(tmp_path):
+    """An asset build into a folder of someone else's files, or into its own source folder, is refused and leaves the
+    folder as it was."""
     out = tmp_path / "lib"
     out.mkdir()
     (out / "thesis.tex").write_text("keep me")
@@ -140,6 +147,8 @@ def test_asset_build_into_a_foreign_folder_or_its_source_is_refused(tmp_path):
 
 
 def test_existing_store_of_ours_is_resumed_not_refused(tmp_path, proc_library):
+    """Rebuilding a complete store of the same config changes nothing, and a foreign file added to it is refused by
+    name."""
     out = tmp_path / "d"
     build_scenes(proc_library, out, CFG)
     before = snapshot(out / fmt.SCENES_GROUP)
@@ -150,7 +159,7 @@ def test_existing_store_of_ours_is_resumed_not_refused(tmp_path, proc_library):
         build_scenes(proc_library, out, CFG)
 
 
-# --- item 2: the lock works from the first byte ---------------------------------------------------------
+# --- the lock works from the first byte -----------------------------------------------------------------
 
 def _race(args):
     lib, out, barrier = args
@@ -163,6 +172,8 @@ def _race(args):
 
 
 def test_two_concurrent_builds_into_a_new_folder_exactly_one_succeeds(tmp_path, proc_library):
+    """Two builds racing into one new folder: exactly one succeeds, the other is refused as another build, and no
+    lock is left."""
     out = tmp_path / "new"
     ctx = mp.get_context("fork")
     barrier = ctx.Manager().Barrier(2)
@@ -181,6 +192,8 @@ def _hold(path, ready, release):
 
 
 def test_a_held_lock_refuses_and_survives(tmp_path, proc_library):
+    """A build lock held by a live process refuses another build, naming the pid, and stays until its holder releases
+    it."""
     out = tmp_path / "held"
     out.mkdir()
     ctx = mp.get_context("fork")
@@ -199,6 +212,7 @@ def test_a_held_lock_refuses_and_survives(tmp_path, proc_library):
 
 
 def test_a_lock_left_by_a_killed_process_is_taken_over(tmp_path, proc_library):
+    """A lock left by a killed process does not block the next build."""
     out = tmp_path / "stale"
     ctx = mp.get_context("fork")
     ready, release = ctx.Event(), ctx.Event()
@@ -212,9 +226,10 @@ def test_a_lock_left_by_a_killed_process_is_taken_over(tmp_path, proc_library):
     build_scenes(proc_library, out, CFG)
 
 
-# --- items 4-6: OS errors, rejected and failed runs ----------------------------------------------------
+# --- OS errors, rejected and failed runs ----------------------------------------------------------------
 
 def test_out_under_a_regular_file_is_one_error_line(tmp_path, proc_library):
+    """An output path under a regular file is one error line and leaves the file as it was."""
     f = tmp_path / "file"
     f.write_text("x")
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(f / "data"), "--no-progress")
@@ -224,6 +239,7 @@ def test_out_under_a_regular_file_is_one_error_line(tmp_path, proc_library):
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
 def test_read_only_out_is_one_error_line(tmp_path, proc_library):
+    """An output path in a read-only folder is one error line, no traceback."""
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
@@ -235,6 +251,7 @@ def test_read_only_out_is_one_error_line(tmp_path, proc_library):
 
 
 def test_an_impossible_config_leaves_nothing_and_does_not_block_the_rerun(tmp_path, proc_library):
+    """An impossible scene config leaves no folder (or an existing one empty), and a valid rerun into it succeeds."""
     out = tmp_path / "imp"
     with pytest.raises(ConfigError, match="max_objects"):
         build_scenes(proc_library, out, SceneConfig(n_scenes=2, min_objects=1, max_objects=60, novel_scene_fraction=0.0))
@@ -248,6 +265,8 @@ def test_an_impossible_config_leaves_nothing_and_does_not_block_the_rerun(tmp_pa
 
 
 def test_a_store_stopped_before_its_first_shard_accepts_another_config(tmp_path, proc_library):
+    """A store stopped before its first shard accepts another config; once it holds scenes, another config is
+    refused."""
     out = tmp_path / "early"
     other = SceneConfig(n_scenes=2, scenes_per_shard=1, novel_scene_fraction=0.0, seed=4)
     build_scenes(proc_library, out, other)
@@ -271,6 +290,7 @@ def partial_render(small_dataset, tmp_path):
 
 
 def test_resuming_a_render_with_another_backend_is_refused(partial_render):
+    """Resuming a partial render with another backend than the one it started with is refused, changing nothing."""
     before = snapshot(partial_render)
     attrs = store.root_attrs(partial_render)
     assert attrs["render_backend"] == "egl"
@@ -281,6 +301,7 @@ def test_resuming_a_render_with_another_backend_is_refused(partial_render):
 
 
 def test_resuming_a_render_with_another_config_is_refused(partial_render):
+    """Resuming a partial render with another render config is refused."""
     attrs = store.root_attrs(partial_render)
     cfg = RenderConfig.from_dict(dict(attrs["render_config"], n_points=3000))
     with pytest.raises(InputError, match="another render config"):
@@ -288,6 +309,8 @@ def test_resuming_a_render_with_another_config_is_refused(partial_render):
 
 
 def test_a_complete_render_rerun_keeps_its_backend(small_dataset, tmp_path):
+    """Rerunning a complete render with another backend builds nothing and keeps the store's backend and benchmark
+    hash."""
     d = tmp_path / "c2"
     shutil.copytree(small_dataset, d)
     attrs = store.root_attrs(d)
@@ -296,15 +319,18 @@ def test_a_complete_render_rerun_keeps_its_backend(small_dataset, tmp_path):
     assert store.root_attrs(d)["benchmark_hash"] == attrs["benchmark_hash"]
 
 
-# --- item 8: Dask -----------------------------------------------------------------------------------------
+# --- Dask -----------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_an_error_within_the_timeout(tmp_path, proc_library):
+    """A Dask scheduler that cannot be reached is an input error naming it, after the connection timeout."""
     pytest.importorskip("distributed")
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
         build_scenes(proc_library, tmp_path / "dk", CFG, dask_scheduler="tcp://127.0.0.1:9")
 
 
 def test_complete_store_needs_no_scheduler(small_dataset, tmp_path, proc_library):
+    """Scene and render builds of a complete store do not contact the (unreachable) Dask scheduler."""
     d = tmp_path / "c3"
     shutil.copytree(small_dataset, d)
     s = build_scenes(proc_library, d, SMALL_CFG, dask_scheduler="tcp://127.0.0.1:9")

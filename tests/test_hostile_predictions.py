@@ -1,9 +1,9 @@
-"""Hostile submission files (issue 15, item 3): every file is refused with its own error code, quickly,
-in bounded memory, without following a link out of the file, without echoing what it holds, and
-without changing anything outside it.
+"""Hostile submission files: every file is refused with its own error code, quickly, in bounded memory,
+without following a link out of the file, without echoing what it holds, and without changing anything
+outside it.
 
 Each case starts from a valid submission of the small dataset's test split and edits it (the style of
-the corrupt-file corpus in tests/test_benchmark.py)."""
+the corrupt-file corpus in tests/test_predictions_file.py)."""
 
 from __future__ import annotations
 
@@ -17,26 +17,20 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers.tree import snapshot
 
-from sixdtg.benchmark import ValidationError, write_predictions
-from sixdtg.benchmark import two_stage_file
+from sixdtg.benchmark import ValidationError, two_stage_file, write_predictions
 from sixdtg.benchmark import two_stage_track as ts
 from sixdtg.benchmark.scorer import score, validate
 from sixdtg.cli import main
-from sixdtg.dataset import open_dataset
-from helpers.tree import snapshot
 
 SECRET = "secret-line-that-must-never-be-printed"
 TIMINGS: dict = {}
 
 
 @pytest.fixture(scope="module")
-def ds(small_dataset):
-    return open_dataset(small_dataset)
-
-
-@pytest.fixture(scope="module")
 def test_ids(ds):
+    """The ids of the small dataset's test triplets (at least two), the triplets of every valid submission here."""
     ids = [ds.ids[i] for i in ds.split_indices("test")]
     assert len(ids) >= 2
     return ids
@@ -403,6 +397,8 @@ def _refuse(path, ds, code, tmp):
 
 @pytest.mark.parametrize("name", sorted(EDITS))
 def test_hostile_predictions_file_is_refused_with_its_code(tmp_path, ds, test_ids, name):
+    """Each hostile edit of a valid predictions file is refused with its own error code, in bounded time and memory,
+    echoing nothing and changing nothing beside the file."""
     edit, code = EDITS[name]
     p = _valid(tmp_path / f"{name}.h5", ds, test_ids)
     with h5py.File(p, "a", libver="latest") as f:
@@ -431,6 +427,7 @@ def test_declared_but_unwritten_2gib_is_refused_without_reading(tmp_path, ds, te
 
 
 def test_method_attribute_of_50_mb_is_refused_and_never_echoed(tmp_path, ds, test_ids):
+    """A 50 MB method attribute is refused (E025) by validate and by `sixdtg score`, and never printed."""
     p = _valid(tmp_path / "m.h5", ds, test_ids)
     with h5py.File(p, "a", libver="latest") as f:
         f.attrs["method"] = SECRET * (50_000_000 // len(SECRET))
@@ -450,6 +447,7 @@ def _corrupt_chunk(path: Path, name: str):
 
 @pytest.mark.parametrize("name", ["scores", "transforms", "offsets"])
 def test_corrupt_gzip_chunk_is_a_clean_error(tmp_path, ds, test_ids, name):
+    """A gzip chunk with garbage bytes in any dataset is a clean E022 refusal, not a decoder crash."""
     p = _valid(tmp_path / f"gz-{name}.h5", ds, test_ids)
     with h5py.File(p, "a") as f:
         data = f[name][()]
@@ -497,6 +495,8 @@ PATH_CASES = {"fifo": "E004", "folder": "E004", "device": "E004", "missing": "E0
 
 @pytest.mark.parametrize("kind", sorted(PATH_CASES))
 def test_unreadable_paths_are_refused_without_hanging(tmp_path, ds, test_ids, kind):
+    """A FIFO, a folder, a device, a missing, empty, random, truncated or signature-only file is refused with its
+    code within a minute (never a hang)."""
     p = _path_case(tmp_path, kind, ds, test_ids)
     box: dict = {}
 
@@ -522,6 +522,7 @@ def test_unreadable_paths_are_refused_without_hanging(tmp_path, ds, test_ids, ki
 
 
 def test_cli_refuses_a_fifo_with_one_error_line(tmp_path, ds):
+    """`sixdtg validate` and `sixdtg score` refuse a FIFO with E004 in one error, without a traceback."""
     p = tmp_path / "f.h5"
     os.mkfifo(p)
     for cmd in (["validate", str(p), "--dataset", str(ds.path)], ["score", str(p), "--dataset", str(ds.path)]):
@@ -604,6 +605,7 @@ TWO_STAGE_EDITS = {
 
 @pytest.mark.parametrize("name", sorted(TWO_STAGE_EDITS))
 def test_hostile_two_stage_file_is_refused_with_its_code(tmp_path, ds, name):
+    """The two-stage file's reader goes through the same checks: each hostile edit is refused with its own code."""
     edit, code = TWO_STAGE_EDITS[name]
     p = _valid_two_stage(tmp_path / f"ts-{name}.h5", ds)
     with h5py.File(p, "a", libver="latest") as f:
@@ -613,6 +615,7 @@ def test_hostile_two_stage_file_is_refused_with_its_code(tmp_path, ds, name):
 
 
 def test_valid_files_still_pass(tmp_path, ds, test_ids):
+    """Unedited predictions and two-stage files still validate, so the corpus cannot pass by refusing everything."""
     p = _valid(tmp_path / "ok.h5", ds, test_ids)
     assert validate(p, ds).triplet_ids == test_ids
     q = _valid_two_stage(tmp_path / "ok2.h5", ds)

@@ -94,6 +94,8 @@ def test_the_environments_take_effect():
 
 @pytest.mark.slow
 def test_benchmark_hash_is_the_same_in_every_numeric_environment(builds):
+    """The tiny build gives one benchmark hash under every BLAS kernel, numpy SIMD level, worker count and render
+    backend this machine can play."""
     hashes = {name: res["benchmark_hash"] for name, (res, _) in builds.items()}
     assert len(set(hashes.values())) == 1, hashes
     assert all(res["triplets"] > 0 for res, _ in builds.values())
@@ -138,6 +140,8 @@ def test_rendered_points_agree_across_backends_within_the_stated_bound(builds):
 
 
 def test_reference_comparison_names_what_differs():
+    """Comparing a build with a reference record names the first differing scene and the toolkit and dependency
+    versions that differ, or that the assets differ."""
     rng = np.random.default_rng(0)
     digests = rng.integers(0, 256, (5, 32), dtype=np.uint8)
     deps = {"numpy": "2.4.6", "trimesh": "5.2.5"}
@@ -158,6 +162,7 @@ def test_reference_comparison_names_what_differs():
 
 
 def test_write_reference_never_overwrites_a_foreign_file(tmp_path):
+    """write_reference replaces its own reference file and refuses to overwrite any other JSON file."""
     rec = identity.reference_record("a" * 64, np.zeros((2, 32), np.uint8), "0.2.0", {})
     mine = tmp_path / "small.reference.json"
     identity.write_reference(mine, rec)
@@ -174,6 +179,8 @@ def test_write_reference_never_overwrites_a_foreign_file(tmp_path):
 # --- the exact arithmetic ------------------------------------------------------------------------------
 
 def test_exact_products_match_blas_to_rounding():
+    """detmath's fixed-order products, transforms and rigid inverses equal numpy's to rounding and give the same bits
+    in any memory layout."""
     from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(1)
@@ -189,6 +196,8 @@ def test_exact_products_match_blas_to_rounding():
 
 
 def test_rotation_to_down_and_center_mass():
+    """rotation_to_down turns any normal (both poles included) to -z with a proper rotation, and center_mass is
+    trimesh's."""
     import trimesh
 
     rng = np.random.default_rng(3)
@@ -297,6 +306,7 @@ def test_build_and_info_report_the_reference_build(builds, tmp_path):
 
 
 def test_leaderboard_notice_names_the_missing_group(small_dataset):
+    """The leaderboard notice names a dataset whose hash no entry has, and is silent when an entry has it."""
     from sixdtg.dataset import open_dataset
 
     ds = open_dataset(small_dataset)
@@ -320,6 +330,8 @@ def _configs_with_reference():
 
 
 def test_every_shipped_reference_build_is_consistent_with_its_config():
+    """Each shipped config's reference build has the config's benchmark hash, this toolkit and identity version, and
+    a digest per scene."""
     from sixdtg import __version__
 
     refs = _configs_with_reference()
@@ -398,10 +410,10 @@ def test_volume_center_mass_is_trimeshs_bit_for_bit():
 
     rng = np.random.default_rng(4)
     meshes = [_flat_bottom_bowl(), trimesh.creation.cylinder(0.03, 0.1), trimesh.creation.annulus(0.02, 0.05, 0.03)]
-    m = trimesh.creation.capsule(0.08, 0.02)
-    m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
-    m.apply_translation([0.3, -0.1, 0.2])
-    for m in [*meshes, m]:
+    moved = trimesh.creation.capsule(0.08, 0.02)
+    moved.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+    moved.apply_translation([0.3, -0.1, 0.2])
+    for m in [*meshes, moved]:
         got = detmath.volume_center_mass(np.asarray(m.vertices)[np.asarray(m.faces)])
         assert got.tobytes() == np.asarray(m.center_mass, dtype=np.float64).tobytes()
 
@@ -432,6 +444,7 @@ def test_resting_facets_agree_with_trimesh_where_trimesh_is_well_posed():
         assert abs(detmath.fsum(p) - 1.0) < 1e-9
 
 
+@pytest.mark.slow
 def test_flat_bottom_bowl_keeps_both_poses_on_every_blas_kernel_and_simd_level():
     """The bowl whose bottom pose trimesh's search decides by BLAS rounding: the golden probabilities,
     and the same bytes under every OpenBLAS kernel this CPU runs and with numpy's dispatch turned off."""

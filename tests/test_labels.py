@@ -1,3 +1,6 @@
+"""Task labels of object-level grasps (sixdtg.assets.labels): from parts under the contacts, from task sets,
+from 3D AffordanceNet point labels, the verification list applied last, and the task points."""
+
 import numpy as np
 import pytest
 import trimesh
@@ -14,6 +17,7 @@ def bit(t):
 
 
 def test_part_face_masks_follow_annotation():
+    """Each face gets the task bit its part has in the procedural annotation, and a part without a task is refused."""
     spec = procedural_parts()["knife"]["parts"]
     names = tuple(spec)
     fm = L.part_face_masks("knife", np.arange(len(names)), names)
@@ -23,6 +27,8 @@ def test_part_face_masks_follow_annotation():
 
 
 def test_contact_rule_same_task_precedence_and_misses():
+    """A grasp whose pads touch one part gets its task, two parts the task that comes first in the category's
+    precedence, one missed pad the other's task, none no task."""
     spec = procedural_parts()["mug"]
     names = tuple(spec["parts"])
     fm = L.part_face_masks("mug", np.arange(len(names)), names)
@@ -39,6 +45,7 @@ def test_contact_rule_same_task_precedence_and_misses():
 
 
 def test_label_from_sets():
+    """Task sets of grasp indices become per-grasp task bits, a grasp in two sets getting both."""
     m = L.label_from_sets(5, {"cut": np.array([0, 2]), "handover": np.array([2, 4])})
     assert m.tolist() == [bit("cut"), 0, bit("cut") | bit("handover"), 0, bit("handover")]
 
@@ -50,6 +57,8 @@ def _npz(tmp_path, **arrays):
 
 
 def test_affordance_npz_maps_to_tasks(tmp_path):
+    """3D AffordanceNet labels above the threshold map to the category's tasks (a knife's grasp affordance to cut),
+    and grasps take the task of the nearest point."""
     names = affordancenet_map()["affordances"]
     pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
     lab = np.zeros((3, 18))
@@ -71,6 +80,8 @@ def test_affordance_npz_maps_to_tasks(tmp_path):
     (dict(points=np.zeros((3, 3)), labels=np.zeros((3, 18)), names=np.array(["x"] * 18)), "names"),
 ])
 def test_affordance_npz_errors_name_file_and_field(tmp_path, arrays, match):
+    """An affordance npz with a missing array, a wrong shape, NaN points or wrong names is refused naming the file
+    and the field."""
     p = _npz(tmp_path, **arrays)
     with pytest.raises(InputError, match=match) as e:
         L.load_affordance_npz(p, "knife")
@@ -78,6 +89,7 @@ def test_affordance_npz_errors_name_file_and_field(tmp_path, arrays, match):
 
 
 def test_affordance_npz_refuses_pickles(tmp_path):
+    """An affordance npz holding pickled objects is refused, not unpickled."""
     p = tmp_path / "a.npz"
     np.savez(p, points=np.array([object()], dtype=object), labels=np.zeros((1, 18)))
     with pytest.raises(InputError, match="a.npz"):
@@ -85,6 +97,8 @@ def test_affordance_npz_refuses_pickles(tmp_path):
 
 
 def test_verification_applied_last(tmp_path):
+    """Verification rows of an asset set or clear single task bits of single grasps after labelling, and a grasp
+    index out of range is refused."""
     rows = [Verification("a", 1, "cut", False), Verification("a", 0, "handover", True), Verification("b", 0, "cut", False)]
     m, n = L.apply_verification("a", np.array([bit("cut"), bit("cut")], np.uint8), rows)
     assert n == 2 and m.tolist() == [bit("cut") | bit("handover"), 0]
@@ -93,6 +107,8 @@ def test_verification_applied_last(tmp_path):
 
 
 def test_verification_file_parsing(tmp_path):
+    """The verification CSV parses with comments, refuses an unknown decision or task naming the row, and the shipped
+    list parses."""
     p = tmp_path / "v.csv"
     p.write_text("# comment\nasset_id,grasp_index,task,decision,note\nx,3,cut,reject,bad\n")
     assert load_verification(p) == [Verification("x", 3, "cut", False, "bad")]
@@ -106,6 +122,8 @@ def test_verification_file_parsing(tmp_path):
 
 
 def test_task_points_region_and_contact_radius():
+    """Task points carry the task of the faces they lie on, plus the task of grasps whose contact is within the
+    contact radius."""
     box = trimesh.creation.box(extents=[0.2, 0.04, 0.04])
     face_masks = np.where(box.triangles_center[:, 0] > 0, bit("cut"), 0).astype(np.uint8)
     contacts = np.array([[[-0.1, 0, 0], [np.nan] * 3]])

@@ -63,11 +63,14 @@ def private_crossings(path: Path) -> list[str]:
 
 
 def test_no_private_name_crosses_a_module_boundary():
+    """No module of the package, the tests or the scripts imports, reads or patches another sixdtg module's private
+    name."""
     bad = [x for p in CODE for x in private_crossings(p)]
     assert not bad, "private names used across modules (give them public names):\n" + "\n".join(bad)
 
 
 def test_the_guard_sees_a_crossing(tmp_path):
+    """The private-name guard itself finds an imported, a read and a patched private name of another module."""
     p = PKG / "_layout_probe_tmp.py"
     try:
         p.write_text("from sixdtg.scenes.asset_table import _hidden\nimport sixdtg.store as st\nst._cache\n"
@@ -78,6 +81,7 @@ def test_the_guard_sees_a_crossing(tmp_path):
 
 
 def test_click_code_lives_in_the_cli_only():
+    """Only sixdtg/cli imports click: the library code has no command-line code."""
     cli = PKG / "cli"
     bad = [str(p.relative_to(ROOT)) for p in PKG.rglob("*.py")
            if not p.is_relative_to(cli) and ("import click" in p.read_text() or "from click" in p.read_text())]
@@ -88,6 +92,7 @@ def test_click_code_lives_in_the_cli_only():
                                           ("assets", "assets/library.py"), ("reader", "reader.py"),
                                           ("scoring", "benchmark/scorer.py")])
 def test_each_stage_has_its_place(stage, where):
+    """Each stage (scenes, render, assets, reader, scoring) lives in its one module."""
     assert (PKG / where).is_file(), f"the {stage} stage should live in {where}"
 
 
@@ -104,6 +109,7 @@ def test_stores_are_read_through_the_one_reader():
 
 
 def test_task_bits_are_spelled_once():
+    """Task bits are computed only in sixdtg/vocab.py, never shifted by hand elsewhere in the package."""
     bad = [f"{p.relative_to(ROOT)}:{i + 1}" for p in PKG.rglob("*.py") if p.name != "vocab.py"
            for i, line in enumerate(p.read_text().splitlines()) if "1 << voc" in line or "(1 << t" in line
            or "1 << task" in line or "1 << tid" in line]

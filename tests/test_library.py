@@ -1,3 +1,7 @@
+"""The asset library (sixdtg.assets.library) built from the real AGD data: counts, the round trip of an
+object's grasps and task sets, resume, refusals, the verification list, the reader's errors and the
+`sixdtg assets build|info` commands. The tests marked ``agd`` need the real AGD data."""
+
 import json
 import os
 import shutil
@@ -24,14 +28,17 @@ def agd_small(agd_root, tmp_path_factory):
     return out, cfg, build_library(out, cfg)
 
 
+@pytest.mark.agd
 def test_agd_library_counts_and_round_trip(agd_small, agd_root):
+    """An AGD library of scissors and hats has the AGD reference task-grasp counts, and an object's grasps, task
+    sets, task points and widths round-trip from its AGD file."""
     out, cfg, manifest = agd_small
     assert manifest["format"] == "sixdtg-assets" and manifest["format_version"] == 1
     assert manifest["config"] == cfg.to_dict()
     lib = AssetLibrary(out)
     assert len(lib.ids("scissors")) == 5 and len(lib.ids("hat")) == 7
     s = lib.summary()
-    # facts.md section 4: scissors tooluse 407 -> cut, grasp 343 -> handover; hat wear 851, grasp 129
+    # the AGD reference counts: scissors tooluse 407 -> cut, grasp 343 -> handover; hat wear 851, grasp 129
     assert s["task_grasps"] == {"hat/grasp": 129, "hat/wear": 851, "scissors/cut": 407, "scissors/handover": 343}
     a = lib[lib.ids("scissors")[0]]
     with h5py.File(agd_root / "grasps" / f"{a.asset_id}.h5") as f:
@@ -52,7 +59,10 @@ def test_agd_library_counts_and_round_trip(agd_small, agd_root):
     assert manifest["report"]["skipped"] == [] or all("Table" in r["file"] for r in manifest["report"]["skipped"])
 
 
+@pytest.mark.agd
 def test_resume_reuses_finished_objects(agd_small):
+    """Rebuilding after an object file was lost (and a temporary file left by a kill) rebuilds only that object, to
+    the same arrays."""
     out, cfg, manifest = agd_small
     victim = out / manifest["objects"][0]["file"]
     before = read_asset(victim)
@@ -69,13 +79,17 @@ def test_resume_reuses_finished_objects(agd_small):
     assert other.stat().st_mtime_ns == mtime  # not rebuilt
 
 
+@pytest.mark.agd
 def test_other_config_into_same_output_is_refused(agd_small, agd_root):
+    """Building another config into an existing library is refused."""
     out, _, _ = agd_small
     with pytest.raises(InputError, match="another config"):
         build_library(out, AssetBuildConfig(source="acronym", path=str(agd_root), categories=("hat",)))
 
 
+@pytest.mark.agd
 def test_concurrent_build_is_refused(tmp_path, agd_root):
+    """A lock held by a live process refuses a second build; a lock left by a dead process is taken over and removed."""
     (tmp_path / ".lock").write_text(str(os.getppid()))  # a live process holds the lock
     with pytest.raises(InputError, match="another build"):
         build_library(tmp_path, AssetBuildConfig(source="acronym", path=str(agd_root), categories=("hat",)))
@@ -84,7 +98,10 @@ def test_concurrent_build_is_refused(tmp_path, agd_root):
     assert not (tmp_path / ".lock").exists()
 
 
+@pytest.mark.agd
 def test_verification_list_is_applied(tmp_path, agd_root, agd_small):
+    """A verification CSV rejects and accepts task labels of single grasps, and the object records how many it
+    changed."""
     lib0 = AssetLibrary(agd_small[0])
     aid = lib0.ids("scissors")[0]
     a = lib0[aid]
@@ -100,7 +117,9 @@ def test_verification_list_is_applied(tmp_path, agd_root, agd_small):
     assert b.metadata["n_verified"] == 2
 
 
+@pytest.mark.agd
 def test_reader_errors(tmp_path, agd_small):
+    """Opening a folder that is no library, or a manifest of another format version, is refused naming why."""
     with pytest.raises(InputError, match="not an asset library"):
         AssetLibrary(tmp_path)
     out, _, manifest = agd_small
@@ -112,6 +131,7 @@ def test_reader_errors(tmp_path, agd_small):
 
 
 def test_config_errors():
+    """An unknown source, an ACRONYM source without a folder and an unknown category are refused at config time."""
     with pytest.raises(ConfigError, match="valid sources"):
         AssetBuildConfig(source="shapenet")
     with pytest.raises(ConfigError, match="needs the folder"):
@@ -120,7 +140,10 @@ def test_config_errors():
         AssetBuildConfig(categories=("spoon",))
 
 
+@pytest.mark.agd
 def test_cli_assets_build_and_info(tmp_path, agd_root):
+    """`sixdtg assets build --source acronym` and `assets info` print the task counts, the skipped Table file and the
+    grasps without contacts, and a missing PATH is one error line."""
     r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(agd_root), "--out", str(tmp_path / "l"),
                                   "--category", "hat", "--no-progress"])
     assert r.exit_code == 0, r.output
@@ -139,7 +162,10 @@ def test_cli_assets_build_and_info(tmp_path, agd_root):
     assert r.exit_code == 2 and "Error: --source acronym needs PATH" in r.output
 
 
+@pytest.mark.agd
 def test_summary_counts_grasps_without_contacts(agd_small):
+    """The summary counts exactly the grasps whose pad line misses the mesh (NaN widths and contacts), per category,
+    and says unknown from a manifest alone."""
     out, _, manifest = agd_small
     lib = AssetLibrary(out)
     s = lib.summary()
@@ -178,7 +204,10 @@ def plain_acronym(agd_root, tmp_path):
     return root, src
 
 
+@pytest.mark.agd
 def test_cli_plain_acronym_without_task_sets(plain_acronym, tmp_path):
+    """A plain ACRONYM folder (no good_* sets) builds stable grasps only, and build and info say so, count the grasps
+    without contacts and list the skipped files."""
     root, src = plain_acronym
     out = tmp_path / "lib"
     r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out), "--no-progress"])
@@ -201,6 +230,7 @@ def test_cli_plain_acronym_without_task_sets(plain_acronym, tmp_path):
 
 
 def test_missing_optional_dependency_names_the_extra():
+    """A missing optional dependency is an error that names the pip extra to install."""
     from sixdtg.errors import MissingDependencyError, require
 
     with pytest.raises(MissingDependencyError, match=r"pip install 'sixdtg\[baselines\]'"):

@@ -31,6 +31,8 @@ def _train(batch, steps, seed=0):
 
 
 def test_forward_shapes_and_rigid_grasps(batch):
+    """OSTG's heads have the configured shapes, its task grasps are rigid, and the selected points nest (task within
+    target within object points)."""
     model = OSTG(OSTGConfig.tiny())
     out = model(batch["points"], batch["category_onehot"], batch["task_onehot"])
     cfg = model.cfg
@@ -44,6 +46,7 @@ def test_forward_shapes_and_rigid_grasps(batch):
 
 
 def test_overfits_a_fixed_mini_batch(batch):
+    """Training OSTG on one fixed mini-batch lowers the total, task-grasp and objectness losses."""
     _, hist = _train(batch, 60)
     first, last = hist[0], hist[-1]
     assert last["total"] < 0.35 * first["total"], (first, last)
@@ -52,6 +55,7 @@ def test_overfits_a_fixed_mini_batch(batch):
 
 
 def test_training_is_deterministic_on_cpu(batch):
+    """Two OSTG training runs with the same seed give the same losses on CPU."""
     _, h1 = _train(batch, 3, seed=7)
     _, h2 = _train(batch, 3, seed=7)
     assert h1 == h2

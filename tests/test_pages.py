@@ -133,6 +133,8 @@ def scene_html(small_dataset, tmp_path_factory):
 
 
 def test_scene_page_is_self_contained_and_small(scene_html, small_dataset):
+    """A scene page loads nothing from outside, stays under 5 MB, cannot close its JSON early, and holds the meshes,
+    every view's cloud and the world-frame grasps within the triangle budget."""
     text = scene_html.read_text()
     _no_remote_resources(text)
     assert scene_html.stat().st_size < 5e6
@@ -162,6 +164,7 @@ def test_scene_page_is_self_contained_and_small(scene_html, small_dataset):
 
 
 def test_scene_page_respects_budgets(small_dataset, tmp_path):
+    """A scene page keeps to the triangle and grasp budgets it is given."""
     from sixdtg.viz.scene_pages import scene_page
 
     p = scene_page(small_dataset, 1, tmp_path / "s.html", max_triangles=3000, max_grasps=5)
@@ -173,8 +176,11 @@ def test_scene_page_respects_budgets(small_dataset, tmp_path):
             assert L["n_segments"] <= 5 * 4
 
 
+@pytest.mark.browser
 @pytest.mark.parametrize("renderer", ["webgl", "canvas"])
 def test_scene_page_renders_in_chromium(scene_html, tmp_path, renderer):
+    """The scene page draws every layer's triangles, points and lines in Chromium, with WebGL and with the canvas
+    fallback, and offers a toggle for every group and layer."""
     flags = ["--enable-unsafe-swiftshader"] if renderer == "webgl" else []
     dom = _load(scene_html, tmp_path, "" if renderer == "webgl" else "#renderer=canvas", flags)
     b = dom.body
@@ -198,7 +204,9 @@ def test_scene_page_renders_in_chromium(scene_html, tmp_path, renderer):
     assert {a["data-layer"] for a in dom.find("input") if "data-layer" in a} == {L["id"] for L in data["layers"]}
 
 
+@pytest.mark.browser
 def test_scene_page_layer_toggles(scene_html, tmp_path):
+    """Hiding groups from the URL removes their triangles and lines from the drawing and keeps the cloud."""
     dom = _load(scene_html, tmp_path, "#renderer=canvas&hide=meshes,grasps")
     b = dom.body
     assert b["data-status"] == "ready"
@@ -228,7 +236,9 @@ setTimeout(function () {
 </script></body>"""
 
 
+@pytest.mark.browser
 def test_scene_page_mouse_and_checkboxes(scene_html, tmp_path):
+    """Mouse orbit, pan and wheel zoom move the camera, and the group and layer checkboxes hide what they name."""
     page = tmp_path / "interact.html"
     page.write_text(scene_html.read_text().replace("</body>", _INTERACT))
     dom = _load(page, tmp_path, "", ["--enable-unsafe-swiftshader"])
@@ -242,7 +252,10 @@ def test_scene_page_mouse_and_checkboxes(scene_html, tmp_path):
     assert int(b["data-drawn-triangles"]) == want["mesh"] - table["n_triangles"]
 
 
+@pytest.mark.browser
 def test_triplet_page_with_predictions(small_dataset, tmp_path):
+    """A triplet page escapes the method name, draws matched and missed predictions, the ground truth in the world
+    frame and the target's task points, and opens looking down obliquely at the target."""
     from sixdtg.benchmark.predictions import write_predictions
     from sixdtg.dataset import open_dataset
     from sixdtg.viz.scene_pages import triplet_page
@@ -294,6 +307,8 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
 
 
 def test_page_errors(small_dataset, tmp_path):
+    """Pages of an out-of-range scene or triplet, with predictions of another dataset or without the triplet, are
+    refused naming why."""
     from sixdtg.benchmark.predictions import write_predictions
     from sixdtg.dataset import open_dataset
     from sixdtg.viz.scene_pages import scene_page, triplet_page
@@ -318,6 +333,8 @@ def test_page_errors(small_dataset, tmp_path):
 
 
 def test_decimate_and_markers():
+    """Decimation keeps the shape within its triangle budget (or every triangle when under it), and grasp segments
+    reach the fingertips at the width, or the full opening without one."""
     import trimesh
 
     from sixdtg import gripper
@@ -336,7 +353,9 @@ def test_decimate_and_markers():
     assert np.allclose(grasp_segments(np.eye(4)[None], [np.nan])[2, 1, 0], gripper.MAX_WIDTH / 2)
 
 
+@pytest.mark.browser
 def test_render_html_escapes_payload(tmp_path):
+    """Script in titles, notes and layer names is escaped: the page keeps its own three scripts and renders."""
     from sixdtg.viz.scene_pages import points_layer, write_page
 
     evil = "</script><script>document.body.dataset.errors='pwned'</script>"
@@ -398,7 +417,10 @@ def test_the_committed_leaderboard_pages_are_what_the_entries_make(tmp_path):
             f"benchmark/{name} is not what benchmark/entries make: regenerate it (docs/benchmark.md)")
 
 
+@pytest.mark.browser
 def test_leaderboard_page_reference_entries(tmp_path):
+    """The leaderboard page of the committed entries shows one table per group, two-stage first, no ground-truth
+    method in a one-stage table, human metric names, sorting from the URL and folded details."""
     from sixdtg.benchmark.leaderboard import load_entries
     from sixdtg.viz.leaderboard_page import leaderboard_page
 
@@ -447,7 +469,10 @@ def test_leaderboard_page_reference_entries(tmp_path):
     assert any("<b>paper</b>" in c for c in cells) and any("<b>hardware</b>" in c for c in cells)
 
 
+@pytest.mark.browser
 def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
+    """The leaderboard page groups entries by dataset, escapes method names, sorts from the URL (best SR@1 first by
+    default), badges kinds and draws the per-task charts an entry has."""
     from sixdtg.viz.leaderboard_page import leaderboard_page
 
     d, es = made_entries
@@ -481,6 +506,7 @@ def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
 
 
 def test_leaderboard_page_bad_entries(tmp_path):
+    """The leaderboard page refuses an entry with an impossible metric and an entries folder that does not exist."""
     from sixdtg.viz.leaderboard_page import leaderboard_page
 
     bad = _entry("x", "a" * 64)
@@ -492,6 +518,8 @@ def test_leaderboard_page_bad_entries(tmp_path):
 
 
 def test_click_commands(small_dataset, tmp_path):
+    """`show scene-html`, `show triplet-html` and `leaderboard html` write their pages, and an out-of-range scene is
+    an input error."""
     from click.testing import CliRunner
 
     from sixdtg.cli.pages import html_scene, html_triplet, leaderboard_html
@@ -508,7 +536,10 @@ def test_click_commands(small_dataset, tmp_path):
     assert isinstance(res.exception, InputError) and "out of range" in str(res.exception)
 
 
+@pytest.mark.browser
 def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
+    """The leaderboard page flags entries of over 100 grasps per triplet, and sorting moves the methods only, the
+    bracket rows staying below."""
     from sixdtg.benchmark.leaderboard import migrate_entry
     from sixdtg.viz.leaderboard_page import leaderboard_page
 
@@ -547,7 +578,9 @@ def test_pages_carry_no_local_path_and_say_what_they_show(small_dataset):
     assert not any("grasp for" in item["label"] for item in sd.get("legend", []))
 
 
+@pytest.mark.browser
 def test_leaderboard_html_shows_ones_own_result_and_no_split_column(small_dataset, made_entries, tmp_path):
+    """`leaderboard html --result` shows one's own result in its dataset's group, marked local, with no split column."""
     import numpy as np
     from click.testing import CliRunner
 

@@ -10,9 +10,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sixdtg import gripper
-from sixdtg.benchmark import pair_tests
 from sixdtg.benchmark import metrics as M
-from sixdtg.benchmark import write_predictions
+from sixdtg.benchmark import pair_tests, write_predictions
 from sixdtg.benchmark.scorer import score
 from sixdtg.benchmark.truth import GroundTruth, ground_truth
 from sixdtg.dataset import open_dataset
@@ -63,6 +62,8 @@ def _assert_same(a, b):
 
 
 def test_kernels_decide_every_pair_as_the_numpy_path_on_real_triplets(triplets):
+    """On real triplets with near and far predictions, the compiled kernels decide every pair test as the numpy path
+    and the dense reference do, with both outcomes seen."""
     _, trip = triplets
     rng = np.random.default_rng(3)
     seen = {"match": 0, "miss": 0, "cover": 0, "uncover": 0}
@@ -131,6 +132,7 @@ def test_the_choice_of_path(monkeypatch):
 
 
 def test_numba_is_not_imported_by_the_scorer_until_used():
+    """Importing the scorer and the CLI does not import numba."""
     import subprocess
     import sys
 
@@ -147,6 +149,8 @@ def exact_world(T, q):
 
 
 def test_chunks_hold_every_point_once_within_their_spheres(triplets):
+    """The kernels' point chunks hold every task point once, at most CHUNK per chunk, each inside its bounding
+    sphere."""
     _, trip = triplets
     pts = trip[0][2]
     sorted_pts, starts, centres, radii = pair_tests.chunked(pts)
@@ -159,6 +163,7 @@ def test_chunks_hold_every_point_once_within_their_spheres(triplets):
 
 
 def test_scores_are_identical_with_and_without_the_kernels(tmp_path, triplets, monkeypatch):
+    """`score` gives identical results and per-triplet CSV bytes with the numpy path and the compiled kernels."""
     ds, trip = triplets
     rng = np.random.default_rng(1)
     ids, T, S = [], [], []

@@ -18,6 +18,7 @@ def naive_fps(points: np.ndarray, n: int) -> list[int]:
 
 
 def test_fps_equals_naive_loop():
+    """Farthest point sampling picks the same points, in the same order, as the naive loop."""
     g = torch.Generator().manual_seed(0)
     xyz = torch.rand(3, 500, 3, generator=g, dtype=torch.float64)
     idx = farthest_point_sample(xyz, 64)
@@ -27,6 +28,7 @@ def test_fps_equals_naive_loop():
 
 
 def test_ball_query_finds_neighbours_within_radius_in_index_order():
+    """Ball query returns the first neighbours within the radius in index order, padded with the first one."""
     g = torch.Generator().manual_seed(1)
     xyz = torch.rand(2, 300, 3, generator=g)
     centres = gather(xyz, farthest_point_sample(xyz, 16))
@@ -42,6 +44,8 @@ def test_ball_query_finds_neighbours_within_radius_in_index_order():
 
 
 def test_backbone_shapes_gradients_and_determinism():
+    """The PointNet++ backbone gives per-point features of the stated width, finite gradients to every parameter, and
+    the same output for the same seed."""
     torch.manual_seed(0)
     net = PointNet2(levels=[(64, 0.2, 16, [16, 32]), (16, 0.4, 16, [32, 64])], fp=[[64], [32]], in_channels=1)
     xyz = torch.rand(2, 256, 3)
@@ -80,6 +84,8 @@ LEVELS = [(128, 0.15, 16), (32, 0.3, 8), (8, 0.6, 8)]
 
 
 def test_numpy_plan_equals_torch_plan_on_tie_free_clouds():
+    """The numpy neighbourhood plan (sampling, grouping, interpolation weights) equals the torch reference on clouds
+    without ties."""
     from sixdtg.baselines.plan import geometry_plan, plan_keys
     from sixdtg.baselines.pointnet2 import torch_plan
 
@@ -116,6 +122,7 @@ def test_fast_fps_is_a_farthest_point_sampling_on_quantised_clouds():
 
 
 def test_numpy_ball_query_equals_the_naive_loop():
+    """The numpy ball query equals the naive loop, including a centre with no neighbour at all."""
     from sixdtg.baselines.plan import ball_query_numpy
 
     rng = np.random.default_rng(5)
@@ -130,6 +137,8 @@ def test_numpy_ball_query_equals_the_naive_loop():
 
 
 def test_backbone_with_a_precomputed_plan_equals_computing_it():
+    """The backbone with a loader-computed plan gives the features it computes itself, and refuses a plan that lacks
+    a key or was made for other levels."""
     from sixdtg.torch import collate
 
     torch.manual_seed(0)
@@ -146,6 +155,8 @@ def test_backbone_with_a_precomputed_plan_equals_computing_it():
 
 
 def test_pointwise_convolutions_equal_torch_convolutions():
+    """The pointwise convolutions equal torch's 1x1 convolutions in output and gradients, with the same state dict
+    keys."""
     from sixdtg.baselines.pointnet2 import PointwiseConv1d, PointwiseConv2d
 
     torch.manual_seed(1)

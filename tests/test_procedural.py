@@ -60,6 +60,8 @@ def part_faces(o, name):
 
 
 def test_every_category_has_families():
+    """Every procedural category has at least three distinct families, and 33 consecutive indices cycle through all
+    of them."""
     assert set(CATEGORIES) == set(PF.FAMILIES)
     for cat in CATEGORIES:
         fams = P.families(cat)
@@ -71,6 +73,8 @@ def test_every_category_has_families():
 
 @pytest.mark.parametrize("cat,index,seed", CASES)
 def test_mesh_is_closed_volume_and_labelled(cat, index, seed):
+    """Every family's object (two seeds) is a closed volume of bounded size and face count, every required part has
+    faces, it stands at the origin within its category's extents, and its params are JSON-able."""
     o = obj(cat, index, seed)
     m = o.mesh
     assert isinstance(m, trimesh.Trimesh)
@@ -99,6 +103,7 @@ def test_mesh_is_closed_volume_and_labelled(cat, index, seed):
 
 
 def test_optional_parts_appear_in_some_family():
+    """Each optional part has faces in at least one family."""
     for cat, names in PF.OPTIONAL_PARTS.items():
         for name in names:
             fams = P.families(cat)
@@ -107,6 +112,8 @@ def test_optional_parts_appear_in_some_family():
 
 
 def test_determinism():
+    """The same category, index and seed give the same object; another index of the same family or another seed gives
+    another."""
     for cat in CATEGORIES:
         a = P.make_object(cat, 4, seed=11)
         b = P.make_object(cat, 4, seed=11)
@@ -124,6 +131,7 @@ def test_determinism():
 
 
 def test_build_time():
+    """A procedural object builds in under 0.2 s (median) and 1 s at most."""
     times = []
     for cat in CATEGORIES:
         for i in range(len(P.families(cat))):
@@ -135,6 +143,8 @@ def test_build_time():
 
 
 def test_mug_has_cavity_handle_and_rim_band():
+    """Every mug family is hollow with a handle, its rim faces lie in the top band above body and inner, a ray down
+    the axis meets the inner bottom, and its body can be wrapped."""
     for i in range(len(P.families("mug"))):
         o = obj("mug", i)
         m = o.mesh
@@ -161,6 +171,8 @@ def test_mug_has_cavity_handle_and_rim_band():
 
 
 def test_bowl_rim_band_and_open_top():
+    """Every bowl family is hollow and open at the top, its rim in the top band, and a ray down the axis meets the
+    inner bottom."""
     for i in range(len(P.families("bowl"))):
         o = obj("bowl", i)
         m = o.mesh
@@ -175,6 +187,7 @@ def test_bowl_rim_band_and_open_top():
 
 
 def test_hat_is_an_open_shell():
+    """Every hat family is an open shell whose crown has head size and is met from below the centre high up."""
     for i in range(len(P.families("hat"))):
         o = obj("hat", i)
         m = o.mesh
@@ -192,6 +205,7 @@ def test_hat_is_an_open_shell():
 
 
 def test_knife_blade_thinner_than_handle():
+    """Every knife family lies flat along x with a thin blade (1.5 to 3 mm) and a thick handle (9 to 16 mm)."""
     for i in range(len(P.families("knife"))):
         o = obj("knife", i)
         v = o.mesh.vertices
@@ -227,6 +241,8 @@ def _antipodal_fraction(o, k, n=120, seed=0):
 
 @pytest.mark.parametrize("cat", CATEGORIES)
 def test_every_task_region_is_graspable(cat):
+    """Every part of every family is graspable (antipodal within the opening) and the parts cover every task of the
+    category."""
     parts = procedural_parts()[cat]["parts"]
     tasks_seen = set()
     for i in range(len(P.families(cat))):
@@ -242,6 +258,8 @@ def test_every_task_region_is_graspable(cat):
 
 
 def test_bad_inputs():
+    """Unknown categories (the error lists the known ones), bad indices and a negative seed are refused; a numpy
+    integer index works."""
     with pytest.raises(InputError) as e:
         P.make_object("teapot", 0)
     for cat in CATEGORIES:
@@ -259,6 +277,7 @@ def test_bad_inputs():
 
 
 def test_part_names_checked_against_annotations(monkeypatch):
+    """A part name that the annotations do not know is a config error."""
     real = procedural_parts()
     cat = CATEGORIES[0]
     fake = {c: dict(v) for c, v in real.items()}
@@ -275,6 +294,8 @@ def test_part_names_checked_against_annotations(monkeypatch):
 
 
 def test_split_keeps_mesh_closed():
+    """Splitting a mesh at z planes keeps it closed with the same volume, no face straddles a cut, and every face
+    keeps its group."""
     box = trimesh.creation.box((1.0, 1.0, 1.0))
     V, F = box.vertices.copy(), box.faces.copy()
     g = np.arange(len(F))

@@ -11,6 +11,8 @@ VOC = vocabulary()
 
 
 def test_every_object_has_grasps_for_every_task(proc_library):
+    """Every procedural library object has at least 300 grasps, at least 20 for each of its category's tasks and none
+    of another category's, on a watertight mesh."""
     lib = AssetLibrary(proc_library)
     assert len(lib) == 2 * len(VOC.categories)
     for aid in lib.ids():
@@ -43,6 +45,7 @@ def test_labels_follow_the_parts_under_the_contacts(proc_library):
 
 
 def test_grasps_are_collision_free_at_the_pregrasp_opening(proc_library):
+    """Sampled grasps are collision-free at the pregrasp opening (exact slow test) and their widths fit the gripper."""
     from sixdtg.collision import naive_gripper_collides
 
     lib = AssetLibrary(proc_library)
@@ -55,6 +58,8 @@ def test_grasps_are_collision_free_at_the_pregrasp_opening(proc_library):
 
 
 def test_source_folder_is_acronym_layout_read_by_the_same_loader(proc_library):
+    """The procedural source folder is an ACRONYM folder that the ACRONYM loader reads to the library's grasps and
+    parts."""
     files = scan_acronym_dir(proc_library / "source")
     assert len(files) == 2 * len(VOC.categories)
     obj = load_acronym_file(files[0][0])
@@ -65,6 +70,7 @@ def test_source_folder_is_acronym_layout_read_by_the_same_loader(proc_library):
 
 
 def test_procedural_build_is_deterministic(tmp_path):
+    """Two builds of the same procedural config give identical grasps, labels, task points, qualities and meshes."""
     cfg = AssetBuildConfig(per_category=1, categories=("knife",))
     build_library(tmp_path / "a", cfg)
     build_library(tmp_path / "b", cfg)
@@ -76,6 +82,8 @@ def test_procedural_build_is_deterministic(tmp_path):
 
 
 def test_cli_procedural_build_and_info(tmp_path):
+    """`sixdtg assets build` and `assets info` on the procedural source, and an unknown category is an error naming
+    it."""
     from click.testing import CliRunner
 
     from sixdtg.cli import main

@@ -23,6 +23,8 @@ def rows(small_dataset, tmp_path_factory):
 
 
 def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
+    """The ground-truth bracket scores exactly 1, location alone sits between it and uniform random poses on every
+    metric, and no bracket submits over 100 grasps."""
     r, _ = rows
     m = {k: {n: v["mean"] for n, v in r[k]["metrics"].items()} for k in KINDS}
     gt, loc, uni = m["ground-truth"], m["task-points"], m["uniform"]
@@ -37,6 +39,8 @@ def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
 
 
 def test_bracket_grasps_are_reproducible_and_where_they_should_be(small_dataset):
+    """Bracket grasps are rigid and seeded; location-alone grasps sit on task points with the task point in the
+    closing region, their approaches spread over SO(3)."""
     ds = open_dataset(small_dataset)
     ctx = GroundTruth(ds)
     i = int(ds.split_indices("test")[0])
@@ -56,6 +60,8 @@ def test_bracket_grasps_are_reproducible_and_where_they_should_be(small_dataset)
 
 
 def test_cli_brackets_add_entries_shown_after_the_methods(small_dataset, tmp_path):
+    """`sixdtg brackets` adds the three bracket entries (one-stage, no ground-truth grasps), the board lists them
+    after the methods, and it needs --dataset-name."""
     from sixdtg.benchmark.leaderboard import load_entries, render_markdown
 
     entries = tmp_path / "entries"

@@ -17,7 +17,6 @@ import pytest
 import trimesh
 
 from sixdtg import render
-from sixdtg.render import renderer
 from sixdtg.errors import ConfigError, InputError
 from sixdtg.format import INSTANCE_TABLE, OBJECT_INSTANCE_BASE
 from sixdtg.render import (
@@ -28,6 +27,7 @@ from sixdtg.render import (
     available_backend,
     depth_to_points,
     project_points,
+    renderer,
     sample_camera_poses,
 )
 
@@ -90,6 +90,8 @@ def ray():
 
 # --- intrinsics and config -----------------------------------------------------------------------
 def test_presets_and_matrix():
+    """The camera presets carry the Kinect Azure and RealSense intrinsics, the matrix is K, and an unknown preset is
+    refused listing the known ones."""
     k = Intrinsics.preset("kinect_azure")
     assert (k.width, k.height, k.fx, k.fy, k.cx, k.cy) == (1280, 720, 631.55, 631.21, 638.44, 366.50)
     assert (REALSENSE.width, REALSENSE.height) == (640, 480)
@@ -111,12 +113,15 @@ def test_presets_and_matrix():
     ],
 )
 def test_bad_intrinsics(kwargs, match):
+    """Non-positive, non-integer, non-finite or non-numeric intrinsics are refused naming the field."""
     values = dict(fx=600.0, fy=600.0, cx=320.0, cy=240.0, width=640, height=480) | kwargs
     with pytest.raises(InputError, match=match):
         Intrinsics(**values)
 
 
 def test_camera_config_overrides_and_errors():
+    """A camera config's fields override its preset, and each out-of-range or malformed field is a config error
+    naming it."""
     cfg = CameraConfig(intrinsics="kinect_azure", width=640, fx=500)
     intr = cfg.resolved_intrinsics()
     assert (intr.width, intr.height, intr.fx, intr.fy) == (640, 720, 500.0, 631.21)
@@ -140,6 +145,8 @@ def test_camera_config_overrides_and_errors():
 
 # --- camera poses --------------------------------------------------------------------------------
 def test_sample_camera_poses_geometry():
+    """Sampled camera poses are rigid, look at the look-at point within the distance and elevation ranges with world
+    up, and spread over the ranges."""
     cfg = CameraConfig(lookat=(0.1, -0.2, 0.05), lookat_jitter=0.0)
     poses = sample_camera_poses(np.random.default_rng(0), cfg, 200)
     assert poses.shape == (200, 4, 4) and poses.dtype == np.float64
@@ -163,6 +170,8 @@ def test_sample_camera_poses_geometry():
 
 
 def test_sample_camera_poses_jitter_and_determinism():
+    """Camera poses are seeded, their optical axes pass within the look-at jitter box (and do move), and a negative
+    count is refused."""
     cfg = CameraConfig()  # jitter 0.05 m around the table centre
     poses = sample_camera_poses(np.random.default_rng(3), cfg, 200)
     again = sample_camera_poses(np.random.default_rng(3), cfg, 200)
@@ -182,6 +191,8 @@ def test_sample_camera_poses_jitter_and_determinism():
 
 # --- clouds and noise ----------------------------------------------------------------------------
 def test_depth_to_points_round_trip():
+    """depth_to_points keeps the valid pixels in order with their depths as z, projecting back to the same pixel
+    centres; a wrong shape is refused."""
     intr = Intrinsics(fx=300.0, fy=310.0, cx=80.3, cy=59.7, width=160, height=120)
     depth = np.random.default_rng(0).uniform(0.5, 2.0, size=(120, 160)).astype(np.float32)
     depth[10:20, 30:50] = 0.0
@@ -217,6 +228,8 @@ def test_depth_to_points_known_plane(ray):
 
 
 def test_depth_noise_statistics():
+    """Depth noise has the stated sigma and clip, leaves invalid pixels at zero, is seeded, does not modify its
+    input, and refuses a negative sigma."""
     depth = np.ones((400, 500), np.float32)
     depth[:, :50] = 0.0
     noisy = add_depth_noise(depth, np.random.default_rng(0))
@@ -237,6 +250,8 @@ def test_depth_noise_statistics():
 
 # --- renderers -----------------------------------------------------------------------------------
 def test_backend_names_and_errors(gl, caplog):
+    """The GL renderer names and logs its backend, refuses rendering once closed, a second GL platform in the process
+    and an unknown backend."""
     assert gl.backend in render.GL_BACKENDS
     assert available_backend("auto") == gl.backend
     assert available_backend("raycast") == "raycast"
@@ -256,6 +271,8 @@ def test_backend_names_and_errors(gl, caplog):
 
 
 def test_render_input_errors(ray):
+    """Mismatched lists, a malformed pose, a negative instance id and a non-orthonormal camera are refused naming
+    what is wrong."""
     meshes, poses, ids = make_scene()
     T = scene_cameras(1)[0]
     with pytest.raises(InputError, match="got 5 meshes, 4 poses and 5 instance ids"):
@@ -281,6 +298,8 @@ def _agreement(a, b):
 
 
 def test_gl_matches_raycast(gl, ray):
+    """GL and ray casting agree on valid pixels, depth (1 mm) and instance ids in 99.9% of the pixels, and GL's table
+    top lies on z = 0."""
     meshes, poses, ids = make_scene()
     for T in scene_cameras(2):
         g, r = gl.render(meshes, poses, ids, T), ray.render(meshes, poses, ids, T)
@@ -340,6 +359,8 @@ def test_backend_resolution_rules(monkeypatch):
 
 
 def test_gl_decodes_large_ids_and_tracks_mesh_changes(gl):
+    """GL decodes instance ids up to MAX_INSTANCE_ID, renders the same images twice, re-uploads a mesh moved in
+    place, and refuses a larger id."""
     meshes, poses, _ = make_scene()
     big = [0, 255, 256, 65537, render.MAX_INSTANCE_ID]
     T = scene_cameras(1)[0]
@@ -378,6 +399,8 @@ print(json.dumps({"backend": r.backend}))
 
 
 def test_egl_and_osmesa_identical(gl, tmp_path):
+    """EGL and OSMesa (the other in a subprocess) give identical instance images and depths within a few depth-buffer
+    steps."""
     other = "osmesa" if gl.backend == "egl" else "egl"
     out = tmp_path / "other.npz"
     proc = subprocess.run(

@@ -43,6 +43,8 @@ def _reproduce(dataset, runs, *args):
                            "--runs", str(runs), *args], capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_path):
     from sixdtg.dataset import open_dataset
 

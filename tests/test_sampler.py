@@ -1,3 +1,6 @@
+"""The antipodal grasp sampler (sixdtg.assets.sampler) on a thick-handled tool: the fast path against the naive
+reference, antipodal and collision-free grasps, determinism, and the selection of grasps by stratum."""
+
 import numpy as np
 import pytest
 import trimesh
@@ -20,6 +23,7 @@ def mesh():
 
 
 def test_fast_sampler_equals_naive_reference(mesh):
+    """The vectorised antipodal sampler gives the naive reference's grasps, qualities and faces."""
     rng = np.random.default_rng(3)
     pts, nrm, fid = S.surface_samples(mesh, 120, rng)
     phases = rng.uniform(0, 2 * np.pi, len(pts))
@@ -34,6 +38,8 @@ def test_fast_sampler_equals_naive_reference(mesh):
 
 
 def test_sampled_grasps_are_antipodal_and_collision_free(mesh):
+    """Sampled grasps are rigid, within the width limits, centred between their contacts along the contact axis,
+    collision-free, and grasp both the thin plate and the thick handle."""
     cfg = S.SamplerConfig(n_points=600, max_grasps=400, oversample=1.0)
     g = S.sample_antipodal(mesh, cfg, np.random.default_rng(0))
     assert len(g.quality) >= 400
@@ -59,6 +65,7 @@ def test_sampled_grasps_are_antipodal_and_collision_free(mesh):
 
 
 def test_sampler_is_deterministic(mesh):
+    """The sampler gives the same grasps for the same seed and others for another seed."""
     cfg = S.SamplerConfig(n_points=300, max_grasps=200, max_rounds=1)
     a = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
     b = S.sample_antipodal(mesh, cfg, np.random.default_rng(7))
@@ -68,12 +75,15 @@ def test_sampler_is_deterministic(mesh):
 
 
 def test_wide_objects_get_no_grasps():
+    """An object wider than the gripper's opening everywhere gets no grasps."""
     big = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
     g = S.sample_antipodal(big, S.SamplerConfig(n_points=200, max_rounds=1), np.random.default_rng(0))
     assert len(g.quality) == 0
 
 
 def test_select_grasps_balances_strata():
+    """Selecting grasps keeps every member of a small stratum, balances the rest, and keeps all when there are fewer
+    than asked."""
     rng = np.random.default_rng(0)
     strata = np.array([0] * 900 + [1] * 30 + [2] * 70)
     sel = S.select_grasps(1000, 100, rng, strata)
@@ -83,6 +93,7 @@ def test_select_grasps_balances_strata():
 
 
 def test_bad_config():
+    """A width beyond the gripper and a non-positive point count are config errors."""
     with pytest.raises(ConfigError, match="max_width"):
         S.SamplerConfig(max_width=0.1)
     with pytest.raises(ConfigError, match="positive"):

@@ -45,6 +45,8 @@ def _world(mesh, T):
 
 
 def test_summary_and_root_attrs(built):
+    """A scene build's summary counts scenes, kept and task grasps, and the store's root attributes hold the format,
+    the config (with the seed once) and completion."""
     out, s = built
     assert s["scenes"] == 12 and s["grasps_kept"] > 0 and s["task_grasps"] > 0
     attrs = store.root_attrs(out)
@@ -56,13 +58,14 @@ def test_summary_and_root_attrs(built):
 
 
 def test_objects_rest_on_their_support_within_the_table(built):
+    """Every placed object rests on the table or its lift cube within 3 mm and inside the table's margin."""
     out, _ = built
     scenes, assets = _scenes(out)
     half = np.array(CFG.table.size[:2]) / 2
     n = 0
     for sc, _ in scenes:
         assert CFG.min_objects <= len(sc.objects) + len(sc.skipped) <= CFG.max_objects or len(sc.objects) == len(set(VOC.categories))
-        for ai, T, _si, support, ci in sc.objects:
+        for ai, T, _si, support, _ci in sc.objects:
             w = _world(assets[ai].mesh, T)
             z0 = CFG.lift_height if support == fmt.SUPPORT_CUBE else 0.0
             assert abs(w.bounds[0, 2] - z0) < 3e-3
@@ -72,6 +75,7 @@ def test_objects_rest_on_their_support_within_the_table(built):
 
 
 def test_objects_have_distinct_categories_and_no_two_intersect(built):
+    """A scene's objects have distinct categories, and no two objects or cubes intersect."""
     out, _ = built
     scenes, assets = _scenes(out)
     for sc, _ in scenes:
@@ -86,6 +90,8 @@ def test_objects_have_distinct_categories_and_no_two_intersect(built):
 
 
 def test_lift_cube_exactly_for_lifted_categories(built):
+    """Exactly the objects of lifted categories stand on a lift cube of the configured height, centred under their
+    centre of mass."""
     out, _ = built
     scenes, assets = _scenes(out)
     lifted = {VOC.category_id(c) for c in VOC.lifted}
@@ -107,6 +113,8 @@ def test_lift_cube_exactly_for_lifted_categories(built):
 
 
 def test_kept_grasps_are_collision_free_and_some_dropped_collide(built, proc_library):
+    """Kept scene grasps are collision-free against the table, cubes and other objects and are the object pose times
+    the asset grasp; some dropped ones do collide."""
     out, _ = built
     scenes, assets = _scenes(out)
     table = make_table(CFG.table)
@@ -114,7 +122,7 @@ def test_kept_grasps_are_collision_free_and_some_dropped_collide(built, proc_lib
     dropped_hits = 0
     for sc, g in scenes[:4]:
         others_of = {}
-        for k, (ai, T, *_r) in enumerate(sc.objects):
+        for k in range(len(sc.objects)):
             geo = [table.mesh] + [_world(trimesh.creation.box(extents=e), Tc) for Tc, e in sc.cubes]
             geo += [_world(assets[o[0]].mesh, o[1]) for j, o in enumerate(sc.objects) if j != k]
             others_of[k] = geo
@@ -137,7 +145,9 @@ def test_kept_grasps_are_collision_free_and_some_dropped_collide(built, proc_lib
     assert dropped_hits > 0
 
 
+@pytest.mark.slow
 def test_same_config_same_scenes_whatever_the_workers(built, proc_library, tmp_path):
+    """One config gives identical scene shards with one worker and with two."""
     out, _ = built
     build_scenes(proc_library, tmp_path / "w2", CFG, workers=2)
     _assert_same(out, tmp_path / "w2")
@@ -151,7 +161,9 @@ def _assert_same(a, b):
             np.testing.assert_array_equal(sa[name][k], sb[name][k], err_msg=f"{name}/{k}")
 
 
+@pytest.mark.slow
 def test_resume_after_kill_minus_9_equals_uninterrupted(built, proc_library, tmp_path):
+    """A scene build killed with SIGKILL resumes to the uninterrupted build's shards, leaving no temporary file."""
     out, _ = built
     dst = tmp_path / "killed"
     cmd = [sys.executable, "-m", "sixdtg", "build-scenes", "--assets", str(proc_library), "--out", str(dst),
@@ -175,12 +187,15 @@ def test_resume_after_kill_minus_9_equals_uninterrupted(built, proc_library, tmp
 
 
 def test_second_build_while_one_runs_is_refused(proc_library, tmp_path):
+    """A scene build into a folder locked by a running build is refused."""
     (tmp_path / fmt.LOCK).write_text(str(os.getppid()))
     with pytest.raises(InputError, match="another build"):
         build_scenes(proc_library, tmp_path, CFG)
 
 
+@pytest.mark.dask
 def test_dask_local_cluster_equals_local_build(built, proc_library, tmp_path):
+    """A scene build on a local Dask cluster gives the local build's shards."""
     distributed = pytest.importorskip("distributed", reason="install sixdtg[dask] to test the Dask path")
     out, _ = built
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
@@ -189,6 +204,7 @@ def test_dask_local_cluster_equals_local_build(built, proc_library, tmp_path):
 
 
 def test_novel_scenes_use_held_out_objects_only_there(built):
+    """Held-out objects appear only in test_novel scenes, and both held-out and seen objects exist."""
     out, _ = built
     arrays, _ = store.read_group(out / fmt.ASSETS_GROUP)
     held = arrays["held_out"]
@@ -201,6 +217,8 @@ def test_novel_scenes_use_held_out_objects_only_there(built):
 
 
 def test_impossible_configs_fail_up_front(proc_library, tmp_path):
+    """Configs that cannot be built (too many categories, a table too small, no seen objects, min above max) fail
+    before any scene is built."""
     with pytest.raises(ConfigError, match="only 6 categories"):
         build_scenes(proc_library, tmp_path / "a", SceneConfig(n_scenes=2, min_objects=3, max_objects=7, novel_object_fraction=0.5))
     with pytest.raises(ConfigError, match="smaller than object"):
@@ -212,6 +230,7 @@ def test_impossible_configs_fail_up_front(proc_library, tmp_path):
 
 
 def test_table_mesh_uses_the_top_face_not_a_larger_lower_shelf(tmp_path):
+    """A table mesh's support is its top face, not a larger shelf below, with the top at z = 0."""
     top = trimesh.creation.box(extents=[0.8, 0.6, 0.04])
     top.apply_translation([0, 0, 0.75])
     shelf = trimesh.creation.box(extents=[1.2, 1.0, 0.04])
@@ -227,6 +246,8 @@ def test_table_mesh_uses_the_top_face_not_a_larger_lower_shelf(tmp_path):
 
 
 def test_cli_build_scenes_and_info(proc_library, tmp_path):
+    """`sixdtg build-scenes` and `info` report the scenes and grasps, and another config into the same store is
+    refused."""
     cfg = tmp_path / "c.json"
     cfg.write_text('{"novel_object_fraction": 0.5, "scenes_per_shard": 2}')
     r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
@@ -262,6 +283,7 @@ def _lipped_table(tmp_path):
 
 
 def test_scenes_on_a_table_mesh_with_a_lip_and_a_shelf(proc_library, tmp_path):
+    """On a tray table with a lip and a shelf, objects rest on the tray floor inside it, clear of the lip."""
     tcfg = TableConfig(mesh=str(_lipped_table(tmp_path)), margin=0.0)
     t = make_table(tcfg)
     ext = t.bounds_xy[1] - t.bounds_xy[0]

@@ -17,6 +17,7 @@ from sixdtg.errors import InputError  # noqa: E402
 
 
 def test_the_repository_ships_checkpoints_within_the_size_limit():
+    """Every shipped checkpoint matches its card (SHA-256, method, dataset hash, file name) and is at most 10 MB."""
     cards = S.cards()
     assert cards, f"no shipped checkpoints in {S.checkpoints_dir()}"
     for c in cards:
@@ -28,6 +29,7 @@ def test_the_repository_ships_checkpoints_within_the_size_limit():
         assert c.stem == S.stem(card["method"], card["dataset_hash"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("card_path", S.cards(), ids=lambda p: p.stem)
 def test_a_shipped_checkpoint_still_predicts_and_scores_what_it_did(card_path, small_dataset, tmp_path):
     """As BOP re-scores its reference submissions: predict the probe dataset again with the shipped file
@@ -62,7 +64,11 @@ def _tiny_run(small_dataset, tmp_path):
     return run
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_ship_writes_a_card_and_shipped_refuses_a_changed_file(small_dataset, tmp_path, monkeypatch):
+    """ship writes a checkpoint and its card that --pretrained then uses without training; shipping other bytes over
+    it, a changed file and a card of another format version are refused."""
     run = _tiny_run(small_dataset, tmp_path)
     dest = tmp_path / "checkpoints"
     target = S.ship("cgn", run, dest, probe_dataset=small_dataset, work=tmp_path / "w")
@@ -101,6 +107,8 @@ def test_ship_writes_a_card_and_shipped_refuses_a_changed_file(small_dataset, tm
 
 
 def test_pretrained_says_what_is_shipped_and_refuses_training_options(small_dataset, tmp_path):
+    """--pretrained without a checkpoint for the dataset names what is shipped, refuses training options, and writes
+    nothing."""
     r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained",
                                   "--out-dir", str(tmp_path / "o")])
     assert r.exit_code != 0 and "no shipped ostg checkpoint for dataset" in r.output and "shipped:" in r.output

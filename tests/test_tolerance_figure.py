@@ -14,6 +14,8 @@ from sixdtg.viz.offscreen import project
 
 
 def test_tolerance_figure(small_dataset, tmp_path):
+    """The tolerance figure draws every legend colour, its camera projects the shown grasp inside the picture, and
+    its moved copies are the scorer's verdicts."""
     ds = open_dataset(small_dataset)
     i = int(ds.split_indices("test")[0])
     try:

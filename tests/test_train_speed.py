@@ -21,7 +21,10 @@ def _cfg(**kw):
     return TrainConfig(**{**base, **kw})
 
 
+@pytest.mark.train
 def test_training_is_the_same_for_any_number_of_workers_and_deterministic(small_dataset, tmp_path):
+    """Training gives the same losses and weights with 0 or 1 loader workers and twice for one seed, and other losses
+    for another seed."""
     runs = {}
     for name, workers in (("a", 0), ("b", 0), ("w", 1)):
         st = train(small_dataset, tmp_path / f"{name}.pt", _cfg(seed=3, workers=workers))
@@ -53,6 +56,7 @@ def test_training_on_precomputed_neighbourhoods_equals_the_torch_path(small_data
         assert with_plan[k].item() == pytest.approx(without[k].item(), rel=1e-4, abs=1e-6), k
 
 
+@pytest.mark.train
 def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, monkeypatch, capsys):
     """With validation triplets (here: the test split, standing in for held-out train scenes, as the small
     dataset has one train scene), the history holds the loss of every step and the validation loss
@@ -121,6 +125,7 @@ def test_validator_scores_like_the_benchmark(small_dataset):
         assert v[name] == pytest.approx(float(np.mean(vals)) if vals else None, abs=1e-9), name
 
 
+@pytest.mark.train
 def test_an_interrupted_run_resumes_to_the_same_weights_and_history(small_dataset, tmp_path, monkeypatch):
     """A run stopped after its state was saved continues with --resume to exactly what an uninterrupted
     run gives (losses, validation records, weights); the state goes when the run is complete."""

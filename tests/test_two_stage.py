@@ -28,6 +28,8 @@ def item(small_dataset):
 
 
 def test_crops_are_in_the_gripper_frame(item):
+    """The evaluator's crops hold the nearest cloud points in the gripper frame around the finger-pad centre, then
+    the gripper's control points, flagged apart."""
     g = item["stable_grasps"][:5]
     c = crops(item["points"], g, 32)
     assert c.shape == (5, 37, 4)
@@ -39,11 +41,12 @@ def test_crops_are_in_the_gripper_frame(item):
 
 
 def test_evaluator_overfits_a_fixed_item(item):
+    """The TaskGrasp-style evaluator trained on one fixed item lowers its loss below 30% of the first."""
     seed_everything(0)
     model = TaskEvaluator(EvaluatorConfig.tiny())
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
     hist = []
-    for step in range(100):
+    for _step in range(100):
         L = loss(model, item, 32, torch.Generator().manual_seed(0))  # the same grasps every step
         opt.zero_grad()
         L.backward()

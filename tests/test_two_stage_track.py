@@ -13,13 +13,7 @@ from sixdtg.benchmark.truth import GroundTruth
 from sixdtg.benchmark.two_stage_file import NONE, read_two_stage, write_two_stage
 from sixdtg.benchmark.two_stage_track import candidate_masks, candidates
 from sixdtg.cli import main
-from sixdtg.dataset import open_dataset
 from sixdtg.vocab import vocabulary
-
-
-@pytest.fixture(scope="module")
-def ds(small_dataset):
-    return open_dataset(small_dataset)
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +37,10 @@ def _write(path, ds, cands, make, **kw):
 
 
 def test_candidates_are_the_targets_stable_grasps_in_source_order(ds, cands):
+    """A triplet's candidates are its target's stable grasps in ascending source order, the queried task's bit picks
+    out exactly its ground truth, and candidate_masks agrees in any order."""
     voc = vocabulary()
-    for tid, i, c in cands:
+    for _tid, i, c in cands:
         t = ds[i]
         assert len(c.transforms) == len(t.stable_grasps) and len(c.task_mask) == len(c.source)
         np.testing.assert_allclose(c.transforms, t.stable_grasps, atol=1e-9)
@@ -58,6 +54,8 @@ def test_candidates_are_the_targets_stable_grasps_in_source_order(ds, cands):
 
 
 def test_ground_truth_labels_score_exactly_one(tmp_path, ds, cands):
+    """Ground-truth labels (lowest or highest true task) score 1 on every two-stage metric, and labels of a task the
+    candidate lacks score 0."""
     p = _write(tmp_path / "gt.h5", ds, cands, lambda c: _lowest_task(c.task_mask))
     r = score(p, ds, bootstrap=100)
     for k in ("task_precision", "task_precision_macro", "task_accuracy", "task_recall"):
@@ -100,6 +98,8 @@ def test_classification_metrics_golden_counts():
 
 
 def test_pooled_bootstrap_equals_a_naive_resampling_loop():
+    """The bootstrap by resampling weights over pooled counts equals summing the resampled triplets' counts one by
+    one."""
     rng = np.random.default_rng(0)
     counts = np.stack([M.classification_counts(rng.integers(-1, 3, 30), rng.integers(0, 8, 30).astype(np.uint8), 3)
                        for _ in range(25)])
@@ -110,6 +110,8 @@ def test_pooled_bootstrap_equals_a_naive_resampling_loop():
 
 
 def test_round_trip(tmp_path, ds, cands):
+    """A two-stage file with labels and scores written and validated reads back the same method, ids, labels and a
+    SHA-256."""
     labels = [np.arange(len(c.task_mask)) % 8 - 1 for _, _, c in cands]
     p = write_two_stage(tmp_path / "r.h5", triplet_ids=[t for t, _, _ in cands], labels=labels,
                         scores=[np.linspace(0, 1, len(x)) for x in labels], dataset_hash=ds.benchmark_hash, split="test",
@@ -144,6 +146,7 @@ CORPUS = {
 
 @pytest.mark.parametrize("code", sorted(CORPUS))
 def test_broken_two_stage_files_get_their_error_code(tmp_path, ds, cands, code):
+    """Each broken two-stage file of the corpus is refused by the scorer with its own error code and its path."""
     p = _write(tmp_path / f"{code}.h5", ds, cands, lambda c: np.zeros(len(c.task_mask), int))
     with h5py.File(p, "a") as f:
         CORPUS[code](f)
@@ -154,6 +157,7 @@ def test_broken_two_stage_files_get_their_error_code(tmp_path, ds, cands, code):
 
 
 def test_not_hdf5_and_wrong_labels_at_writing(tmp_path, ds, cands):
+    """Reading a file that is not HDF5 is E001, and the writer refuses labels that are not task ids."""
     bad = tmp_path / "x.h5"
     bad.write_bytes(b"no")
     with pytest.raises(ValidationError, match="E001"):
@@ -165,6 +169,8 @@ def test_not_hdf5_and_wrong_labels_at_writing(tmp_path, ds, cands):
 
 
 def test_cli_validate_and_score_two_stage(tmp_path, ds, cands, small_dataset):
+    """`sixdtg validate` and `sixdtg score` on a two-stage file: the result JSON and per-triplet CSV, and blank
+    precision for a file of all none."""
     import json
 
     p = _write(tmp_path / "c.h5", ds, cands, lambda c: _lowest_task(c.task_mask))

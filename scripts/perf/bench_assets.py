@@ -4,7 +4,7 @@ Usage:  python scripts/perf/bench_assets.py [--agd PATH] [--workers 2] [--out DI
 
 Prints wall time, objects per second, the smallest grasp counts per object and per (object, task),
 and the AGD grasp counts per task, as one JSON document (also written to DIR/bench_assets.json).
-Targets (issue 2): >= 300 grasps per procedural object, >= 20 per task of its category, the
+Targets: >= 300 grasps per procedural object, >= 20 per task of its category, the
 198-object build in <= 600 s on 2 cores, the AGD import in < 120 s.
 """
 

@@ -7,8 +7,8 @@ Usage:  python scripts/perf/bench_baselines.py --dataset D [--methods ostg cgn t
 Training it/s counts the steps only: the loader workers' start (``startup_seconds``, a few seconds for
 spawned processes) is reported apart, and validation is off. Inference items carry their PointNet++
 neighbourhoods, as ``predict`` loads them.
-Targets: OSTG inference <= 0.35 s per triplet on this CPU (issue 6); training 5x the 0.73 (OSTG) and 1.59
-(cgn) it/s of the first version at batch 4 and 2048 points (issue 13).
+Targets: OSTG inference <= 0.35 s per triplet on this CPU; training 5x the 0.73 (OSTG) and 1.59
+(cgn) it/s of the first version at batch 4 and 2048 points.
 """
 
 from __future__ import annotations

@@ -9,14 +9,14 @@ Usage:
       (float32 / float16 / int16 mm) on real views: compression ratio and error.
 
 Prints one JSON document (also written to OUT/bench_dataset.json).
-Targets: the whole dataset at paper scale in <= 600 s on 2 cores (issue 11; <= 1200 s in issue 4),
+Targets: the whole dataset at paper scale in <= 600 s on 2 cores (<= 1200 s before),
 < 2 GB per worker.
 
 Measured on the 2-core development machine, quiet, ``--assets`` the default procedural library,
 ``--workers 2``, 4391 scenes, 8782 views, 63398 triplets, benchmark hash 38c446bdd226... (the reference
 of configs/paper.json) and content hash f9bda91986ab... in both runs:
 
-* before the collision pre-checks (the identity work of issue 11 in, previous session): 697.8 s
+* before the collision pre-checks (before the identity work): 697.8 s
   (scenes 348.1 s, render 349.7 s); before the identity work (commit 8bd13f2): 596.0 s (296.3 / 299.7).
 * after (fcl asked only about pairs whose world boxes come within 1 um, corner-major broad phase):
   502.5 s (scenes 180.1 s, render 322.5 s, 27.2 views/s), 652 MB peak per worker.

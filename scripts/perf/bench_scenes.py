@@ -4,7 +4,7 @@ Usage:  python scripts/perf/bench_scenes.py --assets LIB [--n-scenes 4391] [--wo
 
 Prints one JSON document: wall time, scenes per second, grasps checked per second (per core), kept
 grasps and task grasps, and the peak resident memory of the largest worker process.
-Targets (issue 3): <= 600 s on 2 cores (about 7 scenes/s), < 2 GB per worker.
+Targets: <= 600 s on 2 cores (about 7 scenes/s), < 2 GB per worker.
 """
 
 from __future__ import annotations

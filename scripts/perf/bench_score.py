@@ -9,7 +9,7 @@ and coverage do real work), at the triplet's real ground-truth set size. It repo
 test split (6841 triplets x 1000 grasps, linear in the number of grasps), the CPU time of the workers
 against the wall time (both cores busy: utilisation near 1.0), and peak memory, as one JSON line.
 
-Target (issue 12): a maximum-size paper-scale submission scores in <= 60 s on 2 cores, both cores busy
+Target: a maximum-size paper-scale submission scores in <= 60 s on 2 cores, both cores busy
 whatever the triplet count.
 
 ``--predictions FILE`` keeps the submission and reuses it, so that a before/after pair scores the same

@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         "seconds": round(seconds, 2), "verdicts_per_s": round(n / max(seconds, 1e-9)),
         "path": "numpy" if args.numpy else "compiled",
         "valid_share_mu_0.8": round(float(allok.mean()), 4) if n else None,
-        "valid_share_by_category": {c: round(per_cat[(c, "ok")] / max(1, per_cat[(c, "n")]), 4) for c in cats},
+        "valid_share_by_category": {c: round(per_cat[(c, "ok")] / per_cat[(c, "n")], 4) for c in cats if per_cat[(c, "n")]},
         "reasons": dict(reasons), "task_grasps_judged": task_total,
         "task_grasps_on_their_region": round(task_on / max(1, task_total), 4),
     }))

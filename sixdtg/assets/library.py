@@ -82,7 +82,7 @@ class AssetBuildConfig:
         return d
 
     @staticmethod
-    def from_dict(d: dict) -> "AssetBuildConfig":
+    def from_dict(d: dict) -> AssetBuildConfig:
         """From a build config's ``assets`` section (without ``library``): unknown keys are refused."""
         d = check_keys(AssetBuildConfig, d, "assets")
         if "sampler" in d:

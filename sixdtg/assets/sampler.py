@@ -80,7 +80,7 @@ class SampledGrasps:
     contacts: np.ndarray
     faces: np.ndarray
 
-    def subset(self, idx) -> "SampledGrasps":
+    def subset(self, idx) -> SampledGrasps:
         return SampledGrasps(*(getattr(self, f)[idx] for f in _FIELDS))
 
 

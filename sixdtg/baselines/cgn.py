@@ -1,4 +1,4 @@
-"""Baseline 2, a Contact-GraspNet-style one-stage model (facts.md section 1; Sundermeyer et al. 2021).
+"""Baseline 2, a Contact-GraspNet-style one-stage model (Sundermeyer et al. 2021).
 
 * The same pure-torch PointNet++ backbone as OSTG gives per-point features (B, C, N).
 * The task grasp head sees every point: the features are concatenated with the task and object
@@ -47,7 +47,7 @@ class CGNConfig:
         return asdict(self)
 
     @classmethod
-    def tiny(cls) -> "CGNConfig":
+    def tiny(cls) -> CGNConfig:
         return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)), head=32,
                    grasp_samples=32)
 

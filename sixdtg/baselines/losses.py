@@ -15,7 +15,7 @@ _CONTROL = torch.tensor(gripper.CONTROL_POINTS, dtype=torch.float32)
 _CONTROL_FLIP = torch.tensor(gripper.CONTROL_POINTS @ np.diag([-1.0, -1.0, 1.0]), dtype=torch.float32)
 
 
-def gram_schmidt(approach: "torch.Tensor", baseline: "torch.Tensor") -> "torch.Tensor":
+def gram_schmidt(approach: torch.Tensor, baseline: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) rotations R = [b, a x b, a] from raw approach and baseline vectors (..., 3).
 
     a is normalised, b is made orthogonal to a and normalised (Gram-Schmidt), as in Contact-GraspNet
@@ -27,7 +27,7 @@ def gram_schmidt(approach: "torch.Tensor", baseline: "torch.Tensor") -> "torch.T
     return torch.stack([b, torch.cross(a, b, dim=-1), a], dim=-1)
 
 
-def grasps_from_heads(points: "torch.Tensor", approach, baseline, width) -> "torch.Tensor":
+def grasps_from_heads(points: torch.Tensor, approach, baseline, width) -> torch.Tensor:
     """(..., 4, 4) grasps from contact points (..., 3) and head outputs (Contact-GraspNet's formula)."""
     R = gram_schmidt(approach, baseline)
     b, a = R[..., :, 0], R[..., :, 2]
@@ -39,7 +39,7 @@ def grasps_from_heads(points: "torch.Tensor", approach, baseline, width) -> "tor
     return T
 
 
-def control_points(T: "torch.Tensor", flip: bool = False) -> "torch.Tensor":
+def control_points(T: torch.Tensor, flip: bool = False) -> torch.Tensor:
     """(..., 5, 3) control points of grasps (..., 4, 4)."""
     cp = (_CONTROL_FLIP if flip else _CONTROL).to(T)
     return cp @ T[..., :3, :3].transpose(-1, -2) + T[..., None, :3, 3]
@@ -49,7 +49,7 @@ LABEL_CHUNK = 1 << 22
 """Entries of one (predictions x candidates) distance block in :func:`nearest_grasp` (16 MB in float32)."""
 
 
-def nearest_grasp(p: "torch.Tensor", cand: "torch.Tensor") -> "torch.Tensor":
+def nearest_grasp(p: torch.Tensor, cand: torch.Tensor) -> torch.Tensor:
     """(P,) int64: for each grasp's control points p (P, 5, 3) the candidate (C, 5, 3) of least mean
     control-point distance. Five exact ``cdist`` (no matrix-product shortcut) per block of predictions,
     so the (P, C, 5, 3) differences are never formed."""
@@ -62,7 +62,7 @@ def nearest_grasp(p: "torch.Tensor", cand: "torch.Tensor") -> "torch.Tensor":
     return torch.cat(out)
 
 
-def grasp_loss(pred: "torch.Tensor", gt: "torch.Tensor", confidence: "torch.Tensor | None" = None) -> "torch.Tensor":
+def grasp_loss(pred: torch.Tensor, gt: torch.Tensor, confidence: torch.Tensor | None = None) -> torch.Tensor:
     """Control-point loss (Contact-GraspNet, OSTG): for each predicted grasp (P, 4, 4) the mean distance
     of its 5 control points to those of the nearest ground-truth grasp (G, 4, 4), taking the minimum over
     each ground-truth grasp and its 180-degree flip; weighted by ``confidence`` (P,) when given.
@@ -88,7 +88,7 @@ def _grasp_loss(pred, gt, confidence):
     return per.mean()
 
 
-def sample_points(label: "torch.Tensor", k: int, gen: "torch.Generator") -> "torch.Tensor":
+def sample_points(label: torch.Tensor, k: int, gen: torch.Generator) -> torch.Tensor:
     """Indices of up to k points with label > 0 (N,), drawn without replacement with ``gen``."""
     pos = torch.nonzero(label > 0).flatten()
     return pos[torch.randperm(len(pos), generator=gen)[:k].to(pos.device)]

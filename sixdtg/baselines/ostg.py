@@ -1,4 +1,4 @@
-"""OSTG, the paper's one-stage task-oriented grasp detector (facts.md section 1).
+"""OSTG, the paper's one-stage task-oriented grasp detector.
 
 * A PointNet++ backbone (:mod:`sixdtg.baselines.pointnet2`) gives per-point features (B, C, N).
 * Task-oriented point selection, three binary heads in sequence, each followed by resampling to a fixed
@@ -53,7 +53,7 @@ class OSTGConfig:
         return asdict(self)
 
     @classmethod
-    def tiny(cls) -> "OSTGConfig":
+    def tiny(cls) -> OSTGConfig:
         """A configuration for tests: runs in about 0.1 s per step on CPU."""
         return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)),
                    n_obj=128, n_target=64, n_task=32, head=32, stable_samples=32)
@@ -66,7 +66,7 @@ class TPSConfig(OSTGConfig):
     task_guided: bool = False
 
 
-def head_mlp(c_in: int, c_hidden: int, c_out: int) -> "nn.Sequential":
+def head_mlp(c_in: int, c_hidden: int, c_out: int) -> nn.Sequential:
     return nn.Sequential(PointwiseConv1d(c_in, c_hidden), nn.GroupNorm(min(8, c_hidden), c_hidden), nn.ReLU(inplace=True),
                          PointwiseConv1d(c_hidden, c_out))
 
@@ -81,7 +81,7 @@ def heads_to_grasps(xyz, out):
     return grasps_from_heads(xyz, a, b, w), out[:, 7]
 
 
-def _select(prob: "torch.Tensor", k: int) -> "torch.Tensor":
+def _select(prob: torch.Tensor, k: int) -> torch.Tensor:
     """(B, k) indices of the k largest probabilities (B, N) -> resampling to a fixed size."""
     return prob.topk(min(k, prob.shape[1]), dim=1).indices
 

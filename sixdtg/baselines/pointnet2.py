@@ -28,7 +28,7 @@ _EXACT = "donot_use_mm_for_euclid_dist"
 is about 0.3 mm, a tenth of the finest ball radius."""
 
 
-def farthest_point_sample(xyz: "torch.Tensor", npoint: int) -> "torch.Tensor":
+def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
     """(B, npoint) int64 indices of farthest point sampling, starting at point 0 of each cloud.
 
     One vectorised step per sampled point over the whole batch; a tie goes to the lowest index.
@@ -48,7 +48,7 @@ def farthest_point_sample(xyz: "torch.Tensor", npoint: int) -> "torch.Tensor":
     return idx
 
 
-def gather(points: "torch.Tensor", idx: "torch.Tensor") -> "torch.Tensor":
+def gather(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """points (B, N, C), idx (B, ...) -> (B, ..., C)."""
     B = points.shape[0]
     flat = idx.reshape(B, -1)
@@ -56,7 +56,7 @@ def gather(points: "torch.Tensor", idx: "torch.Tensor") -> "torch.Tensor":
     return out.reshape(*idx.shape, points.shape[-1])
 
 
-def gather_channels(features: "torch.Tensor", idx: "torch.Tensor") -> "torch.Tensor":
+def gather_channels(features: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     """features (B, C, N) channels first, idx (B, ...) -> (B, C, ...), still channels first.
 
     Gathers along the contiguous last axis (and its gradient scatters back along it): several times
@@ -66,7 +66,7 @@ def gather_channels(features: "torch.Tensor", idx: "torch.Tensor") -> "torch.Ten
     return torch.gather(features, 2, flat).reshape(B, C, *idx.shape[1:])
 
 
-def ball_query(radius: float, nsample: int, xyz: "torch.Tensor", new_xyz: "torch.Tensor") -> "torch.Tensor":
+def ball_query(radius: float, nsample: int, xyz: torch.Tensor, new_xyz: torch.Tensor) -> torch.Tensor:
     """(B, S, nsample) indices of up to nsample points of xyz within radius of each new_xyz centre.
 
     Points are taken in index order; slots beyond the neighbours found repeat the first one (as the
@@ -84,7 +84,7 @@ def ball_query(radius: float, nsample: int, xyz: "torch.Tensor", new_xyz: "torch
     return torch.where(idx == N, torch.zeros_like(idx), idx)
 
 
-def three_nn(xyz_fine: "torch.Tensor", xyz_coarse: "torch.Tensor") -> tuple["torch.Tensor", "torch.Tensor"]:
+def three_nn(xyz_fine: torch.Tensor, xyz_coarse: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(idx (B, N, k), w (B, N, k)): the k = min(3, S) nearest coarse points of each fine point and
     their normalised inverse-distance weights (feature propagation's interpolation)."""
     k = min(3, xyz_coarse.shape[1])
@@ -95,7 +95,7 @@ def three_nn(xyz_fine: "torch.Tensor", xyz_coarse: "torch.Tensor") -> tuple["tor
 
 # --- the same neighbourhoods in torch (sixdtg.baselines.plan computes them in numpy) ---------------
 
-def torch_plan(xyz: "torch.Tensor", levels, n_fp: int) -> dict:
+def torch_plan(xyz: torch.Tensor, levels, n_fp: int) -> dict:
     """:func:`geometry_plan` for a batch (B, N, 3) in torch (on the tensor's device): the reference."""
     pts = [xyz]
     plan = {}
@@ -114,7 +114,7 @@ def torch_plan(xyz: "torch.Tensor", levels, n_fp: int) -> dict:
 
 # --- layers ----------------------------------------------------------------------------------------
 
-def _pointwise(x: "torch.Tensor", weight: "torch.Tensor", bias: "torch.Tensor | None") -> "torch.Tensor":
+def _pointwise(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     """A 1x1 convolution of x (B, C, ...) as one batched matrix product (B, C', L) = W (C', C) @ x (B, C, L)
     plus bias: on CPU several times faster than the convolution kernels, which fall back to a slow
     im2col path with one thread and are slow on strided (channels-last) input."""
@@ -148,7 +148,7 @@ class PointwiseConv2d(nn.Conv2d):
         return _pointwise(x, self.weight, self.bias)
 
 
-def _mlp(channels, dims=2) -> "nn.Sequential":
+def _mlp(channels, dims=2) -> nn.Sequential:
     conv = PointwiseConv2d if dims == 2 else PointwiseConv1d
     norm = nn.GroupNorm
     layers = []

@@ -36,7 +36,7 @@ def resolve_device(name: str):
     return torch.device(name)
 
 
-def amp_dtype(amp: bool | None, dev) -> "torch.dtype | None":
+def amp_dtype(amp: bool | None, dev) -> torch.dtype | None:
     """The autocast dtype of a run (``amp``: on, off, or None for on cuda only), or None for full float32."""
     on = (dev.type == "cuda") if amp is None else amp
     if not on:

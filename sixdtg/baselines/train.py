@@ -73,7 +73,7 @@ class TrainConfig:
         return asdict(self)
 
     @staticmethod
-    def for_device(device: str, **kw) -> "TrainConfig":
+    def for_device(device: str, **kw) -> TrainConfig:
         """A config with the device's default batch size (``GPU_BATCH_SIZE`` on cuda) unless given."""
         if kw.get("batch_size") is None:
             kw["batch_size"] = GPU_BATCH_SIZE if device == "cuda" else TrainConfig.batch_size

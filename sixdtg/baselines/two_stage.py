@@ -39,11 +39,11 @@ class EvaluatorConfig:
         return asdict(self)
 
     @staticmethod
-    def tiny() -> "EvaluatorConfig":
+    def tiny() -> EvaluatorConfig:
         return EvaluatorConfig(crop=64, levels=((16, 0.06, 8, (16, 32)),), head=32)
 
 
-def crops(points: "torch.Tensor", grasps: "torch.Tensor", k: int) -> "torch.Tensor":
+def crops(points: torch.Tensor, grasps: torch.Tensor, k: int) -> torch.Tensor:
     """(G, k + 5, 4): the k cloud points nearest each grasp point and the 5 control points, in the
     gripper frame, with a 4th channel 0 for cloud points and 1 for control points.
 
@@ -76,23 +76,23 @@ class TaskEvaluator(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(cfg.head + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
                                  nn.Linear(cfg.head, 1))
 
-    def encode(self, crop: "torch.Tensor") -> "torch.Tensor":
+    def encode(self, crop: torch.Tensor) -> torch.Tensor:
         """crop (G, K, 4) -> (G, head) codes (independent of the task, so shared by every task's query)."""
         xyz, f = crop[..., :3], crop[..., 3:].transpose(1, 2)
         for sa in self.encoder.sa:  # set abstraction levels, fine to coarse
             xyz, f = sa(xyz, f)
         return self.group_all(torch.cat([xyz.transpose(1, 2) / 0.1, f], 1)).max(dim=-1).values
 
-    def classify(self, code: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
+    def classify(self, code: torch.Tensor, category_onehot: torch.Tensor, task_onehot: torch.Tensor) -> torch.Tensor:
         g = len(code)
         return self.mlp(torch.cat([code, category_onehot.expand(g, -1), task_onehot.expand(g, -1)], dim=1))[:, 0]
 
-    def forward(self, crop: "torch.Tensor", category_onehot: "torch.Tensor", task_onehot: "torch.Tensor") -> "torch.Tensor":
+    def forward(self, crop: torch.Tensor, category_onehot: torch.Tensor, task_onehot: torch.Tensor) -> torch.Tensor:
         """crop (G, K, 4), one-hots (C,), (T,) -> (G,) logits of 'task grasp'."""
         return self.classify(self.encode(crop), category_onehot, task_onehot)
 
 
-def labels_of(stable: "torch.Tensor", gt: "torch.Tensor") -> "torch.Tensor":
+def labels_of(stable: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
     """(S,) 1.0 where a stable grasp is one of the ground-truth task grasps (same pose within 0.1 mm and
     1e-4 in each rotation entry). Compared in float64 without cdist's matrix-product shortcut, whose
     float32 rounding at camera distances (about 0.5 mm) would mislabel grasps."""
@@ -103,7 +103,7 @@ def labels_of(stable: "torch.Tensor", gt: "torch.Tensor") -> "torch.Tensor":
     return (d.min(1).values < 1e-4).float()
 
 
-def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: "torch.Generator") -> "torch.Tensor":
+def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: torch.Generator) -> torch.Tensor:
     """BCE over up to n_grasps stable grasps of one triplet, half positives where possible."""
     st, lab = item["stable_grasps"], labels_of(item["stable_grasps"], item["gt_grasps"])
     pos, neg = torch.nonzero(lab > 0).flatten(), torch.nonzero(lab == 0).flatten()
@@ -116,7 +116,7 @@ def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: "torch.Generator"
     return F.binary_cross_entropy_with_logits(logits, lab[pick])
 
 
-def object_points(points: "torch.Tensor", target: "torch.Tensor", min_points: int = 8) -> "torch.Tensor":
+def object_points(points: torch.Tensor, target: torch.Tensor, min_points: int = 8) -> torch.Tensor:
     """The target's points (the segmented object cloud TaskGrasp's evaluator sees); the whole cloud when
     the target has fewer than ``min_points``."""
     sel = points[target > 0]
@@ -128,7 +128,7 @@ def _item(batch: dict, b: int) -> dict:
             "category_onehot": batch["category_onehot"][b], "task_onehot": batch["task_onehot"][b]}
 
 
-def losses(model: "TaskEvaluator", batch: dict, step: int = 0, n_grasps: int = 32) -> dict:
+def losses(model: TaskEvaluator, batch: dict, step: int = 0, n_grasps: int = 32) -> dict:
     """Mean evaluator BCE over the triplets of a batch (``n_grasps`` stable grasps each, half positives
     where possible, drawn with a generator seeded by the step)."""
     gen = torch.Generator().manual_seed(step)

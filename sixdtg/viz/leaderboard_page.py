@@ -21,11 +21,23 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from sixdtg._version import __version__
 from sixdtg import format as fmt
-from sixdtg.benchmark.leaderboard import (COLUMNS, MANY_GRASPS, NOT_COMPARABLE, TRACK_COLUMNS, TRACK_LEGENDS, TRACK_TITLES,
-                                          TRACKS, check_entry, load_entries, metric_label, migrate_entry, rank_key)
-from sixdtg.benchmark.leaderboard import group_entries
+from sixdtg._version import __version__
+from sixdtg.benchmark.leaderboard import (
+    COLUMNS,
+    MANY_GRASPS,
+    NOT_COMPARABLE,
+    TRACK_COLUMNS,
+    TRACK_LEGENDS,
+    TRACK_TITLES,
+    TRACKS,
+    check_entry,
+    group_entries,
+    load_entries,
+    metric_label,
+    migrate_entry,
+    rank_key,
+)
 from sixdtg.errors import InputError
 
 SERIES_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
