@@ -58,7 +58,11 @@ def _public(name: str) -> bool:
 
 def _class_lines(node: ast.ClassDef) -> list[str]:
     bases = ", ".join(ast.unparse(b) for b in node.bases)
-    lines = [f"- **class `{node.name}`**" + (f"({bases})" if bases else "") + f": {_first_paragraph(ast.get_docstring(node))}"]
+    lines = [
+        f"- **class `{node.name}`**"
+        + (f"({bases})" if bases else "")
+        + f": {_first_paragraph(ast.get_docstring(node))}"
+    ]
     for item in node.body:
         if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef)) and _public(item.name):
             doc = _first_paragraph(ast.get_docstring(item))

@@ -67,16 +67,16 @@ class GeometryCollider:
         if aabbs is not None:
             if len(aabbs) != len(self._objs):
                 raise ValueError(f"from_models: {len(aabbs)} boxes for {len(self._objs)} geometries")
-            self._aabbs = (np.array([a[0] for a in aabbs], np.float64).reshape(-1, 3),
-                           np.array([a[1] for a in aabbs], np.float64).reshape(-1, 3))
+            self._aabbs = (
+                np.array([a[0] for a in aabbs], np.float64).reshape(-1, 3),
+                np.array([a[1] for a in aabbs], np.float64).reshape(-1, 3),
+            )
         return self
 
     def _boxes(self, opening: float):
         key = round(float(opening), 6)
         if key not in self._box_cache:
-            self._box_cache[key] = [
-                (fcl.CollisionObject(fcl.Box(*ext)), c) for ext, c in collision_boxes(opening)
-            ]
+            self._box_cache[key] = [(fcl.CollisionObject(fcl.Box(*ext)), c) for ext, c in collision_boxes(opening)]
         return self._box_cache[key]
 
     def gripper_collides(self, transforms: np.ndarray, opening=MAX_WIDTH) -> np.ndarray:
@@ -138,8 +138,10 @@ class GeometryCollider:
             e = np.array([ext for ext, _ in collision_boxes(key)], np.float64) / 2  # (3 boxes, 3), as _boxes
             half[sel] = detmath.rotate(absR[sel, None], e[None])
         lo, hi = centres - half, centres + half
-        return np.all((lo[:, :, None, :] <= ghi[None, None] + AABB_MARGIN)
-                      & (hi[:, :, None, :] >= glo[None, None] - AABB_MARGIN), axis=-1)
+        return np.all(
+            (lo[:, :, None, :] <= ghi[None, None] + AABB_MARGIN) & (hi[:, :, None, :] >= glo[None, None] - AABB_MARGIN),
+            axis=-1,
+        )
 
 
 def gripper_boxes_mesh(T: np.ndarray, opening: float = MAX_WIDTH) -> trimesh.Trimesh:

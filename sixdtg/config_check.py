@@ -26,7 +26,8 @@ def _type_name(t) -> str:
         return "null"
     if isinstance(t, type):
         return {"int": "an integer", "float": "a finite number", "str": "a string", "bool": "true or false"}.get(
-            t.__name__, t.__name__)
+            t.__name__, t.__name__
+        )
     return str(t).replace("typing.", "")
 
 
@@ -126,6 +127,8 @@ def check_keys(cls, d, where: str) -> dict:
     known = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(str(k) for k in d if k not in known)
     if unknown:
-        raise ConfigError(f"{where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
-                          f"known keys: {', '.join(known)}")
+        raise ConfigError(
+            f"{where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+            f"known keys: {', '.join(known)}"
+        )
     return dict(d)

@@ -29,11 +29,19 @@ def dataset_summary(path: store.StrPath) -> dict[str, Any]:
     voc = vocabulary()
     per_split = {s: int(np.count_nonzero(ds.table["split"] == i)) for i, s in enumerate(fmt.SPLITS)}
     per_task = {t: int(np.count_nonzero(ds.table["task"] == i)) for i, t in enumerate(voc.tasks)}
-    return {"scenes": ds.n_scenes, "views": ds.n_views, "triplets": len(ds), "triplets_per_split": per_split,
-            "triplets_per_task": per_task, "content_hash": ds.content_hash, "benchmark_hash": ds.benchmark_hash}
+    return {
+        "scenes": ds.n_scenes,
+        "views": ds.n_views,
+        "triplets": len(ds),
+        "triplets_per_split": per_split,
+        "triplets_per_task": per_task,
+        "content_hash": ds.content_hash,
+        "benchmark_hash": ds.benchmark_hash,
+    }
 
 
 # --- reading ---------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Triplet:
@@ -100,8 +108,10 @@ class Dataset:
             voc = vocabulary()
             vps = self.render_cfg.views_per_scene
             t = self.table
-            self._ids = [fmt.triplet_id(int(s), int(v) % vps, int(o), voc.tasks[k])
-                         for s, v, o, k in zip(t["scene_index"], t["view_index"], t["object"], t["task"])]
+            self._ids = [
+                fmt.triplet_id(int(s), int(v) % vps, int(o), voc.tasks[k])
+                for s, v, o, k in zip(t["scene_index"], t["view_index"], t["object"], t["task"])
+            ]
         return self._ids
 
     def index_of(self, tid: str) -> int:
@@ -172,12 +182,26 @@ class Dataset:
         gt = select_grasps(g["object"], g["task_mask"], k, task)
         to_cam = lambda P: T_cw @ P.astype(np.float64)  # noqa: E731
         return Triplet(
-            id=self.ids[i], index=i, split=fmt.SPLITS[int(t["split"][i])], scene=scene, view=int(t["view_index"][i]),
-            object=k, instance=fmt.OBJECT_INSTANCE_BASE + k, category=voc.categories[int(t["category"][i])],
-            task=voc.tasks[task], points=vw["points"], instance_labels=vw["instance"], category_labels=vw["category"],
-            task_mask=vw["task_mask"], T_world_cam=vw["T_world_cam"], intrinsics=vw["intrinsics"],
-            gt_grasps=to_cam(g["pose"][gt]), gt_widths=g["width"][gt],
-            stable_grasps=to_cam(g["pose"][mine]), stable_widths=g["width"][mine])
+            id=self.ids[i],
+            index=i,
+            split=fmt.SPLITS[int(t["split"][i])],
+            scene=scene,
+            view=int(t["view_index"][i]),
+            object=k,
+            instance=fmt.OBJECT_INSTANCE_BASE + k,
+            category=voc.categories[int(t["category"][i])],
+            task=voc.tasks[task],
+            points=vw["points"],
+            instance_labels=vw["instance"],
+            category_labels=vw["category"],
+            task_mask=vw["task_mask"],
+            T_world_cam=vw["T_world_cam"],
+            intrinsics=vw["intrinsics"],
+            gt_grasps=to_cam(g["pose"][gt]),
+            gt_widths=g["width"][gt],
+            stable_grasps=to_cam(g["pose"][mine]),
+            stable_widths=g["width"][mine],
+        )
 
     def iter_split(self, split: str) -> Iterator[Triplet]:
         """Yield the triplets of a split in view order, reading each view once."""
@@ -197,7 +221,6 @@ def open_dataset(path: store.StrPath) -> Dataset:
     return Dataset(path)
 
 
-
 def grasps_per_category_task(path: store.StrPath) -> dict[str, dict[str, int]]:
     """Scene-level task grasps per category and task: ``{category: {task: count}}``."""
     voc = vocabulary()
@@ -210,4 +233,3 @@ def grasps_per_category_task(path: store.StrPath) -> dict[str, dict[str, int]]:
             for t in voc.tasks_of(c):
                 out[c][t] += count_task(a["grasp_task_mask"][sel], t)
     return {c: v for c, v in out.items() if any(v.values())}
-

@@ -46,9 +46,14 @@ def rotate(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=np.float64)
     p = np.asarray(p, dtype=np.float64)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    return np.stack([R[..., 0, 0] * x + R[..., 0, 1] * y + R[..., 0, 2] * z,
-                     R[..., 1, 0] * x + R[..., 1, 1] * y + R[..., 1, 2] * z,
-                     R[..., 2, 0] * x + R[..., 2, 1] * y + R[..., 2, 2] * z], axis=-1)
+    return np.stack(
+        [
+            R[..., 0, 0] * x + R[..., 0, 1] * y + R[..., 0, 2] * z,
+            R[..., 1, 0] * x + R[..., 1, 1] * y + R[..., 1, 2] * z,
+            R[..., 2, 0] * x + R[..., 2, 1] * y + R[..., 2, 2] * z,
+        ],
+        axis=-1,
+    )
 
 
 def transform(T: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -64,7 +69,9 @@ def inverse_rigid(T: np.ndarray) -> np.ndarray:
     out = np.zeros(T.shape, dtype=np.float64)
     out[..., :3, :3] = Rt
     t = T[..., :3, 3]
-    out[..., :3, 3] = -(Rt[..., :, 0] * t[..., 0, None] + Rt[..., :, 1] * t[..., 1, None] + Rt[..., :, 2] * t[..., 2, None])
+    out[..., :3, 3] = -(
+        Rt[..., :, 0] * t[..., 0, None] + Rt[..., :, 1] * t[..., 1, None] + Rt[..., :, 2] * t[..., 2, None]
+    )
     out[..., 3, 3] = 1.0
     return out
 
@@ -76,9 +83,14 @@ def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(..., 3) cross products."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
 
 
 def ray_triangle(d: np.ndarray, v0: np.ndarray, e1: np.ndarray, e2: np.ndarray, o: np.ndarray | None = None):
@@ -168,9 +180,7 @@ def rotation_to_down(n: np.ndarray) -> np.ndarray:
         return np.diag([1.0, -1.0, -1.0])
     # axis n x (0, 0, -1) = (-b, a, 0), cosine -c; R = I + K + K^2 / (1 - c)
     k = 1.0 / (1.0 - c)
-    return np.array([[1.0 - a * a * k, -a * b * k, a],
-                     [-a * b * k, 1.0 - b * b * k, b],
-                     [-a, -b, -c]])
+    return np.array([[1.0 - a * a * k, -a * b * k, a], [-a * b * k, 1.0 - b * b * k, b], [-a, -b, -c]])
 
 
 def fsum(x: np.ndarray) -> float:
@@ -241,9 +251,8 @@ def pairwise_sum(a: np.ndarray) -> np.ndarray:
         r = a[..., 0:8]
         stop = n - n % 8
         for i in range(8, stop, 8):
-            r = r + a[..., i:i + 8]
-        res = (((r[..., 0] + r[..., 1]) + (r[..., 2] + r[..., 3]))
-               + ((r[..., 4] + r[..., 5]) + (r[..., 6] + r[..., 7])))
+            r = r + a[..., i : i + 8]
+        res = ((r[..., 0] + r[..., 1]) + (r[..., 2] + r[..., 3])) + ((r[..., 4] + r[..., 5]) + (r[..., 6] + r[..., 7]))
         for i in range(stop, n):
             res = res + a[..., i]
         return res
@@ -274,4 +283,3 @@ def volume_center_mass(triangles: np.ndarray) -> np.ndarray:
     s = pairwise_sum(np.ascontiguousarray(rows))
     volume = s[0] / 6.0
     return s[1:4] / 24.0 / volume + offset
-

@@ -154,7 +154,9 @@ def build_lock(path: Path):
         try:
             fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
         except OSError as exc:
-            raise InputError(f"{path.parent}: cannot create the lock file {path.name} ({exc.strerror or exc})") from None
+            raise InputError(
+                f"{path.parent}: cannot create the lock file {path.name} ({exc.strerror or exc})"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -212,11 +214,15 @@ def check_output(out: Path, *, own: tuple, inputs: dict | None = None, marker=No
             continue
         ri = Path(inp).resolve()
         if _inside(ro, ri):
-            raise InputError(f"{out}: the {what} folder is the {name} {inp} or lies inside it; a stage never writes "
-                             f"into its own input; choose another --out")
+            raise InputError(
+                f"{out}: the {what} folder is the {name} {inp} or lies inside it; a stage never writes "
+                f"into its own input; choose another --out"
+            )
         if _inside(ri, ro):
-            raise InputError(f"{out}: the {what} folder holds the {name} {inp}; a stage never writes over its own "
-                             f"input; choose another --out")
+            raise InputError(
+                f"{out}: the {what} folder holds the {name} {inp}; a stage never writes over its own "
+                f"input; choose another --out"
+            )
     if not out.exists() and not out.is_symlink():
         return
     if not out.is_dir():
@@ -226,15 +232,20 @@ def check_output(out: Path, *, own: tuple, inputs: dict | None = None, marker=No
     except OSError as exc:
         raise InputError(f"{out}: cannot list the {what} folder ({exc.strerror or exc})") from None
     if marker is not None and marker[0] in entries and not marker[1](out / marker[0]):
-        raise InputError(f"{out}: {marker[0]} there was not written by this stage of sixdtg; refusing to write into "
-                         f"this folder; choose a new or empty --out")
+        raise InputError(
+            f"{out}: {marker[0]} there was not written by this stage of sixdtg; refusing to write into "
+            f"this folder; choose a new or empty --out"
+        )
     own = set(own)
-    foreign = [e for e in entries if e not in own and not e.startswith(".tmp-")
-               and not (e.endswith(".tmp") and e[:-4] in own)]
+    foreign = [
+        e for e in entries if e not in own and not e.startswith(".tmp-") and not (e.endswith(".tmp") and e[:-4] in own)
+    ]
     if foreign:
         shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
-        raise InputError(f"{out}: the {what} folder holds entries this stage did not write ({shown}); refusing to "
-                         f"touch them; choose a new or empty --out")
+        raise InputError(
+            f"{out}: the {what} folder holds entries this stage did not write ({shown}); refusing to "
+            f"touch them; choose a new or empty --out"
+        )
 
 
 def read_json(path: Path, what: str):

@@ -23,7 +23,6 @@ SOURCE_DIR = "source"
 LOCK = ".lock"
 
 
-
 @dataclass(frozen=True)
 class ArraySpec:
     path: str
@@ -47,23 +46,33 @@ TASK_POINT_NORMALS = "task_points/normals"
 TASK_POINT_MASK = "task_points/mask"
 
 ASSET_ARRAYS = (
-    ArraySpec(MESH_VERTICES, "float64", "(V, 3)", "object mesh vertices, metres, object frame (ACRONYM: scaled, un-centred)"),
+    ArraySpec(
+        MESH_VERTICES, "float64", "(V, 3)", "object mesh vertices, metres, object frame (ACRONYM: scaled, un-centred)"
+    ),
     ArraySpec(MESH_FACES, "int32", "(F, 3)", "triangle vertex indices"),
-    ArraySpec(MESH_FACE_PARTS, "int16", "(F,)", "part index per face (procedural sources only); names in attr part_names"),
+    ArraySpec(
+        MESH_FACE_PARTS, "int16", "(F,)", "part index per face (procedural sources only); names in attr part_names"
+    ),
     ArraySpec(GRASP_TRANSFORMS, "float64", "(G, 4, 4)", "T_obj_gripper, ACRONYM Panda convention"),
     ArraySpec(GRASP_SOURCE_INDEX, "int64", "(G,)", "row of the grasp in the source ACRONYM file"),
     ArraySpec(GRASP_QUALITY, "float32", "(G,)", "grasp quality in [0, 1]"),
     ArraySpec(GRASP_WIDTH, "float32", "(G,)", "distance between the finger-pad contacts, metres (NaN if a pad misses)"),
     ArraySpec(GRASP_CONTACTS, "float32", "(G, 2, 3)", "finger-pad contact points, object frame, metres"),
-    ArraySpec(GRASP_TASK_MASK, "uint8", "(G,)", "bit t set when the grasp is a task-t grasp (task ids from annotations); 0 = stable only"),
+    ArraySpec(
+        GRASP_TASK_MASK,
+        "uint8",
+        "(G,)",
+        "bit t set when the grasp is a task-t grasp (task ids from annotations); 0 = stable only",
+    ),
     ArraySpec(TASK_POINTS, "float32", "(P, 3)", "surface sample, object frame, metres"),
     ArraySpec(TASK_POINT_NORMALS, "float32", "(P, 3)", "outward unit normals of the sample"),
     ArraySpec(TASK_POINT_MASK, "uint8", "(P,)", "bit t set when the point is a task-t point"),
 )
 
 
-def check_version(path: object, found_format: object, found_version: object, expected_format: str,
-                  expected_version: int) -> None:
+def check_version(
+    path: object, found_format: object, found_version: object, expected_format: str, expected_version: int
+) -> None:
     """Raise a clear error when a file is of another format or version."""
     if found_format != expected_format:
         raise InputError(f"{path}: format is {found_format!r}, expected {expected_format!r}")
@@ -72,8 +81,6 @@ def check_version(path: object, found_format: object, found_version: object, exp
             f"{path}: format version {found_version} of {expected_format}, this sixdtg reads version "
             f"{expected_version}; rebuild it with this version of sixdtg"
         )
-
-
 
 
 # --- dataset store (zarr v3) ---------------------------------------------------------------------
@@ -153,8 +160,15 @@ VIEW_ARRAYS = (
     ArraySpec("T_world_cam", "float64", "(V, 4, 4)", "camera pose, OpenCV camera frame (x right, y down, z forward)"),
     ArraySpec("intrinsics", "float64", "(V, 6)", "fx, fy, cx, cy, width, height"),
     ArraySpec("points", "see POINT_ENCODINGS", "(V, N, 3)", "points in the camera frame, resampled to N"),
-    ArraySpec("instance", "int16", "(V, N)", "instance id of each point (INSTANCE_TABLE, 1 + cube, OBJECT_INSTANCE_BASE + object)"),
-    ArraySpec("category", "int8", "(V, N)", "category id of the object under each point, NO_CATEGORY for table and cubes"),
+    ArraySpec(
+        "instance",
+        "int16",
+        "(V, N)",
+        "instance id of each point (INSTANCE_TABLE, 1 + cube, OBJECT_INSTANCE_BASE + object)",
+    ),
+    ArraySpec(
+        "category", "int8", "(V, N)", "category id of the object under each point, NO_CATEGORY for table and cubes"
+    ),
     ArraySpec("task_mask", "uint8", "(V, N)", "task bit mask: the point is a task-oriented point of its object"),
     ArraySpec("n_valid", "int64", "(V,)", "valid depth pixels before resampling"),
 )
@@ -162,7 +176,9 @@ VIEW_ARRAYS = (
 TRIPLET_ARRAYS = (
     ArraySpec("view_index", "int64", "(T,)", "view of the triplet"),
     ArraySpec("scene_index", "int64", "(T,)", "scene of the triplet"),
-    ArraySpec("object", "int8", "(T,)", "target object index within the scene (instance = OBJECT_INSTANCE_BASE + object)"),
+    ArraySpec(
+        "object", "int8", "(T,)", "target object index within the scene (instance = OBJECT_INSTANCE_BASE + object)"
+    ),
     ArraySpec("category", "int8", "(T,)", "target category id"),
     ArraySpec("task", "int8", "(T,)", "task id"),
     ArraySpec("split", "int8", "(T,)", "index into SPLITS"),
@@ -209,8 +225,18 @@ MAX_PREDICTIONS_BYTES = 4 * 1024**3
 PREDICTION_ATTRS = ("format", "format_version", "dataset_hash", "split", "method")
 PREDICTION_ARRAYS = (
     ArraySpec("triplet_ids", "fixed-length ASCII bytes", "(T,)", "stable triplet ids (sixdtg.format.triplet_id)"),
-    ArraySpec("offsets", "int64", "(T+1,)", "predictions of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M"),
-    ArraySpec("transforms", "float32 or float64", "(M, 4, 4)", "T_cam_gripper in the view's OpenCV camera frame, ACRONYM gripper convention"),
+    ArraySpec(
+        "offsets",
+        "int64",
+        "(T+1,)",
+        "predictions of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M",
+    ),
+    ArraySpec(
+        "transforms",
+        "float32 or float64",
+        "(M, 4, 4)",
+        "T_cam_gripper in the view's OpenCV camera frame, ACRONYM gripper convention",
+    ),
     ArraySpec("scores", "float32 or float64", "(M,)", "confidence; higher is better (ranks the top-k)"),
     ArraySpec("widths", "float32 or float64", "(M,)", "optional: predicted opening, metres"),
 )
@@ -220,8 +246,18 @@ TWO_STAGE_FORMAT = "sixdtg-two-stage"
 TWO_STAGE_VERSION = 1
 TWO_STAGE_ATTRS = ("format", "format_version", "dataset_hash", "split", "method")
 TWO_STAGE_ARRAYS = (
-    ArraySpec("triplet_ids", "fixed-length ASCII bytes", "(T,)", "stable triplet ids (sixdtg.format.triplet_id), each triplet of the split once"),
-    ArraySpec("offsets", "integer", "(T+1,)", "labels of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M"),
+    ArraySpec(
+        "triplet_ids",
+        "fixed-length ASCII bytes",
+        "(T,)",
+        "stable triplet ids (sixdtg.format.triplet_id), each triplet of the split once",
+    ),
+    ArraySpec(
+        "offsets",
+        "integer",
+        "(T+1,)",
+        "labels of triplet i are rows offsets[i]:offsets[i+1]; offsets[0] = 0, offsets[T] = M",
+    ),
     ArraySpec("labels", "integer", "(M,)", "task id assigned to each candidate, in candidate order; -1 = none"),
     ArraySpec("scores", "float", "(M,)", "optional: confidence of each label (not scored)"),
 )

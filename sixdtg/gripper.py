@@ -231,8 +231,12 @@ def from_graspnet(rows) -> dict[str, np.ndarray]:
     T[:, :3, :3] = R
     T[:, :3, 3] = tips - FINGERTIP_Z * a
     T[:, 3, 3] = 1.0
-    return {"transforms": T, "widths": rows[:, 1].copy(), "scores": rows[:, 0].copy(),
-            "object_ids": rows[:, 16].astype(np.int64)}
+    return {
+        "transforms": T,
+        "widths": rows[:, 1].copy(),
+        "scores": rows[:, 0].copy(),
+        "object_ids": rows[:, 16].astype(np.int64),
+    }
 
 
 def is_rigid(T, atol: float = 1e-4) -> np.ndarray:

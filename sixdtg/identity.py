@@ -37,13 +37,39 @@ from sixdtg.fileio import atomic_write_text, read_json
 
 IDENTITY_VERSION = 1
 
-DATA_DEPENDENCIES = ("numpy", "scipy", "trimesh", "manifold3d", "python-fcl", "embreex", "rtree",
-                     "scikit-robot-pyrender", "PyOpenGL", "zarr", "h5py", "numcodecs")
+DATA_DEPENDENCIES = (
+    "numpy",
+    "scipy",
+    "trimesh",
+    "manifold3d",
+    "python-fcl",
+    "embreex",
+    "rtree",
+    "scikit-robot-pyrender",
+    "PyOpenGL",
+    "zarr",
+    "h5py",
+    "numcodecs",
+)
 """Distributions whose code shapes the data; their versions are recorded in every store."""
 
-SCENE_IDENTITY = ("scene_split", "obj_asset", "obj_category", "obj_pose", "obj_stable", "obj_support", "obj_cube",
-                  "cube_pose", "cube_extents", "skip_asset", "grasp_pose", "grasp_object", "grasp_task_mask",
-                  "grasp_source", "grasp_width")
+SCENE_IDENTITY = (
+    "scene_split",
+    "obj_asset",
+    "obj_category",
+    "obj_pose",
+    "obj_stable",
+    "obj_support",
+    "obj_cube",
+    "cube_pose",
+    "cube_extents",
+    "skip_asset",
+    "grasp_pose",
+    "grasp_object",
+    "grasp_task_mask",
+    "grasp_source",
+    "grasp_width",
+)
 """Per-scene arrays of a scene shard (``format.SCENE_ARRAYS``) that are part of the identity."""
 VIEW_IDENTITY = ("T_world_cam", "intrinsics")
 TRIPLET_IDENTITY = tuple(a.path for a in fmt.TRIPLET_ARRAYS if a.path != "n_points")
@@ -98,8 +124,9 @@ def assets_digest(path) -> bytes:
     return h.digest()
 
 
-def scene_digests(path, n_scenes: int, scenes_per_shard: int, views_per_scene: int, views_per_shard: int,
-                  triplets: dict) -> np.ndarray:
+def scene_digests(
+    path, n_scenes: int, scenes_per_shard: int, views_per_scene: int, views_per_shard: int, triplets: dict
+) -> np.ndarray:
     """(n_scenes, 32) uint8 sha256 of each scene's identity: its scene arrays, its views' cameras and its
     triplets (``TRIPLET_IDENTITY`` columns of the triplet table ``triplets``)."""
     path = Path(path)
@@ -117,16 +144,18 @@ def scene_digests(path, n_scenes: int, scenes_per_shard: int, views_per_scene: i
         for k, scene in enumerate(a["scene_index"]):
             scene = int(scene)
             h = hashlib.sha256(f"scene {scene}".encode())
-            sl = {"obj": slice(a["obj_offsets"][k], a["obj_offsets"][k + 1]),
-                  "cube": slice(a["cube_offsets"][k], a["cube_offsets"][k + 1]),
-                  "skip": slice(a["skip_offsets"][k], a["skip_offsets"][k + 1]),
-                  "grasp": slice(a["grasp_offsets"][k], a["grasp_offsets"][k + 1])}
+            sl = {
+                "obj": slice(a["obj_offsets"][k], a["obj_offsets"][k + 1]),
+                "cube": slice(a["cube_offsets"][k], a["cube_offsets"][k + 1]),
+                "skip": slice(a["skip_offsets"][k], a["skip_offsets"][k + 1]),
+                "grasp": slice(a["grasp_offsets"][k], a["grasp_offsets"][k + 1]),
+            }
             for name in SCENE_IDENTITY:
                 _update(h, name, a[name][k] if name == "scene_split" else a[name][sl[name.split("_")[0]]])
             for j in range(views_per_scene):
                 for name, v in cams[scene * views_per_scene + j].items():
                     _update(h, f"view{j}/{name}", v)
-            rows = order[bounds[scene]:bounds[scene + 1]]
+            rows = order[bounds[scene] : bounds[scene + 1]]
             for name in TRIPLET_IDENTITY:
                 _update(h, f"triplet/{name}", np.asarray(triplets[name])[rows])
             out[scene] = np.frombuffer(h.digest(), np.uint8)
@@ -152,9 +181,15 @@ differing scene; the benchmark hash itself is full length)."""
 
 def reference_record(benchmark: str, digests: np.ndarray, toolkit_version: str, dependencies: dict) -> dict:
     """The reference-build record of a finished build (what ``configs/NAME.reference.json`` holds)."""
-    return {"format": REFERENCE_FORMAT, "format_version": REFERENCE_VERSION, "identity_version": IDENTITY_VERSION,
-            "benchmark_hash": benchmark, "toolkit_version": toolkit_version, "dependencies": dependencies,
-            "scene_digests": [bytes(d).hex()[:DIGEST_HEX] for d in np.asarray(digests, np.uint8)]}
+    return {
+        "format": REFERENCE_FORMAT,
+        "format_version": REFERENCE_VERSION,
+        "identity_version": IDENTITY_VERSION,
+        "benchmark_hash": benchmark,
+        "toolkit_version": toolkit_version,
+        "dependencies": dependencies,
+        "scene_digests": [bytes(d).hex()[:DIGEST_HEX] for d in np.asarray(digests, np.uint8)],
+    }
 
 
 def load_reference(path) -> dict:
@@ -170,8 +205,9 @@ def load_reference(path) -> dict:
     return ref
 
 
-def compare_reference(ref: dict, benchmark: str, digests: np.ndarray, toolkit_version: str = __version__,
-                      dependencies: dict | None = None) -> dict:
+def compare_reference(
+    ref: dict, benchmark: str, digests: np.ndarray, toolkit_version: str = __version__, dependencies: dict | None = None
+) -> dict:
     """How a build compares with its reference: ``{"matches": bool, "differences": [str, ...],
     "first_scene": int | None}``. Differences name the toolkit version, each dependency whose version
     differs, a different scene count, and the first scene whose digest differs."""
@@ -191,8 +227,11 @@ def compare_reference(ref: dict, benchmark: str, digests: np.ndarray, toolkit_ve
     matches = benchmark == ref["benchmark_hash"]
     if not matches and first is None and len(mine) == len(ref["scene_digests"]):
         diffs.append("the assets differ (meshes, object-level grasps, task points or the asset table)")
-    return {"matches": matches, "differences": diffs if not matches else [d for d in diffs if "scene" not in d],
-            "first_scene": first}
+    return {
+        "matches": matches,
+        "differences": diffs if not matches else [d for d in diffs if "scene" not in d],
+        "first_scene": first,
+    }
 
 
 def stored_digests(path) -> tuple[str, np.ndarray]:
@@ -242,10 +281,14 @@ def leaderboard_notice(path, entries: list) -> str | None:
     bench = attrs.get("benchmark_hash")
     if bench is None or any((e.get("dataset") or {}).get("hash") == bench for e in entries):
         return None
-    text = (f"no leaderboard entry has this dataset's benchmark hash {bench[:12]}, so this result cannot join a "
-            "leaderboard group")
+    text = (
+        f"no leaderboard entry has this dataset's benchmark hash {bench[:12]}, so this result cannot join a "
+        "leaderboard group"
+    )
     ref = attrs.get("reference")
     if ref is None:
-        return text + ("; the reference entries are on the builds of configs/*.json: build with "
-                       "'sixdtg build --config configs/NAME.json' to compare with one")
+        return text + (
+            "; the reference entries are on the builds of configs/*.json: build with "
+            "'sixdtg build --config configs/NAME.json' to compare with one"
+        )
     return text + "; this dataset " + describe(compare_stored(path, ref))

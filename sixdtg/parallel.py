@@ -48,12 +48,21 @@ def pin_blas_threads() -> None:
 def progress_bar(total: int, desc: str, unit: str, enabled: bool):
     """A tqdm bar on stderr; off a terminal (logs, CI) it redraws at most every 10 s."""
     tty = sys.stderr.isatty()
-    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, dynamic_ncols=True,
-                mininterval=0.2 if tty else 10.0)
+    return tqdm(
+        total=total, desc=desc, unit=unit, disable=not enabled, dynamic_ncols=True, mininterval=0.2 if tty else 10.0
+    )
 
 
-def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc: str = "", unit: str = "task",
-              start_method: str = "spawn"):
+def run_tasks(
+    fn,
+    tasks: list,
+    *,
+    workers: int = 1,
+    progress: bool = False,
+    desc: str = "",
+    unit: str = "task",
+    start_method: str = "spawn",
+):
     """Run ``fn(task)`` for every task; yields ``(task_index, result)`` as tasks finish.
 
     ``workers <= 1`` runs in this process. ``fn`` must be a module-level function (picklable).
@@ -70,8 +79,10 @@ def run_tasks(fn, tasks: list, *, workers: int = 1, progress: bool = False, desc
             return
         # Workers spawn lazily while tasks are submitted, so the environment stays pinned throughout.
         init = pin_blas_threads if start_method == "fork" else None  # spawned workers read PINNED at start
-        with pinned_env(), ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method),
-                                               initializer=init) as pool:
+        with (
+            pinned_env(),
+            ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method), initializer=init) as pool,
+        ):
             futs = {pool.submit(fn, t): i for i, t in enumerate(tasks)}
             for f in as_completed(futs):
                 bar.update(1)
@@ -117,8 +128,9 @@ def run_dask(fn, tasks: list, address: str, progress: bool, desc: str = "shards"
     try:
         client = distributed.Client(address, timeout=DASK_CONNECT_TIMEOUT)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot reach the Dask scheduler {address!r} within {DASK_CONNECT_TIMEOUT} s "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise InputError(
+            f"cannot reach the Dask scheduler {address!r} within {DASK_CONNECT_TIMEOUT} s ({type(exc).__name__}: {exc})"
+        ) from None
     with client:
         futs = client.map(fn, tasks, pure=False)
         out = []

@@ -28,13 +28,19 @@ def load_config_reference(cfg: dict, config_path=None) -> dict | None:
     if ref is None:
         return None
     where = f"{config_path}: " if config_path else ""
-    if not isinstance(ref, dict) or not isinstance(ref.get("benchmark_hash"), str) or not isinstance(ref.get("details"), str):
-        raise ConfigError(f"{where}section 'reference' must be {{\"benchmark_hash\": str, \"details\": file name}}")
+    if (
+        not isinstance(ref, dict)
+        or not isinstance(ref.get("benchmark_hash"), str)
+        or not isinstance(ref.get("details"), str)
+    ):
+        raise ConfigError(f'{where}section \'reference\' must be {{"benchmark_hash": str, "details": file name}}')
     base = Path(config_path).parent if config_path else Path(".")
     rec = identity.load_reference(base / ref["details"])
     if rec["benchmark_hash"] != ref["benchmark_hash"]:
-        raise ConfigError(f"{where}reference.benchmark_hash {ref['benchmark_hash'][:12]} differs from the one in "
-                          f"{ref['details']} ({rec['benchmark_hash'][:12]})")
+        raise ConfigError(
+            f"{where}reference.benchmark_hash {ref['benchmark_hash'][:12]} differs from the one in "
+            f"{ref['details']} ({rec['benchmark_hash'][:12]})"
+        )
     rec = dict(rec)
     rec["name"] = Path(config_path).name if config_path else ref["details"]
     return rec
@@ -49,8 +55,9 @@ def _section(cfg: dict, name: str) -> dict:
     return dict(v)
 
 
-def build_all(cfg: dict, out, *, workers: int = 1, backend: str = "auto", progress: bool = False,
-              config_path=None) -> dict:
+def build_all(
+    cfg: dict, out, *, workers: int = 1, backend: str = "auto", progress: bool = False, config_path=None
+) -> dict:
     """Build every stage into ``out``; ``cfg`` has optional sections ``assets``, ``scenes``, ``render``
     and ``reference``.
 

@@ -39,6 +39,7 @@ GRASP_FIELDS = tuple(n.removeprefix("grasp_") for n in SCENE_FIELDS if n.startsw
 
 # --- records ----------------------------------------------------------------------------------------
 
+
 class SceneObject(NamedTuple):
     """One placed object of a scene (placement order; object k has instance id OBJECT_INSTANCE_BASE + k).
 
@@ -96,10 +97,11 @@ class AssetTable:
     def stable_poses(self, i: int) -> np.ndarray:
         """(S_i, 4, 4) T_support_obj stable poses of row ``i``."""
         o = self.arrays["stable_offsets"]
-        return self.arrays["stable_poses"][o[i]:o[i + 1]]
+        return self.arrays["stable_poses"][o[i] : o[i + 1]]
 
 
 # --- the reader ---------------------------------------------------------------------------------------
+
 
 class StoreReader:
     """Read access to a store of any stage: ``StoreReader(path)``, then :meth:`require` the stage needed.
@@ -113,8 +115,13 @@ class StoreReader:
         self.attrs = store.root_attrs(self.path)
         if self.attrs.get("format") is None:
             raise InputError(f"{self.path}: not a sixdtg dataset store")
-        fmt.check_version(self.path, self.attrs.get("format"), self.attrs.get("format_version"),
-                          fmt.DATASET_FORMAT, fmt.DATASET_VERSION)
+        fmt.check_version(
+            self.path,
+            self.attrs.get("format"),
+            self.attrs.get("format_version"),
+            fmt.DATASET_FORMAT,
+            fmt.DATASET_VERSION,
+        )
         self._shards: OrderedDict[tuple[int, tuple[str, ...]], dict[str, np.ndarray]] = OrderedDict()
         self._shard_cache = shard_cache
         self._handles: OrderedDict[int, dict[str, Any]] = OrderedDict()
@@ -124,11 +131,13 @@ class StoreReader:
     def require(self, stage: str) -> StoreReader:
         """Raise InputError naming the command to run when ``stage`` ("scenes" or "render") is not complete."""
         if stage == "scenes" and not self.attrs.get("scenes_complete"):
-            raise InputError(f"{self.path}: scenes are not complete; finish them first with 'sixdtg build-scenes' "
-                             "(same command)")
+            raise InputError(
+                f"{self.path}: scenes are not complete; finish them first with 'sixdtg build-scenes' (same command)"
+            )
         if stage == "render" and not self.attrs.get("render_complete"):
-            raise InputError(f"{self.path}: views are not rendered (or the render did not finish); "
-                             f"run 'sixdtg render {self.path}'")
+            raise InputError(
+                f"{self.path}: views are not rendered (or the render did not finish); run 'sixdtg render {self.path}'"
+            )
         if stage not in ("scenes", "render"):
             raise ValueError(f"unknown stage {stage!r}")
         return self
@@ -151,8 +160,12 @@ class StoreReader:
     def assets(self) -> AssetTable:
         if self._assets is None:
             arrays, attrs = store.read_group(self.path / fmt.ASSETS_GROUP)
-            self._assets = AssetTable(list(attrs["asset_ids"]), np.asarray(arrays["category"]),
-                                      str(attrs.get("library", self.attrs.get("library", ""))), arrays)
+            self._assets = AssetTable(
+                list(attrs["asset_ids"]),
+                np.asarray(arrays["category"]),
+                str(attrs.get("library", self.attrs.get("library", ""))),
+                arrays,
+            )
         return self._assets
 
     # --- scene shards
@@ -202,14 +215,17 @@ class StoreReader:
         return {n: a[n][slice(*_bounds(a, _group_of(n), k))] for n in names}
 
     # --- scene-level grasps
-    def grasps(self, scene: int, object: int | None = None, task: int | None = None,
-               names: Collection[str] = GRASP_FIELDS) -> dict[str, np.ndarray]:
+    def grasps(
+        self, scene: int, object: int | None = None, task: int | None = None, names: Collection[str] = GRASP_FIELDS
+    ) -> dict[str, np.ndarray]:
         """The grasp arrays (``names`` of :data:`GRASP_FIELDS`) of one scene, of object ``object`` and task
         ``task`` when given, reading only the chunks that hold the scene."""
         shard, k = self.locate(scene)
         h = self._grasp_handles(shard)
         g0, g1 = int(h["offsets"][k]), int(h["offsets"][k + 1])
-        want = set(names) | ({"object"} if object is not None else set()) | ({"task_mask"} if task is not None else set())
+        want = (
+            set(names) | ({"object"} if object is not None else set()) | ({"task_mask"} if task is not None else set())
+        )
         g = {n: h[n][g0:g1] for n in GRASP_FIELDS if n in want}
         if object is None and task is None:
             return {n: g[n] for n in names}
@@ -232,6 +248,7 @@ class StoreReader:
 
 # --- helpers on shard arrays ----------------------------------------------------------------------------
 
+
 def _group_of(name: str) -> str:
     return name.split("_", 1)[0] if name.split("_", 1)[0] in ("obj", "cube", "skip", "grasp") else "scene"
 
@@ -248,13 +265,25 @@ def scene_from_shard(a: dict[str, np.ndarray], k: int) -> Scene:
     o0, o1 = _bounds(a, "obj", k)
     c0, c1 = _bounds(a, "cube", k)
     q0, q1 = _bounds(a, "skip", k)
-    objs = [SceneObject(int(a["obj_asset"][i]), a["obj_pose"][i], int(a["obj_stable"][i]), int(a["obj_support"][i]),
-                        int(a["obj_cube"][i])) for i in range(o0, o1)]
+    objs = [
+        SceneObject(
+            int(a["obj_asset"][i]),
+            a["obj_pose"][i],
+            int(a["obj_stable"][i]),
+            int(a["obj_support"][i]),
+            int(a["obj_cube"][i]),
+        )
+        for i in range(o0, o1)
+    ]
     cubes = [Cube(a["cube_pose"][j], a["cube_extents"][j]) for j in range(c0, c1)]
-    return Scene(int(a["scene_index"][k]), int(a["scene_split"][k]), objs, cubes, [int(x) for x in a["skip_asset"][q0:q1]])
+    return Scene(
+        int(a["scene_index"][k]), int(a["scene_split"][k]), objs, cubes, [int(x) for x in a["skip_asset"][q0:q1]]
+    )
 
 
-def select_grasps(objects: np.ndarray, task_masks: np.ndarray | None, object: int | None, task: int | None) -> np.ndarray:
+def select_grasps(
+    objects: np.ndarray, task_masks: np.ndarray | None, object: int | None, task: int | None
+) -> np.ndarray:
     """(G,) bool: the grasps of ``object`` (all when None) that carry ``task`` (any when None): "the grasps
     of object k with task bit t", written once."""
     sel = np.ones(len(objects), bool) if object is None else (np.asarray(objects) == object)

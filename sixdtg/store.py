@@ -35,8 +35,16 @@ def _clean(obj: Any) -> Any:
     return json.loads(json.dumps(obj, default=lambda o: o.item() if isinstance(o, np.generic) else o.tolist()))
 
 
-DATASET_ENTRIES = ("zarr.json", fmt.LOCK, fmt.ASSETS_GROUP, fmt.SCENES_GROUP, fmt.VIEWS_GROUP, fmt.TRIPLETS_GROUP,
-                   fmt.IDENTITY_GROUP, fmt.RENDER_PENDING)
+DATASET_ENTRIES = (
+    "zarr.json",
+    fmt.LOCK,
+    fmt.ASSETS_GROUP,
+    fmt.SCENES_GROUP,
+    fmt.VIEWS_GROUP,
+    fmt.TRIPLETS_GROUP,
+    fmt.IDENTITY_GROUP,
+    fmt.RENDER_PENDING,
+)
 """The entries a dataset store holds at its top: nothing else is ever written there, and an output
 folder that holds anything else is refused (:func:`sixdtg.fileio.check_output`)."""
 
@@ -47,14 +55,21 @@ def is_dataset_root(zarr_json: StrPath) -> bool:
         meta = json.loads(Path(zarr_json).read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return False
-    return (isinstance(meta, dict) and meta.get("node_type") == "group"
-            and isinstance(meta.get("attributes"), dict) and meta["attributes"].get("format") == fmt.DATASET_FORMAT)
+    return (
+        isinstance(meta, dict)
+        and meta.get("node_type") == "group"
+        and isinstance(meta.get("attributes"), dict)
+        and meta["attributes"].get("format") == fmt.DATASET_FORMAT
+    )
 
 
-def create_or_open_root(path: StrPath, attrs: Mapping[str, Any], *,
-                        compare_keys: Sequence[str] = ("format", "format_version", "config"),
-                        reset_entries: Callable[[dict[str, Any]], Iterable[str] | None] | None = None
-                        ) -> dict[str, Any]:
+def create_or_open_root(
+    path: StrPath,
+    attrs: Mapping[str, Any],
+    *,
+    compare_keys: Sequence[str] = ("format", "format_version", "config"),
+    reset_entries: Callable[[dict[str, Any]], Iterable[str] | None] | None = None,
+) -> dict[str, Any]:
     """Create the store's root group with ``attrs``, or check that an existing root matches them.
 
     Returns the root attributes. A store built with another config is refused (name the keys), unless
@@ -75,7 +90,9 @@ def create_or_open_root(path: StrPath, attrs: Mapping[str, Any], *,
             return old
         names = reset_entries(old) if reset_entries is not None else None
         if names is None:
-            raise InputError(f"{path}: existing dataset store has another {differs[0]}; use a new output folder or the same config")
+            raise InputError(
+                f"{path}: existing dataset store has another {differs[0]}; use a new output folder or the same config"
+            )
         for n in names:
             p = path / n
             if p.is_dir():
@@ -106,8 +123,13 @@ _ROW_COMPRESSOR = ZstdCodec(level=3)
 raw float32; scripts/perf/bench_dataset.py --backends)."""
 
 
-def write_group(path: StrPath, arrays: Mapping[str, Any], attrs: Mapping[str, Any] | None = None,
-                row_chunked: Sequence[str] = (), chunk_rows: Mapping[str, int] | None = None) -> None:
+def write_group(
+    path: StrPath,
+    arrays: Mapping[str, Any],
+    attrs: Mapping[str, Any] | None = None,
+    row_chunked: Sequence[str] = (),
+    chunk_rows: Mapping[str, int] | None = None,
+) -> None:
     """Write a complete group atomically: every array whole, then rename the folder into place.
 
     Arrays are one chunk each (Zstd level 3), except those named in ``row_chunked``: one chunk per row
@@ -125,11 +147,23 @@ def write_group(path: StrPath, arrays: Mapping[str, Any], attrs: Mapping[str, An
         if name in chunk_rows and arr.ndim and arr.shape[0] > chunk_rows[name]:
             r = chunk_rows[name]
             shard = (-(-arr.shape[0] // r) * r,) + chunks[1:]  # a whole number of chunks
-            a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=(r,) + chunks[1:],
-                               shards=shard, compressors=[_ROW_COMPRESSOR])
+            a = g.create_array(
+                name,
+                shape=arr.shape,
+                dtype=arr.dtype,
+                chunks=(r,) + chunks[1:],
+                shards=shard,
+                compressors=[_ROW_COMPRESSOR],
+            )
         elif name in row_chunked and arr.ndim and arr.shape[0] > 0:
-            a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=(1,) + chunks[1:], shards=chunks,
-                               compressors=[_ROW_COMPRESSOR])
+            a = g.create_array(
+                name,
+                shape=arr.shape,
+                dtype=arr.dtype,
+                chunks=(1,) + chunks[1:],
+                shards=chunks,
+                compressors=[_ROW_COMPRESSOR],
+            )
         else:
             a = g.create_array(name, shape=arr.shape, dtype=arr.dtype, chunks=chunks, compressors=[_COMPRESSOR])
         if arr.size:
@@ -176,7 +210,9 @@ def complete_groups(parent: StrPath) -> list[str]:
     parent = Path(parent)
     if not parent.is_dir():
         return []
-    return sorted(p.name for p in parent.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "zarr.json").is_file())
+    return sorted(
+        p.name for p in parent.iterdir() if p.is_dir() and not p.name.startswith(".") and (p / "zarr.json").is_file()
+    )
 
 
 def remove_partial(parent: StrPath) -> int:

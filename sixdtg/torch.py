@@ -52,8 +52,17 @@ class TripletDataset(torch.utils.data.Dataset):
     memory once loaded: the subsample is seeded by the triplet, so an item never changes.
     """
 
-    def __init__(self, path, split: str = "train", n_points: int | None = None, seed: int = 0, *,
-                 index: np.ndarray | None = None, plan: tuple | None = None, cache: bool = False):
+    def __init__(
+        self,
+        path,
+        split: str = "train",
+        n_points: int | None = None,
+        seed: int = 0,
+        *,
+        index: np.ndarray | None = None,
+        plan: tuple | None = None,
+        cache: bool = False,
+    ):
         self.path = path
         self.ds = open_dataset(path)
         self.index = self.ds.split_indices(split) if index is None else np.asarray(index, np.int64)
@@ -111,7 +120,9 @@ class TripletDataset(torch.utils.data.Dataset):
         }
         if self.plan is not None:
             levels, n_fp = self.plan
-            item["plan"] = {k: torch.from_numpy(v) for k, v in geometry_plan(item["points"].numpy(), levels, n_fp).items()}
+            item["plan"] = {
+                k: torch.from_numpy(v) for k, v in geometry_plan(item["points"].numpy(), levels, n_fp).items()
+            }
         return item
 
 

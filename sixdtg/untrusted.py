@@ -66,9 +66,17 @@ def check_path(path: Path, max_bytes: int) -> int:
     except OSError as exc:
         raise ValidationError(path, [Problem("E001", f"cannot stat the file ({exc.strerror or exc})")]) from None
     if not stat.S_ISREG(st.st_mode):
-        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a folder" if stat.S_ISDIR(st.st_mode)
-                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        kind = (
+            "a FIFO"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a folder"
+            if stat.S_ISDIR(st.st_mode)
+            else "a device"
+            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket"
+            if stat.S_ISSOCK(st.st_mode)
+            else "not a regular file"
+        )
         raise ValidationError(path, [Problem("E004", f"is {kind}, expected a regular file")])
     if st.st_size > max_bytes:
         raise ValidationError(path, [Problem("E003", f"file is {st.st_size} bytes, the limit is {max_bytes}")])
@@ -118,8 +126,11 @@ def storage_problem(name: str, d: h5py.Dataset) -> Problem | None:
         for i in range(plist.get_nfilters()):
             code = plist.get_filter(i)[0]
             if code not in ALLOWED_FILTERS or not h5py.h5z.filter_avail(code):
-                return Problem("E009", f"/{name} uses filter {code}, which is not one of "
-                                       f"{', '.join(sorted(ALLOWED_FILTERS.values()))}; refused")
+                return Problem(
+                    "E009",
+                    f"/{name} uses filter {code}, which is not one of "
+                    f"{', '.join(sorted(ALLOWED_FILTERS.values()))}; refused",
+                )
     except Exception as exc:  # noqa: BLE001 - an unreadable creation property list
         return Problem("E022", f"/{name}: its storage layout cannot be read ({type(exc).__name__})")
     return None
@@ -172,8 +183,13 @@ def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -
         slack = size - stored
         limit = MAX_ATTR_BYTES * len(names) + (1 << 20)  # the attributes plus the file's own metadata
         if slack > limit:
-            problems.append(Problem("E025", f"the file holds {slack} bytes outside its datasets, more than its "
-                                            f"attributes may take ({limit}); refused before reading them"))
+            problems.append(
+                Problem(
+                    "E025",
+                    f"the file holds {slack} bytes outside its datasets, more than its "
+                    f"attributes may take ({limit}); refused before reading them",
+                )
+            )
             return out
     for k in present:
         if any(p.message.startswith(f"attribute {k} ") for p in problems):
@@ -203,10 +219,14 @@ def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -
                 problems.append(Problem("E002", f"attribute {k} is not valid UTF-8"))
                 continue
         if isinstance(v, str) and len(v.encode("utf-8", "surrogatepass")) > MAX_ATTR_BYTES:
-            problems.append(Problem("E025", f"attribute {k} is {len(v)} characters, the limit is {MAX_ATTR_BYTES} bytes"))
+            problems.append(
+                Problem("E025", f"attribute {k} is {len(v)} characters, the limit is {MAX_ATTR_BYTES} bytes")
+            )
             continue
         if not isinstance(v, (str, int, float)):
-            problems.append(Problem("E002", f"attribute {k} has type {type(v).__name__}, expected a string or a number"))
+            problems.append(
+                Problem("E002", f"attribute {k} has type {type(v).__name__}, expected a string or a number")
+            )
             continue
         out[k] = v
     return out

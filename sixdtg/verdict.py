@@ -77,6 +77,7 @@ def inner_of(opening: np.ndarray) -> np.ndarray:
 
 # --- exact geometry ---------------------------------------------------------------------------------
 
+
 def to_gripper(T: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(K, 3, 3) triangles of the world frame in the frame of the gripper ``T`` (4, 4): ``R^T (p - t)``,
     elementwise."""
@@ -179,6 +180,7 @@ def widest_inner(lo: np.ndarray, hi: np.ndarray) -> float:
 
 # --- the scene ----------------------------------------------------------------------------------------
 
+
 @dataclass
 class SceneMeshes:
     """Every mesh of a scene as world-frame triangles: ``tri`` (F, 3, 3) float64 and ``body`` (F,) int32,
@@ -247,7 +249,7 @@ class SceneMeshes:
                     code |= ((q[:, k] >> bit) & 1) << (3 * bit + k)
             idx = idx[np.argsort(code, kind="stable")]
             for i in range(0, len(idx), size):
-                run = idx[i:i + size]
+                run = idx[i : i + size]
                 v = self.tri[run].reshape(-1, 3)
                 m = (v.min(0) + v.max(0)) / 2
                 order.extend(run.tolist())
@@ -255,8 +257,13 @@ class SceneMeshes:
                 cbody.append(b)
                 cc.append(m)
                 cr.append(np.sqrt(((v - m) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7)
-        return (np.asarray(order, np.int64), np.asarray(cstart, np.int64), np.asarray(cbody, np.int64),
-                np.asarray(cc, np.float64).reshape(-1, 3), np.asarray(cr, np.float64))
+        return (
+            np.asarray(order, np.int64),
+            np.asarray(cstart, np.int64),
+            np.asarray(cbody, np.int64),
+            np.asarray(cc, np.float64).reshape(-1, 3),
+            np.asarray(cr, np.float64),
+        )
 
     def body_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(first triangle of each body (B+1,), centres (B, 3), radii (B,)): a sphere around each body
@@ -265,7 +272,7 @@ class SceneMeshes:
         start = np.searchsorted(self.body, np.arange(B + 1)).astype(np.int64)
         c, r = np.zeros((B, 3)), np.zeros(B)
         for b in range(B):
-            v = self.tri[start[b]:start[b + 1]].reshape(-1, 3)
+            v = self.tri[start[b] : start[b + 1]].reshape(-1, 3)
             if len(v):
                 c[b] = (v.min(0) + v.max(0)) / 2
                 r[b] = np.sqrt(((v - c[b]) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7
@@ -297,6 +304,7 @@ def _gripper_sphere() -> tuple[np.ndarray, float]:
 
 # --- the verdict ---------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Verdict:
     """The verdict of one grasp. ``reason`` is one of :data:`REASONS` (at ``MU_SUCCESS``); ``quality`` the
@@ -317,8 +325,12 @@ class Verdict:
 
     def holds(self, mu: float) -> bool:
         """(a) to (d) pass at friction coefficient ``mu``."""
-        return self.quality is not None and self.quality <= mu + 1e-12 and self.on_task is not False \
+        return (
+            self.quality is not None
+            and self.quality <= mu + 1e-12
+            and self.on_task is not False
             and self.reason in ("ok", "friction")
+        )
 
 
 _NAN2 = np.full((2, 3), np.nan)
@@ -458,6 +470,7 @@ def _on_task(T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.n
 
 # --- many grasps ------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Verdicts:
     """The verdicts of N grasps as arrays: ``reason`` (N,) int8 index into :data:`REASONS`, ``quality``
@@ -477,7 +490,9 @@ class Verdicts:
             return ok & (self.quality <= mu + 1e-12) & (self.on_task != 0)
 
 
-def judge_many(meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None) -> Verdicts:
+def judge_many(
+    meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None
+) -> Verdicts:
     """The verdicts of grasps ``T`` (N, 4, 4) world frame on scene objects ``targets`` (N,) (or one int).
 
     compiled : run the steps in the numba twin (:mod:`sixdtg.verdict_numba`; the same decisions), or
@@ -492,11 +507,13 @@ def judge_many(meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None,
         compiled = importlib.util.find_spec("numba") is not None
     if not compiled:
         vs = [judge(meshes, t, int(k), task_region=task_region) for t, k in zip(T, tg)]
-        return Verdicts(np.array([REASONS.index(v.reason) for v in vs], np.int8),
-                        np.array([np.nan if v.quality is None else v.quality for v in vs], np.float64),
-                        np.array([v.opening for v in vs], np.float64),
-                        np.stack([v.contacts for v in vs]) if vs else np.zeros((0, 2, 3)),
-                        np.array([-1 if v.on_task is None else int(v.on_task) for v in vs], np.int8))
+        return Verdicts(
+            np.array([REASONS.index(v.reason) for v in vs], np.int8),
+            np.array([np.nan if v.quality is None else v.quality for v in vs], np.float64),
+            np.array([v.opening for v in vs], np.float64),
+            np.stack([v.contacts for v in vs]) if vs else np.zeros((0, 2, 3)),
+            np.array([-1 if v.on_task is None else int(v.on_task) for v in vs], np.int8),
+        )
     from sixdtg import verdict_numba as K
 
     N = len(T)
@@ -509,11 +526,42 @@ def judge_many(meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None,
     centre, radius = meshes.spheres()
     start, bc, br = meshes.body_spheres()
     order, cstart, cbody, cc, cr = meshes.clusters()
-    K.judge_all(T, meshes.tri, meshes.body, bc, br, order, cstart, cbody, cc, cr, tbody, centre, radius,
-                FINGER_REGION[0], FINGER_REGION[1],
-                PALM[0], PALM[1], HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH,
-                np.linspace(-HALF_Y, HALF_Y, ny), np.linspace(Z0, Z1, nz), np.asarray(MU, np.float64), MU_SUCCESS,
-                reason, quality, opening, contacts)
+    K.judge_all(
+        T,
+        meshes.tri,
+        meshes.body,
+        bc,
+        br,
+        order,
+        cstart,
+        cbody,
+        cc,
+        cr,
+        tbody,
+        centre,
+        radius,
+        FINGER_REGION[0],
+        FINGER_REGION[1],
+        PALM[0],
+        PALM[1],
+        HALF_Y,
+        Z0,
+        Z1,
+        S_MAX,
+        THICK,
+        G.MAX_WIDTH / S_MAX,
+        MIN_OPENING,
+        TIE,
+        PAD_DEPTH,
+        np.linspace(-HALF_Y, HALF_Y, ny),
+        np.linspace(Z0, Z1, nz),
+        np.asarray(MU, np.float64),
+        MU_SUCCESS,
+        reason,
+        quality,
+        opening,
+        contacts,
+    )
     on_task = np.full(N, -1, np.int8)
     if task_region is not None:
         has = np.isfinite(contacts[:, 0, 0])

@@ -23,8 +23,9 @@ def _cross(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 @_jit
 def _line_hit(t, yc, zc):  # pragma: no cover - compiled
     """(x, hit) of the line {(x, yc, zc)} and triangle t (3, 3): sixdtg.verdict.line_hits."""
-    n0, n1, n2 = _cross(t[1, 0] - t[0, 0], t[1, 1] - t[0, 1], t[1, 2] - t[0, 2],
-                        t[2, 0] - t[0, 0], t[2, 1] - t[0, 1], t[2, 2] - t[0, 2])
+    n0, n1, n2 = _cross(
+        t[1, 0] - t[0, 0], t[1, 1] - t[0, 1], t[1, 2] - t[0, 2], t[2, 0] - t[0, 0], t[2, 1] - t[0, 1], t[2, 2] - t[0, 2]
+    )
     s0 = (t[1, 1] - t[0, 1]) * (zc - t[0, 2]) - (t[1, 2] - t[0, 2]) * (yc - t[0, 1])
     s1 = (t[2, 1] - t[1, 1]) * (zc - t[1, 2]) - (t[2, 2] - t[1, 2]) * (yc - t[1, 1])
     s2 = (t[0, 1] - t[2, 1]) * (zc - t[2, 2]) - (t[0, 2] - t[2, 2]) * (yc - t[2, 1])
@@ -65,8 +66,17 @@ def _candidates(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
             else:
                 p2 = c
             P[k, 0], P[k, 1], P[k, 2] = p0, p1, p2
-            OK[k] = (u >= 0.0 and u <= 1.0 and p1 >= y0 and p1 <= y1 and p2 >= z0 and p2 <= z1
-                     and math.isfinite(p0) and math.isfinite(p1) and math.isfinite(p2))
+            OK[k] = (
+                u >= 0.0
+                and u <= 1.0
+                and p1 >= y0
+                and p1 <= y1
+                and p2 >= z0
+                and p2 <= z1
+                and math.isfinite(p0)
+                and math.isfinite(p1)
+                and math.isfinite(p2)
+            )
             k += 1
     for f in range(4):
         yc = y0 if f < 2 else y1
@@ -140,8 +150,9 @@ def _near(R, x, y, z, r, B):  # pragma: no cover - compiled
 
 
 @_jit
-def _gather(R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre,
-            radius):  # pragma: no cover - compiled
+def _gather(
+    R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius
+):  # pragma: no cover - compiled
     """The triangles that may touch the gripper R, into cand as ``index * 4 + (bit 1: palm, bit 2: fingers)``
     in index order (the reference's); returns how many."""
     K = 0
@@ -263,9 +274,42 @@ def _best_pair(PL, NL, nl, PR, NR, nr):  # pragma: no cover - compiled
 
 
 @_jit
-def judge_all(T, tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, tbody, centre, radius,
-              reg_lo, reg_hi, palm_lo, palm_hi, half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, ys,
-              zs, mus, mu_success, reason, quality, opening, contacts):  # pragma: no cover - compiled
+def judge_all(
+    T,
+    tri,
+    body,
+    body_centre,
+    body_radius,
+    order,
+    cstart,
+    cbody,
+    ccentre,
+    cradius,
+    tbody,
+    centre,
+    radius,
+    reg_lo,
+    reg_hi,
+    palm_lo,
+    palm_hi,
+    half_y,
+    z0,
+    z1,
+    s_max,
+    thick,
+    ratio,
+    min_opening,
+    tie,
+    pad_depth,
+    ys,
+    zs,
+    mus,
+    mu_success,
+    reason,
+    quality,
+    opening,
+    contacts,
+):  # pragma: no cover - compiled
     """Every grasp's verdict: the steps of sixdtg.verdict.judge (codes as sixdtg.verdict.REASONS).
     Bodies, then triangles, whose bounding spheres reach neither the palm nor the fingers' region are
     skipped: they cannot change a decision (sixdtg.verdict.FINGER_REGION)."""
@@ -277,8 +321,9 @@ def judge_all(T, tri, body, body_centre, body_radius, order, cstart, cbody, ccen
     B[0, 0], B[0, 1], B[1, 0], B[1, 1] = palm_lo, palm_hi, reg_lo, reg_hi
     for g in range(T.shape[0]):
         R = T[g]
-        K = _gather(R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre,
-                    radius)
+        K = _gather(
+            R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius
+        )
         where = cand[:K] & 3
         idx = cand[:K] >> 2
         gt = _to_gripper(R, tri, idx)
@@ -358,8 +403,9 @@ def _patch(gt, on, mo, sign, s, x_first, ys, zs, pad_depth, half_y, z0, z1, PO, 
 @_jit
 def _normal_into(t, NO, n, sign):  # pragma: no cover - compiled
     """The unit normal of t turned along the closing direction (-x for sign +1): verdict._inward."""
-    c0, c1, c2 = _cross(t[1, 0] - t[0, 0], t[1, 1] - t[0, 1], t[1, 2] - t[0, 2],
-                        t[2, 0] - t[0, 0], t[2, 1] - t[0, 1], t[2, 2] - t[0, 2])
+    c0, c1, c2 = _cross(
+        t[1, 0] - t[0, 0], t[1, 1] - t[0, 1], t[1, 2] - t[0, 2], t[2, 0] - t[0, 0], t[2, 1] - t[0, 1], t[2, 2] - t[0, 2]
+    )
     L = _norm3(c0, c1, c2)
     u0, u1, u2 = c0 / L, c1 / L, c2 / L
     if u0 * (-sign) >= 0:

@@ -43,7 +43,9 @@ def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride:
     T_cw = detmath.inverse_rigid(T_world_cam)
     verts, faces, inst, base = [], [], [], 0
     for mesh, pose, i in zip(meshes, poses, ids):
-        v = detmath.transform(detmath.matmul(T_cw, np.asarray(pose, dtype=np.float64)), np.asarray(mesh.vertices, dtype=np.float64))
+        v = detmath.transform(
+            detmath.matmul(T_cw, np.asarray(pose, dtype=np.float64)), np.asarray(mesh.vertices, dtype=np.float64)
+        )
         f = np.asarray(mesh.faces, dtype=np.int64)
         verts.append(v)
         faces.append(f + base)

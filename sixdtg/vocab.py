@@ -56,9 +56,7 @@ class Vocabulary:
         try:
             return self.categories.index(name)
         except ValueError:
-            raise InputError(
-                f"unknown category {name!r}; valid categories: {', '.join(self.categories)}"
-            ) from None
+            raise InputError(f"unknown category {name!r}; valid categories: {', '.join(self.categories)}") from None
 
     def tasks_of(self, category: str) -> tuple[str, ...]:
         self.category_id(category)
@@ -111,8 +109,12 @@ def vocabulary() -> Vocabulary:
             if t not in names:
                 raise InputError(f"annotations/vocabulary.json: category {c['name']} names unknown task {t}")
         ctasks[c["name"]] = tuple(c["tasks"])
-    return Vocabulary(tasks=names, categories=tuple(c["name"] for c in cats), category_tasks=ctasks,
-                      lifted=tuple(c["name"] for c in cats if c.get("lift")))
+    return Vocabulary(
+        tasks=names,
+        categories=tuple(c["name"] for c in cats),
+        category_tasks=ctasks,
+        lifted=tuple(c["name"] for c in cats if c.get("lift")),
+    )
 
 
 @functools.cache

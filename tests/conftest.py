@@ -44,13 +44,17 @@ def pytest_collection_modifyitems(config, items):
         for name in MARKED_HERE.get(item.nodeid, ()):
             if item.get_closest_marker(name) is None:
                 item.add_marker(name)
-    unmarked = [item.nodeid for item in items if "agd_root" in getattr(item, "fixturenames", ())
-                and item.get_closest_marker("agd") is None]
+    unmarked = [
+        item.nodeid
+        for item in items
+        if "agd_root" in getattr(item, "fixturenames", ()) and item.get_closest_marker("agd") is None
+    ]
     if unmarked:
         raise pytest.UsageError("tests that use the AGD data without the 'agd' marker:\n  " + "\n  ".join(unmarked))
 
 
 # --- the real AGD data ------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="session")
 def agd_root(request) -> Path:
@@ -86,6 +90,7 @@ def agd_assets(agd_root, tmp_path_factory):
 
 
 # --- the small procedural library and dataset ---------------------------------------------------------
+
 
 @pytest.fixture(scope="session")
 def proc_library(tmp_path_factory):
@@ -131,6 +136,7 @@ def truth(ds):
 
 
 # --- small scene stores from tiny configs ---------------------------------------------------------------
+
 
 class StoreCache:
     """Scene stores of the procedural library, built once per session for each (scene config, render

@@ -70,8 +70,10 @@ def test_parse_grasp_filename_full_precision():
     assert parse_grasp_filename(Path("a") / "Scissors_f4_5.077494894864986e-10.h5")[2] == 5.077494894864986e-10
 
 
-@pytest.mark.parametrize("bad", ["Mug.h5", "Mug_abc.h5", "Mug_abc_nan.h5", "Mug_abc_-1.0.h5", "Mug_abc_x.h5",
-                                 "Mug_abc_inf.h5", "Mug__0.1.h5"])
+@pytest.mark.parametrize(
+    "bad",
+    ["Mug.h5", "Mug_abc.h5", "Mug_abc_nan.h5", "Mug_abc_-1.0.h5", "Mug_abc_x.h5", "Mug_abc_inf.h5", "Mug__0.1.h5"],
+)
 def test_parse_grasp_filename_rejects(bad):
     """A file name without a shape id or with a scale that is not a positive finite number is refused, naming it."""
     with pytest.raises(InputError, match=bad.replace(".", r"\.")):
@@ -92,7 +94,7 @@ def test_one_real_file_per_category(agd_root, acr_cat):
     with h5py.File(path, "r") as f:
         adj = f["grasps/transforms_adjust"][()]
         ok = f["grasps/qualities/flex/object_in_gripper"][()]
-        goods = {k[len("grasps/"):]: f[k][()] for k in (f"grasps/{n}" for n in f["grasps"]) if "/good_" in k}
+        goods = {k[len("grasps/") :]: f[k][()] for k in (f"grasps/{n}" for n in f["grasps"]) if "/good_" in k}
         rel = f["object/file"][()].decode()
     assert obj.asset_id == path.stem and obj.category == cat
     g = len(obj.grasps)
@@ -188,8 +190,10 @@ def test_whole_folder_counts(agd_library):
     for acr_cat in ACRONYM_CATEGORIES:
         cat, expected = _mapped(acr_cat)
         found = {t: sum(len(o.task_sets.get(t, ())) for o in objects if o.category == cat) for t in expected}
-        unmatched = {t: sum(o.metadata["unmatched_task_grasps"].get(t, 0) for o in objects if o.category == cat)
-                     for t in expected}
+        unmatched = {
+            t: sum(o.metadata["unmatched_task_grasps"].get(t, 0) for o in objects if o.category == cat)
+            for t in expected
+        }
         assert report["task_grasps"][cat] == found
         # Every AGD good_* row is a successful transforms_adjust row: nothing unmatched, no duplicates.
         assert unmatched == {t: 0 for t in expected}
@@ -252,8 +256,9 @@ def test_splits_are_read(agd_root, agd_library):
     # mug.json (lower case) is read too; mugs in no list are "unknown".
     mug = json.loads((agd_root / "splits" / "mug.json").read_text())
     assert by_id[mug["train"][0][:-3]].metadata["split"] in ("train", "test")
-    listed = {n[:-3] for p in (agd_root / "splits").glob("*.json") for v in json.loads(p.read_text()).values()
-              for n in v}
+    listed = {
+        n[:-3] for p in (agd_root / "splits").glob("*.json") for v in json.loads(p.read_text()).values() for n in v
+    }
     unknown = [o for o in objects if o.metadata["split"] == "unknown"]
     assert unknown and all(o.asset_id not in listed for o in unknown)
     assert report["splits"] == {k: sum(o.metadata["split"] == k for o in objects) for k in ("train", "test", "unknown")}
@@ -327,8 +332,13 @@ def _huge(f):
     for k in ("grasps/transforms", "grasps/transforms_adjust"):
         del f[k]
         f.create_dataset(k, shape=(MAX_ROWS + 1, 4, 4), dtype="f8", chunks=(1024, 4, 4))
-    _replace(f, "grasps/qualities/flex/object_in_gripper", np.zeros(MAX_ROWS + 1, np.int64), chunks=(65536,),
-             compression="gzip")
+    _replace(
+        f,
+        "grasps/qualities/flex/object_in_gripper",
+        np.zeros(MAX_ROWS + 1, np.int64),
+        chunks=(65536,),
+        compression="gzip",
+    )
 
 
 def _face_parts(f):
@@ -338,41 +348,85 @@ def _face_parts(f):
 
 BAD_CASES = {
     "missing key": (lambda f: f.__delitem__("grasps/transforms"), "/grasps/transforms", "missing"),
-    "missing success key": (lambda f: f.__delitem__("grasps/qualities/flex/object_in_gripper"),
-                            "object_in_gripper", "missing"),
-    "wrong shape": (lambda f: _replace(f, "grasps/transforms_adjust", np.zeros((2000, 3, 4))),
-                    "/grasps/transforms_adjust", "shape (2000, 3, 4)"),
-    "wrong success length": (lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.ones(1999, int)),
-                             "object_in_gripper", "shape (1999,)"),
-    "float strings": (lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper",
-                                         np.array([b"1.0"] * 2000, dtype="S3")), "object_in_gripper", "dtype"),
-    "float success": (lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.ones(2000)),
-                      "object_in_gripper", "dtype float64"),
-    "success not 0/1": (lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.full(2000, 2)),
-                        "object_in_gripper", "0/1"),
+    "missing success key": (
+        lambda f: f.__delitem__("grasps/qualities/flex/object_in_gripper"),
+        "object_in_gripper",
+        "missing",
+    ),
+    "wrong shape": (
+        lambda f: _replace(f, "grasps/transforms_adjust", np.zeros((2000, 3, 4))),
+        "/grasps/transforms_adjust",
+        "shape (2000, 3, 4)",
+    ),
+    "wrong success length": (
+        lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.ones(1999, int)),
+        "object_in_gripper",
+        "shape (1999,)",
+    ),
+    "float strings": (
+        lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.array([b"1.0"] * 2000, dtype="S3")),
+        "object_in_gripper",
+        "dtype",
+    ),
+    "float success": (
+        lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.ones(2000)),
+        "object_in_gripper",
+        "dtype float64",
+    ),
+    "success not 0/1": (
+        lambda f: _replace(f, "grasps/qualities/flex/object_in_gripper", np.full(2000, 2)),
+        "object_in_gripper",
+        "0/1",
+    ),
     "NaN": (_nan, "/grasps/transforms_adjust", "non-finite values in 1 of 2000 rows (first bad row 3)"),
-    "non-rigid": (_bad_row7, "/grasps/transforms_adjust",
-                  "1 of 2000 rows that are not rigid transforms (first bad row 7)"),
+    "non-rigid": (
+        _bad_row7,
+        "/grasps/transforms_adjust",
+        "1 of 2000 rows that are not rigid transforms (first bad row 7)",
+    ),
     "good set shape": (lambda f: _replace(f, "grasps/good_cut", np.zeros((5, 3, 4))), "/grasps/good_cut", "shape"),
-    "good set NaN": (lambda f: _replace(f, "grasps/good_cut", np.full((2, 4, 4), np.nan)), "/grasps/good_cut",
-                     "non-finite"),
-    "gripper": (lambda f: _replace(f, "gripper/type", b"robotiq", dtype=h5py.string_dtype()), "/gripper/type",
-                "robotiq"),
-    "escape": (lambda f: _replace(f, "object/file", b"../../outside.obj", dtype=h5py.string_dtype()),
-               "/object/file", "outside the mesh root"),
-    "escape one up": (lambda f: _replace(f, "object/file", b"../outside.obj", dtype=h5py.string_dtype()),
-                      "/object/file", "outside the mesh root"),
-    "escape through a folder": (lambda f: _replace(f, "object/file", b"meshes/../../outside.obj",
-                                                   dtype=h5py.string_dtype()), "/object/file", "outside"),
-    "absolute": (lambda f: _replace(f, "object/file", str(Path(f.filename).parents[2] / "outside.obj").encode(),
-                                    dtype=h5py.string_dtype()), "/object/file", "absolute"),
+    "good set NaN": (
+        lambda f: _replace(f, "grasps/good_cut", np.full((2, 4, 4), np.nan)),
+        "/grasps/good_cut",
+        "non-finite",
+    ),
+    "gripper": (
+        lambda f: _replace(f, "gripper/type", b"robotiq", dtype=h5py.string_dtype()),
+        "/gripper/type",
+        "robotiq",
+    ),
+    "escape": (
+        lambda f: _replace(f, "object/file", b"../../outside.obj", dtype=h5py.string_dtype()),
+        "/object/file",
+        "outside the mesh root",
+    ),
+    "escape one up": (
+        lambda f: _replace(f, "object/file", b"../outside.obj", dtype=h5py.string_dtype()),
+        "/object/file",
+        "outside the mesh root",
+    ),
+    "escape through a folder": (
+        lambda f: _replace(f, "object/file", b"meshes/../../outside.obj", dtype=h5py.string_dtype()),
+        "/object/file",
+        "outside",
+    ),
+    "absolute": (
+        lambda f: _replace(
+            f, "object/file", str(Path(f.filename).parents[2] / "outside.obj").encode(), dtype=h5py.string_dtype()
+        ),
+        "/object/file",
+        "absolute",
+    ),
     "file not a string": (lambda f: _replace(f, "object/file", np.int64(3)), "/object/file", "expected a string"),
     "external link": (_external, "grasps/transforms_adjust", "external link"),
     "soft link": (_soft, "/grasps/transforms_adjust", "is a soft link; refused"),
     "too many rows": (_huge, "/grasps/transforms", "more than the"),
     "face parts": (_face_parts, "/object/face_parts", "has 5 entries"),
-    "part names alone": (lambda f: f.__setitem__("object/part_names", np.array([b"a"], dtype=h5py.string_dtype())),
-                         "/object/part_names", "/object/face_parts is missing"),
+    "part names alone": (
+        lambda f: f.__setitem__("object/part_names", np.array([b"a"], dtype=h5py.string_dtype())),
+        "/object/part_names",
+        "/object/face_parts is missing",
+    ),
 }
 
 
@@ -468,9 +522,18 @@ def test_writer_round_trip(tmp_path):
     good = T[rows[[1, 4, 2]]]
     fparts = np.arange(len(raw.faces)) % 2
     out = write_acronym_file(
-        root / "grasps" / name, mesh_file="meshes/Mug/box.obj", scale=scale, transforms=T, success=success,
-        quality=quality, mass=0.25, com=(0.1, 0.2, 0.3), volume=1e-4, face_parts=fparts,
-        part_names=["body", "handle"], extra={"grasps/good_grasp": good, "grasps/good_wrap": np.zeros(0)},
+        root / "grasps" / name,
+        mesh_file="meshes/Mug/box.obj",
+        scale=scale,
+        transforms=T,
+        success=success,
+        quality=quality,
+        mass=0.25,
+        com=(0.1, 0.2, 0.3),
+        volume=1e-4,
+        face_parts=fparts,
+        part_names=["body", "handle"],
+        extra={"grasps/good_grasp": good, "grasps/good_wrap": np.zeros(0)},
     )
     assert out == root / "grasps" / name
     assert sorted(os.listdir(root / "grasps")) == [name], "no temp file left behind"
@@ -482,8 +545,7 @@ def test_writer_round_trip(tmp_path):
         assert f["object/file"][()] == b"meshes/Mug/box.obj"
         assert f["object/scale"][()] == scale
         assert f["object/face_parts"].dtype == np.int16
-        for k in ("object/com", "object/mass", "object/volume", "object/density", "object/friction",
-                  "object/inertia"):
+        for k in ("object/com", "object/mass", "object/volume", "object/density", "object/friction", "object/inertia"):
             assert k in f
     obj = load_acronym_file(out)
     assert obj.category == "mug" and obj.asset_id == out.stem
@@ -513,19 +575,32 @@ def test_writer_is_atomic_and_validates(tmp_path):
     before = path.read_bytes()
     # A failure in the middle of writing (unsupported extra dtype) leaves the old file and no temp file.
     with pytest.raises(InputError, match="extra key"):
-        write_acronym_file(path, mesh_file="m.obj", scale=0.5, transforms=T, success=success,
-                           extra={"grasps/notes": np.array([object()])})
+        write_acronym_file(
+            path,
+            mesh_file="m.obj",
+            scale=0.5,
+            transforms=T,
+            success=success,
+            extra={"grasps/notes": np.array([object()])},
+        )
     assert path.read_bytes() == before and os.listdir(tmp_path) == [path.name]
     bad = T.copy()
     bad[0, :3, :3] *= 3
     with pytest.raises(InputError, match="not rigid"):
         write_acronym_file(tmp_path / "Mug_y_0.5.h5", mesh_file="m.obj", scale=0.5, transforms=bad, success=success)
     with pytest.raises(InputError, match="absolute"):
-        write_acronym_file(tmp_path / "Mug_y_0.5.h5", mesh_file=str(tmp_path / "m.obj"), scale=0.5, transforms=T,
-                           success=success)
+        write_acronym_file(
+            tmp_path / "Mug_y_0.5.h5", mesh_file=str(tmp_path / "m.obj"), scale=0.5, transforms=T, success=success
+        )
     with pytest.raises(InputError, match="overwrite"):
-        write_acronym_file(tmp_path / "Mug_y_0.5.h5", mesh_file="m.obj", scale=0.5, transforms=T, success=success,
-                           extra={"grasps/transforms": T})
+        write_acronym_file(
+            tmp_path / "Mug_y_0.5.h5",
+            mesh_file="m.obj",
+            scale=0.5,
+            transforms=T,
+            success=success,
+            extra={"grasps/transforms": T},
+        )
     assert os.listdir(tmp_path) == [path.name]
     # Without antipodal quality the loader reports 1.0; another format version is refused.
     trimesh.creation.box().export(tmp_path / "m.obj")
@@ -541,10 +616,15 @@ def test_format_attributes_are_checked_before_they_are_read(tmp_path):
     """The root attributes go through sixdtg.untrusted's checks: sizes first, never echoed when too long."""
     T, success, _ = _synthetic(5)
     trimesh.creation.box().export(tmp_path / "m.obj")
-    cases = [("x" * 10000, "sixdtg_format is 10000 characters"), (np.bytes_(b"\xff\xfe"), "sixdtg_format is not valid UTF-8"),
-             (np.array([b"acronym", b"x"]), "sixdtg_format is an array of shape (2,)")]
+    cases = [
+        ("x" * 10000, "sixdtg_format is 10000 characters"),
+        (np.bytes_(b"\xff\xfe"), "sixdtg_format is not valid UTF-8"),
+        (np.array([b"acronym", b"x"]), "sixdtg_format is an array of shape (2,)"),
+    ]
     for value, text in cases:
-        path = write_acronym_file(tmp_path / "Mug_a_0.5.h5", mesh_file="m.obj", scale=0.5, transforms=T, success=success)
+        path = write_acronym_file(
+            tmp_path / "Mug_a_0.5.h5", mesh_file="m.obj", scale=0.5, transforms=T, success=success
+        )
         with h5py.File(path, "r+") as f:
             f.attrs["sixdtg_format"] = value
         with pytest.raises(InputError) as exc:
@@ -571,11 +651,18 @@ def test_plain_acronym_files_are_counted_as_without_task_sets(tmp_path):
     (root / "meshes" / "Mug").mkdir(parents=True)
     trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(root / "meshes" / "Mug" / "box.obj")
     T, success, _ = _synthetic(20)
-    write_acronym_file(root / "grasps" / "Mug_plain_1.0.h5", mesh_file="meshes/Mug/box.obj", scale=1.0,
-                       transforms=T, success=success)
+    write_acronym_file(
+        root / "grasps" / "Mug_plain_1.0.h5", mesh_file="meshes/Mug/box.obj", scale=1.0, transforms=T, success=success
+    )
     rows = np.flatnonzero(success)
-    write_acronym_file(root / "grasps" / "Mug_agd_1.0.h5", mesh_file="meshes/Mug/box.obj", scale=1.0,
-                       transforms=T, success=success, extra={"grasps/good_grasp": T[rows[:2]]})
+    write_acronym_file(
+        root / "grasps" / "Mug_agd_1.0.h5",
+        mesh_file="meshes/Mug/box.obj",
+        scale=1.0,
+        transforms=T,
+        success=success,
+        extra={"grasps/good_grasp": T[rows[:2]]},
+    )
     objs, rep = load_acronym_dir(root)
     by_id = {o.asset_id: o for o in objs}
     assert by_id["Mug_plain_1.0"].task_sets == {} and len(by_id["Mug_plain_1.0"].grasps) == len(rows)

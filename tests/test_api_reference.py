@@ -18,7 +18,8 @@ def _script():
 def test_the_api_reference_is_current():
     """A module, function or docstring changed without `python scripts/api_reference.py`: the page is stale."""
     assert (ROOT / "docs" / "api.md").read_text() == _script().reference(), (
-        "docs/api.md is out of date: run python scripts/api_reference.py")
+        "docs/api.md is out of date: run python scripts/api_reference.py"
+    )
 
 
 def test_the_api_reference_lists_every_module_and_public_function():

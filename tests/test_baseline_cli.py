@@ -52,12 +52,33 @@ def test_two_stage_keeps_only_ground_truth_stable_grasps(small_dataset, tmp_path
     import numpy as np
 
     ck = tmp_path / "ts.pt"
-    r = CliRunner().invoke(main, ["baseline", "train", "two-stage", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                  *TINY])
+    r = CliRunner().invoke(
+        main, ["baseline", "train", "two-stage", "--dataset", str(small_dataset), "--checkpoint", str(ck), *TINY]
+    )
     assert r.exit_code == 0, r.output
-    r = CliRunner().invoke(main, ["baseline", "predict", "two-stage", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                  "--out", str(tmp_path / "p.h5"), "--threshold", "0", "--top-k", "100000", "--max-candidates", "600",
-                                  "--n-points", "512", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "predict",
+            "two-stage",
+            "--dataset",
+            str(small_dataset),
+            "--checkpoint",
+            str(ck),
+            "--out",
+            str(tmp_path / "p.h5"),
+            "--threshold",
+            "0",
+            "--top-k",
+            "100000",
+            "--max-candidates",
+            "600",
+            "--n-points",
+            "512",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     p = read_predictions(tmp_path / "p.h5")
     ds = open_dataset(small_dataset)
@@ -76,12 +97,42 @@ def test_subcommands_are_deterministic_for_a_seed(small_dataset, tmp_path):
     files = []
     for run in ("a", "b"):
         ck = tmp_path / run / "cgn.pt"
-        r = CliRunner().invoke(main, ["baseline", "train", "cgn", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                      "--seed", "3", *TINY])
+        r = CliRunner().invoke(
+            main,
+            [
+                "baseline",
+                "train",
+                "cgn",
+                "--dataset",
+                str(small_dataset),
+                "--checkpoint",
+                str(ck),
+                "--seed",
+                "3",
+                *TINY,
+            ],
+        )
         assert r.exit_code == 0, r.output
         f = tmp_path / run / "p.h5"
-        r = CliRunner().invoke(main, ["baseline", "predict", "cgn", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                      "--out", str(f), "--n-points", "512", "--seed", "3", "--no-progress"])
+        r = CliRunner().invoke(
+            main,
+            [
+                "baseline",
+                "predict",
+                "cgn",
+                "--dataset",
+                str(small_dataset),
+                "--checkpoint",
+                str(ck),
+                "--out",
+                str(f),
+                "--n-points",
+                "512",
+                "--seed",
+                "3",
+                "--no-progress",
+            ],
+        )
         assert r.exit_code == 0, r.output
         files.append(read_predictions(f))
     assert (files[0].transforms == files[1].transforms).all() and (files[0].scores == files[1].scores).all()
@@ -95,14 +146,56 @@ def test_bad_checkpoints_are_refused(small_dataset, tmp_path):
     writes nothing."""
     bad = tmp_path / "junk.pt"
     bad.write_bytes(b"not a checkpoint")
-    r = CliRunner().invoke(main, ["baseline", "predict", "cgn", "--dataset", str(small_dataset), "--checkpoint", str(bad),
-                                  "--out", str(tmp_path / "p.h5"), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "predict",
+            "cgn",
+            "--dataset",
+            str(small_dataset),
+            "--checkpoint",
+            str(bad),
+            "--out",
+            str(tmp_path / "p.h5"),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code != 0 and "junk.pt: not a sixdtg checkpoint" in r.output
     ck = tmp_path / "ts.pt"
-    CliRunner().invoke(main, ["baseline", "train", "two-stage", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                              "--steps", "1", "--tiny", "--n-points", "256", "--no-progress"])
-    r = CliRunner().invoke(main, ["baseline", "predict", "cgn", "--dataset", str(small_dataset), "--checkpoint", str(ck),
-                                  "--out", str(tmp_path / "p.h5"), "--no-progress"])
+    CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "train",
+            "two-stage",
+            "--dataset",
+            str(small_dataset),
+            "--checkpoint",
+            str(ck),
+            "--steps",
+            "1",
+            "--tiny",
+            "--n-points",
+            "256",
+            "--no-progress",
+        ],
+    )
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "predict",
+            "cgn",
+            "--dataset",
+            str(small_dataset),
+            "--checkpoint",
+            str(ck),
+            "--out",
+            str(tmp_path / "p.h5"),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code != 0 and "a checkpoint of 'two-stage', expected 'cgn'" in r.output
     assert not (tmp_path / "p.h5").exists()
 
@@ -113,6 +206,19 @@ def test_cuda_request_without_a_gpu_is_a_clear_error(small_dataset, tmp_path):
 
     if torch.cuda.is_available():
         pytest.skip("a CUDA device is present")
-    r = CliRunner().invoke(main, ["baseline", "train", "cgn", "--dataset", str(small_dataset), "--checkpoint",
-                                  str(tmp_path / "c.pt"), "--device", "cuda", *TINY])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "train",
+            "cgn",
+            "--dataset",
+            str(small_dataset),
+            "--checkpoint",
+            str(tmp_path / "c.pt"),
+            "--device",
+            "cuda",
+            *TINY,
+        ],
+    )
     assert r.exit_code != 0 and "no CUDA device is available" in r.output

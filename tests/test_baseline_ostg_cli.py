@@ -18,16 +18,46 @@ def test_ostg_train_predict_score(small_dataset, tmp_path):
     """`sixdtg baseline ostg` trains, predicts, validates and scores, and predicting again with --skip-train gives
     the same file content."""
     out = tmp_path / "run"
-    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--out-dir", str(out),
-                                  "--steps", "4", "--batch-size", "2", "--n-points", "512", "--tiny", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "ostg",
+            "--dataset",
+            str(small_dataset),
+            "--out-dir",
+            str(out),
+            "--steps",
+            "4",
+            "--batch-size",
+            "2",
+            "--n-points",
+            "512",
+            "--tiny",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "trained ostg 4 steps" in r.output and "s per triplet" in r.output and "success_rate@1" in r.output
     p = read_predictions(out / "predictions-test.h5")
     assert p.method == "ostg" and len(p.scores) > 0
     assert (out / "result-test.json").is_file()
     # predicting again with the checkpoint gives the same file content
-    r2 = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--out-dir", str(out),
-                                   "--n-points", "512", "--skip-train", "--no-progress"])
+    r2 = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "ostg",
+            "--dataset",
+            str(small_dataset),
+            "--out-dir",
+            str(out),
+            "--n-points",
+            "512",
+            "--skip-train",
+            "--no-progress",
+        ],
+    )
     assert r2.exit_code == 0, r2.output
     p2 = read_predictions(out / "predictions-test.h5")
     assert (p2.transforms == p.transforms).all()

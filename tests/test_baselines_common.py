@@ -24,7 +24,11 @@ def test_gram_schmidt_gives_orthonormal_rotations():
 def test_heads_match_the_numpy_contact_formula():
     """The torch grasp heads build the poses of gripper.from_contact, the numpy contact formula."""
     g = torch.Generator().manual_seed(1)
-    c, a, b = torch.randn(20, 3, generator=g, dtype=torch.float64), torch.randn(20, 3, generator=g, dtype=torch.float64), torch.randn(20, 3, generator=g, dtype=torch.float64)
+    c, a, b = (
+        torch.randn(20, 3, generator=g, dtype=torch.float64),
+        torch.randn(20, 3, generator=g, dtype=torch.float64),
+        torch.randn(20, 3, generator=g, dtype=torch.float64),
+    )
     w = torch.rand(20, generator=g, dtype=torch.float64) * 0.08
     a_n = torch.nn.functional.normalize(a, dim=-1)
     b_o = torch.nn.functional.normalize(b - (b * a_n).sum(-1, keepdim=True) * a_n, dim=-1)
@@ -63,7 +67,9 @@ def test_triplet_dataset_items_and_collate(small_dataset):
     assert len(ds) > 0
     it = ds[0]
     assert it["points"].shape == (1024, 3) and it["points"].dtype == torch.float32
-    assert it["target"].sum() > 0 and (it["taskness"] <= it["target"]).all() and (it["target"] <= it["objectness"]).all()
+    assert (
+        it["target"].sum() > 0 and (it["taskness"] <= it["target"]).all() and (it["target"] <= it["objectness"]).all()
+    )
     assert it["category_onehot"].sum() == 1 and it["task_onehot"].sum() == 1
     assert it["gt_grasps"].shape[1:] == (4, 4) and len(it["stable_grasps"]) >= len(it["gt_grasps"])
     again = TripletDataset(small_dataset, "train", n_points=1024)[0]
@@ -138,7 +144,7 @@ def test_validation_split_holds_out_the_last_tenth_of_the_train_scenes():
     split = np.where(scene % 5 == 4, 1, 0)  # scenes 4, 9, ... are test scenes
     train, val, how = validation_split(_Table(split, scene))
     train_scenes = sorted(set(scene[split == 0].tolist()))
-    held = train_scenes[-int(np.ceil(0.1 * len(train_scenes))):]
+    held = train_scenes[-int(np.ceil(0.1 * len(train_scenes))) :]
     assert sorted(set(scene[val].tolist())) == held and str(held[-1]) in how
     assert not set(scene[train]) & set(held)
     assert sorted(np.concatenate([train, val]).tolist()) == np.nonzero(split == 0)[0].tolist()

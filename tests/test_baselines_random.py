@@ -55,8 +55,19 @@ def test_random_baseline_is_reproducible_uniform_and_at_its_expectation(small_da
 
 def test_cli_baseline_random(small_dataset, tmp_path):
     """`sixdtg baseline random` writes its result and prints the two-stage board with the Random expectation."""
-    r = CliRunner().invoke(main, ["baseline", "random", "--dataset", str(small_dataset), "--out", str(tmp_path / "r.h5"),
-                                  "--result", str(tmp_path / "r.json")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "random",
+            "--dataset",
+            str(small_dataset),
+            "--out",
+            str(tmp_path / "r.h5"),
+            "--result",
+            str(tmp_path / "r.json"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "random (seed 0)" in r.output and "task_precision" in r.output and "Random expects" in r.output
     assert "## Two-stage track" in r.output and "One-stage track" not in r.output.split("## Two-stage track")[1][:200]
@@ -70,8 +81,22 @@ def test_cli_baseline_random_shows_progress_unless_told_not_to(small_dataset, tm
     import sys
 
     def run(*extra):
-        return subprocess.run([sys.executable, "-m", "sixdtg", "baseline", "random", "--dataset", str(small_dataset),
-                               "--out-dir", str(tmp_path / f"run{len(extra)}"), *extra], capture_output=True, text=True)
+        return subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sixdtg",
+                "baseline",
+                "random",
+                "--dataset",
+                str(small_dataset),
+                "--out-dir",
+                str(tmp_path / f"run{len(extra)}"),
+                *extra,
+            ],
+            capture_output=True,
+            text=True,
+        )
 
     on, off = run(), run("--no-progress")
     assert on.returncode == 0 and off.returncode == 0, on.stderr[-2000:] + off.stderr[-2000:]

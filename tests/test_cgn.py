@@ -118,8 +118,23 @@ def test_ablation_variants_train_predict_and_score_from_the_cli(small_dataset, t
 
     for name in ("cgn-plain", "cgn-tps"):
         out = tmp_path / name
-        r = CliRunner().invoke(main, ["baseline", name, "--dataset", str(small_dataset), "--tiny", "--steps", "2",
-                                      "--val-every", "0", "--out-dir", str(out), "--no-progress"])
+        r = CliRunner().invoke(
+            main,
+            [
+                "baseline",
+                name,
+                "--dataset",
+                str(small_dataset),
+                "--tiny",
+                "--steps",
+                "2",
+                "--val-every",
+                "0",
+                "--out-dir",
+                str(out),
+                "--no-progress",
+            ],
+        )
         assert r.exit_code == 0, r.output
         res = json.loads((out / "result-test.json").read_text())
         assert res["track"] == "one-stage" and res["method"] == name

@@ -32,7 +32,7 @@ def test_two_stage_options_only_on_the_two_stage_command():
 def test_every_workers_option_says_what_it_does(cmd):
     """Every --workers option's help says what the workers do."""
     h = _help(*cmd)
-    line = h[h.index("--workers"):].split("\n--")[0]
+    line = h[h.index("--workers") :].split("\n--")[0]
     assert "worker" in line.lower() and len(line.split()) > 3, line
 
 
@@ -58,8 +58,21 @@ def test_show_cloud_task_without_color_by_task_is_an_error(small_dataset, tmp_pa
     """`show cloud --task` without `--color-by task` is an error (exit 2) naming the missing option, and writes
     nothing."""
     ds = open_dataset(small_dataset)
-    r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), ds.ids[0], "--task", "cut",
-                                  "--out", str(tmp_path / "c.png"), "--backend", "egl"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "show",
+            "cloud",
+            str(small_dataset),
+            ds.ids[0],
+            "--task",
+            "cut",
+            "--out",
+            str(tmp_path / "c.png"),
+            "--backend",
+            "egl",
+        ],
+    )
     assert r.exit_code == 2 and "--color-by task" in r.output and not (tmp_path / "c.png").exists(), r.output
 
 
@@ -67,8 +80,23 @@ def test_show_cloud_task_the_target_cannot_have_is_an_error(small_dataset, tmp_p
     """`show cloud --task` with a task the target's category cannot have is an error saying it would colour nothing."""
     ds = open_dataset(small_dataset)
     tid, cat, task = _triplet_of_other_category(ds)
-    r = CliRunner().invoke(main, ["show", "cloud", str(small_dataset), tid, "--color-by", "task", "--task", task,
-                                  "--out", str(tmp_path / "c.png"), "--backend", "egl"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "show",
+            "cloud",
+            str(small_dataset),
+            tid,
+            "--color-by",
+            "task",
+            "--task",
+            task,
+            "--out",
+            str(tmp_path / "c.png"),
+            "--backend",
+            "egl",
+        ],
+    )
     assert r.exit_code == 2 and cat in r.output and f"task {task!r} would colour nothing" in r.output, r.output
 
 
@@ -95,8 +123,19 @@ def test_long_work_says_what_it_will_do_and_how_long_first(tmp_path, proc_librar
     # the notice comes after the checks: a refused run is still one error line
     cfg = tmp_path / "s.json"
     cfg.write_text(json.dumps({"n_scenes": 2, "scenes_per_shard": 1, "novel_scene_fraction": 0.0}))
-    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
-                                  "--config", str(cfg), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "build-scenes",
+            "--assets",
+            str(proc_library),
+            "--out",
+            str(tmp_path / "d"),
+            "--config",
+            str(cfg),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0 and r.output.startswith("scenes written to"), r.output
 
 
@@ -121,8 +160,13 @@ def test_dataset_grammar_rewrites_only_what_it_should(small_dataset, tmp_path):
     args, hint = dataset_grammar(["baseline", "random", "--split", "test", d])
     assert args == ["baseline", "random", "--split", "test", "--dataset", d] and hint
     # already in the command's own spelling, or not a dataset folder: untouched
-    for a in (["info", d], ["validate", "p.h5", "--dataset", d], ["baseline", "ostg", "--out-dir", str(tmp_path)],
-              ["show", "chart", "r.json"], ["render", d, "--workers", "2"]):
+    for a in (
+        ["info", d],
+        ["validate", "p.h5", "--dataset", d],
+        ["baseline", "ostg", "--out-dir", str(tmp_path)],
+        ["show", "chart", "r.json"],
+        ["render", d, "--workers", "2"],
+    ):
         assert dataset_grammar(a) == (a, None), a
 
 
@@ -137,7 +181,9 @@ def test_baseline_random_writes_into_its_run_folder_like_the_others(small_datase
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"], "nothing is written into the current folder"
 
 
-@pytest.mark.parametrize("cmd", [("show", "grasps"), ("show", "prediction"), ("show", "scene-html"), ("show", "triplet-html")])
+@pytest.mark.parametrize(
+    "cmd", [("show", "grasps"), ("show", "prediction"), ("show", "scene-html"), ("show", "triplet-html")]
+)
 def test_every_marker_limit_has_one_name(cmd):
     """Every command that draws grasp markers limits them with the one option --max-markers."""
     assert "--max-markers" in _help(*cmd)

@@ -28,12 +28,30 @@ def _near(img, rgb, tol=12) -> np.ndarray:
 
 def _history(n=200, val_steps=(50, 100, 150, 200)):
     steps = list(range(1, n + 1))
-    loss = [4.0 * 0.99 ** s for s in steps]  # 4 -> 0.54
-    val = [{"step": s, "loss": 3.0 * 0.99 ** s, "success_rate@1": 0.1 + 0.7 * s / n, "precision": 0.3,
-            "coverage@all": 0.9 - 0.7 * s / n} for s in val_steps]
-    return {"format": F.HISTORY_FORMAT, "format_version": 1, "method": "ostg", "train_config": {"seed": 0, "batch_size": 4},
-            "validation": {"how": "test", "triplets": 8, "metrics": ["loss", "success_rate@1", "precision", "coverage@all"]},
-            "loss": {"step": steps, "total": loss}, "val": val}
+    loss = [4.0 * 0.99**s for s in steps]  # 4 -> 0.54
+    val = [
+        {
+            "step": s,
+            "loss": 3.0 * 0.99**s,
+            "success_rate@1": 0.1 + 0.7 * s / n,
+            "precision": 0.3,
+            "coverage@all": 0.9 - 0.7 * s / n,
+        }
+        for s in val_steps
+    ]
+    return {
+        "format": F.HISTORY_FORMAT,
+        "format_version": 1,
+        "method": "ostg",
+        "train_config": {"seed": 0, "batch_size": 4},
+        "validation": {
+            "how": "test",
+            "triplets": 8,
+            "metrics": ["loss", "success_rate@1", "precision", "coverage@all"],
+        },
+        "loss": {"step": steps, "total": loss},
+        "val": val,
+    }
 
 
 def _ys(mask, cols):

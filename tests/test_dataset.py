@@ -144,7 +144,18 @@ def test_kill_minus_9_then_rerun_gives_the_same_content_hash(make_store, dataset
     dst = make_store(SCFG, name="killed")
     cfg = tmp_path / "r.json"
     cfg.write_text(json.dumps(RCFG.to_dict()))
-    cmd = [sys.executable, "-m", "sixdtg", "render", str(dst), "--config", str(cfg), "--backend", "egl", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sixdtg",
+        "render",
+        str(dst),
+        "--config",
+        str(cfg),
+        "--backend",
+        "egl",
+        "--no-progress",
+    ]
     p = subprocess.Popen(cmd, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and not store.complete_groups(dst / fmt.VIEWS_GROUP) and p.poll() is None:
@@ -208,9 +219,15 @@ def test_info_render_and_build_commands(make_store):
 def test_one_shot_build(tmp_path):
     """`sixdtg build --config` runs assets, scenes and render into one store, and a rerun reuses everything."""
     cfg = tmp_path / "b.json"
-    cfg.write_text(json.dumps({"assets": {"per_category": 1, "categories": ["knife", "mug", "bowl"]},
-                               "scenes": {"n_scenes": 2, "novel_scene_fraction": 0.0, "min_objects": 2, "max_objects": 3},
-                               "render": {"n_points": 2000, "min_target_points": 20}}))
+    cfg.write_text(
+        json.dumps(
+            {
+                "assets": {"per_category": 1, "categories": ["knife", "mug", "bowl"]},
+                "scenes": {"n_scenes": 2, "novel_scene_fraction": 0.0, "min_objects": 2, "max_objects": 3},
+                "render": {"n_points": 2000, "min_target_points": 20},
+            }
+        )
+    )
     r = CliRunner().invoke(main, ["build", "--config", str(cfg), "--out", str(tmp_path / "d"), "--no-progress"])
     assert r.exit_code == 0, r.output
     ds = open_dataset(tmp_path / "d")

@@ -40,8 +40,12 @@ def test_device_names_resolve_or_fail_clearly(monkeypatch):
 def test_batches_move_to_the_device_they_are_told():
     """Every tensor of a batch, the plan's and the ragged grasp lists' too, goes to the given device
     ('meta': a device other than cpu that exists without a GPU)."""
-    batch = {"points": torch.zeros(2, 5, 3), "gt_grasps": [torch.eye(4)[None], torch.eye(4)[None]], "id": ["a", "b"],
-             "plan": {"fps0": torch.zeros(2, 3, dtype=torch.long), "w0": torch.ones(2, 5, 3)}}
+    batch = {
+        "points": torch.zeros(2, 5, 3),
+        "gt_grasps": [torch.eye(4)[None], torch.eye(4)[None]],
+        "id": ["a", "b"],
+        "plan": {"fps0": torch.zeros(2, 3, dtype=torch.long), "w0": torch.ones(2, 5, 3)},
+    }
     out = RT.to_device(batch, torch.device("meta"))
     assert out["points"].device.type == "meta" and all(g.device.type == "meta" for g in out["gt_grasps"])
     assert all(v.device.type == "meta" for v in out["plan"].values()) and out["id"] == ["a", "b"]
@@ -57,9 +61,13 @@ def test_training_runs_on_the_device_it_is_told_with_and_without_mixed_precision
     assert st["device"] == "cpu" and st["amp"] is None
     st = T.train(small_dataset, tmp_path / "b.pt", T.TrainConfig(device="cpu", amp=True, **cfg))
     assert st["device"] == "cpu" and st["amp"] == "bfloat16"
-    assert all(torch.isfinite(torch.tensor(x)) for x in torch.load(tmp_path / "b.pt", weights_only=True)["loss_history"])
+    assert all(
+        torch.isfinite(torch.tensor(x)) for x in torch.load(tmp_path / "b.pt", weights_only=True)["loss_history"]
+    )
     ck = torch.load(tmp_path / "b.pt", weights_only=True)
-    assert all(v.dtype == torch.float32 for v in ck["state_dict"].values() if v.is_floating_point())  # weights stay float32
+    assert all(
+        v.dtype == torch.float32 for v in ck["state_dict"].values() if v.is_floating_point()
+    )  # weights stay float32
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error of a machine without a GPU")
@@ -67,7 +75,23 @@ def test_cli_device_cuda_without_a_gpu_is_a_clear_error(small_dataset, tmp_path)
     """`baseline train --device cuda` without a GPU is a clear error and writes no checkpoint."""
     from sixdtg.cli import main
 
-    r = CliRunner().invoke(main, ["baseline", "train", "ostg", "--dataset", str(small_dataset), "--device", "cuda",
-                                  "--steps", "1", "--tiny", "--checkpoint", str(tmp_path / "x.pt"), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "train",
+            "ostg",
+            "--dataset",
+            str(small_dataset),
+            "--device",
+            "cuda",
+            "--steps",
+            "1",
+            "--tiny",
+            "--checkpoint",
+            str(tmp_path / "x.pt"),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code != 0 and "--device cuda: no CUDA device is available" in r.output
     assert not (tmp_path / "x.pt").exists()

@@ -35,8 +35,9 @@ main()
 
 def _sixdtg(args, limit=-1):
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    return subprocess.run([sys.executable, "-c", _RUN, str(limit), *map(str, args)], capture_output=True,
-                          text=True, env=env, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-c", _RUN, str(limit), *map(str, args)], capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 def _largest_file(path: Path) -> int:
@@ -44,12 +45,19 @@ def _largest_file(path: Path) -> int:
 
 
 def _files(path: Path) -> dict:
-    return {str(f.relative_to(path)): f.read_bytes() for f in sorted(Path(path).rglob("*"))
-            if f.is_file() and f.name != ".lock"}
+    return {
+        str(f.relative_to(path)): f.read_bytes()
+        for f in sorted(Path(path).rglob("*"))
+        if f.is_file() and f.name != ".lock"
+    }
 
 
 def _check_refused(r):
-    err = [x for x in r.stderr.splitlines() if x.strip() and not x.lstrip().startswith(("assets", "scene", "views", "candidates"))]
+    err = [
+        x
+        for x in r.stderr.splitlines()
+        if x.strip() and not x.lstrip().startswith(("assets", "scene", "views", "candidates"))
+    ]
     assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
     assert "Traceback" not in r.stderr + r.stdout, r.stderr
     assert len(err) == 1 and err[0].startswith("Error: "), r.stderr
@@ -77,8 +85,11 @@ def clean(tmp_path_factory, proc_library):
     scenes_only = _largest_file(root / "data")
     r = _sixdtg(["render", root / "data", "--backend", "raycast", "--no-progress"])
     assert r.returncode == 0, r.stderr
-    return root, {"assets": _largest_file(root / "lib"), "scenes": scenes_only,
-                  "render": _largest_file(root / "data" / "views")}
+    return root, {
+        "assets": _largest_file(root / "lib"),
+        "scenes": scenes_only,
+        "render": _largest_file(root / "data" / "views"),
+    }
 
 
 @pytest.mark.slow
@@ -145,8 +156,11 @@ def test_whole_build_on_a_full_disk_is_one_line_and_resumes_to_the_same_benchmar
     cfg = tmp_path / "c.json"
     cfg.write_text(json.dumps({"assets": {"library": str(proc_library)}, "scenes": SCENE_CFG}))
     out = tmp_path / "run"
-    _check_refused(_sixdtg(["build", "--config", cfg, "--out", out, "--backend", "raycast", "--no-progress"],
-                           largest["render"] // 2))
+    _check_refused(
+        _sixdtg(
+            ["build", "--config", cfg, "--out", out, "--backend", "raycast", "--no-progress"], largest["render"] // 2
+        )
+    )
     r = _sixdtg(["build", "--config", cfg, "--out", out, "--backend", "raycast", "--no-progress"])
     assert r.returncode == 0, r.stderr
     assert store.root_attrs(out)["benchmark_hash"] == store.root_attrs(root / "data")["benchmark_hash"]

@@ -46,9 +46,15 @@ def test_evaluator_matches_sixdtg_score_metric_for_metric(ds, tmp_path):
     predictions written to a file."""
     split = _split(ds)
     preds = _predictions(ds, split)
-    path = write_predictions(tmp_path / "p.h5", triplet_ids=list(preds), transforms=[p["transforms"] for p in preds.values()],
-                             scores=[p["scores"] for p in preds.values()], dataset_hash=dataset_hash(ds), split=split,
-                             method="m")
+    path = write_predictions(
+        tmp_path / "p.h5",
+        triplet_ids=list(preds),
+        transforms=[p["transforms"] for p in preds.values()],
+        scores=[p["scores"] for p in preds.values()],
+        dataset_hash=dataset_hash(ds),
+        split=split,
+        method="m",
+    )
     from_file = score(path, ds, bootstrap=200, workers=1)
     ev = sixdtg.Evaluator(ds, split, bootstrap=200)
     in_memory = ev.eval(preds, method="m")
@@ -72,8 +78,10 @@ def test_evaluator_takes_tuples_and_scores_a_subset(ds):
     assert part["n_triplets"] == 3 and "ci95" not in part["metrics"]["success_rate@1"]
 
 
-@pytest.mark.parametrize("case, code", [("missing", "E010"), ("unknown", "E011"), ("nan", "E030"), ("not_rigid", "E031"),
-                                        ("too_many", "E050")])
+@pytest.mark.parametrize(
+    "case, code",
+    [("missing", "E010"), ("unknown", "E011"), ("nan", "E030"), ("not_rigid", "E031"), ("too_many", "E050")],
+)
 def test_evaluator_applies_the_rules_of_a_predictions_file(ds, case, code):
     """The Evaluator refuses what a predictions file would be refused for, with the same error code."""
     split = _split(ds)
@@ -95,9 +103,14 @@ def test_evaluator_applies_the_rules_of_a_predictions_file(ds, case, code):
     assert code in str(e.value)
 
 
-@pytest.mark.parametrize("bad, words", [({"transforms": np.zeros((2, 3, 3)), "scores": np.zeros(2)}, "(n, 4, 4)"),
-                                        ({"transforms": np.zeros((2, 4, 4))}, "expected keys"),
-                                        ("grasps", "expected a dict or a (transforms, scores) tuple")])
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        ({"transforms": np.zeros((2, 3, 3)), "scores": np.zeros(2)}, "(n, 4, 4)"),
+        ({"transforms": np.zeros((2, 4, 4))}, "expected keys"),
+        ("grasps", "expected a dict or a (transforms, scores) tuple"),
+    ],
+)
 def test_evaluator_refuses_malformed_entries_naming_the_triplet(ds, bad, words):
     """A malformed entry (wrong shape, missing key, wrong type) is an input error naming the triplet and what was
     expected."""

@@ -77,9 +77,9 @@ def test_grasps_figure_colours_by_task(ds, rich_object, tmp_path):
     img = _rgb(out)
     assert img.shape == (SMALL[1], SMALL[0], 3)
     lo, hi = _grasp_box(ds, scene, obj, out)
-    vv, uu = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    vv, uu = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
     inside = (uu + 0.5 >= lo[0]) & (uu + 0.5 <= hi[0]) & (vv + 0.5 >= lo[1]) & (vv + 0.5 <= hi[1])
-    for t, rgb in enumerate(palette.TASK_COLORS[:len(vocabulary().tasks)]):
+    for t, rgb in enumerate(palette.TASK_COLORS[: len(vocabulary().tasks)]):
         px = _near(img, rgb)
         if t in counts:
             assert px.sum() >= 15, f"task {t} has {counts[t]} grasps but only {px.sum()} pixels of its colour"
@@ -178,7 +178,9 @@ def test_cloud_figure_by_task_and_instance(ds, tmp_path):
     trip = ds[i]
     img = _rgb(F.cloud_figure(ds, trip.id, tmp_path / "ct.png", "task", size=SMALL, legend=False))
     tid = voc.task_id(trip.task)
-    n_target = np.count_nonzero((trip.instance_labels == trip.instance) & ((trip.task_mask.astype(int) & (1 << tid)) != 0))
+    n_target = np.count_nonzero(
+        (trip.instance_labels == trip.instance) & ((trip.task_mask.astype(int) & (1 << tid)) != 0)
+    )
     if n_target >= 20:
         assert _near(img, palette.TASK_COLORS[tid]).sum() >= 5
     for t in set(range(len(voc.tasks))) - {tid}:
@@ -200,9 +202,15 @@ def prediction_case(ds, tmp_path_factory):
     d = tmp_path_factory.mktemp("pred")
     files = {}
     for name, T in (("good", good), ("bad", bad), ("both", np.concatenate([good, bad]))):
-        files[name] = write_predictions(d / f"{name}.h5", triplet_ids=[t.id], transforms=[T],
-                                        scores=[np.linspace(1, 0.5, len(T))], dataset_hash=ds.benchmark_hash,
-                                        split=t.split, method="test")
+        files[name] = write_predictions(
+            d / f"{name}.h5",
+            triplet_ids=[t.id],
+            transforms=[T],
+            scores=[np.linspace(1, 0.5, len(T))],
+            dataset_hash=ds.benchmark_hash,
+            split=t.split,
+            method="test",
+        )
     return t, files
 
 
@@ -214,8 +222,11 @@ def test_prediction_figure_matched_green_unmatched_red(ds, prediction_case, tmp_
     for name, path in files.items():
         img = _rgb(F.prediction_figure(ds, path, t.id, tmp_path / f"{name}.png", size=SMALL, legend=False))
         assert img.shape == (SMALL[1], SMALL[0], 3)
-        counts[name] = (_near(img, palette.MATCHED_COLOR).sum(), _near(img, palette.UNMATCHED_COLOR).sum(),
-                        _near(img, palette.GT_COLOR, tol=3).sum())
+        counts[name] = (
+            _near(img, palette.MATCHED_COLOR).sum(),
+            _near(img, palette.UNMATCHED_COLOR).sum(),
+            _near(img, palette.GT_COLOR, tol=3).sum(),
+        )
     g, r, gt = counts["both"]
     assert g >= 15 and r >= 15 and gt >= 5, counts
     assert counts["good"][0] >= 15 and counts["good"][1] == 0, counts
@@ -233,16 +244,27 @@ def test_prediction_figure_errors(ds, prediction_case, tmp_path):
     other = next(tid for tid in ds.ids if tid != t.id)
     with pytest.raises(InputError, match=f"no entry for triplet '{other}'"):
         F.prediction_figure(ds, files["both"], other, tmp_path / "x.png")
-    wrong = write_predictions(tmp_path / "wrong.h5", triplet_ids=[t.id], transforms=[t.gt_grasps[:1]], scores=[[1.0]],
-                              dataset_hash="0" * 64, split=t.split, method="x")
+    wrong = write_predictions(
+        tmp_path / "wrong.h5",
+        triplet_ids=[t.id],
+        transforms=[t.gt_grasps[:1]],
+        scores=[[1.0]],
+        dataset_hash="0" * 64,
+        split=t.split,
+        method="x",
+    )
     with pytest.raises(InputError, match="E060"):
         F.prediction_figure(ds, wrong, t.id, tmp_path / "x.png")
 
 
 def _result(values: dict) -> dict:
-    return {"method": "m", "split": "test", "n_triplets": 9,
-            "metrics": {m: {"mean": 0.5} for m in C.DEFAULT_METRICS},
-            "breakdowns": {"task": {t: {m: v for m in C.DEFAULT_METRICS} for t, v in values.items()}}}
+    return {
+        "method": "m",
+        "split": "test",
+        "n_triplets": 9,
+        "metrics": {m: {"mean": 0.5} for m in C.DEFAULT_METRICS},
+        "breakdowns": {"task": {t: {m: v for m in C.DEFAULT_METRICS} for t, v in values.items()}},
+    }
 
 
 def test_task_bar_chart_bars(tmp_path):
@@ -295,12 +317,32 @@ def test_cli(ds, prediction_case, tmp_path):
     assert r.exit_code == 0, r.output
     with Image.open(tmp_path / "a" / "s.png") as im:
         assert im.size == (200, 150)
-    r = run(show, ["cloud", str(ds.path), t.id, "--color-by", "task", "--out", str(tmp_path / "c.png"), "--size", "200x150"])
+    r = run(
+        show, ["cloud", str(ds.path), t.id, "--color-by", "task", "--out", str(tmp_path / "c.png"), "--size", "200x150"]
+    )
     assert r.exit_code == 0, r.output
-    r = run(show, ["grasps", str(ds.path), str(t.scene), str(t.object), "--task", t.task, "--out", str(tmp_path / "g.png"),
-                   "--size", "200x150", "--backend", "auto"])
+    r = run(
+        show,
+        [
+            "grasps",
+            str(ds.path),
+            str(t.scene),
+            str(t.object),
+            "--task",
+            t.task,
+            "--out",
+            str(tmp_path / "g.png"),
+            "--size",
+            "200x150",
+            "--backend",
+            "auto",
+        ],
+    )
     assert r.exit_code == 0, r.output
-    r = run(show, ["prediction", str(ds.path), str(files["both"]), t.id, "--out", str(tmp_path / "p.png"), "--size", "200x150"])
+    r = run(
+        show,
+        ["prediction", str(ds.path), str(files["both"]), t.id, "--out", str(tmp_path / "p.png"), "--size", "200x150"],
+    )
     assert r.exit_code == 0, r.output
     res = tmp_path / "result.json"
     res.write_text(json.dumps(_result({t.task: 0.5})))
@@ -333,9 +375,14 @@ def test_prediction_figure_frames_every_near_prediction(ds, prediction_case, tmp
 def test_methods_chart_one_bar_per_method_with_intervals(tmp_path):
     """The methods chart draws one bar per result in its own colour with heights following the values, and refuses
     results of both tracks or with a malformed metric."""
+
     def res(method, v):
-        return {"method": method, "split": "test", "track": "one-stage",
-                "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in C.DEFAULT_METRICS}}
+        return {
+            "method": method,
+            "split": "test",
+            "track": "one-stage",
+            "metrics": {m: {"mean": v, "ci95": [v - 0.05, v + 0.05]} for m in C.DEFAULT_METRICS},
+        }
 
     out = C.methods_chart([res("a", 0.8), res("b", 0.2)], tmp_path / "m.png", size=(800, 500))
     img = _rgb(out)
@@ -354,8 +401,31 @@ def test_metric_labels_are_one_scheme():
     itself."""
     from sixdtg.benchmark.leaderboard import metric_label
 
-    assert [metric_label(m) for m in ("success_rate@1", "success_rate@10", "success_rate@all", "coverage@all",
-                                      "coverage@10", "precision", "strict_success_rate@all", "strict_precision",
-                                      "gt_coverage", "task_precision", "something_else")] == [
-        "SR@1", "SR@10", "SR@all", "Cov@all", "Cov@10", "Prec", "SR@all strict", "Prec strict", "GT cov",
-        "Task precision (SR)", "something_else"]
+    assert [
+        metric_label(m)
+        for m in (
+            "success_rate@1",
+            "success_rate@10",
+            "success_rate@all",
+            "coverage@all",
+            "coverage@10",
+            "precision",
+            "strict_success_rate@all",
+            "strict_precision",
+            "gt_coverage",
+            "task_precision",
+            "something_else",
+        )
+    ] == [
+        "SR@1",
+        "SR@10",
+        "SR@all",
+        "Cov@all",
+        "Cov@10",
+        "Prec",
+        "SR@all strict",
+        "Prec strict",
+        "GT cov",
+        "Task precision (SR)",
+        "something_else",
+    ]

@@ -14,7 +14,9 @@ def test_submission_round_trip_and_graspnet_converter(tmp_path, ds, truth):
     method, and scores SR@1 = 1; the printed input format names the file's error codes and datasets."""
     ids = [t[0] for t in truth]
     rows = [gripper.to_graspnet(g, 0.05, score=0.5) for _, g, _ in truth]
-    p = write_predictions(tmp_path / "gn.h5", **from_graspnet(rows, ids, dataset_hash=ds.benchmark_hash, split="test", method="gn"))
+    p = write_predictions(
+        tmp_path / "gn.h5", **from_graspnet(rows, ids, dataset_hash=ds.benchmark_hash, split="test", method="gn")
+    )
     r = read_predictions(p)
     assert r.triplet_ids == ids and r.method == "gn"
     np.testing.assert_allclose(r.transforms[r.of(0)], truth[0][1], atol=1e-9)

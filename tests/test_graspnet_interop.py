@@ -41,10 +41,14 @@ def graspnet_boxes(width: float, depth: float) -> dict[str, tuple[np.ndarray, np
     return {
         "left": (np.array([-DEPTH_BASE, -(half + FINGER_WIDTH), -h]), np.array([depth, -half, h])),
         "right": (np.array([-DEPTH_BASE, half, -h]), np.array([depth, half + FINGER_WIDTH, h])),
-        "bottom": (np.array([-(DEPTH_BASE + FINGER_WIDTH), -(half + FINGER_WIDTH), -h]),
-                   np.array([-DEPTH_BASE, half + FINGER_WIDTH, h])),
-        "tail": (np.array([-(DEPTH_BASE + FINGER_WIDTH + TAIL_LENGTH), -FINGER_WIDTH / 2, -h]),
-                 np.array([-(DEPTH_BASE + FINGER_WIDTH), FINGER_WIDTH / 2, h])),
+        "bottom": (
+            np.array([-(DEPTH_BASE + FINGER_WIDTH), -(half + FINGER_WIDTH), -h]),
+            np.array([-DEPTH_BASE, half + FINGER_WIDTH, h]),
+        ),
+        "tail": (
+            np.array([-(DEPTH_BASE + FINGER_WIDTH + TAIL_LENGTH), -FINGER_WIDTH / 2, -h]),
+            np.array([-(DEPTH_BASE + FINGER_WIDTH), FINGER_WIDTH / 2, h]),
+        ),
     }
 
 

@@ -95,7 +95,9 @@ def test_graspnet_constants_follow_the_two_grippers():
     """The GraspNet translation and depth constants are derived from the Panda's palm face and fingertips."""
     # graspnetAPI's palm box ends depth_base = 0.02 m behind the translation; the Panda's palm face is
     # the top of its palm box, and the fingertips are where the depth ends
-    assert gripper.GRASPNET_TRANSLATION_Z == pytest.approx(gripper.PALM_BOUNDS[1, 2] + gripper.GRASPNET_DEPTH_BASE, abs=1e-12)
+    assert gripper.GRASPNET_TRANSLATION_Z == pytest.approx(
+        gripper.PALM_BOUNDS[1, 2] + gripper.GRASPNET_DEPTH_BASE, abs=1e-12
+    )
     assert gripper.GRASPNET_TRANSLATION_Z + gripper.GRASPNET_DEPTH == pytest.approx(gripper.FINGERTIP_Z, abs=1e-12)
 
 
@@ -133,7 +135,9 @@ def test_control_points_flip_invariance():
     flip and positive between different grasps."""
     T = random_grasps(10, 4)
     # the flipped grasp's control points are the original's symmetric control points
-    np.testing.assert_allclose(gripper.control_points(gripper.flip(T)), gripper.control_points(T, symmetric=True), atol=1e-12)
+    np.testing.assert_allclose(
+        gripper.control_points(gripper.flip(T)), gripper.control_points(T, symmetric=True), atol=1e-12
+    )
     d = gripper.control_point_distance(T, gripper.flip(T))
     np.testing.assert_allclose(np.diag(d), 0, atol=1e-12)
     assert gripper.control_point_distance(T, T + 0).min() == 0

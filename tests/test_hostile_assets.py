@@ -111,8 +111,9 @@ def _unregistered_filter(root, key="grasps/transforms", code=32015):
         dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
         dcpl.set_chunk(data.shape)
         dcpl.set_filter(code, h5py.h5z.FLAG_OPTIONAL)  # HDF5 writes the data unfiltered; the reader must refuse
-        dsid = h5py.h5d.create(f.id, key.encode(), h5py.h5t.py_create(data.dtype), h5py.h5s.create_simple(data.shape),
-                               dcpl=dcpl)
+        dsid = h5py.h5d.create(
+            f.id, key.encode(), h5py.h5t.py_create(data.dtype), h5py.h5s.create_simple(data.shape), dcpl=dcpl
+        )
         dsid.write(h5py.h5s.ALL, h5py.h5s.ALL, np.ascontiguousarray(data))
 
 
@@ -141,28 +142,41 @@ CASES = {
     "scale_overflows": (lambda r: _mm_mesh(r) or _rename(r, "Mug_box_1e307.h5"), ["Mug_box_1e307.h5", "non-finite"]),
     "scale_a_building": (lambda r: _rename(r, "Mug_box_1000.h5"), ["Mug_box_1000.h5", "100 m across"]),
     "mesh_random_bytes_obj": (lambda r: _mesh_bytes(r, _random()), ["cannot parse mesh", "box.obj"]),
-    "mesh_random_bytes_ply": (lambda r: _mesh_bytes(r, _random(), "meshes/Mug/box.ply"),
-                              ["cannot parse mesh", "box.ply"]),
-    "mesh_random_bytes_stl": (lambda r: _mesh_bytes(r, _random(1000), "meshes/Mug/box.stl"),
-                              ["cannot parse mesh", "box.stl"]),
+    "mesh_random_bytes_ply": (
+        lambda r: _mesh_bytes(r, _random(), "meshes/Mug/box.ply"),
+        ["cannot parse mesh", "box.ply"],
+    ),
+    "mesh_random_bytes_stl": (
+        lambda r: _mesh_bytes(r, _random(1000), "meshes/Mug/box.stl"),
+        ["cannot parse mesh", "box.stl"],
+    ),
     "mesh_empty_file": (lambda r: _mesh_bytes(r, b""), ["cannot parse mesh", "box.obj"]),
-    "mesh_vertices_only": (lambda r: _mesh_bytes(r, b"v 0 0 0\nv 1 0 0\nv 0 1 0\n"),
-                           ["cannot parse mesh", "box.obj", "no triangles"]),
-    "mesh_nan_vertices": (lambda r: _mesh_bytes(r, b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
-                          ["cannot parse mesh", "box.obj"]),
-    "mesh_unknown_format": (lambda r: _mesh_bytes(r, b"solid\n", "meshes/Mug/box.xyz9"),
-                            ["cannot parse mesh", "box.xyz9"]),
+    "mesh_vertices_only": (
+        lambda r: _mesh_bytes(r, b"v 0 0 0\nv 1 0 0\nv 0 1 0\n"),
+        ["cannot parse mesh", "box.obj", "no triangles"],
+    ),
+    "mesh_nan_vertices": (
+        lambda r: _mesh_bytes(r, b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
+        ["cannot parse mesh", "box.obj"],
+    ),
+    "mesh_unknown_format": (
+        lambda r: _mesh_bytes(r, b"solid\n", "meshes/Mug/box.xyz9"),
+        ["cannot parse mesh", "box.xyz9"],
+    ),
     "mesh_linked_outside": (_link_mesh_outside, [NAME, "resolves outside the mesh root"]),
     "mesh_folder_linked_outside": (_link_mesh_folder_outside, [NAME, "resolves outside the mesh root"]),
-    "mesh_path_absolute": (lambda r: _set(r, "object/file", str(r.parent / "outside" / "secret.obj")),
-                           [NAME, "absolute path"]),
-    "mesh_path_dotdot": (lambda r: _set(r, "object/file", "../outside/secret.obj"),
-                         [NAME, "resolves outside the mesh root"]),
+    "mesh_path_absolute": (
+        lambda r: _set(r, "object/file", str(r.parent / "outside" / "secret.obj")),
+        [NAME, "absolute path"],
+    ),
+    "mesh_path_dotdot": (
+        lambda r: _set(r, "object/file", "../outside/secret.obj"),
+        [NAME, "resolves outside the mesh root"],
+    ),
     "mesh_path_empty": (lambda r: _set(r, "object/file", ""), [NAME, "/object/file is empty"]),
     "mesh_missing": (lambda r: (r / MESH).unlink(), [NAME, "mesh not found"]),
     "mesh_is_a_folder": (lambda r: _set(r, "object/file", "meshes/Mug"), [NAME, "not a regular file"]),
-    "grasp_file_random_bytes": (lambda r: (r / "grasps" / NAME).write_bytes(_random()),
-                                [NAME, "not an HDF5 file"]),
+    "grasp_file_random_bytes": (lambda r: (r / "grasps" / NAME).write_bytes(_random()), [NAME, "not an HDF5 file"]),
     "grasp_file_is_a_fifo": (_fifo, [NAME, "is a FIFO, expected a regular file"]),
     "grasp_file_without_transforms": (lambda r: _set(r, "grasps/transforms", None), [NAME, "/grasps/transforms"]),
     "grasp_transforms_nan": (lambda r: _transforms(r, np.full((6, 4, 4), np.nan)), [NAME, "non-finite"]),
@@ -172,14 +186,17 @@ CASES = {
     "grasp_transforms_unregistered_filter": (_unregistered_filter, [NAME, "/grasps/transforms uses filter 32015"]),
     "grasp_transforms_corrupt_chunk": (_corrupt_chunk, [NAME, "/grasps/transforms cannot be decoded"]),
     "gripper_type_other": (lambda r: _set(r, "gripper/type", "robotiq"), [NAME, "panda"]),
-    "split_file_not_json": (lambda r: (r / "splits").mkdir() or (r / "splits" / "Mug.json").write_text("{"),
-                            ["Mug.json", "cannot read split file"]),
+    "split_file_not_json": (
+        lambda r: (r / "splits").mkdir() or (r / "splits" / "Mug.json").write_text("{"),
+        ["Mug.json", "cannot read split file"],
+    ),
 }
 
 
 def _build(root, out):
-    return CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out),
-                                  "--no-progress"])
+    return CliRunner().invoke(
+        main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out), "--no-progress"]
+    )
 
 
 def test_the_valid_folder_builds(tmp_path):
@@ -235,11 +252,15 @@ def test_sample_grasps_refuses_an_unparsable_mesh_and_an_absurd_scale(tmp_path):
     """`assets sample-grasps` refuses an unparsable mesh and an absurd scale with one error, writing nothing."""
     bad = tmp_path / "junk.obj"
     bad.write_bytes(_random())
-    r = CliRunner().invoke(main, ["assets", "sample-grasps", str(bad), "--category", "mug", "--out", str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main, ["assets", "sample-grasps", str(bad), "--category", "mug", "--out", str(tmp_path / "o")]
+    )
     assert r.exit_code == 2 and "cannot parse mesh" in r.output and "junk.obj" in r.output, r.output
     good = tmp_path / "box.obj"
     trimesh.creation.box(extents=(0.08, 0.08, 0.1)).export(good)
-    r = CliRunner().invoke(main, ["assets", "sample-grasps", str(good), "--category", "mug", "--scale", "1e-300",
-                                  "--out", str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main,
+        ["assets", "sample-grasps", str(good), "--category", "mug", "--scale", "1e-300", "--out", str(tmp_path / "o")],
+    )
     assert r.exit_code == 2 and "m across" in r.output, r.output
     assert not (tmp_path / "o").exists()

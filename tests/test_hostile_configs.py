@@ -102,13 +102,17 @@ def test_valid_configs_keep_their_stored_form():
     assert d["sigma"] == 1 and isinstance(d["sigma"], int) and d["table"]["size"] == [1, 1, 1]
 
 
-@pytest.mark.parametrize("args", [["--seed", "-1"], ["--n-scenes", "0"], ["--scenes-per-shard", "-3"], ["--workers", "0"],
-                                  ["--workers", "-2"]])
+@pytest.mark.parametrize(
+    "args",
+    [["--seed", "-1"], ["--n-scenes", "0"], ["--scenes-per-shard", "-3"], ["--workers", "0"], ["--workers", "-2"]],
+)
 def test_build_scenes_refuses_bad_options_before_writing(tmp_path, proc_library, args):
     """`build-scenes` refuses a negative seed, zero scenes, a negative shard size and bad worker counts before
     creating the output."""
     out = tmp_path / "data"
-    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(out), "--no-progress", *args])
+    r = CliRunner().invoke(
+        main, ["build-scenes", "--assets", str(proc_library), "--out", str(out), "--no-progress", *args]
+    )
     assert r.exit_code == 2 and r.output.startswith("Error: ") and "Traceback" not in r.output, r.output
     assert not out.exists()
 

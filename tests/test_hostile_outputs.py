@@ -33,13 +33,16 @@ def _cli(*args):
 
 # --- never destroy what the toolkit did not write -----------------------------------------------------
 
+
 @pytest.mark.parametrize("entry", ["notes.txt", "sub/data.bin", ".hidden", "zarr.json"])
 def test_foreign_entry_in_out_is_refused_and_left_untouched(tmp_path, proc_library, entry):
     """An output folder holding anything the toolkit did not write is refused with one error line, and left byte for
     byte as it was."""
     out = tmp_path / "V"
     (out / entry).parent.mkdir(parents=True, exist_ok=True)
-    (out / entry).write_text('{"zarr_format": 3, "node_type": "group", "attributes": {}}' if entry == "zarr.json" else "x")
+    (out / entry).write_text(
+        '{"zarr_format": 3, "node_type": "group", "attributes": {}}' if entry == "zarr.json" else "x"
+    )
     before = snapshot(out)
     r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(out), "--n-scenes", "2", "--no-progress")
     assert r.exit_code == 2 and r.output.startswith("Error: ") and "Traceback" not in r.output, r.output
@@ -75,10 +78,25 @@ def test_predictions_and_two_stage_writers_never_touch_a_file_of_the_temporary_n
 
     ids, h = ["s000000-v0-o0-grasp"], "ab" * 32
     for name, write in (
-            ("p.h5", lambda p: write_predictions(p, triplet_ids=ids, transforms=[np.eye(4)[None]], scores=[np.ones(1)],
-                                                 dataset_hash=h, split="test", method="m")),
-            ("t.h5", lambda p: write_two_stage(p, triplet_ids=ids, labels=[np.zeros(2)], dataset_hash=h, split="test",
-                                               method="m"))):
+        (
+            "p.h5",
+            lambda p: write_predictions(
+                p,
+                triplet_ids=ids,
+                transforms=[np.eye(4)[None]],
+                scores=[np.ones(1)],
+                dataset_hash=h,
+                split="test",
+                method="m",
+            ),
+        ),
+        (
+            "t.h5",
+            lambda p: write_two_stage(
+                p, triplet_ids=ids, labels=[np.zeros(2)], dataset_hash=h, split="test", method="m"
+            ),
+        ),
+    ):
         mine = tmp_path / (name + ".tmp")
         mine.write_bytes(b"keep me")
         write(tmp_path / name)
@@ -109,7 +127,9 @@ def test_atomic_writes_keep_the_target_permissions(tmp_path):
 def test_out_equal_to_the_library_is_refused_and_the_library_survives(proc_library):
     """`build-scenes` into its own asset library is refused and the library is unchanged."""
     before = snapshot(proc_library)
-    r = _cli("build-scenes", "--assets", str(proc_library), "--out", str(proc_library), "--n-scenes", "2", "--no-progress")
+    r = _cli(
+        "build-scenes", "--assets", str(proc_library), "--out", str(proc_library), "--n-scenes", "2", "--no-progress"
+    )
     assert r.exit_code == 2 and "own input" in r.output, r.output
     assert snapshot(proc_library) == before
 
@@ -160,6 +180,7 @@ def test_existing_store_of_ours_is_resumed_not_refused(tmp_path, proc_library):
 
 
 # --- the lock works from the first byte -----------------------------------------------------------------
+
 
 def _race(args):
     lib, out, barrier = args
@@ -228,6 +249,7 @@ def test_a_lock_left_by_a_killed_process_is_taken_over(tmp_path, proc_library):
 
 # --- OS errors, rejected and failed runs ----------------------------------------------------------------
 
+
 def test_out_under_a_regular_file_is_one_error_line(tmp_path, proc_library):
     """An output path under a regular file is one error line and leaves the file as it was."""
     f = tmp_path / "file"
@@ -254,11 +276,15 @@ def test_an_impossible_config_leaves_nothing_and_does_not_block_the_rerun(tmp_pa
     """An impossible scene config leaves no folder (or an existing one empty), and a valid rerun into it succeeds."""
     out = tmp_path / "imp"
     with pytest.raises(ConfigError, match="max_objects"):
-        build_scenes(proc_library, out, SceneConfig(n_scenes=2, min_objects=1, max_objects=60, novel_scene_fraction=0.0))
+        build_scenes(
+            proc_library, out, SceneConfig(n_scenes=2, min_objects=1, max_objects=60, novel_scene_fraction=0.0)
+        )
     assert not out.exists()
     out.mkdir()  # the same into an existing empty folder: the folder stays, empty
     with pytest.raises(ConfigError, match="max_objects"):
-        build_scenes(proc_library, out, SceneConfig(n_scenes=2, min_objects=1, max_objects=60, novel_scene_fraction=0.0))
+        build_scenes(
+            proc_library, out, SceneConfig(n_scenes=2, min_objects=1, max_objects=60, novel_scene_fraction=0.0)
+        )
     assert os.listdir(out) == []
     build_scenes(proc_library, out, CFG)
     assert store.root_attrs(out)["scenes_complete"]
@@ -320,6 +346,7 @@ def test_a_complete_render_rerun_keeps_its_backend(small_dataset, tmp_path):
 
 
 # --- Dask -----------------------------------------------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_unreachable_scheduler_is_an_error_within_the_timeout(tmp_path, proc_library):

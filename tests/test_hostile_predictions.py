@@ -39,8 +39,9 @@ def test_ids(ds):
 def _valid(path, ds, ids, **kw):
     args = dict(dataset_hash=ds.benchmark_hash, split="test", method="hostile")
     args.update(kw)
-    return write_predictions(path, triplet_ids=ids, transforms=[np.eye(4)[None]] * len(ids),
-                             scores=[np.ones(1)] * len(ids), **args)
+    return write_predictions(
+        path, triplet_ids=ids, transforms=[np.eye(4)[None]] * len(ids), scores=[np.ones(1)] * len(ids), **args
+    )
 
 
 def _set(f, name, data, **kw):
@@ -60,6 +61,7 @@ def _other_valid(tmp: Path, ds, ids) -> Path:
 
 
 # --- the edits ----------------------------------------------------------------------------------------
+
 
 def e_external_link_ids(f, tmp, ds, ids):
     other = _other_valid(tmp, ds, ids)
@@ -391,7 +393,9 @@ def _refuse(path, ds, code, tmp):
     assert "Traceback" not in msg
     assert peak < 200 * 1024**2, f"refusing took {peak / 2**20:.0f} MB of Python memory"
     assert snapshot(ds.path, False) == before_ds, "the dataset changed"
-    assert {k: v for k, v in snapshot(tmp, False).items() if k != me} == before_tmp, "a file beside the submission changed"
+    assert {k: v for k, v in snapshot(tmp, False).items() if k != me} == before_tmp, (
+        "a file beside the submission changed"
+    )
     return e.value, dt, peak
 
 
@@ -489,8 +493,16 @@ def _path_case(tmp, kind, ds, ids) -> Path:
     raise AssertionError(kind)
 
 
-PATH_CASES = {"fifo": "E004", "folder": "E004", "device": "E004", "missing": "E001", "empty": "E001",
-              "random": "E001", "truncated": "E001", "hdf5_signature_only": "E001"}
+PATH_CASES = {
+    "fifo": "E004",
+    "folder": "E004",
+    "device": "E004",
+    "missing": "E001",
+    "empty": "E001",
+    "random": "E001",
+    "truncated": "E001",
+    "hdf5_signature_only": "E001",
+}
 
 
 @pytest.mark.parametrize("kind", sorted(PATH_CASES))
@@ -541,13 +553,20 @@ def test_external_link_to_a_valid_file_is_not_scored(tmp_path, ds, test_ids):
 
 # --- the two-stage reader goes through the same checks ------------------------------------------------
 
+
 def _valid_two_stage(path, ds):
     from sixdtg.benchmark.truth import GroundTruth
 
     idx = ds.split_indices("test")
     masks = ts.candidate_masks(GroundTruth(ds), idx)
-    return two_stage_file.write_two_stage(path, triplet_ids=[ds.ids[i] for i in idx], labels=[np.full(len(m), -1) for m in masks],
-                              dataset_hash=ds.benchmark_hash, split="test", method="hostile")
+    return two_stage_file.write_two_stage(
+        path,
+        triplet_ids=[ds.ids[i] for i in idx],
+        labels=[np.full(len(m), -1) for m in masks],
+        dataset_hash=ds.benchmark_hash,
+        split="test",
+        method="hostile",
+    )
 
 
 def t_external_link(f, tmp, ds):
@@ -595,10 +614,15 @@ def t_method_huge(f, tmp, ds):
 
 
 TWO_STAGE_EDITS = {
-    "external_link": (t_external_link, "E005"), "soft_link": (t_soft_link, "E006"),
-    "external_storage": (t_external_storage, "E007"), "virtual": (t_virtual, "E008"), "filter": (t_filter, "E009"),
-    "declared_huge": (t_declared_huge, "E051"), "split_array": (t_split_array, "E002"),
-    "split_non_utf8": (t_split_non_utf8, "E002"), "no_split_foreign_ids": (t_no_split_foreign_ids, "E011"),
+    "external_link": (t_external_link, "E005"),
+    "soft_link": (t_soft_link, "E006"),
+    "external_storage": (t_external_storage, "E007"),
+    "virtual": (t_virtual, "E008"),
+    "filter": (t_filter, "E009"),
+    "declared_huge": (t_declared_huge, "E051"),
+    "split_array": (t_split_array, "E002"),
+    "split_non_utf8": (t_split_non_utf8, "E002"),
+    "no_split_foreign_ids": (t_no_split_foreign_ids, "E011"),
     "method_huge": (t_method_huge, "E025"),
 }
 
@@ -629,5 +653,7 @@ def test_zz_report_refusal_times(capsys):
     with capsys.disabled():
         worst = max(TIMINGS.items(), key=lambda kv: kv[1][0])
         big = max(TIMINGS.items(), key=lambda kv: kv[1][1])
-        print(f"\n{len(TIMINGS)} hostile files refused; slowest {worst[0]} {worst[1][0]:.3f} s; "
-              f"most memory {big[0]} {big[1][1] / 2**20:.1f} MB")
+        print(
+            f"\n{len(TIMINGS)} hostile files refused; slowest {worst[0]} {worst[1][0]:.3f} s; "
+            f"most memory {big[0]} {big[1][1] / 2**20:.1f} MB"
+        )

@@ -128,7 +128,9 @@ def test_rendered_points_agree_across_backends_within_the_stated_bound(builds):
     from sixdtg.dataset import open_dataset
 
     ref = open_dataset(builds["default"][1])
-    others = [n for n in ("osmesa", "raycast") if n in builds and builds[n][0]["backend"] != builds["default"][0]["backend"]]
+    others = [
+        n for n in ("osmesa", "raycast") if n in builds and builds[n][0]["backend"] != builds["default"][0]["backend"]
+    ]
     if not others:
         pytest.skip("only one render backend works here (install libegl1 libegl-mesa0 libosmesa6)")
     for name in others:
@@ -146,7 +148,11 @@ def test_reference_comparison_names_what_differs():
     digests = rng.integers(0, 256, (5, 32), dtype=np.uint8)
     deps = {"numpy": "2.4.6", "trimesh": "5.2.5"}
     ref = identity.reference_record("a" * 64, digests, "0.2.0", deps)
-    assert identity.compare_reference(ref, "a" * 64, digests, "0.2.0", deps) == {"matches": True, "differences": [], "first_scene": None}
+    assert identity.compare_reference(ref, "a" * 64, digests, "0.2.0", deps) == {
+        "matches": True,
+        "differences": [],
+        "first_scene": None,
+    }
     other = digests.copy()
     other[3, 0] ^= 1
     other[4, 5] ^= 1
@@ -178,6 +184,7 @@ def test_write_reference_never_overwrites_a_foreign_file(tmp_path):
 
 # --- the exact arithmetic ------------------------------------------------------------------------------
 
+
 def test_exact_products_match_blas_to_rounding():
     """detmath's fixed-order products, transforms and rigid inverses equal numpy's to rounding and give the same bits
     in any memory layout."""
@@ -189,7 +196,9 @@ def test_exact_products_match_blas_to_rounding():
     T[:, :3, 3] = rng.normal(size=(50, 3))
     assert np.allclose(detmath.matmul(T[0], T), T[0] @ T, atol=1e-14, rtol=0)
     p = rng.normal(size=(7, 3))
-    assert np.allclose(detmath.transform(T[:, None], p), np.einsum("nij,pj->npi", T[:, :3, :3], p) + T[:, None, :3, 3], atol=1e-14)
+    assert np.allclose(
+        detmath.transform(T[:, None], p), np.einsum("nij,pj->npi", T[:, :3, :3], p) + T[:, None, :3, 3], atol=1e-14
+    )
     assert np.allclose(detmath.inverse_rigid(T), np.linalg.inv(T), atol=1e-13)
     # the fixed order: the same inputs give the same bits, also in another memory layout
     assert detmath.matmul(T[0], T).tobytes() == detmath.matmul(np.asfortranarray(T[0]), T.copy()).tobytes()
@@ -240,8 +249,12 @@ def test_visibility_grid_matches_the_ray_caster_on_its_pixels():
 
     table = trimesh.creation.box(extents=[1.0, 1.2, 0.6])
     table.apply_translation([0, 0, -0.3])
-    meshes = [table, trimesh.creation.icosphere(3, 0.05), trimesh.creation.box(extents=[0.1, 0.05, 0.2]),
-              trimesh.creation.cylinder(0.03, 0.15)]
+    meshes = [
+        table,
+        trimesh.creation.icosphere(3, 0.05),
+        trimesh.creation.box(extents=[0.1, 0.05, 0.2]),
+        trimesh.creation.cylinder(0.03, 0.15),
+    ]
     poses = [np.eye(4)] + [np.eye(4) for _ in range(3)]
     for T, xyz in zip(poses[1:], ([0.05, 0.0, 0.05], [-0.1, 0.1, 0.1], [0.0, -0.12, 0.075])):
         T[:3, 3] = xyz
@@ -278,21 +291,39 @@ def test_build_and_info_report_the_reference_build(builds, tmp_path):
     assert r.exit_code == 0, r.output
     rec = json.loads(details.read_text())
     assert rec["benchmark_hash"] == builds["default"][0]["benchmark_hash"] and len(rec["scene_digests"]) == 4
-    cfg = dict(CONFIG, assets={"library": str(src.parent / "data.library")},
-               reference={"benchmark_hash": rec["benchmark_hash"], "details": details.name})
+    cfg = dict(
+        CONFIG,
+        assets={"library": str(src.parent / "data.library")},
+        reference={"benchmark_hash": rec["benchmark_hash"], "details": details.name},
+    )
     (tmp_path / "tiny.json").write_text(json.dumps(cfg))
-    r = CliRunner().invoke(main, ["build", "--config", str(tmp_path / "tiny.json"), "--out", str(tmp_path / "again"),
-                                  "--no-progress", "--backend", "raycast"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "build",
+            "--config",
+            str(tmp_path / "tiny.json"),
+            "--out",
+            str(tmp_path / "again"),
+            "--no-progress",
+            "--backend",
+            "raycast",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "matches the reference build (tiny.json)" in r.output
     r = CliRunner().invoke(main, ["info", str(tmp_path / "again")])
-    assert "matches the reference build (tiny.json)" in r.output and f"benchmark hash: {rec['benchmark_hash']}" in r.output
+    assert (
+        "matches the reference build (tiny.json)" in r.output and f"benchmark hash: {rec['benchmark_hash']}" in r.output
+    )
     # a reference from "another machine": other numpy, scene 2 different
     rec["scene_digests"][2] = "0" * 16
     rec["benchmark_hash"] = "f" * 64
     rec["dependencies"]["numpy"] = "0.0.1"
     (tmp_path / "other.reference.json").write_text(json.dumps(rec))
-    r = CliRunner().invoke(main, ["info", str(tmp_path / "again"), "--reference", str(tmp_path / "other.reference.json")])
+    r = CliRunner().invoke(
+        main, ["info", str(tmp_path / "again"), "--reference", str(tmp_path / "other.reference.json")]
+    )
     assert r.exit_code == 0, r.output
     line = [x for x in r.output.splitlines() if "reference build" in x][0]
     assert line.startswith("differs from the reference build (other.reference.json)")
@@ -359,6 +390,7 @@ def test_scene_digests_agree_between_configs_that_share_assets_and_seed():
 
 
 # --- stable poses: the quasi-static search done in exact arithmetic ------------------------------------
+
 
 def _flat_bottom_bowl():
     """Procedural bowl 3 of seed 0 as the asset library stores it (through a PLY file): its centre of
@@ -427,9 +459,13 @@ def test_resting_facets_agree_with_trimesh_where_trimesh_is_well_posed():
     from sixdtg.scenes.stable_poses import resting_facets
 
     rng = np.random.default_rng(5)
-    shapes = [trimesh.creation.box(extents=[0.05, 0.08, 0.12]), trimesh.creation.cylinder(0.03, 0.1, sections=11),
-              trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [0.03, 0.05, 0.08]),
-              procedural.make_object("mug", 2, 0).mesh, procedural.make_object("knife", 1, 0).mesh]
+    shapes = [
+        trimesh.creation.box(extents=[0.05, 0.08, 0.12]),
+        trimesh.creation.cylinder(0.03, 0.1, sections=11),
+        trimesh.convex.convex_hull(rng.normal(size=(40, 3)) * [0.03, 0.05, 0.08]),
+        procedural.make_object("mug", 2, 0).mesh,
+        procedural.make_object("knife", 1, 0).mesh,
+    ]
     for m in shapes:
         m = m.copy()
         m.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
@@ -456,8 +492,11 @@ def test_flat_bottom_bowl_keeps_both_poses_on_every_blas_kernel_and_simd_level()
     assert (-T[:, 2, :3] + 0.0).tolist() == [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]]
     from numpy._core._multiarray_umath import __cpu_features__
 
-    envs = {"default": {}, "haswell": {"OPENBLAS_CORETYPE": "Haswell"},
-            "sandybridge": {"OPENBLAS_CORETYPE": "SandyBridge"}}
+    envs = {
+        "default": {},
+        "haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+        "sandybridge": {"OPENBLAS_CORETYPE": "SandyBridge"},
+    }
     if __cpu_features__.get("AVX512F") and __cpu_features__.get("AVX512BW"):
         envs["skylakex"] = {"OPENBLAS_CORETYPE": "SkylakeX"}  # the kernel that dropped the bottom pose
     groups = _enabled_dispatch_groups()

@@ -33,12 +33,14 @@ def test_contact_rule_same_task_precedence_and_misses():
     names = tuple(spec["parts"])
     fm = L.part_face_masks("mug", np.arange(len(names)), names)
     f = {n: i for i, n in enumerate(names)}
-    cf = np.array([
-        [f["handle"], f["handle"]],   # same part
-        [f["inner"], f["body"]],      # differ -> precedence
-        [f["rim"], -1],               # one pad missed
-        [-1, -1],                     # none
-    ])
+    cf = np.array(
+        [
+            [f["handle"], f["handle"]],  # same part
+            [f["inner"], f["body"]],  # differ -> precedence
+            [f["rim"], -1],  # one pad missed
+            [-1, -1],  # none
+        ]
+    )
     out = L.label_from_contact_faces("mug", fm, cf)
     first = [t for t in spec["precedence"] if t in (spec["parts"]["inner"], spec["parts"]["body"])][0]
     assert out.tolist() == [bit(spec["parts"]["handle"]), bit(first), bit(spec["parts"]["rim"]), 0]
@@ -62,9 +64,9 @@ def test_affordance_npz_maps_to_tasks(tmp_path):
     names = affordancenet_map()["affordances"]
     pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
     lab = np.zeros((3, 18))
-    lab[0, names.index("grasp")] = 0.9      # knife handle -> cut
-    lab[1, names.index("cut")] = 0.6        # knife blade -> handover
-    lab[2, names.index("cut")] = 0.2        # below threshold
+    lab[0, names.index("grasp")] = 0.9  # knife handle -> cut
+    lab[1, names.index("cut")] = 0.6  # knife blade -> handover
+    lab[2, names.index("cut")] = 0.2  # below threshold
     p = _npz(tmp_path, points=pts, labels=lab, names=np.array(names))
     P, M = L.load_affordance_npz(p, "knife")
     assert M.tolist() == [bit("cut"), bit("handover"), 0]
@@ -72,13 +74,16 @@ def test_affordance_npz_maps_to_tasks(tmp_path):
     assert g.tolist() == [bit("cut"), bit("handover")]
 
 
-@pytest.mark.parametrize("arrays,match", [
-    (dict(points=np.zeros((3, 3))), "missing array 'labels'"),
-    (dict(points=np.zeros((3, 2)), labels=np.zeros((3, 18))), r"points has shape \(3, 2\)"),
-    (dict(points=np.zeros((3, 3)), labels=np.zeros((3, 17))), r"labels has shape \(3, 17\)"),
-    (dict(points=np.full((3, 3), np.nan), labels=np.zeros((3, 18))), "NaN"),
-    (dict(points=np.zeros((3, 3)), labels=np.zeros((3, 18)), names=np.array(["x"] * 18)), "names"),
-])
+@pytest.mark.parametrize(
+    "arrays,match",
+    [
+        (dict(points=np.zeros((3, 3))), "missing array 'labels'"),
+        (dict(points=np.zeros((3, 2)), labels=np.zeros((3, 18))), r"points has shape \(3, 2\)"),
+        (dict(points=np.zeros((3, 3)), labels=np.zeros((3, 17))), r"labels has shape \(3, 17\)"),
+        (dict(points=np.full((3, 3), np.nan), labels=np.zeros((3, 18))), "NaN"),
+        (dict(points=np.zeros((3, 3)), labels=np.zeros((3, 18)), names=np.array(["x"] * 18)), "names"),
+    ],
+)
 def test_affordance_npz_errors_name_file_and_field(tmp_path, arrays, match):
     """An affordance npz with a missing array, a wrong shape, NaN points or wrong names is refused naming the file
     and the field."""
@@ -99,7 +104,11 @@ def test_affordance_npz_refuses_pickles(tmp_path):
 def test_verification_applied_last(tmp_path):
     """Verification rows of an asset set or clear single task bits of single grasps after labelling, and a grasp
     index out of range is refused."""
-    rows = [Verification("a", 1, "cut", False), Verification("a", 0, "handover", True), Verification("b", 0, "cut", False)]
+    rows = [
+        Verification("a", 1, "cut", False),
+        Verification("a", 0, "handover", True),
+        Verification("b", 0, "cut", False),
+    ]
     m, n = L.apply_verification("a", np.array([bit("cut"), bit("cut")], np.uint8), rows)
     assert n == 2 and m.tolist() == [bit("cut") | bit("handover"), 0]
     with pytest.raises(InputError, match="out of range"):
@@ -128,8 +137,14 @@ def test_task_points_region_and_contact_radius():
     face_masks = np.where(box.triangles_center[:, 0] > 0, bit("cut"), 0).astype(np.uint8)
     contacts = np.array([[[-0.1, 0, 0], [np.nan] * 3]])
     cfg = L.LabelConfig(n_task_points=3000, contact_radius=0.01)
-    pts, nrm, m = L.task_points(box, np.random.default_rng(0), cfg, grasp_masks=np.array([bit("handover")], np.uint8),
-                                contacts=contacts, face_masks=face_masks)
+    pts, nrm, m = L.task_points(
+        box,
+        np.random.default_rng(0),
+        cfg,
+        grasp_masks=np.array([bit("handover")], np.uint8),
+        contacts=contacts,
+        face_masks=face_masks,
+    )
     assert pts.shape == (3000, 3) and nrm.shape == (3000, 3) and m.dtype == np.uint8
     ctr = box.triangles_center[box.nearest.on_surface(pts)[2]]
     assert ((m & bit("cut")) != 0).tolist() == (ctr[:, 0] > 0).tolist()

@@ -11,8 +11,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = next(p for p in (ROOT / "sixdtg", ROOT / "src" / "sixdtg") if (p / "__init__.py").is_file())
-CODE = sorted(PKG.rglob("*.py")) + sorted((ROOT / "tests").rglob("*.py")) + sorted(
-    p for d in ("scripts",) if (ROOT / d).is_dir() for p in (ROOT / d).rglob("*.py"))
+CODE = (
+    sorted(PKG.rglob("*.py"))
+    + sorted((ROOT / "tests").rglob("*.py"))
+    + sorted(p for d in ("scripts",) if (ROOT / d).is_dir() for p in (ROOT / d).rglob("*.py"))
+)
 
 
 def _module_of(path: Path) -> str | None:
@@ -53,9 +56,16 @@ def private_crossings(path: Path) -> list[str]:
             if mod is not None and mod != me:
                 out.append(f"{path.relative_to(ROOT)}:{node.lineno} reads {mod}.{node.attr}")
         # monkeypatch.setattr(module, "_name", ...) patches a private name by its string
-        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "setattr"
-                and len(node.args) >= 2 and isinstance(node.args[0], ast.Name) and isinstance(node.args[1], ast.Constant)
-                and isinstance(node.args[1].value, str) and _private(node.args[1].value)):
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "setattr"
+            and len(node.args) >= 2
+            and isinstance(node.args[0], ast.Name)
+            and isinstance(node.args[1], ast.Constant)
+            and isinstance(node.args[1].value, str)
+            and _private(node.args[1].value)
+        ):
             mod = aliases.get(node.args[0].id)
             if mod is not None and mod != me:
                 out.append(f"{path.relative_to(ROOT)}:{node.lineno} patches {mod}.{node.args[1].value}")
@@ -73,8 +83,10 @@ def test_the_guard_sees_a_crossing(tmp_path):
     """The private-name guard itself finds an imported, a read and a patched private name of another module."""
     p = PKG / "_layout_probe_tmp.py"
     try:
-        p.write_text("from sixdtg.scenes.asset_table import _hidden\nimport sixdtg.store as st\nst._cache\n"
-                     "def t(monkeypatch):\n    monkeypatch.setattr(st, '_x', 1)\n")
+        p.write_text(
+            "from sixdtg.scenes.asset_table import _hidden\nimport sixdtg.store as st\nst._cache\n"
+            "def t(monkeypatch):\n    monkeypatch.setattr(st, '_x', 1)\n"
+        )
         assert len(private_crossings(p)) == 3
     finally:
         p.unlink(missing_ok=True)
@@ -83,14 +95,24 @@ def test_the_guard_sees_a_crossing(tmp_path):
 def test_click_code_lives_in_the_cli_only():
     """Only sixdtg/cli imports click: the library code has no command-line code."""
     cli = PKG / "cli"
-    bad = [str(p.relative_to(ROOT)) for p in PKG.rglob("*.py")
-           if not p.is_relative_to(cli) and ("import click" in p.read_text() or "from click" in p.read_text())]
+    bad = [
+        str(p.relative_to(ROOT))
+        for p in PKG.rglob("*.py")
+        if not p.is_relative_to(cli) and ("import click" in p.read_text() or "from click" in p.read_text())
+    ]
     assert cli.is_dir() and not bad, f"click code outside {cli.relative_to(ROOT)}: {bad}"
 
 
-@pytest.mark.parametrize("stage, where", [("scenes", "scenes/build.py"), ("render", "render/views.py"),
-                                          ("assets", "assets/library.py"), ("reader", "reader.py"),
-                                          ("scoring", "benchmark/scorer.py")])
+@pytest.mark.parametrize(
+    "stage, where",
+    [
+        ("scenes", "scenes/build.py"),
+        ("render", "render/views.py"),
+        ("assets", "assets/library.py"),
+        ("reader", "reader.py"),
+        ("scoring", "benchmark/scorer.py"),
+    ],
+)
 def test_each_stage_has_its_place(stage, where):
     """Each stage (scenes, render, assets, reader, scoring) lives in its one module."""
     assert (PKG / where).is_file(), f"the {stage} stage should live in {where}"
@@ -110,13 +132,18 @@ def test_stores_are_read_through_the_one_reader():
 
 def test_task_bits_are_spelled_once():
     """Task bits are computed only in sixdtg/vocab.py, never shifted by hand elsewhere in the package."""
-    bad = [f"{p.relative_to(ROOT)}:{i + 1}" for p in PKG.rglob("*.py") if p.name != "vocab.py"
-           for i, line in enumerate(p.read_text().splitlines()) if "1 << voc" in line or "(1 << t" in line
-           or "1 << task" in line or "1 << tid" in line]
+    bad = [
+        f"{p.relative_to(ROOT)}:{i + 1}"
+        for p in PKG.rglob("*.py")
+        if p.name != "vocab.py"
+        for i, line in enumerate(p.read_text().splitlines())
+        if "1 << voc" in line or "(1 << t" in line or "1 << task" in line or "1 << tid" in line
+    ]
     assert not bad, f"task bits written by hand (use sixdtg.vocab.task_bit / has_task): {bad}"
 
 
 # --- import cycles, counting the imports inside functions ----------------------------------------------
+
 
 def _modules(pkg: Path) -> dict[str, Path]:
     """Dotted module name -> file of every module of the package at ``pkg``."""
@@ -158,8 +185,9 @@ def import_graph(pkg: Path) -> dict[str, set[str]]:
     graph = {}
     for name, path in mods.items():
         tree = ast.parse(path.read_text(), str(path))
-        graph[name] = set().union(*[_imported(mods, name, n) for n in ast.walk(tree)
-                                    if isinstance(n, (ast.Import, ast.ImportFrom))])
+        graph[name] = set().union(
+            *[_imported(mods, name, n) for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
+        )
     return graph
 
 
@@ -198,7 +226,8 @@ def test_no_import_cycle_counting_imports_inside_functions():
     """A cycle hidden by an import inside a function is still a cycle: the package has none."""
     cycles = import_cycles(import_graph(PKG))
     assert not cycles, "import cycles (move the shared part into a module of its own):\n" + "\n".join(
-        " <-> ".join(c) for c in cycles)
+        " <-> ".join(c) for c in cycles
+    )
 
 
 def test_the_cycle_guard_sees_a_cycle_hidden_in_a_function(tmp_path):
@@ -257,9 +286,11 @@ def long_functions(path: Path, limit: int = MAX_FUNCTION_LINES) -> list[str]:
     """``file:line name (n lines)`` of every function or method of ``path`` longer than ``limit`` lines."""
     tree = ast.parse(path.read_text(), str(path))
     rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
-    return [f"{rel}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
-            for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-            and n.end_lineno - n.lineno + 1 > limit]
+    return [
+        f"{rel}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
+        for n in ast.walk(tree)
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > limit
+    ]
 
 
 def test_no_function_is_longer_than_80_lines():
@@ -281,6 +312,9 @@ def test_no_module_is_longer_than_800_lines_unless_the_architecture_names_it():
     doc = (ROOT / "docs" / "architecture.md").read_text()
     line = next(x for x in doc.splitlines() if x.strip().startswith("Long modules:"))
     named = {w.strip("`,.") for w in line.split() if w.strip("`,.").endswith(".py")}
-    bad = [f"{p.relative_to(ROOT)} ({n} lines)" for p in sorted(PKG.rglob("*.py"))
-           if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES and str(p.relative_to(ROOT)) not in named]
+    bad = [
+        f"{p.relative_to(ROOT)} ({n} lines)"
+        for p in sorted(PKG.rglob("*.py"))
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES and str(p.relative_to(ROOT)) not in named
+    ]
     assert not bad, "modules over 800 lines not named in docs/architecture.md:\n" + "\n".join(bad)

@@ -31,13 +31,29 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     # add a scored result through the CLI
     ids = [t[0] for t in truth]
     p = write_submission(tmp_path / "lb.h5", ds, ids, [g for _, g, _ in truth], [np.ones(len(g)) for _, g, _ in truth])
-    r = CliRunner().invoke(main, ["score", str(p), "--dataset", str(small_dataset), "--out", str(tmp_path / "res.json")])
+    r = CliRunner().invoke(
+        main, ["score", str(p), "--dataset", str(small_dataset), "--out", str(tmp_path / "res.json")]
+    )
     assert r.exit_code == 0, r.output
     entries = tmp_path / "entries"
     entries.mkdir()
-    args = ["leaderboard", "add", str(tmp_path / "res.json"), "--method", "GT oracle", "--paper", "none",
-            "--code", "https://example.org/code", "--command", "sixdtg score ...", "--dataset-name", "test set",
-            "--entries", str(entries)]
+    args = [
+        "leaderboard",
+        "add",
+        str(tmp_path / "res.json"),
+        "--method",
+        "GT oracle",
+        "--paper",
+        "none",
+        "--code",
+        "https://example.org/code",
+        "--command",
+        "sixdtg score ...",
+        "--dataset-name",
+        "test set",
+        "--entries",
+        str(entries),
+    ]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(main, args)
@@ -67,11 +83,23 @@ def test_leaderboard_entries_render_and_add(tmp_path, ds, truth, small_dataset):
     with pytest.raises(InputError, match="track is 'both'"):
         check_entry(dict(e, track="both"))
     with pytest.raises(InputError, match="no track"):
-        entry_from_result({k: v for k, v in res.items() if k != "track"}, method="m", paper="p", code="c", command="x",
-                          dataset_name="d")
+        entry_from_result(
+            {k: v for k, v in res.items() if k != "track"},
+            method="m",
+            paper="p",
+            code="c",
+            command="x",
+            dataset_name="d",
+        )
     with pytest.raises(InputError, match="missing 'metrics'"):
-        entry_from_result({"scorer_version": "1", "dataset_hash": "0" * 64, "split": "test"}, method="m", paper="p",
-                          code="c", command="x", dataset_name="d")
+        entry_from_result(
+            {"scorer_version": "1", "dataset_hash": "0" * 64, "split": "test"},
+            method="m",
+            paper="p",
+            code="c",
+            command="x",
+            dataset_name="d",
+        )
 
 
 def test_committed_entries_migrate_to_two_tracks():
@@ -85,7 +113,9 @@ def test_committed_entries_migrate_to_two_tracks():
     assert all(e["format_version"] == ENTRY_VERSION for e in es)
     by_file = {e["_file"]: e for e in es}
     rnd = by_file["reference-random.json"]
-    assert rnd["track"] == "two-stage" and rnd["uses_gt_grasps"] and rnd["metrics"] == {"task_precision": {"mean": 0.1173}}
+    assert (
+        rnd["track"] == "two-stage" and rnd["uses_gt_grasps"] and rnd["metrics"] == {"task_precision": {"mean": 0.1173}}
+    )
     assert by_file["reference-baseline1-taskgrasp.json"]["metrics"]["task_precision"]["mean"] == 0.2532
     for name, e in by_file.items():
         two = name.startswith(("reproduced-random", "reproduced-two-stage", "reference-random", "reference-baseline1"))
@@ -119,4 +149,8 @@ def test_over_100_grasps_is_flagged_beside_sr_all(tmp_path, ds, truth):
     few = dict(e, method="few", grasps_per_triplet={"mean": 50.0, "max": 100})
     md = render_markdown([e, few])
     row = {line.split("|")[1].strip(): line for line in md.splitlines() if line.startswith(("| many", "| few"))}
-    assert "100.00 (101 grasps, over 100)" in row["many"] and "100.00 (100 grasps)" in row["few"] and "over" not in row["few"]
+    assert (
+        "100.00 (101 grasps, over 100)" in row["many"]
+        and "100.00 (100 grasps)" in row["few"]
+        and "over" not in row["few"]
+    )

@@ -48,7 +48,9 @@ def test_agd_library_counts_and_round_trip(agd_small, agd_root):
         good = f["grasps/good_tooluse"][()]
     cut = a.task_grasps("cut")
     assert len(cut) == len(good)
-    np.testing.assert_array_equal(np.sort(a.grasps[cut].reshape(len(cut), -1), 0), np.sort(good.reshape(len(good), -1), 0))
+    np.testing.assert_array_equal(
+        np.sort(a.grasps[cut].reshape(len(cut), -1), 0), np.sort(good.reshape(len(good), -1), 0)
+    )
     assert a.point_xyz.shape == (2048, 3) and a.point_mask.dtype == np.uint8
     # task points near cut-grasp contacts carry the cut bit
     assert (a.point_mask & (1 << VOC.task_id("cut"))).any()
@@ -110,7 +112,9 @@ def test_verification_list_is_applied(tmp_path, agd_root, agd_small):
     v = tmp_path / "v.csv"
     v.write_text(f"asset_id,grasp_index,task,decision,note\n{aid},{cut},cut,reject,\n{aid},{stable},handover,accept,\n")
     out = tmp_path / "lib"
-    build_library(out, AssetBuildConfig(source="acronym", path=str(agd_root), categories=("scissors",), verification=str(v)))
+    build_library(
+        out, AssetBuildConfig(source="acronym", path=str(agd_root), categories=("scissors",), verification=str(v))
+    )
     b = AssetLibrary(out)[aid]
     assert not b.task_mask[cut] & (1 << VOC.task_id("cut"))
     assert b.task_mask[stable] == 1 << VOC.task_id("handover")
@@ -144,8 +148,21 @@ def test_config_errors():
 def test_cli_assets_build_and_info(tmp_path, agd_root):
     """`sixdtg assets build --source acronym` and `assets info` print the task counts, the skipped Table file and the
     grasps without contacts, and a missing PATH is one error line."""
-    r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(agd_root), "--out", str(tmp_path / "l"),
-                                  "--category", "hat", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "assets",
+            "build",
+            "--source",
+            "acronym",
+            str(agd_root),
+            "--out",
+            str(tmp_path / "l"),
+            "--category",
+            "hat",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "hat" in r.output and "wear 851" in r.output
     r = CliRunner().invoke(main, ["assets", "info", str(tmp_path / "l")])
@@ -210,7 +227,9 @@ def test_cli_plain_acronym_without_task_sets(plain_acronym, tmp_path):
     without contacts and list the skipped files."""
     root, src = plain_acronym
     out = tmp_path / "lib"
-    r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out), "--no-progress"])
+    r = CliRunner().invoke(
+        main, ["assets", "build", "--source", "acronym", str(root), "--out", str(out), "--no-progress"]
+    )
     assert r.exit_code == 0, r.output
     a = AssetLibrary(out)[src.stem]
     assert not a.task_mask.any() and a.metadata["label_origin"] == "none"
@@ -222,7 +241,10 @@ def test_cli_plain_acronym_without_task_sets(plain_acronym, tmp_path):
         assert row.endswith("no task labels (no good_* sets)") and "grasp 0" not in res.output, res.output
         assert "1 object has no task labels (no good_* sets): stable grasps only." in res.output
         pct = 100 * n_nan / len(a.grasps)
-        assert f"stable grasps without contacts or width: {n_nan} of {len(a.grasps)} ({pct:.1f}%; mug {n_nan})" in res.output
+        assert (
+            f"stable grasps without contacts or width: {n_nan} of {len(a.grasps)} ({pct:.1f}%; mug {n_nan})"
+            in res.output
+        )
         assert "why: the line joining the two finger-pad centres (z = 0.1034 m) misses the object" in res.output
         assert "skipped 2 files (not in the library):" in res.output
         assert "  Chair_c1_0.01.h5: category 'Chair' is not a 6DTG category" in res.output

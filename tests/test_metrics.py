@@ -82,8 +82,14 @@ def test_other_task_ground_truth_scores_lower(tmp_path, ds, truth):
     swapped = []
     for i in ds.split_indices("test"):
         tid = ds.ids[i]
-        others = [j for j in range(len(ds)) if j != i and ds.table["view_index"][j] == ds.table["view_index"][i]
-                  and ds.table["object"][j] == ds.table["object"][i] and ds.table["task"][j] != ds.table["task"][i]]
+        others = [
+            j
+            for j in range(len(ds))
+            if j != i
+            and ds.table["view_index"][j] == ds.table["view_index"][i]
+            and ds.table["object"][j] == ds.table["object"][i]
+            and ds.table["task"][j] != ds.table["task"][i]
+        ]
         other = ground_truth(ctx, others[0])[0][:200] if others else np.zeros((0, 4, 4))
         swapped.append((tid, other, by_id[tid][2]))
     right = _score(tmp_path, ds, truth, lambda g: (g, np.ones(len(g))), "r.h5")
@@ -140,7 +146,9 @@ def test_fast_match_and_box_equal_the_dense_references(truth):
     both tolerances, on real triplets with predictions near and far, and on poses at the thresholds."""
     rng = np.random.default_rng(5)
     for _tid, g, pts in truth:
-        pred = np.concatenate([_perturb(g[:40], 0.012, 12.0), _perturb(g[:40], 0.028, 28.0), _perturb(g[:40], 0.06, 5.0)])
+        pred = np.concatenate(
+            [_perturb(g[:40], 0.012, 12.0), _perturb(g[:40], 0.028, 28.0), _perturb(g[:40], 0.06, 5.0)]
+        )
         pred = pred[rng.permutation(len(pred))]
         fast = M.matched(pred, g)
         for p, (d, a) in M.TOLERANCES.items():
@@ -207,8 +215,13 @@ def test_work_is_split_for_both_cores_whatever_the_triplet_count(tmp_path, ds, t
     assert len(split_parts(np.arange(10), np.r_[np.full(9, 1.0), 50.0], 2)) == 1  # one triplet has predictions
     # one worker and two workers give the same result
     ids = [t[0] for t in truth]
-    p = write_submission(tmp_path / "w.h5", ds, ids, [_perturb(g, 0.02, 20.0)[:30] for _, g, _ in truth],
-                         [np.arange(min(30, len(g)), dtype=float) for _, g, _ in truth])
+    p = write_submission(
+        tmp_path / "w.h5",
+        ds,
+        ids,
+        [_perturb(g, 0.02, 20.0)[:30] for _, g, _ in truth],
+        [np.arange(min(30, len(g)), dtype=float) for _, g, _ in truth],
+    )
     assert score(p, ds, bootstrap=50, workers=1) == score(p, ds, bootstrap=50, workers=2)
 
 

@@ -29,6 +29,7 @@ CONSOLE_NOISE = ("GL Driver Message", "Automatic fallback to software WebGL")
 
 # --- helpers -------------------------------------------------------------------------------------
 
+
 def _browser() -> str:
     for name in ("chromium", "chromium-browser"):
         exe = shutil.which(name)
@@ -62,9 +63,20 @@ def _load(page: Path, tmp_path: Path, fragment: str = "", flags=()) -> _DOM:
     """Load a page in headless Chromium; return the parsed DOM after the scripts ran (no console errors)."""
     exe = _browser()
     profile = tmp_path / f"profile-{abs(hash((str(page), fragment)))}"
-    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", f"--user-data-dir={profile}", "--window-size=1024,768",
-           "--virtual-time-budget=5000", "--enable-logging=stderr", "--v=0", *flags,
-           "--dump-dom", page.resolve().as_uri() + fragment]
+    cmd = [
+        exe,
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        f"--user-data-dir={profile}",
+        "--window-size=1024,768",
+        "--virtual-time-budget=5000",
+        "--enable-logging=stderr",
+        "--v=0",
+        *flags,
+        "--dump-dom",
+        page.resolve().as_uri() + fragment,
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
     assert r.returncode == 0, r.stderr[-2000:]
     console = [ln for ln in r.stderr.splitlines() if ":CONSOLE" in ln and not any(n in ln for n in CONSOLE_NOISE)]
@@ -79,6 +91,7 @@ def _load(page: Path, tmp_path: Path, fragment: str = "", flags=()) -> _DOM:
 
 def _no_remote_resources(text: str) -> None:
     """No script, stylesheet, image or frame is loaded from anywhere: everything inline."""
+
     class P(HTMLParser):
         bad: list = []
         n_script = 0
@@ -89,8 +102,9 @@ def _no_remote_resources(text: str) -> None:
                 P.n_script += 1
                 if a.get("src") is not None:
                     P.bad.append((tag, a))
-            if tag in ("link", "img", "iframe", "embed", "object", "source", "audio", "video") and \
-                    any(a.get(k) for k in ("src", "href", "data", "srcset")):
+            if tag in ("link", "img", "iframe", "embed", "object", "source", "audio", "video") and any(
+                a.get(k) for k in ("src", "href", "data", "srcset")
+            ):
                 P.bad.append((tag, a))
 
     P.bad = []
@@ -119,11 +133,14 @@ def _counts(data: dict, visible_only: bool = True, hidden_groups=()) -> dict:
         if visible_only and not vis:
             continue
         n = len(_decode(L["positions"])) // 3
-        c[L["type"]] += len(_decode(L["indices"])) // 3 if L["type"] == "mesh" else (n // 2 if L["type"] == "lines" else n)
+        c[L["type"]] += (
+            len(_decode(L["indices"])) // 3 if L["type"] == "mesh" else (n // 2 if L["type"] == "lines" else n)
+        )
     return c
 
 
 # --- 3-D pages -----------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def scene_html(small_dataset, tmp_path_factory):
@@ -266,9 +283,15 @@ def test_triplet_page_with_predictions(small_dataset, tmp_path):
     assert len(t.gt_grasps) >= 3
     far = t.gt_grasps[:3].copy()
     far[:, :3, 3] += 0.3
-    pred = write_predictions(tmp_path / "p.h5", triplet_ids=[t.id], transforms=[np.concatenate([t.gt_grasps[:3], far])],
-                             scores=[np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4])], dataset_hash=ds.benchmark_hash,
-                             split=t.split, method="unit <test>")
+    pred = write_predictions(
+        tmp_path / "p.h5",
+        triplet_ids=[t.id],
+        transforms=[np.concatenate([t.gt_grasps[:3], far])],
+        scores=[np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.4])],
+        dataset_hash=ds.benchmark_hash,
+        split=t.split,
+        method="unit <test>",
+    )
     page = triplet_page(small_dataset, t.id, tmp_path / "t.html", predictions=pred)
     text = page.read_text()
     _no_remote_resources(text)
@@ -321,12 +344,26 @@ def test_page_errors(small_dataset, tmp_path):
     with pytest.raises(InputError, match="out of range"):
         triplet_page(small_dataset, str(len(ds) + 5), tmp_path / "x.html")
     t = ds[0]
-    other = write_predictions(tmp_path / "o.h5", triplet_ids=[t.id], transforms=[t.gt_grasps[:1]], scores=[[1.0]],
-                              dataset_hash="0" * 64, split=t.split, method="m")
+    other = write_predictions(
+        tmp_path / "o.h5",
+        triplet_ids=[t.id],
+        transforms=[t.gt_grasps[:1]],
+        scores=[[1.0]],
+        dataset_hash="0" * 64,
+        split=t.split,
+        method="m",
+    )
     with pytest.raises(InputError, match="E060"):
         triplet_page(small_dataset, t.id, tmp_path / "x.html", predictions=other)
-    elsewhere = write_predictions(tmp_path / "e.h5", triplet_ids=[ds.ids[-1]], transforms=[t.gt_grasps[:1]],
-                                  scores=[[1.0]], dataset_hash=ds.benchmark_hash, split=t.split, method="m")
+    elsewhere = write_predictions(
+        tmp_path / "e.h5",
+        triplet_ids=[ds.ids[-1]],
+        transforms=[t.gt_grasps[:1]],
+        scores=[[1.0]],
+        dataset_hash=ds.benchmark_hash,
+        split=t.split,
+        method="m",
+    )
     if ds.ids[-1] != t.id:
         with pytest.raises(InputError, match="triplet_ids"):
             triplet_page(small_dataset, t.id, tmp_path / "x.html", predictions=elsewhere)
@@ -344,7 +381,7 @@ def test_decimate_and_markers():
     v, f = decimate(m.vertices, m.faces, 2000)
     assert 300 < len(f) <= 2000 and f.max() < len(v)
     assert np.abs(np.linalg.norm(v, axis=1) - 1).max() < 0.1  # still the sphere
-    v2, f2 = decimate(m.vertices, m.faces, 10 ** 6)
+    v2, f2 = decimate(m.vertices, m.faces, 10**6)
     assert len(f2) == len(m.faces)
     s = grasp_segments(np.eye(4)[None], [0.06])
     assert s.shape == (4, 2, 3)
@@ -359,8 +396,13 @@ def test_render_html_escapes_payload(tmp_path):
     from sixdtg.viz.scene_pages import points_layer, write_page
 
     evil = "</script><script>document.body.dataset.errors='pwned'</script>"
-    data = {"title": evil, "subtitle": "<b>x</b>", "info": [("k", evil)], "notes": [evil],
-            "layers": [points_layer("p", "cloud", evil, np.random.default_rng(0).random((50, 3)), (10, 20, 30))]}
+    data = {
+        "title": evil,
+        "subtitle": "<b>x</b>",
+        "info": [("k", evil)],
+        "notes": [evil],
+        "layers": [points_layer("p", "cloud", evil, np.random.default_rng(0).random((50, 3)), (10, 20, 30))],
+    }
     page = write_page(data, tmp_path / "e.html")
     text = page.read_text()
     assert text.count("<script") == 3 and text.count("</script>") == 3
@@ -370,12 +412,24 @@ def test_render_html_escapes_payload(tmp_path):
 
 # --- leaderboard page ----------------------------------------------------------------------------
 
+
 def _entry(method, h, scorer="1.0", kind="submitted", verification="self-reported", split="test", **metrics):
-    e = {"format": "sixdtg-leaderboard-entry", "format_version": 1, "method": method, "paper": "a paper",
-         "code": "https://example.org/code", "dataset": {"name": "small", "hash": h}, "scorer_version": scorer,
-         "split": split, "metrics": {k.replace("_at_", "@"): ({"mean": v} if not isinstance(v, dict) else v)
-                                     for k, v in metrics.items()},
-         "kind": kind, "verification": verification, "command": f"sixdtg baseline {method} --dataset d"}
+    e = {
+        "format": "sixdtg-leaderboard-entry",
+        "format_version": 1,
+        "method": method,
+        "paper": "a paper",
+        "code": "https://example.org/code",
+        "dataset": {"name": "small", "hash": h},
+        "scorer_version": scorer,
+        "split": split,
+        "metrics": {
+            k.replace("_at_", "@"): ({"mean": v} if not isinstance(v, dict) else v) for k, v in metrics.items()
+        },
+        "kind": kind,
+        "verification": verification,
+        "command": f"sixdtg baseline {method} --dataset d",
+    }
     return e
 
 
@@ -385,16 +439,33 @@ def made_entries(tmp_path):
     d.mkdir()
     ha, hb = "a" * 64, "b" * 64
     es = [
-        _entry("alpha", ha, kind="reproduced", verification="verified", success_rate_at_1=0.2, success_rate_at_all=0.5,
-               coverage_at_all={"mean": 0.10, "std": 0.01}, precision=0.3),
-        _entry("beta <script>alert(1)</script> \"q\"", ha, success_rate_at_1=0.4, success_rate_at_all=0.3,
-               coverage_at_all=0.30),
+        _entry(
+            "alpha",
+            ha,
+            kind="reproduced",
+            verification="verified",
+            success_rate_at_1=0.2,
+            success_rate_at_all=0.5,
+            coverage_at_all={"mean": 0.10, "std": 0.01},
+            precision=0.3,
+        ),
+        _entry(
+            'beta <script>alert(1)</script> "q"',
+            ha,
+            success_rate_at_1=0.4,
+            success_rate_at_all=0.3,
+            coverage_at_all=0.30,
+        ),
         _entry("gamma", ha, success_rate_at_1=0.1, coverage_at_all=0.20),
         _entry("delta", hb, success_rate_at_all=0.9),
         _entry("ref", None, scorer="paper", kind="reference", precision=0.25),
     ]
-    es[0]["breakdowns"] = {"task": {"cut": {"success_rate@all": 0.6, "coverage@all": 0.1},
-                                    "pour": {"success_rate@all": 0.4, "coverage@all": 0.05}}}
+    es[0]["breakdowns"] = {
+        "task": {
+            "cut": {"success_rate@all": 0.6, "coverage@all": 0.1},
+            "pour": {"success_rate@all": 0.4, "coverage@all": 0.05},
+        }
+    }
     es[1]["per_task"] = {"cut": {"success_rate@all": {"mean": 0.2}}}
     for i, e in enumerate(es):
         (d / f"e{i}.json").write_text(json.dumps(e))
@@ -414,7 +485,8 @@ def test_the_committed_leaderboard_pages_are_what_the_entries_make(tmp_path):
     assert r.exit_code == 0, r.output
     for name in ("leaderboard.md", "leaderboard.html"):
         assert (tmp_path / f"lb{Path(name).suffix}").read_text() == (REPO / "benchmark" / name).read_text(), (
-            f"benchmark/{name} is not what benchmark/entries make: regenerate it (docs/benchmark.md)")
+            f"benchmark/{name} is not what benchmark/entries make: regenerate it (docs/benchmark.md)"
+        )
 
 
 @pytest.mark.browser
@@ -437,17 +509,22 @@ def test_leaderboard_page_reference_entries(tmp_path):
     tracks = [a["data-track"] for a in dom.find("section", **{"class": "track"})]
     assert tracks == ["two-stage", "one-stage"]
     sections = dom.find("section", **{"class": "group"})
-    assert [s["data-track"] for s in sections] == sorted((s["data-track"] for s in sections), key=["two-stage", "one-stage"].index)
+    assert [s["data-track"] for s in sections] == sorted(
+        (s["data-track"] for s in sections), key=["two-stage", "one-stage"].index
+    )
     gt_methods = {e["method"] for e in entries if e["uses_gt_grasps"]}
     assert gt_methods and {"Random (two-stage, ground-truth stable grasps)"} <= gt_methods
     for sec, table in zip(sections, dom.tables):
         assert (set(table["rows"]) <= gt_methods) == (sec["data-track"] == "two-stage"), table["rows"]
     # the paper's one-stage reference entries form the last group
-    cov = {e["method"]: e["metrics"].get("coverage@all", {}).get("mean") for e in entries
-           if e["dataset"]["hash"] is None and e["track"] == "one-stage"}
+    cov = {
+        e["method"]: e["metrics"].get("coverage@all", {}).get("mean")
+        for e in entries
+        if e["dataset"]["hash"] is None and e["track"] == "one-stage"
+    }
     with_cov = sorted((m for m in cov if cov[m] is not None), key=lambda m: -cov[m])
     rows = dom.tables[-1]["rows"]
-    assert rows[:len(with_cov)] == with_cov and set(rows[len(with_cov):]) == {m for m in cov if cov[m] is None}
+    assert rows[: len(with_cov)] == with_cov and set(rows[len(with_cov) :]) == {m for m in cov if cov[m] is None}
     assert dom.tables[-1]["attrs"]["data-sort"] == "coverage@all"
     assert any(a.get("class") == "badge kind-reference" for _, a in dom.tags)
     # one naming scheme: every header is its metric's human name (raw keys only in the tooltip), and a
@@ -465,7 +542,7 @@ def test_leaderboard_page_reference_entries(tmp_path):
     cells = re.findall(r'<td class="method"[^>]*>(.*?)</td>', text, flags=re.S)
     assert len(cells) == len(entries)
     for c in cells:
-        assert c.count("<details") <= 1 and "<div class=\"small\">" not in c
+        assert c.count("<details") <= 1 and '<div class="small">' not in c
     assert any("<b>paper</b>" in c for c in cells) and any("<b>hardware</b>" in c for c in cells)
 
 
@@ -492,8 +569,13 @@ def test_leaderboard_page_groups_sort_escape(made_entries, tmp_path):
     assert dom.tables[0]["rows"] == ["gamma", "alpha", es[1]["method"]]  # ascending SR@1
     assert dom.tables[0]["attrs"]["data-dir"] == "asc"
     classes = [a.get("class", "") for _, a in dom.tags]
-    for c in ("badge kind-reproduced", "badge kind-submitted", "badge kind-reference", "badge ver-verified",
-              "badge ver-self-reported"):
+    for c in (
+        "badge kind-reproduced",
+        "badge kind-submitted",
+        "badge kind-reference",
+        "badge ver-verified",
+        "badge ver-self-reported",
+    ):
         assert c in classes
     charts = {a["data-chart"] for a in dom.find("svg") if "data-chart" in a}
     assert {"0-overall", "0-task-success_rate@all", "0-task-coverage@all", "1-overall", "2-overall"} <= charts
@@ -544,8 +626,15 @@ def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
     from sixdtg.viz.leaderboard_page import leaderboard_page
 
     h = "c" * 64
-    es = [migrate_entry(_entry(m, h, success_rate_at_1=v, success_rate_at_all=0.9)) for m, v in
-          (("many", 0.5), ("few", 0.1), ("bracket: ground truth (upper bound)", 1.0), ("bracket: uniform random poses (floor)", 0.0))]
+    es = [
+        migrate_entry(_entry(m, h, success_rate_at_1=v, success_rate_at_all=0.9))
+        for m, v in (
+            ("many", 0.5),
+            ("few", 0.1),
+            ("bracket: ground truth (upper bound)", 1.0),
+            ("bracket: uniform random poses (floor)", 0.0),
+        )
+    ]
     es[0]["grasps_per_triplet"] = {"mean": 1000.0, "max": 1000}
     es[1]["grasps_per_triplet"] = {"mean": 100.0, "max": 100}
     for e in es[2:]:
@@ -559,7 +648,12 @@ def test_leaderboard_page_flags_many_grasps_and_keeps_brackets_below(tmp_path):
     one = [t for t, s in zip(dom.tables, dom.find("section", **{"class": "group"})) if s["data-track"] == "one-stage"]
     assert len(one) == 1 and len(dom.tables) == 2
     # sorting moves the methods only: the bracketing rows stay below, in their own body
-    assert one[0]["rows"] == ["few", "many", "bracket: ground truth (upper bound)", "bracket: uniform random poses (floor)"]
+    assert one[0]["rows"] == [
+        "few",
+        "many",
+        "bracket: ground truth (upper bound)",
+        "bracket: uniform random poses (floor)",
+    ]
     assert len([a for t, a in dom.tags if t == "tbody" and a.get("class") == "brackets"]) == 1
 
 
@@ -593,8 +687,9 @@ def test_leaderboard_html_shows_ones_own_result_and_no_split_column(small_datase
     write_result(res, tmp_path / "res.json")
     d, _ = made_entries
     out = tmp_path / "lb.html"
-    r = CliRunner().invoke(main, ["leaderboard", "html", "--entries", str(d), "--result", str(tmp_path / "res.json"),
-                                  "--out", str(out)])
+    r = CliRunner().invoke(
+        main, ["leaderboard", "html", "--entries", str(d), "--result", str(tmp_path / "res.json"), "--out", str(out)]
+    )
     assert r.exit_code == 0, r.output
     dom = _load(out, tmp_path)
     sections = dom.find("section", **{"class": "group"})

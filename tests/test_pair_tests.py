@@ -69,7 +69,9 @@ def test_kernels_decide_every_pair_as_the_numpy_path_on_real_triplets(triplets):
     seen = {"match": 0, "miss": 0, "cover": 0, "uncover": 0}
     for _tid, g, pts in trip:
         g = g[:150]
-        pred = np.concatenate([_perturb(g, 0.01, 10.0, rng), _perturb(g, 0.029, 29.0, rng), _perturb(g, 0.06, 50.0, rng)])
+        pred = np.concatenate(
+            [_perturb(g, 0.01, 10.0, rng), _perturb(g, 0.029, 29.0, rng), _perturb(g, 0.06, 50.0, rng)]
+        )
         a, b = _both(pred, g, pts)
         _assert_same(a, b)
         for p, (d, ang) in M.TOLERANCES.items():  # and both equal the dense reference
@@ -123,7 +125,7 @@ def test_the_choice_of_path(monkeypatch):
     monkeypatch.delenv(pair_tests.ENV, raising=False)
     assert not pair_tests.use_for(pair_tests.MIN_GRASPS - 1) and pair_tests.use_for(pair_tests.MIN_GRASPS)
     monkeypatch.setenv(pair_tests.ENV, "numpy")
-    assert not pair_tests.use_for(10 ** 9)
+    assert not pair_tests.use_for(10**9)
     monkeypatch.setenv(pair_tests.ENV, "Numba")
     assert pair_tests.use_for(1)
     monkeypatch.setenv(pair_tests.ENV, "fast")
@@ -136,8 +138,7 @@ def test_numba_is_not_imported_by_the_scorer_until_used():
     import subprocess
     import sys
 
-    code = ("import sys; import sixdtg.benchmark.scorer, sixdtg.cli; "
-            "print('numba' in sys.modules)")
+    code = "import sys; import sixdtg.benchmark.scorer, sixdtg.cli; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
 
@@ -158,7 +159,7 @@ def test_chunks_hold_every_point_once_within_their_spheres(triplets):
     assert (np.diff(starts) <= pair_tests.CHUNK).all()
     np.testing.assert_array_equal(np.sort(sorted_pts.view("f8,f8,f8"), axis=0), np.sort(pts.view("f8,f8,f8"), axis=0))
     for c in range(len(centres)):
-        seg = sorted_pts[starts[c]:starts[c + 1]]
+        seg = sorted_pts[starts[c] : starts[c + 1]]
         assert (np.linalg.norm(seg - centres[c], axis=1) <= radii[c]).all()
 
 
@@ -172,10 +173,17 @@ def test_scores_are_identical_with_and_without_the_kernels(tmp_path, triplets, m
         t = np.concatenate([_perturb(g[:80], 0.02, 20.0, rng), _perturb(g[:40], 0.05, 40.0, rng)])
         T.append(t)
         S.append(rng.random(len(t)))
-    p = write_predictions(tmp_path / "p.h5", triplet_ids=ids, transforms=T, scores=S, dataset_hash=ds.benchmark_hash,
-                          split="test", method="t")
+    p = write_predictions(
+        tmp_path / "p.h5",
+        triplet_ids=ids,
+        transforms=T,
+        scores=S,
+        dataset_hash=ds.benchmark_hash,
+        split="test",
+        method="t",
+    )
     monkeypatch.setenv(pair_tests.ENV, "numpy")
-    assert not pair_tests.use_for(10 ** 9)
+    assert not pair_tests.use_for(10**9)
     a = score(p, ds, bootstrap=100, per_triplet_csv=tmp_path / "a.csv")
     monkeypatch.setenv(pair_tests.ENV, "numba")
     assert pair_tests.use_for(1)

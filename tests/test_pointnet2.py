@@ -160,8 +160,10 @@ def test_pointwise_convolutions_equal_torch_convolutions():
     from sixdtg.baselines.pointnet2 import PointwiseConv1d, PointwiseConv2d
 
     torch.manual_seed(1)
-    for fast, ref, shape in ((PointwiseConv2d(5, 7), torch.nn.Conv2d(5, 7, 1), (3, 5, 11, 4)),
-                             (PointwiseConv1d(5, 7), torch.nn.Conv1d(5, 7, 1), (3, 5, 13))):
+    for fast, ref, shape in (
+        (PointwiseConv2d(5, 7), torch.nn.Conv2d(5, 7, 1), (3, 5, 11, 4)),
+        (PointwiseConv1d(5, 7), torch.nn.Conv1d(5, 7, 1), (3, 5, 13)),
+    ):
         ref.load_state_dict(fast.state_dict())  # the same parameters and state dict keys
         x = torch.randn(*shape, requires_grad=True)
         a, b = fast(x), ref(x)

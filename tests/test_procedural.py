@@ -19,8 +19,12 @@ from sixdtg.vocab import procedural_parts
 
 CATEGORIES = tuple(procedural_parts())
 # the categories and parts with category-specific checks below must exist in the annotations
-SPECIFIC = {"mug": {"handle", "rim", "inner", "body", "bottom"}, "knife": {"handle", "blade"},
-            "bowl": {"rim", "wall", "inner", "foot"}, "hat": {"crown", "brim"}}
+SPECIFIC = {
+    "mug": {"handle", "rim", "inner", "body", "bottom"},
+    "knife": {"handle", "blade"},
+    "bowl": {"rim", "wall", "inner", "foot"},
+    "hat": {"crown", "brim"},
+}
 for _cat, _parts in SPECIFIC.items():
     assert _cat in CATEGORIES and _parts <= set(procedural_parts()[_cat]["parts"])
 
@@ -180,8 +184,7 @@ def test_bowl_rim_band_and_open_top():
         rim = part_faces(o, "rim")
         assert m.vertices[m.faces[rim]][:, :, 2].min() >= top - PF.BOWL_RIM_BAND - 1e-6
         assert m.volume < 0.5 * m.convex_hull.volume
-        loc, _, tri = m.ray.intersects_location([[0.0, 0.0, top + 0.05]], [[0.0, 0.0, -1.0]],
-                                                multiple_hits=False)
+        loc, _, tri = m.ray.intersects_location([[0.0, 0.0, top + 0.05]], [[0.0, 0.0, -1.0]], multiple_hits=False)
         assert len(loc) == 1 and loc[0, 2] < 0.03
         assert o.face_parts[tri[0]] == o.part_names.index("inner")
 
@@ -198,8 +201,7 @@ def test_hat_is_an_open_shell():
         assert 0.169 <= width[0] <= 0.211 and 0.169 <= width[1] <= 0.211
         # from below the centre a ray enters the hollow and meets the crown high up
         centre = (c.max(0) + c.min(0)) / 2.0
-        loc, _, tri = m.ray.intersects_location([[centre[0], centre[1], -0.01]], [[0.0, 0.0, 1.0]],
-                                                multiple_hits=False)
+        loc, _, tri = m.ray.intersects_location([[centre[0], centre[1], -0.01]], [[0.0, 0.0, 1.0]], multiple_hits=False)
         assert len(loc) == 1 and loc[0, 2] > 0.06
         assert o.face_parts[tri[0]] == o.part_names.index("crown")
 

@@ -88,8 +88,20 @@ def test_cli_procedural_build_and_info(tmp_path):
 
     from sixdtg.cli import main
 
-    r = CliRunner().invoke(main, ["assets", "build", "--out", str(tmp_path / "l"), "--per-category", "1",
-                                  "--category", "scissors", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "assets",
+            "build",
+            "--out",
+            str(tmp_path / "l"),
+            "--per-category",
+            "1",
+            "--category",
+            "scissors",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "scissors" in r.output and "objects: 1" in r.output
     r = CliRunner().invoke(main, ["assets", "info", str(tmp_path / "l")])
@@ -116,8 +128,20 @@ def test_user_mesh_sampling_then_affordance_labels(tmp_path):
     knife = trimesh.Trimesh(mg.vert_properties[:, :3], mg.tri_verts)
     mesh_file = tmp_path / "my_knife.ply"
     knife.export(mesh_file)
-    r = CliRunner().invoke(main, ["assets", "sample-grasps", str(mesh_file), "--category", "knife",
-                                  "--out", str(tmp_path / "src"), "--max-grasps", "400"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "assets",
+            "sample-grasps",
+            str(mesh_file),
+            "--category",
+            "knife",
+            "--out",
+            str(tmp_path / "src"),
+            "--max-grasps",
+            "400",
+        ],
+    )
     assert r.exit_code == 0, r.output
     # per-point affordances: AffordanceNet 'grasp' on the handle (-> cut), 'cut' on the blade (-> handover)
     names = affordancenet_map()["affordances"]
@@ -128,8 +152,21 @@ def test_user_mesh_sampling_then_affordance_labels(tmp_path):
     aff = tmp_path / "aff"
     aff.mkdir()
     np.savez(aff / "Knife_my-knife_1.0.npz", points=pts, labels=lab)
-    r = CliRunner().invoke(main, ["assets", "build", "--source", "acronym", str(tmp_path / "src"),
-                                  "--out", str(tmp_path / "lib"), "--affordance-dir", str(aff), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "assets",
+            "build",
+            "--source",
+            "acronym",
+            str(tmp_path / "src"),
+            "--out",
+            str(tmp_path / "lib"),
+            "--affordance-dir",
+            str(aff),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     lib = AssetLibrary(tmp_path / "lib")
     a = lib[lib.ids()[0]]

@@ -28,7 +28,14 @@ def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
     r, _ = rows
     m = {k: {n: v["mean"] for n, v in r[k]["metrics"].items()} for k in KINDS}
     gt, loc, uni = m["ground-truth"], m["task-points"], m["uniform"]
-    for k in ("success_rate@1", "success_rate@10", "precision", "strict_success_rate@1", "strict_precision", "coverage@all"):
+    for k in (
+        "success_rate@1",
+        "success_rate@10",
+        "precision",
+        "strict_success_rate@1",
+        "strict_precision",
+        "coverage@all",
+    ):
         assert gt[k] == 1.0, k
     # location alone: every grasp point is a task point, so the closing region always holds one
     assert loc["coverage@all"] == 1.0 and loc["success_rate@1"] < 0.5 and loc["precision"] < 0.2
@@ -66,13 +73,29 @@ def test_cli_brackets_add_entries_shown_after_the_methods(small_dataset, tmp_pat
 
     entries = tmp_path / "entries"
     entries.mkdir()
-    r = CliRunner().invoke(main, ["brackets", "--dataset", str(small_dataset), "--out-dir", str(tmp_path / "b"),
-                                  "--entries", str(entries), "--dataset-name", "small"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "brackets",
+            "--dataset",
+            str(small_dataset),
+            "--out-dir",
+            str(tmp_path / "b"),
+            "--entries",
+            str(entries),
+            "--dataset-name",
+            "small",
+        ],
+    )
     assert r.exit_code == 0, r.output
     es = load_entries(entries)
-    assert sorted(e["method"] for e in es) == sorted(["bracket: ground truth (upper bound)",
-                                                       "bracket: random orientation at the task points",
-                                                       "bracket: uniform random poses (floor)"])
+    assert sorted(e["method"] for e in es) == sorted(
+        [
+            "bracket: ground truth (upper bound)",
+            "bracket: random orientation at the task points",
+            "bracket: uniform random poses (floor)",
+        ]
+    )
     assert all(e["kind"] == "bracket" and e["track"] == "one-stage" and not e["uses_gt_grasps"] for e in es)
     res = json.loads((tmp_path / "b" / "uniform-test.json").read_text())
     method = dict(es[0], method="a method", kind="submitted", metrics={"success_rate@1": {"mean": 0.0}})

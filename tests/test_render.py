@@ -95,9 +95,7 @@ def test_presets_and_matrix():
     k = Intrinsics.preset("kinect_azure")
     assert (k.width, k.height, k.fx, k.fy, k.cx, k.cy) == (1280, 720, 631.55, 631.21, 638.44, 366.50)
     assert (REALSENSE.width, REALSENSE.height) == (640, 480)
-    np.testing.assert_array_equal(
-        REALSENSE.matrix(), [[616.37, 0, 310.26], [0, 616.20, 236.60], [0, 0, 1]]
-    )
+    np.testing.assert_array_equal(REALSENSE.matrix(), [[616.37, 0, 310.26], [0, 616.20, 236.60], [0, 0, 1]])
     with pytest.raises(InputError, match=r"unknown camera intrinsics preset 'zed'.*kinect_azure, realsense"):
         Intrinsics.preset("zed")
 
@@ -405,7 +403,9 @@ def test_egl_and_osmesa_identical(gl, tmp_path):
     out = tmp_path / "other.npz"
     proc = subprocess.run(
         [sys.executable, "-c", _OTHER_GL, str(Path(__file__).parent), other, str(out)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     answer = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -39,8 +39,12 @@ def _doc_blocks(block):
 
 
 def _reproduce(dataset, runs, *args):
-    return subprocess.run([sys.executable, str(SCRIPT), "--dataset", str(dataset), "--dataset-name", "probe",
-                           "--runs", str(runs), *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), "--dataset", str(dataset), "--dataset-name", "probe", "--runs", str(runs), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 @pytest.mark.slow
@@ -56,13 +60,28 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     assert st.returncode == 0 and "ostg seed 0: not started" in st.stdout, st.stdout + st.stderr
     r = _reproduce(small_dataset, runs, "--methods", "ostg:0", "--runs-only", "--extra", f"--steps 3 {tiny}")
     assert r.returncode == 0, r.stdout + r.stderr
-    assert (folder / "ostg-seed0" / "result-test.json").is_file() and not list(entries.iterdir()), "--runs-only: no entry"
+    assert (folder / "ostg-seed0" / "result-test.json").is_file() and not list(entries.iterdir()), (
+        "--runs-only: no entry"
+    )
     st = _reproduce(small_dataset, runs, "--methods", "ostg:0", "--status")
     assert "ostg seed 0: done (3 steps" in st.stdout and "success_rate@1" in st.stdout, st.stdout
     # the finished run is read back, not run again: its result and wall time stay
     before = (folder / "ostg-seed0" / "wall.json").read_text()
-    r = _reproduce(small_dataset, runs, "--methods", "ostg:0", "--reuse", "--entries", str(entries), "--extra", "--steps 3",
-                   "--hardware", "probe machines", "--note", "probe note.")
+    r = _reproduce(
+        small_dataset,
+        runs,
+        "--methods",
+        "ostg:0",
+        "--reuse",
+        "--entries",
+        str(entries),
+        "--extra",
+        "--steps 3",
+        "--hardware",
+        "probe machines",
+        "--note",
+        "probe note.",
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     assert (folder / "ostg-seed0" / "wall.json").read_text() == before
     (e,) = [json.loads(p.read_text()) for p in entries.iterdir()]
@@ -80,15 +99,22 @@ def test_reproduce_runs_reads_back_and_refuses_mixed_budgets(small_dataset, tmp_
     # the table: a row per finished seed with its test numbers, their mean, and the runs still to do
     t = _reproduce(small_dataset, runs, "--methods", "ostg:0,1,2", "--table")
     assert t.returncode == 0, t.stdout + t.stderr
-    sr1 = [json.loads((folder / f"ostg-seed{s}" / "result-test.json").read_text())["metrics"]["success_rate@1"]["mean"]
-           for s in (0, 1)]
-    rows = {line.split(" | ")[0].strip("| *"): line.split(" | ")[1] for line in t.stdout.splitlines()
-            if line.startswith("| ostg") or line.startswith("| **ostg")}
+    sr1 = [
+        json.loads((folder / f"ostg-seed{s}" / "result-test.json").read_text())["metrics"]["success_rate@1"]["mean"]
+        for s in (0, 1)
+    ]
+    rows = {
+        line.split(" | ")[0].strip("| *"): line.split(" | ")[1]
+        for line in t.stdout.splitlines()
+        if line.startswith("| ostg") or line.startswith("| **ostg")
+    }
     assert rows["ostg seed 0"] == f"{100 * sr1[0]:.2f}" and rows["ostg seed 1"] == f"{100 * sr1[1]:.2f}", t.stdout
     assert rows["ostg mean ± std (2 seeds)"].startswith(f"{100 * ((sr1[0] + sr1[1]) / 2):.2f} ± "), t.stdout
     assert "- ostg seed 2: not started" in t.stdout
     r = _reproduce(small_dataset, runs, "--methods", "ostg:0,1", "--reuse", "--entries", str(entries))
-    assert r.returncode != 0 and "different options" in r.stderr and '"steps": 3' in r.stderr and '"steps": 4' in r.stderr
+    assert (
+        r.returncode != 0 and "different options" in r.stderr and '"steps": 3' in r.stderr and '"steps": 4' in r.stderr
+    )
     bad = _reproduce(small_dataset, runs, "--methods", "nonsense:0", "--status")
     assert bad.returncode != 0 and "NAME:SEED" in bad.stderr
 
@@ -102,11 +128,15 @@ def test_the_docs_tables_of_reference_runs_are_the_committed_records():
     mod = _script()
     cmd = re.search(r"--methods ((?:[a-z-]+:[0-9,]+\s+)+)--table --write-doc docs/baselines.md", doc)
     assert cmd, "docs/baselines.md: the --table --write-doc command that regenerates the run tables is missing"
-    specs = [(n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())]
+    specs = [
+        (n, [int(s) for s in seeds.split(",")]) for n, _, seeds in (x.partition(":") for x in cmd.group(1).split())
+    ]
     assert {n for n, _ in specs} >= {"ostg", "cgn", "cgn-tps", "cgn-plain", "two-stage"}, specs
     for h, got in blocks:
         want = mod.table(root / "reproduction" / h, specs, pending=False, means=False)
-        assert got == want, f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
+        assert got == want, (
+            f"docs/baselines.md's run table for {h} differs from the records; regenerate it with --table"
+        )
         assert got.count("\n") == 2 + sum(len(seeds) for _, seeds in specs), f"a reference run of {h} is not finished"
         assert got.startswith("| run | SR@1 |") and "| training s | it/s | threads |" in got.splitlines()[0], got
 
@@ -128,19 +158,50 @@ def test_entries_table_orders_tracks_and_shows_spread(tmp_path):
     mod = _script()
 
     def put(name, kind, track, method, metrics, h="aaaaaaaaaaaa", seeds=None):
-        e = {"format": "sixdtg-leaderboard-entry", "format_version": 2, "method": method, "paper": "probe",
-             "code": "probe", "command": "probe", "dataset": {"name": "probe", "hash": h + "0" * 52},
-             "scorer_version": "2.0", "split": "test", "track": track, "uses_gt_grasps": track == "two-stage",
-             "metrics": metrics, "kind": kind, "verification": "verified", "seeds": seeds}
+        e = {
+            "format": "sixdtg-leaderboard-entry",
+            "format_version": 2,
+            "method": method,
+            "paper": "probe",
+            "code": "probe",
+            "command": "probe",
+            "dataset": {"name": "probe", "hash": h + "0" * 52},
+            "scorer_version": "2.0",
+            "split": "test",
+            "track": track,
+            "uses_gt_grasps": track == "two-stage",
+            "metrics": metrics,
+            "kind": kind,
+            "verification": "verified",
+            "seeds": seeds,
+        }
         (tmp_path / f"{name}-{h}-test.json").write_text(json.dumps(e))
 
     put("bracket-floor", "bracket", "one-stage", "bracket: floor", {"success_rate@1": {"mean": 0.001}})
-    put("reproduced-ostg", "reproduced", "one-stage", mod.NAMES["ostg"],
-        {"success_rate@1": {"mean": 0.1164, "std": 0.0259}, "coverage@all": {"mean": 0.25}}, seeds=[0, 1, 2])
-    put("reproduced-random", "reproduced", "two-stage", mod.NAMES["random"], {"task_precision": {"mean": 0.1427}},
-        seeds=[0])
-    put("reproduced-cgn", "reproduced", "one-stage", mod.NAMES["cgn"], {"success_rate@1": {"mean": 0.5}},
-        h="bbbbbbbbbbbb")
+    put(
+        "reproduced-ostg",
+        "reproduced",
+        "one-stage",
+        mod.NAMES["ostg"],
+        {"success_rate@1": {"mean": 0.1164, "std": 0.0259}, "coverage@all": {"mean": 0.25}},
+        seeds=[0, 1, 2],
+    )
+    put(
+        "reproduced-random",
+        "reproduced",
+        "two-stage",
+        mod.NAMES["random"],
+        {"task_precision": {"mean": 0.1427}},
+        seeds=[0],
+    )
+    put(
+        "reproduced-cgn",
+        "reproduced",
+        "one-stage",
+        mod.NAMES["cgn"],
+        {"success_rate@1": {"mean": 0.5}},
+        h="bbbbbbbbbbbb",
+    )
     put("submitted-x", "submitted", "one-stage", "mine", {"success_rate@1": {"mean": 0.9}})
     lines = mod.entries_table(tmp_path, "aaaaaaaaaaaa").splitlines()
     assert lines[0].startswith("| track | method | seeds | SR@1 |") and len(lines) == 5, lines
@@ -154,8 +215,10 @@ def test_write_doc_replaces_only_its_own_block_and_refuses_a_doc_without_one(tmp
     with no such block (or two) is refused and left as it was."""
     mod = _script()
     doc = tmp_path / "doc.md"
-    before = ("intro\n<!-- reproduce-table aaaaaaaaaaaa -->\nold a\n<!-- /reproduce-table -->\nmiddle\n"
-              "<!-- reproduce-table bbbbbbbbbbbb -->\nold b\n<!-- /reproduce-table -->\nend\n")
+    before = (
+        "intro\n<!-- reproduce-table aaaaaaaaaaaa -->\nold a\n<!-- /reproduce-table -->\nmiddle\n"
+        "<!-- reproduce-table bbbbbbbbbbbb -->\nold b\n<!-- /reproduce-table -->\nend\n"
+    )
     doc.write_text(before)
     doc.chmod(0o644)
     mod.write_doc_table(doc, "bbbbbbbbbbbb", "| new |\n")
@@ -183,15 +246,19 @@ def test_scrub_log_drops_this_machines_paths(tmp_path, monkeypatch):
     monkeypatch.chdir(work)
     log = work / "log.txt"
     base = sys.base_prefix.rstrip("/")
-    log.write_text(f'train ostg: step 500/6000\n  File "{work}/.venv/bin/sixdtg", line 6\n'
-                   f"{base}/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
-                   f"ImportError: cannot import name 'x' ({work}/sixdtg/fileio.py)\n")
+    log.write_text(
+        f'train ostg: step 500/6000\n  File "{work}/.venv/bin/sixdtg", line 6\n'
+        f"{base}/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
+        f"ImportError: cannot import name 'x' ({work}/sixdtg/fileio.py)\n"
+    )
     mod.scrub_log(log)
     text = log.read_text()
     assert str(work) not in text and base + "/" not in text, text
-    assert text == ('train ostg: step 500/6000\n  File ".venv/bin/sixdtg", line 6\n'
-                    "PYTHON/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
-                    "ImportError: cannot import name 'x' (sixdtg/fileio.py)\n")
+    assert text == (
+        'train ostg: step 500/6000\n  File ".venv/bin/sixdtg", line 6\n'
+        "PYTHON/lib/python3.11/multiprocessing/resource_tracker.py:254: UserWarning\n"
+        "ImportError: cannot import name 'x' (sixdtg/fileio.py)\n"
+    )
     mod.scrub_log(work / "missing.txt")  # no log (a run that failed to start): nothing to do
     assert not (work / "missing.txt").exists()
 
@@ -200,9 +267,12 @@ def test_committed_run_logs_name_no_machine_folders():
     """The logs committed in reproduction/ carry no absolute path of the machine that made them."""
     root = SCRIPT.parents[2]
     bad = re.compile(r'(?:^|[\s"\'(])/(?:root|home|work|tmp|usr|opt|Users)/')
-    found = [f"{p.relative_to(root)}:{i}" for p in sorted((root / "reproduction").rglob("log.txt"))
-             for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
-             if bad.search(line)]
+    found = [
+        f"{p.relative_to(root)}:{i}"
+        for p in sorted((root / "reproduction").rglob("log.txt"))
+        for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+        if bad.search(line)
+    ]
     assert not found, f"absolute paths in committed run logs (scrub them with reproduce.py's scrub_log): {found[:5]}"
 
 
@@ -220,18 +290,29 @@ def test_run_table_carries_each_runs_training_time_speed_and_threads(tmp_path):
         if train is not None:
             (out / "run.json").write_text(json.dumps({"train": train}))
 
-    put("ostg", 0, {"success_rate@1": 0.14, "coverage@all": 0.25},
-        {"seconds": 6026.07, "iterations_per_second": 0.99567, "torch_threads": 1})
-    put("ostg", 1, {"success_rate@1": 0.09, "coverage@all": 0.26},
-        {"seconds": 1452.77, "iterations_per_second": 4.13, "torch_threads": 2})
+    put(
+        "ostg",
+        0,
+        {"success_rate@1": 0.14, "coverage@all": 0.25},
+        {"seconds": 6026.07, "iterations_per_second": 0.99567, "torch_threads": 1},
+    )
+    put(
+        "ostg",
+        1,
+        {"success_rate@1": 0.09, "coverage@all": 0.26},
+        {"seconds": 1452.77, "iterations_per_second": 4.13, "torch_threads": 2},
+    )
     put("random", 0, {"task_precision": 0.1427})
     specs = [("ostg", [0, 1, 2]), ("random", [0])]
     lines = mod.table(tmp_path, specs, pending=False, means=False).splitlines()
-    assert lines[0] == ("| run | SR@1 | SR@10 | SR@all | Prec | Cov@all | Task prec. (two-stage) | training s | it/s "
-                        "| threads |"), lines
-    assert lines[2:] == ["| ostg seed 0 | 14.00 | - | - | - | 25.00 | - | 6026 | 1.00 | 1 |",
-                         "| ostg seed 1 | 9.00 | - | - | - | 26.00 | - | 1453 | 4.13 | 2 |",
-                         "| random seed 0 | - | - | - | - | - | 14.27 | - | - | - |"], lines
+    assert lines[0] == (
+        "| run | SR@1 | SR@10 | SR@all | Prec | Cov@all | Task prec. (two-stage) | training s | it/s | threads |"
+    ), lines
+    assert lines[2:] == [
+        "| ostg seed 0 | 14.00 | - | - | - | 25.00 | - | 6026 | 1.00 | 1 |",
+        "| ostg seed 1 | 9.00 | - | - | - | 26.00 | - | 1453 | 4.13 | 2 |",
+        "| random seed 0 | - | - | - | - | - | 14.27 | - | - | - |",
+    ], lines
     full = mod.table(tmp_path, specs, pending=False).splitlines()
     assert full[4] == "| **ostg mean ± std (2 seeds)** | 11.50 ± 3.54 | - | - | - | 25.50 ± 0.71 | - |  |  |  |", full
 
@@ -244,22 +325,28 @@ def test_hash_makes_the_docs_tables_without_the_dataset(tmp_path):
     root = SCRIPT.parents[2]
     h = "884b629744c4"
     doc = tmp_path / "doc.md"
-    doc.write_text(f"a\n<!-- reproduce-table {h} -->\nold\n<!-- /reproduce-table -->\nb\n"
-                   f"<!-- entries-table {h} -->\nold\n<!-- /entries-table -->\n")
+    doc.write_text(
+        f"a\n<!-- reproduce-table {h} -->\nold\n<!-- /reproduce-table -->\nb\n"
+        f"<!-- entries-table {h} -->\nold\n<!-- /entries-table -->\n"
+    )
 
     def script(*args):
-        return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300,
-                              cwd=root)
+        return subprocess.run(
+            [sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300, cwd=root
+        )
 
     specs = [("ostg", [0, 1, 2]), ("two-stage", [0, 1, 2])]
     r = script("--hash", h, "--methods", "ostg:0,1,2", "two-stage:0,1,2", "--table", "--write-doc", str(doc))
     assert r.returncode == 0, r.stdout + r.stderr
     r = script("--hash", h, "--entries-table", "--write-doc", str(doc))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert doc.read_text() == (f"a\n<!-- reproduce-table {h} -->\n"
-                               + mod.table(root / "reproduction" / h, specs, pending=False, means=False)
-                               + f"<!-- /reproduce-table -->\nb\n<!-- entries-table {h} -->\n"
-                               + mod.entries_table(root / "benchmark" / "entries", h) + "<!-- /entries-table -->\n")
+    assert doc.read_text() == (
+        f"a\n<!-- reproduce-table {h} -->\n"
+        + mod.table(root / "reproduction" / h, specs, pending=False, means=False)
+        + f"<!-- /reproduce-table -->\nb\n<!-- entries-table {h} -->\n"
+        + mod.entries_table(root / "benchmark" / "entries", h)
+        + "<!-- /entries-table -->\n"
+    )
     r = script("--hash", h, "--methods", "ostg:0")
     assert r.returncode != 0 and "running needs --dataset" in r.stderr, r.stderr
     r = script("--hash", "884b", "--methods", "ostg:0", "--status")
@@ -271,8 +358,10 @@ def _entries(h):
     mod = _script()
     slug = {v: k for k, v in mod.NAMES.items()}
     got = mod.dataset_entries(SCRIPT.parents[2] / "benchmark" / "entries", h)
-    return ({slug[e["method"]]: e for e in got if e["kind"] == "reproduced"},
-            {e["method"]: e for e in got if e["kind"] == "bracket"})
+    return (
+        {slug[e["method"]]: e for e in got if e["kind"] == "reproduced"},
+        {e["method"]: e for e in got if e["kind"] == "bracket"},
+    )
 
 
 def test_the_docs_reading_of_the_targets_holds_of_the_entries():
@@ -281,7 +370,7 @@ def test_the_docs_reading_of_the_targets_holds_of_the_entries():
     reading cannot drift from the numbers when the entries are regenerated."""
     root = SCRIPT.parents[2]
     doc = (root / "docs" / "baselines.md").read_text()
-    reading = doc[doc.index("### Reading against the paper's targets"):]
+    reading = doc[doc.index("### Reading against the paper's targets") :]
 
     def mean(e, k):
         return e["metrics"][k]["mean"]
@@ -293,16 +382,18 @@ def test_the_docs_reading_of_the_targets_holds_of_the_entries():
     data = {h: _entries(h) for h in ("4f5c91f8d8be", "884b629744c4")}
     (proc, proc_b), (agd, agd_b) = data["4f5c91f8d8be"], data["884b629744c4"]
     bracket = "bracket: random orientation at the task points"
-    for phrase in ("**OSTG SR@1 at least 30% and precision at least 25%: not met** on either dataset",
-                   "**OSTG above `cgn` by 10 coverage points: not met**: above it on both datasets, by less than 10",
-                   "On\n  the procedural data `cgn` leads OSTG on SR@1 and precision",
-                   "on AGD the two are within OSTG's seed-to-seed spread on SR@1",
-                   "and precision: met on the procedural data**; on AGD all on SR@1, and all but `cgn-tps` on precision",
-                   "**The ablation's coverage rises row by row**",
-                   "TPS adding more than TGPD",
-                   "the TPS step and OSTG's lead\n  over Baseline 2 are many times larger",
-                   "**Two-stage track: the evaluator is above Random on both datasets.**",
-                   "the evaluator stays below it"):
+    for phrase in (
+        "**OSTG SR@1 at least 30% and precision at least 25%: not met** on either dataset",
+        "**OSTG above `cgn` by 10 coverage points: not met**: above it on both datasets, by less than 10",
+        "On\n  the procedural data `cgn` leads OSTG on SR@1 and precision",
+        "on AGD the two are within OSTG's seed-to-seed spread on SR@1",
+        "and precision: met on the procedural data**; on AGD all on SR@1, and all but `cgn-tps` on precision",
+        "**The ablation's coverage rises row by row**",
+        "TPS adding more than TGPD",
+        "the TPS step and OSTG's lead\n  over Baseline 2 are many times larger",
+        "**Two-stage track: the evaluator is above Random on both datasets.**",
+        "the evaluator stays below it",
+    ):
         assert phrase in reading, f"docs/baselines.md's reading no longer says: {phrase!r}"
     for e, b in data.values():
         o, c = e["ostg"], e["cgn"]
@@ -318,14 +409,20 @@ def test_the_docs_reading_of_the_targets_holds_of_the_entries():
     assert mean(pc, "success_rate@1") > mean(po, "success_rate@1") and mean(pc, "precision") > mean(po, "precision")
     ao, ac = agd["ostg"], agd["cgn"]
     assert abs(mean(ao, "success_rate@1") - mean(ac, "success_rate@1")) < ao["metrics"]["success_rate@1"]["std"]
-    tps = ref("ablation-cgn-tps")["metrics"]["coverage@all"]["mean"] - ref("ablation-cgn")["metrics"]["coverage@all"]["mean"]
-    lead = ref("ostg")["metrics"]["coverage@all"]["mean"] - ref("baseline2-cgn-onehot")["metrics"]["coverage@all"]["mean"]
+    tps = (
+        ref("ablation-cgn-tps")["metrics"]["coverage@all"]["mean"]
+        - ref("ablation-cgn")["metrics"]["coverage@all"]["mean"]
+    )
+    lead = (
+        ref("ostg")["metrics"]["coverage@all"]["mean"] - ref("baseline2-cgn-onehot")["metrics"]["coverage@all"]["mean"]
+    )
     for e, _ in data.values():
         assert tps > 5 * (mean(e["cgn-tps"], "coverage@all") - mean(e["cgn-plain"], "coverage@all"))
         assert lead > 5 * (mean(e["ostg"], "coverage@all") - mean(e["cgn"], "coverage@all"))
     # AGD: most candidates carry no task, and the evaluator stays below the share that do
     share = json.loads((root / "reproduction" / "884b629744c4" / "random-seed0" / "result-test.json").read_text())[
-        "random_expectation"]["labelled_share"]
+        "random_expectation"
+    ]["labelled_share"]
     assert share < 0.5 and mean(agd["two-stage"], "task_precision") < share, share
 
 
@@ -336,7 +433,9 @@ def test_the_budgets_reading_holds_of_the_committed_histories():
     at step 3000, and the validation set is the dataset's val split."""
     root = SCRIPT.parents[2]
     doc = (root / "docs" / "baselines.md").read_text()
-    assert "**How 6000 was chosen: on the val split.**" in doc and "**The first reference runs' curves still rose" in doc
+    assert (
+        "**How 6000 was chosen: on the val split.**" in doc and "**The first reference runs' curves still rose" in doc
+    )
     for name in ("ostg", "cgn"):
         h = json.loads((root / "reproduction" / "4f5c91f8d8be" / f"{name}-seed0" / f"{name}.history.json").read_text())
         assert h["validation"]["how"] == "the dataset's val split" and h["train_config"]["steps"] == 6000

@@ -51,7 +51,11 @@ def test_summary_and_root_attrs(built):
     assert s["scenes"] == 12 and s["grasps_kept"] > 0 and s["task_grasps"] > 0
     attrs = store.root_attrs(out)
     assert attrs["format"] == fmt.DATASET_FORMAT and attrs["format_version"] == fmt.DATASET_VERSION
-    assert attrs["config"]["scenes"] == CFG.to_dict() and attrs["config"]["scenes"]["seed"] == 3 and attrs["toolkit_version"]
+    assert (
+        attrs["config"]["scenes"] == CFG.to_dict()
+        and attrs["config"]["scenes"]["seed"] == 3
+        and attrs["toolkit_version"]
+    )
     assert "seed" not in attrs, "the seed is stored once, in the config"
     assert attrs["scenes_complete"] is True
     assert sum(s["scenes_per_split"].values()) == 12
@@ -64,7 +68,9 @@ def test_objects_rest_on_their_support_within_the_table(built):
     half = np.array(CFG.table.size[:2]) / 2
     n = 0
     for sc, _ in scenes:
-        assert CFG.min_objects <= len(sc.objects) + len(sc.skipped) <= CFG.max_objects or len(sc.objects) == len(set(VOC.categories))
+        assert CFG.min_objects <= len(sc.objects) + len(sc.skipped) <= CFG.max_objects or len(sc.objects) == len(
+            set(VOC.categories)
+        )
         for ai, T, _si, support, _ci in sc.objects:
             w = _world(assets[ai].mesh, T)
             z0 = CFG.lift_height if support == fmt.SUPPORT_CUBE else 0.0
@@ -83,7 +89,9 @@ def test_objects_have_distinct_categories_and_no_two_intersect(built):
         assert len(cats) == len(set(cats))
         solids = [_world(assets[o[0]].mesh, o[1]) for o in sc.objects]
         solids += [_world(trimesh.creation.box(extents=e), T) for T, e in sc.cubes]
-        mans = [m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32))) for m in solids]
+        mans = [
+            m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32))) for m in solids
+        ]
         for i in range(len(mans)):
             for j in range(i + 1, len(mans)):
                 assert (mans[i] ^ mans[j]).volume() < 1e-9, (sc.index, i, j)
@@ -166,8 +174,23 @@ def test_resume_after_kill_minus_9_equals_uninterrupted(built, proc_library, tmp
     """A scene build killed with SIGKILL resumes to the uninterrupted build's shards, leaving no temporary file."""
     out, _ = built
     dst = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "sixdtg", "build-scenes", "--assets", str(proc_library), "--out", str(dst),
-           "--n-scenes", "12", "--scenes-per-shard", "4", "--seed", "3", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sixdtg",
+        "build-scenes",
+        "--assets",
+        str(proc_library),
+        "--out",
+        str(dst),
+        "--n-scenes",
+        "12",
+        "--scenes-per-shard",
+        "4",
+        "--seed",
+        "3",
+        "--no-progress",
+    ]
     env = dict(os.environ)
     cfg_file = tmp_path / "cfg.json"
     cfg_file.write_text('{"novel_object_fraction": 0.5}')
@@ -211,7 +234,7 @@ def test_novel_scenes_use_held_out_objects_only_there(built):
     assert held.any() and (~held).any()
     for _, a in StoreReader(out).iter_scene_shards():
         for k in range(len(a["scene_index"])):
-            objs = a["obj_asset"][a["obj_offsets"][k]:a["obj_offsets"][k + 1]]
+            objs = a["obj_asset"][a["obj_offsets"][k] : a["obj_offsets"][k + 1]]
             if fmt.SPLITS[a["scene_split"][k]] != "test_novel":
                 assert not held[objs].any()
 
@@ -220,9 +243,17 @@ def test_impossible_configs_fail_up_front(proc_library, tmp_path):
     """Configs that cannot be built (too many categories, a table too small, no seen objects, min above max) fail
     before any scene is built."""
     with pytest.raises(ConfigError, match="only 6 categories"):
-        build_scenes(proc_library, tmp_path / "a", SceneConfig(n_scenes=2, min_objects=3, max_objects=7, novel_object_fraction=0.5))
+        build_scenes(
+            proc_library,
+            tmp_path / "a",
+            SceneConfig(n_scenes=2, min_objects=3, max_objects=7, novel_object_fraction=0.5),
+        )
     with pytest.raises(ConfigError, match="smaller than object"):
-        build_scenes(proc_library, tmp_path / "b", SceneConfig(n_scenes=2, novel_object_fraction=0.5, table=TableConfig(size=(0.1, 0.1, 0.1))))
+        build_scenes(
+            proc_library,
+            tmp_path / "b",
+            SceneConfig(n_scenes=2, novel_object_fraction=0.5, table=TableConfig(size=(0.1, 0.1, 0.1))),
+        )
     with pytest.raises(ConfigError, match="no seen"):
         build_scenes(proc_library, tmp_path / "c", SceneConfig(n_scenes=2, novel_object_fraction=0.9))
     with pytest.raises(ConfigError, match="min_objects"):
@@ -250,17 +281,58 @@ def test_cli_build_scenes_and_info(proc_library, tmp_path):
     refused."""
     cfg = tmp_path / "c.json"
     cfg.write_text('{"novel_object_fraction": 0.5, "scenes_per_shard": 2}')
-    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "d"),
-                                  "--n-scenes", "2", "--config", str(cfg), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "build-scenes",
+            "--assets",
+            str(proc_library),
+            "--out",
+            str(tmp_path / "d"),
+            "--n-scenes",
+            "2",
+            "--config",
+            str(cfg),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "scenes: 2" in r.output and "grasps checked" in r.output
     r = CliRunner().invoke(main, ["info", str(tmp_path / "d")])
     assert r.exit_code == 0 and f"sixdtg-dataset v{fmt.DATASET_VERSION}" in r.output
-    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
-                                  "--config", str(cfg), "--n-scenes", "2", "--seed", "1", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "build-scenes",
+            "--assets",
+            str(proc_library),
+            "--out",
+            str(tmp_path / "e"),
+            "--config",
+            str(cfg),
+            "--n-scenes",
+            "2",
+            "--seed",
+            "1",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0
-    r = CliRunner().invoke(main, ["build-scenes", "--assets", str(proc_library), "--out", str(tmp_path / "e"),
-                                  "--config", str(cfg), "--n-scenes", "3", "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "build-scenes",
+            "--assets",
+            str(proc_library),
+            "--out",
+            str(tmp_path / "e"),
+            "--config",
+            str(cfg),
+            "--n-scenes",
+            "3",
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 2 and "another config" in r.output
 
 
@@ -269,7 +341,7 @@ def _lipped_table(tmp_path):
     top = trimesh.creation.box(extents=[0.9, 1.0, 0.03])
     top.apply_translation([0, 0, 0.735])
     lips = []
-    for (x, y, ex, ey) in [(0.44, 0, 0.02, 1.0), (-0.44, 0, 0.02, 1.0), (0, 0.49, 0.9, 0.02), (0, -0.49, 0.9, 0.02)]:
+    for x, y, ex, ey in [(0.44, 0, 0.02, 1.0), (-0.44, 0, 0.02, 1.0), (0, 0.49, 0.9, 0.02), (0, -0.49, 0.9, 0.02)]:
         b = trimesh.creation.box(extents=[ex, ey, 0.03])
         b.apply_translation([x, y, 0.765])
         lips.append(b)
@@ -287,7 +359,7 @@ def test_scenes_on_a_table_mesh_with_a_lip_and_a_shelf(proc_library, tmp_path):
     tcfg = TableConfig(mesh=str(_lipped_table(tmp_path)), margin=0.0)
     t = make_table(tcfg)
     ext = t.bounds_xy[1] - t.bounds_xy[0]
-    assert (ext > 0.85).all() and (ext < 1.01).all()          # the tray's floor, not the 1.3 m shelf
+    assert (ext > 0.85).all() and (ext < 1.01).all()  # the tray's floor, not the 1.3 m shelf
     assert t.mesh.bounds[1, 2] == pytest.approx(0.03, abs=1e-6)  # the lip stands 3 cm above the top
     cfg = SceneConfig(n_scenes=3, scenes_per_shard=3, novel_object_fraction=0.5, sigma=0.3, table=tcfg)
     build_scenes(proc_library, tmp_path / "d", cfg)
@@ -326,7 +398,9 @@ def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
         models = [table_model(table)] + [box_model(tuple(c.extents)) for c in scene.cubes]
         poses = [np.eye(4)] + [c.pose for c in scene.cubes]
         boxes = [(table.mesh.vertices.min(0), table.mesh.vertices.max(0))]
-        boxes += [(c.pose[:3, 3] - np.asarray(c.extents) / 2, c.pose[:3, 3] + np.asarray(c.extents) / 2) for c in scene.cubes]
+        boxes += [
+            (c.pose[:3, 3] - np.asarray(c.extents) / 2, c.pose[:3, 3] + np.asarray(c.extents) / 2) for c in scene.cubes
+        ]
         for o in scene.objects:
             a = lib_assets[o.asset]
             models.append(a.model)
@@ -337,8 +411,9 @@ def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
             sel = [g for g in range(len(models)) if g != 1 + len(scene.cubes) + k]
             Tw = detmath.matmul(o.pose, lib_assets[o.asset].grasps)
             every = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel]).gripper_collides(Tw)
-            pre = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel],
-                                               [boxes[g] for g in sel]).gripper_collides(Tw)
+            pre = GeometryCollider.from_models(
+                [models[g] for g in sel], [poses[g] for g in sel], [boxes[g] for g in sel]
+            ).gripper_collides(Tw)
             np.testing.assert_array_equal(pre, every)
             compared += len(Tw)
             hits += int(every.sum())
@@ -351,7 +426,8 @@ def test_box_prechecks_give_the_same_collisions_as_asking_fcl_everything(built):
         T = np.eye(4)
         T[2, 3] = 0.05 + gap - (c[2] - ext[2] / 2)
         plain = GeometryCollider.from_models([bvh(cube)], [np.eye(4)]).gripper_collides(T[None])
-        boxed = GeometryCollider.from_models([bvh(cube)], [np.eye(4)],
-                                             [(np.full(3, -0.05), np.full(3, 0.05))]).gripper_collides(T[None])
+        boxed = GeometryCollider.from_models(
+            [bvh(cube)], [np.eye(4)], [(np.full(3, -0.05), np.full(3, 0.05))]
+        ).gripper_collides(T[None])
         assert plain[0] == boxed[0], gap
         assert plain[0] == (gap == 0.0), (gap, plain)

@@ -58,8 +58,23 @@ def test_a_shipped_checkpoint_still_predicts_and_scores_what_it_did(card_path, s
 
 def _tiny_run(small_dataset, tmp_path):
     run = tmp_path / "run"
-    r = CliRunner().invoke(main, ["baseline", "cgn", "--dataset", str(small_dataset), "--tiny", "--steps", "2",
-                                  "--val-every", "0", "--out-dir", str(run), "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "cgn",
+            "--dataset",
+            str(small_dataset),
+            "--tiny",
+            "--steps",
+            "2",
+            "--val-every",
+            "0",
+            "--out-dir",
+            str(run),
+            "--no-progress",
+        ],
+    )
     assert r.exit_code == 0, r.output
     return run
 
@@ -82,8 +97,10 @@ def test_ship_writes_a_card_and_shipped_refuses_a_changed_file(small_dataset, tm
     # --pretrained predicts and scores with it, without training
     monkeypatch.setattr(S, "checkpoints_dir", lambda: dest)
     out = tmp_path / "pre"
-    r = CliRunner().invoke(main, ["baseline", "cgn", "--dataset", str(small_dataset), "--pretrained", "--out-dir", str(out),
-                                  "--no-progress"])
+    r = CliRunner().invoke(
+        main,
+        ["baseline", "cgn", "--dataset", str(small_dataset), "--pretrained", "--out-dir", str(out), "--no-progress"],
+    )
     assert r.exit_code == 0, r.output
     assert f"shipped checkpoint {target.name}" in r.output and (out / "result-test.json").is_file()
     assert not (out / "cgn.pt").exists()
@@ -109,11 +126,24 @@ def test_ship_writes_a_card_and_shipped_refuses_a_changed_file(small_dataset, tm
 def test_pretrained_says_what_is_shipped_and_refuses_training_options(small_dataset, tmp_path):
     """--pretrained without a checkpoint for the dataset names what is shipped, refuses training options, and writes
     nothing."""
-    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained",
-                                  "--out-dir", str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained", "--out-dir", str(tmp_path / "o")]
+    )
     assert r.exit_code != 0 and "no shipped ostg checkpoint for dataset" in r.output and "shipped:" in r.output
-    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(small_dataset), "--pretrained", "--steps", "5",
-                                  "--out-dir", str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "baseline",
+            "ostg",
+            "--dataset",
+            str(small_dataset),
+            "--pretrained",
+            "--steps",
+            "5",
+            "--out-dir",
+            str(tmp_path / "o"),
+        ],
+    )
     assert r.exit_code != 0 and "--steps does not apply" in r.output
     assert not (tmp_path / "o").exists()
 
@@ -129,7 +159,9 @@ def test_pretrained_on_a_build_that_differs_from_its_reference_says_so(small_dat
     shutil.copytree(small_dataset, data)
     ref = {"benchmark_hash": "ab" * 32, "name": "small.json"}
     store.update_root_attrs(data, reference=ref)
-    r = CliRunner().invoke(main, ["baseline", "ostg", "--dataset", str(data), "--pretrained", "--out-dir", str(tmp_path / "o")])
+    r = CliRunner().invoke(
+        main, ["baseline", "ostg", "--dataset", str(data), "--pretrained", "--out-dir", str(tmp_path / "o")]
+    )
     assert r.exit_code != 0 and "no shipped ostg checkpoint for dataset" in r.output
     assert "built from small.json" in r.output and "reference abababababab" in r.output and "sixdtg info" in r.output
     assert not (tmp_path / "o").exists()

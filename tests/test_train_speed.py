@@ -65,7 +65,9 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
 
     ds = open_dataset(small_dataset)
     test = ds.split_indices("test")
-    monkeypatch.setattr(T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test"))
+    monkeypatch.setattr(
+        T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test")
+    )
     st = train(small_dataset, tmp_path / "run" / "ostg.pt", _cfg(steps=5, val_every=2, val_triplets=4, workers=0))
     h = json.loads(history_path(tmp_path / "run" / "ostg.pt").read_text())
     assert h["format"] == T.HISTORY_FORMAT and h["method"] == "ostg" and h["dataset_hash"] == ds.benchmark_hash
@@ -82,7 +84,7 @@ def test_validation_metrics_are_recorded_against_step(small_dataset, tmp_path, m
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("train ostg: step")]
     assert [ln.split(",")[0] for ln in lines] == ["train ostg: step 2/5", "train ostg: step 4/5"]
     for ln, a, v in zip(lines, (0, 2), h["val"]):
-        assert f"loss {np.mean(h['loss']['total'][a:a + 2]):.4f} (last 2 steps)" in ln and "it/s" in ln
+        assert f"loss {np.mean(h['loss']['total'][a : a + 2]):.4f} (last 2 steps)" in ln and "it/s" in ln
         for m in V.VAL_METRICS:
             assert f"{m} " + ("-" if v[m] is None else f"{100 * v[m]:.1f}%") in ln, (m, ln)
     # validation leaves training alone: the same losses as a run without it
@@ -135,7 +137,9 @@ def test_an_interrupted_run_resumes_to_the_same_weights_and_history(small_datase
     from sixdtg.errors import InputError
 
     test = open_dataset(small_dataset).split_indices("test")  # held-out stand-in, as in the test above
-    monkeypatch.setattr(T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test"))
+    monkeypatch.setattr(
+        T, "validation_split", lambda d: (d.split_indices("train"), test, "the test split, for the test")
+    )
     cfg = _cfg(seed=5, steps=6, workers=0, val_every=3, val_triplets=2)
     whole = train(small_dataset, tmp_path / "whole.pt", cfg, save_every=2)
     assert not T.resume_path(tmp_path / "whole.pt").exists()

@@ -63,7 +63,9 @@ def test_ground_truth_labels_score_exactly_one(tmp_path, ds, cands):
     assert r["track"] == "two-stage" and r["n_candidates"] == sum(len(c.task_mask) for _, _, c in cands)
     # a candidate with several true tasks is right for any of them: its highest task scores 1 too
     high = lambda c: np.array([int(x).bit_length() - 1 if x else NONE for x in c.task_mask])  # noqa: E731
-    assert score(_write(tmp_path / "hi.h5", ds, cands, high), ds, bootstrap=0)["metrics"]["task_precision"]["mean"] == 1.0
+    assert (
+        score(_write(tmp_path / "hi.h5", ds, cands, high), ds, bootstrap=0)["metrics"]["task_precision"]["mean"] == 1.0
+    )
     # every label shifted to a task the candidate does not have scores 0
     n = len(vocabulary().tasks)
 
@@ -101,8 +103,12 @@ def test_pooled_bootstrap_equals_a_naive_resampling_loop():
     """The bootstrap by resampling weights over pooled counts equals summing the resampled triplets' counts one by
     one."""
     rng = np.random.default_rng(0)
-    counts = np.stack([M.classification_counts(rng.integers(-1, 3, 30), rng.integers(0, 8, 30).astype(np.uint8), 3)
-                       for _ in range(25)])
+    counts = np.stack(
+        [
+            M.classification_counts(rng.integers(-1, 3, 30), rng.integers(0, 8, 30).astype(np.uint8), 3)
+            for _ in range(25)
+        ]
+    )
     idx = M.resample_index(len(counts), 40)
     fast = M.classification_metrics(M.resample_weights(idx) @ counts, 3)["precision"]
     naive = [M.classification_metrics(counts[row].sum(0), 3)["precision"] for row in idx]
@@ -113,9 +119,15 @@ def test_round_trip(tmp_path, ds, cands):
     """A two-stage file with labels and scores written and validated reads back the same method, ids, labels and a
     SHA-256."""
     labels = [np.arange(len(c.task_mask)) % 8 - 1 for _, _, c in cands]
-    p = write_two_stage(tmp_path / "r.h5", triplet_ids=[t for t, _, _ in cands], labels=labels,
-                        scores=[np.linspace(0, 1, len(x)) for x in labels], dataset_hash=ds.benchmark_hash, split="test",
-                        method="rt")
+    p = write_two_stage(
+        tmp_path / "r.h5",
+        triplet_ids=[t for t, _, _ in cands],
+        labels=labels,
+        scores=[np.linspace(0, 1, len(x)) for x in labels],
+        dataset_hash=ds.benchmark_hash,
+        split="test",
+        method="rt",
+    )
     r = validate(p, ds)
     assert r.method == "rt" and r.triplet_ids == [t for t, _, _ in cands]
     np.testing.assert_array_equal(r.labels, np.concatenate(labels))
@@ -129,8 +141,11 @@ def _set(f, name, data):
 
 CORPUS = {
     "E002": lambda f: f.attrs.__setitem__("format_version", 9),
-    "E010": lambda f: (_set(f, "triplet_ids", f["triplet_ids"][1:]), _set(f, "offsets", f["offsets"][1:] - f["offsets"][1]),
-                       _set(f, "labels", f["labels"][f["offsets"][1]:])),
+    "E010": lambda f: (
+        _set(f, "triplet_ids", f["triplet_ids"][1:]),
+        _set(f, "offsets", f["offsets"][1:] - f["offsets"][1]),
+        _set(f, "labels", f["labels"][f["offsets"][1] :]),
+    ),
     "E011": lambda f: _set(f, "triplet_ids", np.array([b"s999999-v0-o0-cut"] + list(f["triplet_ids"][1:]))),
     "E012": lambda f: _set(f, "triplet_ids", np.array([f["triplet_ids"][1]] + list(f["triplet_ids"][1:]))),
     "E020": lambda f: _set(f, "labels", f["labels"][()].reshape(-1, 1)),
@@ -176,8 +191,19 @@ def test_cli_validate_and_score_two_stage(tmp_path, ds, cands, small_dataset):
     p = _write(tmp_path / "c.h5", ds, cands, lambda c: _lowest_task(c.task_mask))
     r = CliRunner().invoke(main, ["validate", str(p), "--dataset", str(small_dataset)])
     assert r.exit_code == 0 and "two-stage track" in r.output, r.output
-    r = CliRunner().invoke(main, ["score", str(p), "--dataset", str(small_dataset), "--out", str(tmp_path / "r.json"),
-                                  "--per-triplet", str(tmp_path / "r.csv")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "score",
+            str(p),
+            "--dataset",
+            str(small_dataset),
+            "--out",
+            str(tmp_path / "r.json"),
+            "--per-triplet",
+            str(tmp_path / "r.csv"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "task_precision" in r.output and "100.00" in r.output
     res = json.loads((tmp_path / "r.json").read_text())

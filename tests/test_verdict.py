@@ -57,7 +57,10 @@ def test_a_box_turned_45_degrees_about_the_approach_fails_friction_below_mu_1():
 
 def test_a_lift_cube_in_one_fingers_sweep_fails_closing():
     """A lift cube between the target and one finger is met first: the grasp fails at closing."""
-    m = scene(("object", box((0.03, 0.02, 0.04), at=(0.005, 0.0, GP))), ("cube", box((0.01, 0.01, 0.01), at=(-0.025, 0.0, GP))))
+    m = scene(
+        ("object", box((0.03, 0.02, 0.04), at=(0.005, 0.0, GP))),
+        ("cube", box((0.01, 0.01, 0.01), at=(-0.025, 0.0, GP))),
+    )
     assert judge(m).reason == "closing-other"
 
 
@@ -70,7 +73,10 @@ def test_a_neighbour_touching_the_palm_fails_collision():
 
 def test_a_grasp_that_closes_on_a_neighbour_first_fails():
     """The left finger meets a neighbour before the target."""
-    m = scene(("object", box((0.02, 0.02, 0.04), at=(-0.01, 0.0, GP))), ("object", box((0.01, 0.02, 0.04), at=(0.02, 0.0, GP))))
+    m = scene(
+        ("object", box((0.02, 0.02, 0.04), at=(-0.01, 0.0, GP))),
+        ("object", box((0.01, 0.02, 0.04), at=(0.02, 0.0, GP))),
+    )
     assert judge(m, 0).reason == "closing-other"
     assert judge(m, 1).reason == "closing-other"  # and the right one meets object 0 before object 1
 

@@ -39,7 +39,9 @@ def _bench(cfg, out, workers):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agd", type=Path, default=Path(__file__).resolve().parents[2].parent / "shared" / "datasets" / "agd")
+    ap.add_argument(
+        "--agd", type=Path, default=Path(__file__).resolve().parents[2].parent / "shared" / "datasets" / "agd"
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--per-category", type=int, default=33)

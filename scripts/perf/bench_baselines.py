@@ -42,8 +42,16 @@ def main():
         torch.set_num_threads(args.threads)
     for name in args.methods:
         ck = Path(tempfile.mkdtemp()) / f"{name}.pt"
-        cfg = TrainConfig.for_device(args.device, method=name, steps=args.steps, batch_size=args.batch_size,
-                                     n_points=args.n_points, workers=args.workers, amp=args.amp, val_every=0)
+        cfg = TrainConfig.for_device(
+            args.device,
+            method=name,
+            steps=args.steps,
+            batch_size=args.batch_size,
+            n_points=args.n_points,
+            workers=args.workers,
+            amp=args.amp,
+            val_every=0,
+        )
         st = train(args.dataset, ck, cfg)
         model, _ = load_model(ck, args.device)
         m = method(name)
@@ -59,11 +67,25 @@ def main():
         if args.device == "cuda":
             torch.cuda.synchronize()
         dt = (time.perf_counter() - t0) / n
-        print(json.dumps({"method": name, "device": args.device, "train_steps": args.steps, "batch_size": cfg.batch_size,
-                          "n_points": args.n_points, "train_iterations_per_second": round(st["iterations_per_second"], 3),
-                          "startup_seconds": round(st["startup_seconds"], 2), "workers": st["workers"], "amp": st["amp"],
-                          "inference_seconds_per_triplet": round(dt, 4), "triplets_timed": n,
-                          "torch_threads": torch.get_num_threads()}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "method": name,
+                    "device": args.device,
+                    "train_steps": args.steps,
+                    "batch_size": cfg.batch_size,
+                    "n_points": args.n_points,
+                    "train_iterations_per_second": round(st["iterations_per_second"], 3),
+                    "startup_seconds": round(st["startup_seconds"], 2),
+                    "workers": st["workers"],
+                    "amp": st["amp"],
+                    "inference_seconds_per_triplet": round(dt, 4),
+                    "triplets_timed": n,
+                    "torch_threads": torch.get_num_threads(),
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

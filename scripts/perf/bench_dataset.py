@@ -62,16 +62,24 @@ def full_build(args, out: Path) -> dict:
     tb = time.perf_counter()
     views_bytes = _du(out / "views")
     return {
-        "n_scenes": args.n_scenes, "workers": args.workers,
-        "scenes_seconds": round(t1 - t0, 1), "render_seconds": round(t2 - t1, 1), "total_seconds": round(t2 - t0, 1),
-        "views": r["views"], "views_per_second": round(r["views"] / (t2 - t1), 2), "backend": r["backend"],
-        "bytes_per_view": int(views_bytes / r["views"]), "store_bytes": _du(out),
-        "triplets": r["triplets"], "triplets_per_split": r["triplets_per_split"],
+        "n_scenes": args.n_scenes,
+        "workers": args.workers,
+        "scenes_seconds": round(t1 - t0, 1),
+        "render_seconds": round(t2 - t1, 1),
+        "total_seconds": round(t2 - t0, 1),
+        "views": r["views"],
+        "views_per_second": round(r["views"] / (t2 - t1), 2),
+        "backend": r["backend"],
+        "bytes_per_view": int(views_bytes / r["views"]),
+        "store_bytes": _du(out),
+        "triplets": r["triplets"],
+        "triplets_per_split": r["triplets_per_split"],
         "triplets_per_task": r["triplets_per_task"],
         "random_access_ms_per_triplet": round(1000 * (tb - ta) / len(idx), 2),
         "peak_rss_mib_worker": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024),
         "peak_rss_mib_parent": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
-        "scene_grasps_kept": s["grasps_kept"], "scene_task_grasps": s["task_grasps"],
+        "scene_grasps_kept": s["grasps_kept"],
+        "scene_task_grasps": s["task_grasps"],
     }
 
 
@@ -97,14 +105,22 @@ def backends(args, out: Path) -> dict:
     for b in ("egl", "osmesa", "raycast"):
         # egl keeps float32 points, so that the encodings below are compared on unrounded data
         enc = "float32" if b == "egl" else "int16_mm"
-        r = subprocess.run([sys.executable, "-c", _BACKEND_SNIPPET, str(scenes), str(out / b), b, enc],
-                           capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+        r = subprocess.run(
+            [sys.executable, "-c", _BACKEND_SNIPPET, str(scenes), str(out / b), b, enc],
+            capture_output=True,
+            text=True,
+            env=dict(os.environ, OMP_NUM_THREADS="1"),
+        )
         if r.returncode != 0:
             res[b] = {"error": r.stderr.strip().splitlines()[-1] if r.stderr else "failed"}
             continue
         d = json.loads(r.stdout.strip().splitlines()[-1])
         # includes start-up (asset loading, GL context): report both the raw and the per-view rate
-        res[b] = {"views": d["views"], "seconds": round(d["seconds"], 2), "views_per_second": round(d["views"] / d["seconds"], 2)}
+        res[b] = {
+            "views": d["views"],
+            "seconds": round(d["seconds"], 2),
+            "views_per_second": round(d["views"] / d["seconds"], 2),
+        }
     res["encodings"] = encodings(out / "egl")
     return res
 
@@ -120,17 +136,31 @@ def encodings(path: Path) -> dict:
     pts = np.stack([ds.view(v)["points"] for v in range(min(ds.n_views, 32))])
     out = {}
     tmp = Path(tempfile.mkdtemp())
-    for name, arr in (("float32", pts.astype(np.float32)), ("float16", pts.astype(np.float16)),
-                      ("int16_mm", np.round(pts * 1000).astype(np.int16))):
-        for cname, codec in (("blosc_zstd_shuffle", BloscCodec(cname="zstd", clevel=3, shuffle=BloscShuffle.shuffle)),
-                             ("zstd3", ZstdCodec(level=3))):
+    for name, arr in (
+        ("float32", pts.astype(np.float32)),
+        ("float16", pts.astype(np.float16)),
+        ("int16_mm", np.round(pts * 1000).astype(np.int16)),
+    ):
+        for cname, codec in (
+            ("blosc_zstd_shuffle", BloscCodec(cname="zstd", clevel=3, shuffle=BloscShuffle.shuffle)),
+            ("zstd3", ZstdCodec(level=3)),
+        ):
             g = zarr.open_group(str(tmp / f"{name}_{cname}"), mode="w")
-            a = g.create_array("p", shape=arr.shape, dtype=arr.dtype, chunks=(1,) + arr.shape[1:], shards=arr.shape, compressors=[codec])
+            a = g.create_array(
+                "p",
+                shape=arr.shape,
+                dtype=arr.dtype,
+                chunks=(1,) + arr.shape[1:],
+                shards=arr.shape,
+                compressors=[codec],
+            )
             a[...] = arr
             size = _du(tmp / f"{name}_{cname}")
             back = arr.astype(np.float32) / (1000.0 if name == "int16_mm" else 1.0)
-            out[f"{name}/{cname}"] = {"ratio_vs_raw_float32": round(pts.astype(np.float32).nbytes / size, 2),
-                                     "max_error_mm": round(float(np.abs(back - pts).max() * 1000), 3)}
+            out[f"{name}/{cname}"] = {
+                "ratio_vs_raw_float32": round(pts.astype(np.float32).nbytes / size, 2),
+                "max_error_mm": round(float(np.abs(back - pts).max() * 1000), 3),
+            }
     shutil.rmtree(tmp, ignore_errors=True)
     return out
 

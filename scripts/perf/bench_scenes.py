@@ -35,11 +35,14 @@ def main():
     peak_child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # MiB (Linux: KiB)
     peak_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     res = {
-        "assets": str(args.assets), "workers": args.workers, "seconds": round(dt, 1),
+        "assets": str(args.assets),
+        "workers": args.workers,
+        "seconds": round(dt, 1),
         "scenes_per_second": round(s["scenes"] / dt, 2),
         "grasps_checked_per_second": round(s["grasps_checked"] / dt),
         "grasps_checked_per_second_per_core": round(s["grasps_checked"] / dt / max(1, args.workers)),
-        "peak_rss_mib_worker": round(peak_child), "peak_rss_mib_parent": round(peak_self),
+        "peak_rss_mib_worker": round(peak_child),
+        "peak_rss_mib_parent": round(peak_self),
         "summary": s,
     }
     text = json.dumps(res, indent=1)

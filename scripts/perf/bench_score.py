@@ -54,7 +54,7 @@ def make_submission(ds, split: str, n_triplets: int | None, grasps: int, path: P
     """Write the benchmark's submission; returns its statistics."""
     ctx = GroundTruth(ds)
     all_idx = ds.split_indices(split)
-    idx = all_idx[: n_triplets] if n_triplets is not None else all_idx
+    idx = all_idx[:n_triplets] if n_triplets is not None else all_idx
     rng = np.random.default_rng(seed)
     T, S, n_gt = [], [], []
     for i in idx:
@@ -67,14 +67,21 @@ def make_submission(ds, split: str, n_triplets: int | None, grasps: int, path: P
         P[:, :3, 3] += rng.normal(scale=0.02, size=(grasps, 3))
         T.append(P)
         S.append(rng.random(grasps))
-    rest = all_idx[len(idx):]  # the rest of the split gets no grasps, so the file is a complete submission
+    rest = all_idx[len(idx) :]  # the rest of the split gets no grasps, so the file is a complete submission
     ids = [ds.ids[i] for i in idx] + [ds.ids[i] for i in rest]
     T += [np.zeros((0, 4, 4))] * len(rest)
     S += [np.zeros(0)] * len(rest)
-    write_predictions(path, triplet_ids=ids, transforms=T, scores=S, dataset_hash=dataset_hash(ds), split=split, method="bench")
-    return {"triplets_with_grasps": len(idx), "split_triplets": len(ids), "grasps_per_triplet": grasps,
-            "gt_per_triplet_mean": float(np.mean(n_gt)) if n_gt else 0.0, "gt_per_triplet_max": int(np.max(n_gt)) if n_gt else 0,
-            "file_mib": round(path.stat().st_size / 2**20, 1)}
+    write_predictions(
+        path, triplet_ids=ids, transforms=T, scores=S, dataset_hash=dataset_hash(ds), split=split, method="bench"
+    )
+    return {
+        "triplets_with_grasps": len(idx),
+        "split_triplets": len(ids),
+        "grasps_per_triplet": grasps,
+        "gt_per_triplet_mean": float(np.mean(n_gt)) if n_gt else 0.0,
+        "gt_per_triplet_max": int(np.max(n_gt)) if n_gt else 0,
+        "file_mib": round(path.stat().st_size / 2**20, 1),
+    }
 
 
 def main():
@@ -84,9 +91,13 @@ def main():
     ap.add_argument("--triplets", type=int, default=None, help="Triplets with grasps [default: all of the split].")
     ap.add_argument("--grasps", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--predictions", type=Path, default=None,
-                    help="Keep the submission here and reuse it when it exists (so that a before/after pair "
-                         "scores the same file) [default: a temporary file].")
+    ap.add_argument(
+        "--predictions",
+        type=Path,
+        default=None,
+        help="Keep the submission here and reuse it when it exists (so that a before/after pair "
+        "scores the same file) [default: a temporary file].",
+    )
     args = ap.parse_args()
     ds = open_dataset(args.dataset)
     path = args.predictions or Path(tempfile.mkdtemp()) / "bench_predictions.h5"
@@ -110,16 +121,26 @@ def main():
     n = stats["triplets_with_grasps"] * args.grasps
     with open("/proc/loadavg") as fh:
         load = fh.read().split()[:3]
-    print(json.dumps({
-        **stats, "workers": args.workers, "score_seconds": round(dt, 2), "grasps_per_second": round(n / dt),
-        "extrapolated_paper_scale_seconds": round(PAPER_TEST_TRIPLETS * args.grasps / (n / dt), 1),
-        "worker_cpu_seconds": round(cpu_kids, 2), "parent_cpu_seconds": round(cpu_self, 2),
-        "cores_busy": round((cpu_kids + cpu_self) / dt, 2), "load_average": load,
-        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
-        "peak_rss_mib_before_scoring": round(rss0 / 1024),
-        "peak_rss_mib_worker": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024),
-        "success_rate@1": r["metrics"]["success_rate@1"]["mean"], "precision": r["metrics"]["precision"]["mean"],
-    }))
+    print(
+        json.dumps(
+            {
+                **stats,
+                "workers": args.workers,
+                "score_seconds": round(dt, 2),
+                "grasps_per_second": round(n / dt),
+                "extrapolated_paper_scale_seconds": round(PAPER_TEST_TRIPLETS * args.grasps / (n / dt), 1),
+                "worker_cpu_seconds": round(cpu_kids, 2),
+                "parent_cpu_seconds": round(cpu_self, 2),
+                "cores_busy": round((cpu_kids + cpu_self) / dt, 2),
+                "load_average": load,
+                "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+                "peak_rss_mib_before_scoring": round(rss0 / 1024),
+                "peak_rss_mib_worker": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024),
+                "success_rate@1": r["metrics"]["success_rate@1"]["mean"],
+                "precision": r["metrics"]["precision"]["mean"],
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -29,7 +29,9 @@ from sixdtg.scenes.config import make_table
 from sixdtg.vocab import has_task, vocabulary
 
 
-def scene_meshes(gt: GroundTruth, lib: AssetLibrary, table_tri: np.ndarray, index: int, mesh_cache: dict) -> V.SceneMeshes:
+def scene_meshes(
+    gt: GroundTruth, lib: AssetLibrary, table_tri: np.ndarray, index: int, mesh_cache: dict
+) -> V.SceneMeshes:
     """The scene's table, cubes and objects as world-frame triangles."""
     sc = gt.reader.scene(index)
     parts = [("table", table_tri)]
@@ -70,8 +72,12 @@ def main(argv=None) -> int:
         rows = gt.scene(s)
         t0 = time.perf_counter()
         meshes = scene_meshes(gt, lib, table_tri, s, cache)
-        v = V.judge_many(meshes, rows["grasp_pose"].astype(np.float64), rows["grasp_object"].astype(np.int64),
-                         compiled=not args.numpy)
+        v = V.judge_many(
+            meshes,
+            rows["grasp_pose"].astype(np.float64),
+            rows["grasp_object"].astype(np.int64),
+            compiled=not args.numpy,
+        )
         seconds += time.perf_counter() - t0
         n += len(v.reason)
         ok = v.holds(V.MU_SUCCESS)
@@ -90,21 +96,33 @@ def main(argv=None) -> int:
                     continue
                 a = lib.arrays(gt.asset_ids[int(o)], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
                 region = (rows["pose"][k], a[fmt.TASK_POINTS].astype(np.float64), has_task(a[fmt.TASK_POINT_MASK], tid))
-                w = V.judge_many(meshes, rows["grasp_pose"][pick].astype(np.float64), k, task_region=region,
-                                 compiled=not args.numpy)
+                w = V.judge_many(
+                    meshes, rows["grasp_pose"][pick].astype(np.float64), k, task_region=region, compiled=not args.numpy
+                )
                 task_total += len(pick)
                 task_on += int((w.on_task == 1).sum())
     allok = np.concatenate(holds) if holds else np.zeros(0, bool)
     cats = sorted({c for c, _ in per_cat})
-    print(json.dumps({
-        "dataset": str(args.dataset), "split": args.split, "scenes": len(scenes), "verdicts": n,
-        "seconds": round(seconds, 2), "verdicts_per_s": round(n / max(seconds, 1e-9)),
-        "path": "numpy" if args.numpy else "compiled",
-        "valid_share_mu_0.8": round(float(allok.mean()), 4) if n else None,
-        "valid_share_by_category": {c: round(per_cat[(c, "ok")] / per_cat[(c, "n")], 4) for c in cats if per_cat[(c, "n")]},
-        "reasons": dict(reasons), "task_grasps_judged": task_total,
-        "task_grasps_on_their_region": round(task_on / max(1, task_total), 4),
-    }))
+    print(
+        json.dumps(
+            {
+                "dataset": str(args.dataset),
+                "split": args.split,
+                "scenes": len(scenes),
+                "verdicts": n,
+                "seconds": round(seconds, 2),
+                "verdicts_per_s": round(n / max(seconds, 1e-9)),
+                "path": "numpy" if args.numpy else "compiled",
+                "valid_share_mu_0.8": round(float(allok.mean()), 4) if n else None,
+                "valid_share_by_category": {
+                    c: round(per_cat[(c, "ok")] / per_cat[(c, "n")], 4) for c in cats if per_cat[(c, "n")]
+                },
+                "reasons": dict(reasons),
+                "task_grasps_judged": task_total,
+                "task_grasps_on_their_region": round(task_on / max(1, task_total), 4),
+            }
+        )
+    )
     return 0
 
 

@@ -49,8 +49,9 @@ def main():
         if m.plan is None:
             raise SystemExit(f"{path}: a {m.name} checkpoint; this script measures the one-stage models")
         cfg = ck["train_config"]
-        data = TripletDataset(args.dataset, n_points=cfg["n_points"], seed=cfg["seed"], index=idx,
-                              plan=m.plan(model.cfg))
+        data = TripletDataset(
+            args.dataset, n_points=cfg["n_points"], seed=cfg["seed"], index=idx, plan=m.plan(model.cfg)
+        )
         n_task, prec, sr1, kept = [], {k: [] for k in args.k}, {k: [] for k in args.k}, []
         with torch.no_grad():
             for j in range(len(data)):
@@ -69,21 +70,36 @@ def main():
                     if r["precision"] is not None:
                         prec[k].append(r["precision"])
         n_task = np.array(n_task)
-        row = {"method": m.name, "n_points": cfg["n_points"],
-               "task_points": {"median": float(np.median(n_task)), "mean": float(n_task.mean()),
-                               f"share_below_{top}": float(np.mean(n_task < top))},
-               "task_point_share": {"cloud": float(np.mean(n_task) / cfg["n_points"]),
-                                    "selected": float(np.mean(kept)) if kept else None},
-               "precision_at_k": {str(k): float(np.mean(v)) if v else None for k, v in prec.items()},
-               "success_rate@1": float(np.mean(sr1[args.k[0]]))}
+        row = {
+            "method": m.name,
+            "n_points": cfg["n_points"],
+            "task_points": {
+                "median": float(np.median(n_task)),
+                "mean": float(n_task.mean()),
+                f"share_below_{top}": float(np.mean(n_task < top)),
+            },
+            "task_point_share": {
+                "cloud": float(np.mean(n_task) / cfg["n_points"]),
+                "selected": float(np.mean(kept)) if kept else None,
+            },
+            "precision_at_k": {str(k): float(np.mean(v)) if v else None for k, v in prec.items()},
+            "success_rate@1": float(np.mean(sr1[args.k[0]])),
+        }
         report["models"][path] = row
-        print(f"{m.name} ({path}): task points per {cfg['n_points']}-point cloud median {row['task_points']['median']:.0f}, "
-              f"mean {row['task_points']['mean']:.1f}, {100 * row['task_points'][f'share_below_{top}']:.0f}% of clouds "
-              f"below {top}; "
-              + (f"{100 * row['task_point_share']['selected']:.1f}% of the selected points are task points "
-                 f"({100 * row['task_point_share']['cloud']:.1f}% of the cloud); " if kept else "")
-              + f"SR@1 {100 * row['success_rate@1']:.1f}%; precision over the top k: "
-              + ", ".join(f"k={k} {100 * v:.1f}%" for k, v in row["precision_at_k"].items() if v is not None), flush=True)
+        print(
+            f"{m.name} ({path}): task points per {cfg['n_points']}-point cloud median {row['task_points']['median']:.0f}, "
+            f"mean {row['task_points']['mean']:.1f}, {100 * row['task_points'][f'share_below_{top}']:.0f}% of clouds "
+            f"below {top}; "
+            + (
+                f"{100 * row['task_point_share']['selected']:.1f}% of the selected points are task points "
+                f"({100 * row['task_point_share']['cloud']:.1f}% of the cloud); "
+                if kept
+                else ""
+            )
+            + f"SR@1 {100 * row['success_rate@1']:.1f}%; precision over the top k: "
+            + ", ".join(f"k={k} {100 * v:.1f}%" for k, v in row["precision_at_k"].items() if v is not None),
+            flush=True,
+        )
     print(json.dumps(report, indent=1))
 
 

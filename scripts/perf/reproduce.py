@@ -51,26 +51,32 @@ from sixdtg.benchmark.leaderboard import check_entry, entries_dir, entry_from_re
 from sixdtg.fileio import atomic_write_text
 
 PAPER = "Task-Oriented 6-DoF Grasp Pose Detection in Clutters (Table 3); reproduced with sixdtg"
-NAMES = {"random": "Random (two-stage)", "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
-         "cgn": "Baseline 2: Contact-GraspNet-style + one-hots", "ostg": "OSTG",
-         "cgn-plain": "Ablation: Contact-GraspNet (no conditioning)", "cgn-tps": "Ablation: Contact-GraspNet + TPS"}
+NAMES = {
+    "random": "Random (two-stage)",
+    "two-stage": "Baseline 1: two-stage TaskGrasp-style evaluator",
+    "cgn": "Baseline 2: Contact-GraspNet-style + one-hots",
+    "ostg": "OSTG",
+    "cgn-plain": "Ablation: Contact-GraspNet (no conditioning)",
+    "cgn-tps": "Ablation: Contact-GraspNet + TPS",
+}
 
-ABOUT = {"random": "The paper's Random: one of the tasks drawn uniformly for every candidate (the target's ground-truth "
-                   "stable grasps).",
-         "two-stage": "Labels each candidate (the target's ground-truth stable grasps) with its most probable task "
-                      "of the category.",
-         "cgn": "Per-point grasps with the task and object as one-hots; no point selection.",
-         "ostg": "Task-oriented point selection (TPS) and the task-guided grasp head (TGPD).",
-         "cgn-plain": "The Contact-GraspNet-style model told neither the object nor the task.",
-         "cgn-tps": "OSTG's task-oriented point selection (TPS); the grasp head is not told the task."}
+ABOUT = {
+    "random": "The paper's Random: one of the tasks drawn uniformly for every candidate (the target's ground-truth "
+    "stable grasps).",
+    "two-stage": "Labels each candidate (the target's ground-truth stable grasps) with its most probable task "
+    "of the category.",
+    "cgn": "Per-point grasps with the task and object as one-hots; no point selection.",
+    "ostg": "Task-oriented point selection (TPS) and the task-guided grasp head (TGPD).",
+    "cgn-plain": "The Contact-GraspNet-style model told neither the object nor the task.",
+    "cgn-tps": "OSTG's task-oriented point selection (TPS); the grasp head is not told the task.",
+}
 BRACKET = "bracket: random orientation at the task points"
 
 
 def dataset_entries(entries: Path, hash12: str, split: str = "test") -> list[dict]:
     """The entries in ``entries`` (read, migrated and checked by the leaderboard's ``load_entries``) of the
     dataset whose benchmark hash starts with ``hash12``, on ``split``."""
-    return [e for e in load_entries(entries)
-            if (e["dataset"]["hash"] or "").startswith(hash12) and e["split"] == split]
+    return [e for e in load_entries(entries) if (e["dataset"]["hash"] or "").startswith(hash12) and e["split"] == split]
 
 
 def _about(name: str, results: list[dict], metrics: dict, bracket: dict | None) -> str:
@@ -78,14 +84,21 @@ def _about(name: str, results: list[dict], metrics: dict, bracket: dict | None) 
     None when the dataset has none yet), none typed in."""
     s = ABOUT[name]
     if name == "random" and results[0].get("random_expectation"):
-        s += (f" Expected task precision {100 * results[0]['random_expectation']['task_precision']:.2f}; measured "
-              f"{100 * metrics['task_precision']['mean']:.2f} over {len(results)} seeds.")
+        s += (
+            f" Expected task precision {100 * results[0]['random_expectation']['task_precision']:.2f}; measured "
+            f"{100 * metrics['task_precision']['mean']:.2f} over {len(results)} seeds."
+        )
     if results[0].get("track") == "one-stage" and bracket is not None:
         b = bracket["metrics"]
-        s += (" Against the bracketing row 'random orientation at the task points' (what location alone earns): "
-              + ", ".join(f"{label} {100 * metrics[k]['mean']:.2f} vs {100 * b[k]['mean']:.2f}"
-                          for k, label in (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"),
-                                           ("precision", "precision")) if k in metrics and k in b) + ".")
+        s += (
+            " Against the bracketing row 'random orientation at the task points' (what location alone earns): "
+            + ", ".join(
+                f"{label} {100 * metrics[k]['mean']:.2f} vs {100 * b[k]['mean']:.2f}"
+                for k, label in (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "precision"))
+                if k in metrics and k in b
+            )
+            + "."
+        )
     return s
 
 
@@ -101,22 +114,47 @@ def _cpu() -> str:
 
 def _budget(train: dict) -> str:
     c = train["config"]
-    return f"{c['steps']} steps, batch {c['batch_size']}, {c['n_points']} points, Adam {c['lr']:g}" + (", tiny" if c["tiny"] else "")
+    return f"{c['steps']} steps, batch {c['batch_size']}, {c['n_points']} points, Adam {c['lr']:g}" + (
+        ", tiny" if c["tiny"] else ""
+    )
 
 
-def run(name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False,
-        threads: int | None = None) -> tuple[dict, dict, list[str]]:
+def run(
+    name: str, seed: int, dataset: str, runs: Path, extra: list[str], reuse: bool = False, threads: int | None = None
+) -> tuple[dict, dict, list[str]]:
     """One method and seed in ``runs/NAME-seedS``: (result, run.json with wall_seconds, the command).
     With ``reuse``, a finished run is read back and an interrupted one resumed from its saved state; the
     wall time of a resumed run is the training time saved in its state plus this segment's."""
     out = runs / f"{name}-seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
     if name == "random":  # a two-stage submission (the paper's two-stage track)
-        cmd = ["sixdtg", "baseline", "random", "--dataset", dataset, "--seed", str(seed), "--out",
-               str(out / "random-test.h5"), "--result", str(out / "result-test.json")]
+        cmd = [
+            "sixdtg",
+            "baseline",
+            "random",
+            "--dataset",
+            dataset,
+            "--seed",
+            str(seed),
+            "--out",
+            str(out / "random-test.h5"),
+            "--result",
+            str(out / "result-test.json"),
+        ]
     else:
-        cmd = ["sixdtg", "baseline", name, "--dataset", dataset, "--seed", str(seed), "--out-dir", str(out), "--no-progress",
-               *extra]
+        cmd = [
+            "sixdtg",
+            "baseline",
+            name,
+            "--dataset",
+            dataset,
+            "--seed",
+            str(seed),
+            "--out-dir",
+            str(out),
+            "--no-progress",
+            *extra,
+        ]
     done = out / "wall.json"
     if reuse and _finished(out):  # a finished run of this command
         wall = json.loads(done.read_text())["wall_seconds"]
@@ -147,15 +185,26 @@ def scrub_log(path: Path) -> None:
         return
     text = path.read_text(encoding="utf-8", errors="replace")
     new = text
-    for prefix, repl in ((str(Path.cwd()), ""), (sys.prefix, "VENV/"), (sys.base_prefix, "PYTHON/"),
-                         (str(Path.home()), "~/")):
+    for prefix, repl in (
+        (str(Path.cwd()), ""),
+        (sys.prefix, "VENV/"),
+        (sys.base_prefix, "PYTHON/"),
+        (str(Path.home()), "~/"),
+    ):
         if prefix not in ("", os.sep):
             new = new.replace(prefix.rstrip(os.sep) + os.sep, repl)
     if new != text:
         atomic_write_text(path, new)
 
 
-HEADLINE_METRICS = ("success_rate@1", "success_rate@10", "success_rate@all", "precision", "coverage@all", "task_precision")
+HEADLINE_METRICS = (
+    "success_rate@1",
+    "success_rate@10",
+    "success_rate@all",
+    "precision",
+    "coverage@all",
+    "task_precision",
+)
 """What --status and --table show of a result: the one-stage headline numbers, or the two-stage track's."""
 
 
@@ -178,8 +227,16 @@ def _status(out: Path, name: str) -> str:
         r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
         m = json.loads((out / "result-test.json").read_text())["metrics"]
         shown = [k for k in HEADLINE_METRICS if m.get(k, {}).get("mean") is not None]
-        return ("done" + (f" ({r['train']['config']['steps']} steps, {r['train']['seconds'] / 60:.0f} min)" if r.get("train") else "")
-                + ": " + ", ".join(f"{k} {100 * m[k]['mean']:.2f}" for k in shown))
+        return (
+            "done"
+            + (
+                f" ({r['train']['config']['steps']} steps, {r['train']['seconds'] / 60:.0f} min)"
+                if r.get("train")
+                else ""
+            )
+            + ": "
+            + ", ".join(f"{k} {100 * m[k]['mean']:.2f}" for k in shown)
+        )
     st = _saved_state(out, name)
     if st is not None:
         return f"resumable at step {st['step']} of {st['train_config']['steps']} (--reuse continues it)"
@@ -206,14 +263,31 @@ def table(runs: Path, specs: list[tuple[str, list[int]]], pending: bool = True, 
             m = json.loads((out / "result-test.json").read_text())["metrics"]
             r = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
             got.append({k: m[k]["mean"] for k in HEADLINE_METRICS if m.get(k, {}).get("mean") is not None})
-            rows.append([f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in HEADLINE_METRICS] + _speed(r.get("train")))
+            rows.append(
+                [f"{name} seed {s}"] + [_pct(got[-1].get(k)) for k in HEADLINE_METRICS] + _speed(r.get("train"))
+            )
         if means and len(got) > 1:
             ms = _mean_std(got)
-            rows.append([f"**{name} mean ± std ({len(got)} seeds)**"]
-                        + [("-" if k not in ms else f"{100 * ms[k]['mean']:.2f} ± {100 * ms[k]['std']:.2f}")
-                           for k in HEADLINE_METRICS] + ["", "", ""])
-    head = ["run", "SR@1", "SR@10", "SR@all", "Prec", "Cov@all", "Task prec. (two-stage)", "training s", "it/s",
-            "threads"]
+            rows.append(
+                [f"**{name} mean ± std ({len(got)} seeds)**"]
+                + [
+                    ("-" if k not in ms else f"{100 * ms[k]['mean']:.2f} ± {100 * ms[k]['std']:.2f}")
+                    for k in HEADLINE_METRICS
+                ]
+                + ["", "", ""]
+            )
+    head = [
+        "run",
+        "SR@1",
+        "SR@10",
+        "SR@all",
+        "Prec",
+        "Cov@all",
+        "Task prec. (two-stage)",
+        "training s",
+        "it/s",
+        "threads",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines + ([""] + todo if todo else [])) + "\n"
 
@@ -223,12 +297,20 @@ def _speed(train: dict | None) -> list[str]:
     run) as table cells, from its run.json's ``train`` record; "-" for what it lacks (Random trains nothing)."""
     t = train or {}
     secs, its, threads = t.get("seconds"), t.get("iterations_per_second"), t.get("torch_threads")
-    return ["-" if secs is None else f"{secs:.0f}", "-" if its is None else f"{its:.2f}",
-            "-" if threads is None else str(threads)]
+    return [
+        "-" if secs is None else f"{secs:.0f}",
+        "-" if its is None else f"{its:.2f}",
+        "-" if threads is None else str(threads),
+    ]
 
 
-ENTRY_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
-                 ("coverage@all", "Cov@all"), ("task_precision", "task precision"))
+ENTRY_COLUMNS = (
+    ("success_rate@1", "SR@1"),
+    ("success_rate@10", "SR@10"),
+    ("precision", "Prec"),
+    ("coverage@all", "Cov@all"),
+    ("task_precision", "task precision"),
+)
 
 
 def entries_table(entries: Path, hash12: str, split: str = "test") -> str:
@@ -250,8 +332,11 @@ def entries_table(entries: Path, hash12: str, split: str = "test") -> str:
         cells = [e["track"], e["method"], ", ".join(map(str, e.get("seeds") or [])) or "-"]
         for k, _ in ENTRY_COLUMNS:
             v = m.get(k) or {}
-            cells.append("" if v.get("mean") is None else f"{100 * v['mean']:.2f}"
-                         + (f" ± {100 * v['std']:.2f}" if v.get("std") is not None else ""))
+            cells.append(
+                ""
+                if v.get("mean") is None
+                else f"{100 * v['mean']:.2f}" + (f" ± {100 * v['std']:.2f}" if v.get("std") is not None else "")
+            )
         rows.append("| " + " | ".join(cells) + " |")
     head = ["track", "method", "seeds"] + [label for _, label in ENTRY_COLUMNS]
     return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + rows) + "\n"
@@ -267,8 +352,10 @@ def write_doc_table(doc: Path, hash12: str, text: str, block: str = "reproduce-t
     pat = re.compile(rf"(<!-- {block} {re.escape(hash12)} -->\n).*?(<!-- /{block} -->)", re.S)
     found = pat.findall(src)
     if len(found) != 1:
-        raise ValueError(f"--write-doc: {doc} should hold one '<!-- {block} {hash12} -->' ... "
-                         f"'<!-- /{block} -->' block, found {len(found)}")
+        raise ValueError(
+            f"--write-doc: {doc} should hold one '<!-- {block} {hash12} -->' ... "
+            f"'<!-- /{block} -->' block, found {len(found)}"
+        )
     new = pat.sub(lambda m: m.group(1) + text + m.group(2), src)
     if new != src:
         atomic_write_text(doc, new)  # a fresh temporary name beside the doc; the doc keeps its permissions
@@ -292,37 +379,64 @@ def _mean_std(rows: list[dict]) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", help="The dataset folder (required to run; or --hash for the tables and --status).")
-    ap.add_argument("--hash", metavar="HASH12",
-                    help="With --table, --entries-table or --status instead of --dataset: the dataset's benchmark hash "
-                         "(its first 12 hex digits, the name of its folder under --runs), so the docs' tables are made "
-                         "from the committed records and entries without the dataset.")
+    ap.add_argument(
+        "--hash",
+        metavar="HASH12",
+        help="With --table, --entries-table or --status instead of --dataset: the dataset's benchmark hash "
+        "(its first 12 hex digits, the name of its folder under --runs), so the docs' tables are made "
+        "from the committed records and entries without the dataset.",
+    )
     ap.add_argument("--dataset-name", help="The dataset's name in the entries (required to write entries).")
-    ap.add_argument("--methods", nargs="+", default=["random:0,1,2", "two-stage:0", "cgn:0", "ostg:0"],
-                    help="NAME:SEED,SEED,...")
-    ap.add_argument("--runs", type=Path, default=Path("reproduction"),
-                    help="Run folders go into RUNS/HASH12/NAME-seedS (the repository keeps the reference runs' records there).")
+    ap.add_argument(
+        "--methods", nargs="+", default=["random:0,1,2", "two-stage:0", "cgn:0", "ostg:0"], help="NAME:SEED,SEED,..."
+    )
+    ap.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("reproduction"),
+        help="Run folders go into RUNS/HASH12/NAME-seedS (the repository keeps the reference runs' records there).",
+    )
     ap.add_argument("--entries", type=Path, default=None)
     ap.add_argument("--extra", default="", help="Extra options for the learned baselines (quoted).")
     ap.add_argument("--note", default="", help="Appended to the note of every trained method's entry (not Random's).")
-    ap.add_argument("--hardware", default=None,
-                    help="The machines the runs were made on, for the entries' hardware field (default: this machine's "
-                         "CPU and cores). Give it when --reuse takes runs made on other machines.")
+    ap.add_argument(
+        "--hardware",
+        default=None,
+        help="The machines the runs were made on, for the entries' hardware field (default: this machine's "
+        "CPU and cores). Give it when --reuse takes runs made on other machines.",
+    )
     ap.add_argument("--reuse", action="store_true", help="Reuse finished runs (same folder) instead of rerunning them.")
-    ap.add_argument("--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries.")
+    ap.add_argument(
+        "--brackets", action="store_true", help="Also add the bracketing rows (sixdtg brackets) as entries."
+    )
     ap.add_argument("--jobs", type=int, default=1, help="Runs side by side, each with cores / JOBS threads.")
     ap.add_argument("--runs-only", action="store_true", help="Do the runs; write no entry.")
-    ap.add_argument("--status", action="store_true", help="List each run as done, resumable (at its step) or not started; run nothing.")
-    ap.add_argument("--table", action="store_true",
-                    help="Print a markdown table of the finished runs (per seed, then mean ± std); run nothing.")
-    ap.add_argument("--entries-table", action="store_true",
-                    help="Print a markdown table of this dataset's reproduced and bracket entries (in --entries); "
-                         "run nothing.")
-    ap.add_argument("--write-doc", type=Path, default=None, metavar="MARKDOWN",
-                    help="With --table (or --entries-table): put the table (without the runs still to do and the "
-                         "means, which the entries table carries) into MARKDOWN between its "
-                         "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset "
-                         "('entries-table' for --entries-table), "
-                         "instead of printing it.")
+    ap.add_argument(
+        "--status",
+        action="store_true",
+        help="List each run as done, resumable (at its step) or not started; run nothing.",
+    )
+    ap.add_argument(
+        "--table",
+        action="store_true",
+        help="Print a markdown table of the finished runs (per seed, then mean ± std); run nothing.",
+    )
+    ap.add_argument(
+        "--entries-table",
+        action="store_true",
+        help="Print a markdown table of this dataset's reproduced and bracket entries (in --entries); run nothing.",
+    )
+    ap.add_argument(
+        "--write-doc",
+        type=Path,
+        default=None,
+        metavar="MARKDOWN",
+        help="With --table (or --entries-table): put the table (without the runs still to do and the "
+        "means, which the entries table carries) into MARKDOWN between its "
+        "'<!-- reproduce-table HASH12 -->' and '<!-- /reproduce-table -->' lines for this dataset "
+        "('entries-table' for --entries-table), "
+        "instead of printing it.",
+    )
     args = ap.parse_args()
     if args.write_doc and not (args.table or args.entries_table):
         ap.error("--write-doc goes with --table or --entries-table")
@@ -360,8 +474,11 @@ def main():
         if args.entries_table:
             block, what, text = "entries-table", "entries", entries_table(Path(entries), runs.name)
         else:  # printed with the means and the runs still to do, written without them
-            block, what, text = "reproduce-table", "run", table(runs, specs, pending=not args.write_doc,
-                                                                means=not args.write_doc)
+            block, what, text = (
+                "reproduce-table",
+                "run",
+                table(runs, specs, pending=not args.write_doc, means=not args.write_doc),
+            )
         if args.write_doc:
             try:
                 write_doc_table(args.write_doc, runs.name, text, block=block)
@@ -383,8 +500,11 @@ def main():
 
     def one(job):
         r, info, cmd = run(job[0], job[1], args.dataset, runs, shlex.split(args.extra), args.reuse, threads)
-        print(f"{job[0]} seed {job[1]}: " + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items()
-                                                     if v.get("mean") is not None), flush=True)
+        print(
+            f"{job[0]} seed {job[1]}: "
+            + ", ".join(f"{k} {100 * v['mean']:.2f}" for k, v in r["metrics"].items() if v.get("mean") is not None),
+            flush=True,
+        )
         return r, info, cmd
 
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:  # each job is a subprocess
@@ -394,37 +514,74 @@ def main():
         print(f"{len(jobs)} runs in {runs}; no entry written (--runs-only)")
         return
     first = done[jobs[0]][0]  # every run is of one dataset and split: the bracket the notes quote, read once
-    bracket = next((e for e in dataset_entries(Path(entries), first["dataset_hash"][:12], first["split"])
-                    if e["kind"] == "bracket" and e["method"] == BRACKET), None)
+    bracket = next(
+        (
+            e
+            for e in dataset_entries(Path(entries), first["dataset_hash"][:12], first["split"])
+            if e["kind"] == "bracket" and e["method"] == BRACKET
+        ),
+        None,
+    )
     for name, seeds in specs:
         results, infos, cmds = (list(x) for x in zip(*(done[(name, s)] for s in seeds)))
-        command = shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
-        budgets = {json.dumps({k: v for k, v in i["train"]["config"].items() if k != "seed"}, sort_keys=True)
-                   for i in infos if i.get("train")}
+        command = (
+            shlex.join(cmds[0]).replace(f"--seed {seeds[0]}", "--seed SEED").replace(f"seed{seeds[0]}", "seedSEED")
+        )
+        budgets = {
+            json.dumps({k: v for k, v in i["train"]["config"].items() if k != "seed"}, sort_keys=True)
+            for i in infos
+            if i.get("train")
+        }
         if len(budgets) > 1:  # a reused run of other options: one entry must not average two budgets
-            sys.exit(f"{name}: its runs in {runs} were trained with different options ({' / '.join(sorted(budgets))}); "
-                     "rerun the odd ones (delete their folders, which this script wrote) or pass the same --extra")
+            sys.exit(
+                f"{name}: its runs in {runs} were trained with different options ({' / '.join(sorted(budgets))}); "
+                "rerun the odd ones (delete their folders, which this script wrote) or pass the same --extra"
+            )
         train_s = [i["train"]["seconds"] for i in infos if i.get("train")]
         pred_s = [i["predict"]["seconds"] for i in infos if i.get("predict")]
         # the entry of the first seed's result (track, grasps per triplet, ...), then means and stds over seeds
-        e = entry_from_result(results[0], method=NAMES[name], paper=PAPER, code="sixdtg baseline " + name,
-                              command=command, dataset_name=args.dataset_name, kind="reproduced", verification="verified")
-        e["metrics"] = _mean_std([{k: v["mean"] for k, v in r["metrics"].items() if v.get("mean") is not None}
-                                  for r in results])
+        e = entry_from_result(
+            results[0],
+            method=NAMES[name],
+            paper=PAPER,
+            code="sixdtg baseline " + name,
+            command=command,
+            dataset_name=args.dataset_name,
+            kind="reproduced",
+            verification="verified",
+        )
+        e["metrics"] = _mean_std(
+            [{k: v["mean"] for k, v in r["metrics"].items() if v.get("mean") is not None} for r in results]
+        )
         if "breakdowns" in e:
-            e["breakdowns"] = {"task": {t: {m: v["mean"] for m, v in _mean_std(
-                [r["breakdowns"]["task"][t] for r in results]).items()} for t in e["breakdowns"]["task"]}}
+            e["breakdowns"] = {
+                "task": {
+                    t: {m: v["mean"] for m, v in _mean_std([r["breakdowns"]["task"][t] for r in results]).items()}
+                    for t in e["breakdowns"]["task"]
+                }
+            }
         if "per_class" in e:
-            e["per_class"] = {t: v["mean"] for t, v in _mean_std(
-                [{t: r["per_class"][t]["mean"] for t in e["per_class"]} for r in results]).items()}
+            e["per_class"] = {
+                t: v["mean"]
+                for t, v in _mean_std([{t: r["per_class"][t]["mean"] for t in e["per_class"]} for r in results]).items()
+            }
         # each run's own torch threads, from its record (a resumed run: its last segment's)
         per = [str(i["train"].get("torch_threads", "?")) for i in infos if i.get("train")]
-        e.update({"seeds": seeds, "train_seconds": train_s, "predict_seconds": pred_s,
-                  "hardware": hw + (f"; torch threads per seed: {', '.join(per)}" if per else ""),
-                  "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
-                  "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
-                  "note": " ".join(x for x in (_about(name, results, e["metrics"], bracket),
-                                               "" if name == "random" else args.note) if x)})
+        e.update(
+            {
+                "seeds": seeds,
+                "train_seconds": train_s,
+                "predict_seconds": pred_s,
+                "hardware": hw + (f"; torch threads per seed: {', '.join(per)}" if per else ""),
+                "wall_seconds": [None if i["wall_seconds"] is None else round(i["wall_seconds"], 1) for i in infos],
+                "budget": "no training" if name == "random" else _budget(infos[0]["train"]),
+                "note": " ".join(
+                    x
+                    for x in (_about(name, results, e["metrics"], bracket), "" if name == "random" else args.note)
+                    if x
+                ),
+            }
+        )
         metrics = e["metrics"]
         check_entry(e)
         slug = f"reproduced-{name}-{results[0]['dataset_hash'][:12]}-{results[0]['split']}.json"  # replaces a rerun
@@ -433,9 +590,18 @@ def main():
         summary.append((name, metrics))
         print(f"entry written to {path}", flush=True)
     if args.brackets:  # the one-stage track's bracketing rows on the same dataset
-        cmd = [str(Path(sys.executable).parent / "sixdtg"), "brackets", "--dataset", args.dataset, "--out-dir",
-               str(runs / "brackets"), "--entries", str(entries), "--dataset-name",
-               args.dataset_name]
+        cmd = [
+            str(Path(sys.executable).parent / "sixdtg"),
+            "brackets",
+            "--dataset",
+            args.dataset,
+            "--out-dir",
+            str(runs / "brackets"),
+            "--entries",
+            str(entries),
+            "--dataset-name",
+            args.dataset_name,
+        ]
         subprocess.run(cmd, check=True)
     print(json.dumps({n: {k: round(100 * v["mean"], 2) for k, v in m.items()} for n, m in summary}, indent=1))
 

@@ -32,10 +32,14 @@ def main() -> int:
     for run in args.runs:  # check every run before shipping any
         cks = [p for p in run.glob("*.pt") if p.stem in S.METHODS]
         if len(cks) != 1:
-            sys.exit(f"{run}: expected one checkpoint named after a method ({', '.join(S.METHODS)}), found "
-                     f"{[p.name for p in cks]}")
+            sys.exit(
+                f"{run}: expected one checkpoint named after a method ({', '.join(S.METHODS)}), found "
+                f"{[p.name for p in cks]}"
+            )
         if cks[0].stat().st_size > MAX_BYTES:
-            sys.exit(f"{cks[0]}: {cks[0].stat().st_size / 1e6:.1f} MB, more than the 10 MB a shipped checkpoint may take")
+            sys.exit(
+                f"{cks[0]}: {cks[0].stat().st_size / 1e6:.1f} MB, more than the 10 MB a shipped checkpoint may take"
+            )
         found.append((cks[0].stem, run))
     probe_root = args.probe_dir or Path(tempfile.mkdtemp(prefix="sixdtg-probe-"))
     data = probe_root / "data"

@@ -76,8 +76,7 @@ def _category_of(acronym_category: str, label) -> str:
     if acronym_category in vocabulary().categories:
         return acronym_category
     raise UnknownCategoryError(
-        f"{label}: ACRONYM category {acronym_category!r} has no 6DTG category "
-        f"(known: {', '.join(sorted(names))})"
+        f"{label}: ACRONYM category {acronym_category!r} has no 6DTG category (known: {', '.join(sorted(names))})"
     )
 
 
@@ -151,7 +150,7 @@ def read_agd_splits(root) -> tuple[dict[str, str], list[dict]]:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"{p}: cannot read split file: {exc}") from None
         if not isinstance(data, dict):
-            raise InputError(f"{p}: expected an object {{\"train\": [...], \"test\": [...]}}")
+            raise InputError(f'{p}: expected an object {{"train": [...], "test": [...]}}')
         for split, names in data.items():
             if split not in ("train", "test"):
                 raise InputError(f"{p}: key {split!r} is not 'train' or 'test'")
@@ -200,12 +199,13 @@ def _match_rows(good: np.ndarray, ref: np.ndarray) -> np.ndarray:
         G = good.reshape(k, 16)
         step = max(1, 4_000_000 // (16 * n))
         for s in range(0, miss.size, step):
-            idx = miss[s:s + step]
+            idx = miss[s : s + step]
             d = np.abs(G[idx][:, None, :] - R[None]).max(-1)
             j = d.argmin(1)
             ok = d[np.arange(len(idx)), j] <= MATCH_ATOL
             out[idx[ok]] = j[ok]
     return out
+
 
 def _match_set(G: np.ndarray, rows: GraspRows, pos_of_row: np.ndarray) -> tuple[np.ndarray, dict | None, int]:
     """``(positions among the kept grasps of the matched rows, unmatched detail or None, duplicates)``.
@@ -270,9 +270,14 @@ def _read_task_sets(g: GraspFile, cat: str, rows: GraspRows, kept: np.ndarray) -
         if n_dup:
             duplicates[task] = duplicates.get(task, 0) + n_dup
     task_sets = {t: np.unique(np.concatenate(v)).astype(np.int64) for t, v in task_idx.items()}
-    meta = {"task_set_sources": sources, "task_set_rows": n_rows, "unmatched_task_grasps": unmatched,
-            "ignored_sets": ignored, "missing_sets": sorted(s for s in set_map if s not in set_names),
-            "other_grasp_sets": other}
+    meta = {
+        "task_set_sources": sources,
+        "task_set_rows": n_rows,
+        "unmatched_task_grasps": unmatched,
+        "ignored_sets": ignored,
+        "missing_sets": sorted(s for s in set_map if s not in set_names),
+        "other_grasp_sets": other,
+    }
     if detail:
         meta["unmatched_detail"] = detail
     if duplicates:
@@ -283,8 +288,9 @@ def _read_task_sets(g: GraspFile, cat: str, rows: GraspRows, kept: np.ndarray) -
 # ------------------------------------------------------------------------------------------- loading
 
 
-def load_acronym_file(h5_path, mesh_root=None, *, use_adjusted: bool = True, split: str | None = None,
-                      category: str | None = None) -> SourceObject:
+def load_acronym_file(
+    h5_path, mesh_root=None, *, use_adjusted: bool = True, split: str | None = None, category: str | None = None
+) -> SourceObject:
     """Read one ACRONYM/AGD grasp file and its mesh as a :class:`SourceObject`.
 
     h5_path : ``<Category>_<id>_<scale>.h5``; mesh_root : folder that ``object/file`` is relative to
@@ -307,13 +313,15 @@ def _name_parts(h5_path: Path, category: str | None) -> tuple[str, str, float | 
         raise
     except InputError:
         if category is None:
-            raise InputError(f"{h5_path}: file name does not follow <Category>_<id>_<scale>.h5; "
-                             "pass category= to read it") from None
+            raise InputError(
+                f"{h5_path}: file name does not follow <Category>_<id>_<scale>.h5; pass category= to read it"
+            ) from None
         return category, h5_path.stem, None
 
 
-def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, category=None,
-               mesh_cache: dict | None = None) -> SourceObject:
+def _load_file(
+    h5_path: Path, mesh_root, *, use_adjusted=True, split=None, category=None, mesh_cache: dict | None = None
+) -> SourceObject:
     label = str(h5_path)
     acr_cat, shapenet_id, name_scale = _name_parts(h5_path, category)
     cat = _category_of(acr_cat, label)
@@ -332,14 +340,27 @@ def _load_file(h5_path: Path, mesh_root, *, use_adjusted=True, split=None, categ
     scale = name_scale if name_scale is not None else file_scale
     mesh = load_scaled_mesh(mesh_file, rel, label, scale, mesh_root, mesh_cache)
     if face_parts is not None and len(face_parts) != len(mesh.faces):
-        raise InputError(f"{label}: /{K_FACE_PARTS} has {len(face_parts)} entries but the mesh "
-                         f"{rel!r} has {len(mesh.faces)} faces")
+        raise InputError(
+            f"{label}: /{K_FACE_PARTS} has {len(face_parts)} entries but the mesh {rel!r} has {len(mesh.faces)} faces"
+        )
     metadata = {
-        "source": "acronym", "acronym_category": acr_cat, "shapenet_id": shapenet_id, "scale": float(scale),
-        "file_scale": file_scale, "mass": props["mass"], "com": None if com is None else [float(c) for c in com],
-        "friction": props["friction"], "density": props["density"], "volume": props["volume"],
-        "mesh_file": rel, "grasp_file": h5_path.name, "n_rows": int(rows.n), "n_success": int(len(kept)),
-        "gripper_type": gtype, "grasps_from": rows.used_key, "task_sets_matched_on": rows.reference_key,
+        "source": "acronym",
+        "acronym_category": acr_cat,
+        "shapenet_id": shapenet_id,
+        "scale": float(scale),
+        "file_scale": file_scale,
+        "mass": props["mass"],
+        "com": None if com is None else [float(c) for c in com],
+        "friction": props["friction"],
+        "density": props["density"],
+        "volume": props["volume"],
+        "mesh_file": rel,
+        "grasp_file": h5_path.name,
+        "n_rows": int(rows.n),
+        "n_success": int(len(kept)),
+        "gripper_type": gtype,
+        "grasps_from": rows.used_key,
+        "task_sets_matched_on": rows.reference_key,
         **set_meta,
     }
     if split is not None:
@@ -403,12 +424,19 @@ def _folder_counts(objects: list[SourceObject]) -> dict:
         for s, k in o.metadata["ignored_sets"].items():
             _add(ignored.setdefault(o.category, {}), s, k)
         _add(splits, o.metadata["split"])
-    return {"objects_per_category": per_cat, "task_grasps": task_grasps, "unmatched_task_grasps": unmatched,
-            "without_task_sets": without, "ignored_sets": ignored, "splits": splits}
+    return {
+        "objects_per_category": per_cat,
+        "task_grasps": task_grasps,
+        "unmatched_task_grasps": unmatched,
+        "without_task_sets": without,
+        "ignored_sets": ignored,
+        "splits": splits,
+    }
 
 
-def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjusted: bool = True,
-                     on_error: str = "raise") -> tuple[list[SourceObject], dict]:
+def load_acronym_dir(
+    root, *, categories=None, progress: bool = False, use_adjusted: bool = True, on_error: str = "raise"
+) -> tuple[list[SourceObject], dict]:
     """Load every grasp file of an ACRONYM/AGD folder (``root/grasps``, ``root/meshes``, ``root/splits``).
 
     categories : iterable of 6DTG or ACRONYM category names to keep (default all 6DTG categories).
@@ -450,8 +478,9 @@ def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjus
             filtered += 1
             continue
         try:
-            obj = _load_file(path, mesh_root, use_adjusted=use_adjusted,
-                             split=split_of.get(path.stem, "unknown"), mesh_cache=cache)
+            obj = _load_file(
+                path, mesh_root, use_adjusted=use_adjusted, split=split_of.get(path.stem, "unknown"), mesh_cache=cache
+            )
         except InputError as exc:
             if on_error == "raise":
                 raise
@@ -460,8 +489,12 @@ def load_acronym_dir(root, *, categories=None, progress: bool = False, use_adjus
         objects.append(obj)
     loaded = {o.asset_id for o in objects}
     return objects, {
-        "root": str(root), "n_files": len(files), "n_loaded": len(objects), "skipped": skipped,
-        "filtered": filtered, **_folder_counts(objects),
+        "root": str(root),
+        "n_files": len(files),
+        "n_loaded": len(objects),
+        "skipped": skipped,
+        "filtered": filtered,
+        **_folder_counts(objects),
         "split_conflicts": [c for c in conflicts if c["asset_id"] in loaded],
         "split_entries_without_file": sorted(set(split_of) - {p.stem for p, _ in files}),
         "seconds": round(time.perf_counter() - t0, 3),

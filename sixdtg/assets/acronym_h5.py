@@ -59,10 +59,23 @@ K_SCALE = "object/scale"
 K_FACE_PARTS = "object/face_parts"
 K_PART_NAMES = "object/part_names"
 OBJECT_FLOATS = ("mass", "friction", "density", "volume")
-STANDARD_KEYS = frozenset({
-    K_TRANSFORMS, K_SUCCESS, K_QUALITY, K_WIDTH, K_GRIPPER_TYPE, K_GRIPPER_CONF, K_FILE, K_SCALE, K_FACE_PARTS,
-    K_PART_NAMES, "object/com", "object/inertia", *(f"object/{k}" for k in OBJECT_FLOATS),
-})
+STANDARD_KEYS = frozenset(
+    {
+        K_TRANSFORMS,
+        K_SUCCESS,
+        K_QUALITY,
+        K_WIDTH,
+        K_GRIPPER_TYPE,
+        K_GRIPPER_CONF,
+        K_FILE,
+        K_SCALE,
+        K_FACE_PARTS,
+        K_PART_NAMES,
+        "object/com",
+        "object/inertia",
+        *(f"object/{k}" for k in OBJECT_FLOATS),
+    }
+)
 """The keys the writer writes itself (its ``extra`` datasets may not overwrite them)."""
 REQUIRED_KEYS = (K_TRANSFORMS, K_SUCCESS, K_GRIPPER_TYPE, K_FILE)
 """Keys every grasp file holds (plus ``object/scale`` when the file name gives no scale)."""
@@ -132,8 +145,10 @@ class GraspFile:
             except (TypeError, ValueError, OverflowError):
                 raise InputError(f"{self.label}: root attribute sixdtg_format_version is not an integer") from None
             if ver != FORMAT_VERSION:
-                raise FormatVersionError(f"{self.label}: root attribute sixdtg_format_version is {ver}; "
-                                         f"this sixdtg reads version {FORMAT_VERSION}")
+                raise FormatVersionError(
+                    f"{self.label}: root attribute sixdtg_format_version is {ver}; "
+                    f"this sixdtg reads version {FORMAT_VERSION}"
+                )
 
     def node(self, key: str):
         """The object at ``key`` or None; refuses external and soft links on the way."""
@@ -263,8 +278,11 @@ class GraspFile:
         T = np.asarray(self.numeric(key, ds, "f", "floating point"), dtype=np.float64)
         bad = ~np.isfinite(T).all(axis=(1, 2))
         if bad.any():
-            raise self.err(key, f"has non-finite values in {int(bad.sum())} of {len(T)} rows "
-                                f"(first bad row {int(np.flatnonzero(bad)[0])})")
+            raise self.err(
+                key,
+                f"has non-finite values in {int(bad.sum())} of {len(T)} rows "
+                f"(first bad row {int(np.flatnonzero(bad)[0])})",
+            )
         return T
 
     def gripper_type(self) -> str:
@@ -337,8 +355,11 @@ def _values_in(g: GraspFile, key: str, ds: h5py.Dataset | None, hi: float, unit:
     v = np.asarray(g.numeric(key, ds, "f", "floating point"), dtype=np.float64)
     bad = ~(np.isfinite(v) & (v >= 0) & (v <= hi))
     if bad.any():
-        raise g.err(key, f"has {int(bad.sum())} values outside [0, {hi}]{unit} or non-finite "
-                         f"(first bad row {int(np.flatnonzero(bad)[0])})")
+        raise g.err(
+            key,
+            f"has {int(bad.sum())} values outside [0, {hi}]{unit} or non-finite "
+            f"(first bad row {int(np.flatnonzero(bad)[0])})",
+        )
     return v
 
 
@@ -367,13 +388,21 @@ def read_grasp_rows(g: GraspFile, use_adjusted: bool = True) -> GraspRows:
         raise g.err(K_SUCCESS, f"holds values other than 0/1 ({len(bad)} rows, first bad row {int(bad[0])})")
     quality = _values_in(g, K_QUALITY, ds_q, 1, "")
     width = _values_in(g, K_WIDTH, ds_w, GRIPPER_WIDTH, " m")
-    rows = GraspRows(n, raw, adjusted, success.astype(bool), quality, width,
-                     K_ADJUST if (adjusted is not None and use_adjusted) else K_TRANSFORMS)
+    rows = GraspRows(
+        n,
+        raw,
+        adjusted,
+        success.astype(bool),
+        quality,
+        width,
+        K_ADJUST if (adjusted is not None and use_adjusted) else K_TRANSFORMS,
+    )
     rigid = is_rigid(rows.used)
     if not rigid.all():
         bad = np.flatnonzero(~rigid)
-        raise g.err(rows.used_key, f"has {len(bad)} of {n} rows that are not rigid transforms "
-                                   f"(first bad row {int(bad[0])})")
+        raise g.err(
+            rows.used_key, f"has {len(bad)} of {n} rows that are not rigid transforms (first bad row {int(bad[0])})"
+        )
     return rows
 
 
@@ -394,6 +423,8 @@ def read_part_labels(g: GraspFile) -> tuple[np.ndarray | None, tuple]:
     fp = g.numeric(K_FACE_PARTS, ds_fp, "iu", "integer")
     part_names = tuple(g.strings(K_PART_NAMES, ds_pn))
     if fp.size and (fp.min() < -1 or fp.max() >= len(part_names)):
-        raise g.err(K_FACE_PARTS, f"holds values outside [-1, {len(part_names) - 1}] "
-                                  f"(-1 = unlabelled, else an index into /{K_PART_NAMES})")
+        raise g.err(
+            K_FACE_PARTS,
+            f"holds values outside [-1, {len(part_names) - 1}] (-1 = unlabelled, else an index into /{K_PART_NAMES})",
+        )
     return fp.astype(np.int16), part_names

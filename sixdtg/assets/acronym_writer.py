@@ -38,10 +38,25 @@ from sixdtg.gripper import is_rigid
 _STR = h5py.string_dtype("utf-8")
 
 
-def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, success, quality=None, widths=None,
-                       mass: float = 0.0, com=(0.0, 0.0, 0.0), volume: float = 0.0, density: float = 150.0,
-                       friction: float = 1.0, inertia=None, face_parts=None, part_names=None,
-                       extra: dict | None = None) -> Path:
+def write_acronym_file(
+    path,
+    *,
+    mesh_file: str,
+    scale: float,
+    transforms,
+    success,
+    quality=None,
+    widths=None,
+    mass: float = 0.0,
+    com=(0.0, 0.0, 0.0),
+    volume: float = 0.0,
+    density: float = 150.0,
+    friction: float = 1.0,
+    inertia=None,
+    face_parts=None,
+    part_names=None,
+    extra: dict | None = None,
+) -> Path:
     """Write an ACRONYM-layout grasp file atomically (temp file in the same folder, then os.replace).
 
     Keys: ``grasps/transforms`` (N,4,4) f64, ``grasps/qualities/flex/object_in_gripper`` (N,) int64,
@@ -59,12 +74,20 @@ def write_acronym_file(path, *, mesh_file: str, scale: float, transforms, succes
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"{label}: scale {scale} must be a positive finite number")
     datasets = _grasp_datasets(label, transforms, success, quality, widths)
-    datasets += [(K_GRIPPER_TYPE, GRIPPER_TYPE.encode(), _STR),
-                 (K_GRIPPER_CONF, np.array([GRIPPER_CONFIGURATION]), None),
-                 (K_FILE, rel.encode("utf-8"), _STR),
-                 (K_SCALE, np.float64(scale), None)]
-    datasets += _object_datasets(label, com, inertia, {"mass": mass, "volume": volume, "density": density,
-                                                       "friction": friction}, face_parts, part_names)
+    datasets += [
+        (K_GRIPPER_TYPE, GRIPPER_TYPE.encode(), _STR),
+        (K_GRIPPER_CONF, np.array([GRIPPER_CONFIGURATION]), None),
+        (K_FILE, rel.encode("utf-8"), _STR),
+        (K_SCALE, np.float64(scale), None),
+    ]
+    datasets += _object_datasets(
+        label,
+        com,
+        inertia,
+        {"mass": mass, "volume": volume, "density": density, "friction": friction},
+        face_parts,
+        part_names,
+    )
     extra = dict(extra or {})
     for k in extra:
         if k.strip("/") in STANDARD_KEYS or k.strip("/") in ("grasps", "object", "gripper"):
@@ -123,8 +146,7 @@ def _object_datasets(label: str, com, inertia, scalars: dict, face_parts, part_n
             raise InputError(f"{label}: face_parts must be (F,) integers, got shape {fp.shape} dtype {fp.dtype}")
         if fp.size and (fp.min() < -1 or fp.max() >= len(names)):
             raise InputError(f"{label}: face_parts values must lie in [-1, {len(names) - 1}]")
-        out += [(K_FACE_PARTS, fp.astype(np.int16), None),
-                (K_PART_NAMES, [x.encode("utf-8") for x in names], _STR)]
+        out += [(K_FACE_PARTS, fp.astype(np.int16), None), (K_PART_NAMES, [x.encode("utf-8") for x in names], _STR)]
     return out
 
 

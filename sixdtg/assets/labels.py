@@ -110,7 +110,9 @@ def load_affordance_npz(path, category: str) -> tuple[np.ndarray, np.ndarray]:
     if pts.ndim != 2 or pts.shape[1] != 3 or not np.issubdtype(pts.dtype, np.floating):
         raise InputError(f"{path}: points has shape {pts.shape} dtype {pts.dtype}, expected (P, 3) float")
     if lab.shape != (len(pts), len(names)) or not np.issubdtype(lab.dtype, np.floating):
-        raise InputError(f"{path}: labels has shape {lab.shape} dtype {lab.dtype}, expected ({len(pts)}, {len(names)}) float")
+        raise InputError(
+            f"{path}: labels has shape {lab.shape} dtype {lab.dtype}, expected ({len(pts)}, {len(names)}) float"
+        )
     if not (np.isfinite(pts).all() and np.isfinite(lab).all()):
         raise InputError(f"{path}: points or labels contain NaN or inf")
     if "names" in data and [str(n) for n in data["names"]] != names:
@@ -143,16 +145,26 @@ def apply_verification(asset_id: str, task_mask: np.ndarray, rows: list[Verifica
         if r.asset_id != asset_id:
             continue
         if not 0 <= r.grasp_index < len(out):
-            raise InputError(f"verification list: {asset_id} grasp_index {r.grasp_index} is out of range [0, {len(out)})")
+            raise InputError(
+                f"verification list: {asset_id} grasp_index {r.grasp_index} is out of range [0, {len(out)})"
+            )
         bit = np.uint8(task_bit(r.task))
         out[r.grasp_index] = (out[r.grasp_index] | bit) if r.accept else (out[r.grasp_index] & ~bit)
         n += 1
     return out, n
 
 
-def task_points(mesh: trimesh.Trimesh, rng: np.random.Generator, cfg: LabelConfig, *,
-                grasp_masks: np.ndarray, contacts: np.ndarray, face_masks: np.ndarray | None = None,
-                region_points: np.ndarray | None = None, region_masks: np.ndarray | None = None):
+def task_points(
+    mesh: trimesh.Trimesh,
+    rng: np.random.Generator,
+    cfg: LabelConfig,
+    *,
+    grasp_masks: np.ndarray,
+    contacts: np.ndarray,
+    face_masks: np.ndarray | None = None,
+    region_points: np.ndarray | None = None,
+    region_masks: np.ndarray | None = None,
+):
     """Surface sample with task bit masks: points (P,3) f32, normals (P,3) f32, mask (P,) uint8.
 
     contacts (G, 2, 3) with NaN for missed pads; grasp_masks (G,) uint8.

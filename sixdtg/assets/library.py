@@ -131,6 +131,7 @@ class Asset:
 
 # --- labelling one object ------------------------------------------------------------------------
 
+
 def label_object(obj: SourceObject, cfg: AssetBuildConfig, rng: np.random.Generator, verification) -> dict:
     """Task masks, widths, contacts and task points of one source object (arrays for the h5 file)."""
     mesh = obj.mesh
@@ -161,17 +162,38 @@ def label_object(obj: SourceObject, cfg: AssetBuildConfig, rng: np.random.Genera
     allowed = vocabulary().task_mask(vocabulary().tasks_of(obj.category))
     mask = (mask & allowed).astype(np.uint8)
     mask, n_verified = labels.apply_verification(obj.asset_id, mask, verification)
-    xyz, nrm, pmask = labels.task_points(mesh, rng, cfg.labels, grasp_masks=mask, contacts=pts,
-                                         face_masks=face_masks, region_points=region_pts, region_masks=region_masks)
-    return {"task_mask": mask, "width": width, "contacts": pts, "points": xyz, "normals": nrm,
-            "point_mask": pmask, "label_origin": origin, "n_verified": n_verified}
+    xyz, nrm, pmask = labels.task_points(
+        mesh,
+        rng,
+        cfg.labels,
+        grasp_masks=mask,
+        contacts=pts,
+        face_masks=face_masks,
+        region_points=region_pts,
+        region_masks=region_masks,
+    )
+    return {
+        "task_mask": mask,
+        "width": width,
+        "contacts": pts,
+        "points": xyz,
+        "normals": nrm,
+        "point_mask": pmask,
+        "label_origin": origin,
+        "n_verified": n_verified,
+    }
 
 
 def write_asset(path: Path, obj: SourceObject, lab: dict, source: str, config_digest: str) -> None:
     """Write one object file atomically (temp file, then rename)."""
     tmp = path.with_suffix(".h5.tmp")
-    meta = dict(obj.metadata, label_origin=lab["label_origin"], n_verified=lab["n_verified"],
-                watertight=bool(obj.mesh.is_watertight), config_digest=config_digest)
+    meta = dict(
+        obj.metadata,
+        label_origin=lab["label_origin"],
+        n_verified=lab["n_verified"],
+        watertight=bool(obj.mesh.is_watertight),
+        config_digest=config_digest,
+    )
     with h5_writing(tmp) as f:
         f.attrs["format"] = fmt.ASSET_LIBRARY_FORMAT
         f.attrs["format_version"] = fmt.ASSET_LIBRARY_VERSION
@@ -209,31 +231,54 @@ def read_asset(path) -> Asset:
     if not path.is_file():
         raise InputError(f"{path}: asset file not found")
     with h5py.File(path, "r") as f:
-        fmt.check_version(path, f.attrs.get("format"), f.attrs.get("format_version"),
-                          fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+        fmt.check_version(
+            path,
+            f.attrs.get("format"),
+            f.attrs.get("format_version"),
+            fmt.ASSET_LIBRARY_FORMAT,
+            fmt.ASSET_LIBRARY_VERSION,
+        )
         for spec in fmt.ASSET_ARRAYS:
             if spec.path not in f and spec.path != fmt.MESH_FACE_PARTS:
                 raise InputError(f"{path}: missing /{spec.path} ({spec.shape} {spec.dtype})")
         mesh = trimesh.Trimesh(f[fmt.MESH_VERTICES][()], f[fmt.MESH_FACES][()], process=False)
         fp = f[fmt.MESH_FACE_PARTS][()] if fmt.MESH_FACE_PARTS in f else None
         return Asset(
-            asset_id=str(f.attrs["asset_id"]), category=str(f.attrs["category"]), source=str(f.attrs["source"]),
-            mesh=mesh, face_parts=fp, part_names=tuple(json.loads(f.attrs["part_names"])),
-            grasps=f[fmt.GRASP_TRANSFORMS][()], source_index=f[fmt.GRASP_SOURCE_INDEX][()],
-            quality=f[fmt.GRASP_QUALITY][()], width=f[fmt.GRASP_WIDTH][()], contacts=f[fmt.GRASP_CONTACTS][()],
-            task_mask=f[fmt.GRASP_TASK_MASK][()], point_xyz=f[fmt.TASK_POINTS][()],
-            point_normals=f[fmt.TASK_POINT_NORMALS][()], point_mask=f[fmt.TASK_POINT_MASK][()],
-            metadata=json.loads(f.attrs["metadata_json"]))
+            asset_id=str(f.attrs["asset_id"]),
+            category=str(f.attrs["category"]),
+            source=str(f.attrs["source"]),
+            mesh=mesh,
+            face_parts=fp,
+            part_names=tuple(json.loads(f.attrs["part_names"])),
+            grasps=f[fmt.GRASP_TRANSFORMS][()],
+            source_index=f[fmt.GRASP_SOURCE_INDEX][()],
+            quality=f[fmt.GRASP_QUALITY][()],
+            width=f[fmt.GRASP_WIDTH][()],
+            contacts=f[fmt.GRASP_CONTACTS][()],
+            task_mask=f[fmt.GRASP_TASK_MASK][()],
+            point_xyz=f[fmt.TASK_POINTS][()],
+            point_normals=f[fmt.TASK_POINT_NORMALS][()],
+            point_mask=f[fmt.TASK_POINT_MASK][()],
+            metadata=json.loads(f.attrs["metadata_json"]),
+        )
 
 
 # --- per-object build tasks (module level: they run in worker processes) ------------------------
 
+
 def _object_summary(asset_id, category, mask, n_grasps, meta) -> dict:
     voc = vocabulary()
     tasks = {t: count_task(mask, t) for t in voc.tasks_of(category)}
-    return {"asset_id": asset_id, "category": category, "file": f"{fmt.OBJECTS_DIR}/{asset_id}.h5",
-            "n_grasps": int(n_grasps), "tasks": tasks, "split": meta.get("split", "unknown"),
-            "label_origin": meta.get("label_origin"), "watertight": meta.get("watertight")}
+    return {
+        "asset_id": asset_id,
+        "category": category,
+        "file": f"{fmt.OBJECTS_DIR}/{asset_id}.h5",
+        "n_grasps": int(n_grasps),
+        "tasks": tasks,
+        "split": meta.get("split", "unknown"),
+        "label_origin": meta.get("label_origin"),
+        "watertight": meta.get("watertight"),
+    }
 
 
 def _existing(path: Path, digest: str):
@@ -245,8 +290,13 @@ def _existing(path: Path, digest: str):
             meta = json.loads(f.attrs["metadata_json"])
             if meta.get("config_digest") != digest:
                 return None
-            return _object_summary(str(f.attrs["asset_id"]), str(f.attrs["category"]),
-                                   f[fmt.GRASP_TASK_MASK][()], len(f[fmt.GRASP_TASK_MASK]), meta)
+            return _object_summary(
+                str(f.attrs["asset_id"]),
+                str(f.attrs["category"]),
+                f[fmt.GRASP_TASK_MASK][()],
+                len(f[fmt.GRASP_TASK_MASK]),
+                meta,
+            )
     except (OSError, KeyError, ValueError):
         return None  # damaged or partial: rebuild it
 
@@ -269,20 +319,35 @@ def _build_procedural_one(task) -> dict:
         p = po.face_parts[faces]
         return np.where(p[:, 0] == p[:, 1], p[:, 0], -1)
 
-    cand = sample_antipodal(po.mesh, cfg.sampler, rng, face_strata=po.face_parts, grasp_strata=part_of,
-                            min_per_stratum=cfg.min_task_grasps)
+    cand = sample_antipodal(
+        po.mesh, cfg.sampler, rng, face_strata=po.face_parts, grasp_strata=part_of, min_per_stratum=cfg.min_task_grasps
+    )
     strata = labels.label_from_contact_faces(category, face_masks, cand.faces)
     sampled = cand.subset(select_grasps(len(cand.quality), cfg.sampler.max_grasps, rng, strata))
     src = out / fmt.SOURCE_DIR
-    h5 = write_sampled_object(src, category, po.asset_id, po.asset_id.replace("_", "-"), po.mesh, sampled,
-                              face_parts=po.face_parts, part_names=list(po.part_names))
+    h5 = write_sampled_object(
+        src,
+        category,
+        po.asset_id,
+        po.asset_id.replace("_", "-"),
+        po.mesh,
+        sampled,
+        face_parts=po.face_parts,
+        part_names=list(po.part_names),
+    )
     obj = load_acronym_file(h5, src)
-    obj = dataclasses.replace(obj, asset_id=po.asset_id,
-                              metadata=dict(obj.metadata, family=po.family, params=po.params, split="unknown"))
+    obj = dataclasses.replace(
+        obj, asset_id=po.asset_id, metadata=dict(obj.metadata, family=po.family, params=po.params, split="unknown")
+    )
     lab = label_object(obj, cfg, rng, _verification(cfg))
     write_asset(target, obj, lab, "procedural", digest)
-    return _object_summary(po.asset_id, category, lab["task_mask"], len(obj.grasps),
-                           dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(po.mesh.is_watertight)))
+    return _object_summary(
+        po.asset_id,
+        category,
+        lab["task_mask"],
+        len(obj.grasps),
+        dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(po.mesh.is_watertight)),
+    )
 
 
 def _build_acronym_one(task) -> dict:
@@ -299,8 +364,13 @@ def _build_acronym_one(task) -> dict:
     rng = np.random.default_rng([cfg.seed, idx])
     lab = label_object(obj, cfg, rng, _verification(cfg))
     write_asset(target, obj, lab, "acronym", digest)
-    return _object_summary(obj.asset_id, obj.category, lab["task_mask"], len(obj.grasps),
-                           dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(obj.mesh.is_watertight)))
+    return _object_summary(
+        obj.asset_id,
+        obj.category,
+        lab["task_mask"],
+        len(obj.grasps),
+        dict(obj.metadata, label_origin=lab["label_origin"], watertight=bool(obj.mesh.is_watertight)),
+    )
 
 
 _VERIFICATION_CACHE: dict = {}
@@ -313,8 +383,16 @@ def _verification(cfg: AssetBuildConfig):
     return _VERIFICATION_CACHE[key]
 
 
-def write_sampled_object(root: Path, category: str, mesh_stem: str, grasp_stem: str, mesh: trimesh.Trimesh,
-                         grasps, face_parts=None, part_names=None) -> Path:
+def write_sampled_object(
+    root: Path,
+    category: str,
+    mesh_stem: str,
+    grasp_stem: str,
+    mesh: trimesh.Trimesh,
+    grasps,
+    face_parts=None,
+    part_names=None,
+) -> Path:
     """Add a mesh (as PLY) and its sampled grasps (an ACRONYM file, scale 1) to an ACRONYM-layout folder.
 
     ``grasps`` is a :class:`sixdtg.assets.sampler.SampledGrasps`; returns the grasp file, named
@@ -328,10 +406,19 @@ def write_sampled_object(root: Path, category: str, mesh_stem: str, grasp_stem: 
     mesh.export(tmp, file_type="ply")
     os.replace(tmp, root / rel)
     h5 = root / "grasps" / f"{acr}_{grasp_stem}_1.0.h5"
-    write_acronym_file(h5, mesh_file=rel, scale=1.0, transforms=grasps.transforms,
-                       success=np.ones(len(grasps.quality), np.int64), quality=grasps.quality,
-                       widths=grasps.widths, mass=float(mesh.volume * 150.0), com=mesh.center_mass,
-                       face_parts=face_parts, part_names=part_names)
+    write_acronym_file(
+        h5,
+        mesh_file=rel,
+        scale=1.0,
+        transforms=grasps.transforms,
+        success=np.ones(len(grasps.quality), np.int64),
+        quality=grasps.quality,
+        widths=grasps.widths,
+        mass=float(mesh.volume * 150.0),
+        com=mesh.center_mass,
+        face_parts=face_parts,
+        part_names=part_names,
+    )
     return h5
 
 
@@ -377,8 +464,13 @@ def build_library(out, cfg: AssetBuildConfig, *, workers: int = 1, progress: boo
     out = Path(out)
     workers = check_workers(workers)
     _verification(cfg)  # fail early on a bad verification list
-    check_output(out, own=LIBRARY_ENTRIES, inputs={"asset source folder": cfg.path, "affordance folder": cfg.affordance_dir},
-                 marker=(fmt.MANIFEST, _is_manifest), what="asset library")
+    check_output(
+        out,
+        own=LIBRARY_ENTRIES,
+        inputs={"asset source folder": cfg.path, "affordance folder": cfg.affordance_dir},
+        marker=(fmt.MANIFEST, _is_manifest),
+        what="asset library",
+    )
     cats = cfg.categories or vocabulary().categories
     if cfg.source != "procedural":
         files, report = _scan_acronym(Path(cfg.path), cats)
@@ -428,13 +520,20 @@ class AssetLibrary:
         self.path = Path(path)
         mpath = self.path / fmt.MANIFEST
         if not mpath.is_file():
-            raise InputError(f"{self.path}: not an asset library ({fmt.MANIFEST} missing); build one with 'sixdtg assets build'")
+            raise InputError(
+                f"{self.path}: not an asset library ({fmt.MANIFEST} missing); build one with 'sixdtg assets build'"
+            )
         try:
             self.manifest = json.loads(mpath.read_text())
         except json.JSONDecodeError as exc:
             raise InputError(f"{mpath}: not valid JSON ({exc})") from exc
-        fmt.check_version(mpath, self.manifest.get("format"), self.manifest.get("format_version"),
-                          fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+        fmt.check_version(
+            mpath,
+            self.manifest.get("format"),
+            self.manifest.get("format_version"),
+            fmt.ASSET_LIBRARY_FORMAT,
+            fmt.ASSET_LIBRARY_VERSION,
+        )
         self._by_id = {o["asset_id"]: o for o in self.manifest["objects"]}
 
     def __len__(self):
@@ -459,8 +558,13 @@ class AssetLibrary:
         path = self.path / self.entry(asset_id)["file"]
         try:
             with h5py.File(path, "r") as f:
-                fmt.check_version(path, f.attrs.get("format"), f.attrs.get("format_version"),
-                                  fmt.ASSET_LIBRARY_FORMAT, fmt.ASSET_LIBRARY_VERSION)
+                fmt.check_version(
+                    path,
+                    f.attrs.get("format"),
+                    f.attrs.get("format_version"),
+                    fmt.ASSET_LIBRARY_FORMAT,
+                    fmt.ASSET_LIBRARY_VERSION,
+                )
                 missing = [n for n in names if n not in f]
                 if missing:
                     raise InputError(f"{path}: missing /{missing[0]}; rebuild the library")
@@ -513,16 +617,24 @@ def summarize(manifest: dict, root=None) -> dict:
             except (OSError, KeyError) as exc:
                 raise InputError(f"{path}: cannot read /grasps/width ({exc}); rebuild the library") from None
             no_contacts[o["category"]] += int(np.count_nonzero(~np.isfinite(width)))
-    return {"objects": dict(per_cat), "grasps": dict(grasps), "task_grasps": {f"{c}/{t}": n for (c, t), n in sorted(tasks.items())},
-            "n_objects": len(objs), "n_grasps": sum(grasps.values()), "n_task_grasps": sum(tasks.values()),
-            "source": manifest.get("source"), "unlabelled": dict(unlabelled),
-            "skipped": list(manifest.get("report", {}).get("skipped", [])),
-            "no_contacts": None if no_contacts is None else dict(no_contacts),
-            "n_no_contacts": None if no_contacts is None else sum(no_contacts.values())}
+    return {
+        "objects": dict(per_cat),
+        "grasps": dict(grasps),
+        "task_grasps": {f"{c}/{t}": n for (c, t), n in sorted(tasks.items())},
+        "n_objects": len(objs),
+        "n_grasps": sum(grasps.values()),
+        "n_task_grasps": sum(tasks.values()),
+        "source": manifest.get("source"),
+        "unlabelled": dict(unlabelled),
+        "skipped": list(manifest.get("report", {}).get("skipped", [])),
+        "no_contacts": None if no_contacts is None else dict(no_contacts),
+        "n_no_contacts": None if no_contacts is None else sum(no_contacts.values()),
+    }
 
 
-def sample_user_mesh(mesh_path, category: str, out_dir, *, scale: float = 1.0, seed: int = 0,
-                     max_grasps: int = 2000) -> tuple[Path, int]:
+def sample_user_mesh(
+    mesh_path, category: str, out_dir, *, scale: float = 1.0, seed: int = 0, max_grasps: int = 2000
+) -> tuple[Path, int]:
     """Sample grasps on a user mesh and add it to an ACRONYM-layout folder (mesh copied as PLY).
 
     Returns the grasp file and the number of grasps. The mesh must be a closed surface: the sampler

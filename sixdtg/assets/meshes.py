@@ -39,8 +39,10 @@ def check_mesh_file(mesh_file: Path, mesh_root: Path, rel: str, label: str) -> P
         raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh not found under the mesh root ({mesh_file})")
     real, root = mesh_file.resolve(), Path(mesh_root).resolve()
     if not real.is_relative_to(root):
-        raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh {mesh_file} resolves outside the mesh root "
-                         f"{mesh_root} (through a link); only files inside the asset folder are read")
+        raise InputError(
+            f"{label}: /{K_FILE} = {rel!r}: mesh {mesh_file} resolves outside the mesh root "
+            f"{mesh_root} (through a link); only files inside the asset folder are read"
+        )
     if not real.is_file():
         raise InputError(f"{label}: /{K_FILE} = {rel!r}: mesh {mesh_file} is not a regular file")
     return real
@@ -73,15 +75,20 @@ def check_scaled_extent(mesh: trimesh.Trimesh, scale: float, label: str, mesh_na
     v = mesh.vertices
     ext = float(np.max(v.max(0) - v.min(0))) * float(scale)  # a Python float: overflow gives inf, no warning
     if not np.isfinite(ext):
-        raise ScaleError(f"{label}: scale {scale!r} makes mesh {mesh_name} non-finite (overflow); "
-                         f"expected a scale that gives an object {MIN_EXTENT} to {MAX_EXTENT} m across")
+        raise ScaleError(
+            f"{label}: scale {scale!r} makes mesh {mesh_name} non-finite (overflow); "
+            f"expected a scale that gives an object {MIN_EXTENT} to {MAX_EXTENT} m across"
+        )
     if not MIN_EXTENT <= ext <= MAX_EXTENT:
-        raise ScaleError(f"{label}: scale {scale!r} makes mesh {mesh_name} {ext:.3g} m across; expected "
-                         f"{MIN_EXTENT} to {MAX_EXTENT} m (is the scale in the file name right?)")
+        raise ScaleError(
+            f"{label}: scale {scale!r} makes mesh {mesh_name} {ext:.3g} m across; expected "
+            f"{MIN_EXTENT} to {MAX_EXTENT} m (is the scale in the file name right?)"
+        )
 
 
-def load_scaled_mesh(mesh_file: Path, rel: str, label: str, scale: float, mesh_root: Path,
-                     cache: dict | None = None) -> trimesh.Trimesh:
+def load_scaled_mesh(
+    mesh_file: Path, rel: str, label: str, scale: float, mesh_root: Path, cache: dict | None = None
+) -> trimesh.Trimesh:
     """The mesh a grasp file names, checked (:func:`check_mesh_file`), parsed once per ``cache`` and scaled."""
     real = check_mesh_file(mesh_file, mesh_root, rel, label)
     raw = cache.get(real) if cache is not None else None

@@ -113,13 +113,17 @@ def _mug_handle(d: Draw, H: float, ro: Callable):
         x1 = float(ro(zz).max()) + hole_w + bt
         rc_out = 0.6 * bt
         rc_in = 0.004
-        outer_cs = m3.CrossSection.square((x1 - x0 - 2 * rc_out, z1 - z0 - 2 * rc_out)).translate(
-            (x0 + rc_out, z0 + rc_out)
-        ).offset(rc_out, m3.JoinType.Round, 2.0, 32)
+        outer_cs = (
+            m3.CrossSection.square((x1 - x0 - 2 * rc_out, z1 - z0 - 2 * rc_out))
+            .translate((x0 + rc_out, z0 + rc_out))
+            .offset(rc_out, m3.JoinType.Round, 2.0, 32)
+        )
         wi, hi = x1 - x0 - 2 * bt, z1 - z0 - 2 * bt
-        inner_cs = m3.CrossSection.square((wi - 2 * rc_in, hi - 2 * rc_in)).translate(
-            (x0 + bt + rc_in, z0 + bt + rc_in)
-        ).offset(rc_in, m3.JoinType.Round, 2.0, 32)
+        inner_cs = (
+            m3.CrossSection.square((wi - 2 * rc_in, hi - 2 * rc_in))
+            .translate((x0 + bt + rc_in, z0 + bt + rc_in))
+            .offset(rc_in, m3.JoinType.Round, 2.0, 32)
+        )
         loop = outer_cs - inner_cs
         handle = m3.Manifold.extrude(loop, hw).rotate((90.0, 0.0, 0.0)).translate((0.0, hw / 2.0, 0.0))
     return handle
@@ -153,11 +157,7 @@ def _build_mug(family: str, d: Draw) -> Shape:
     zs = np.linspace(ch, H, 14)
     outer = [(0.0, 0.0), (float(ro(0.0)) - ch, 0.0)] + [(float(ro(z)), z) for z in zs] + [(0.0, H)]
     zi = np.linspace(base, H, 14)
-    cavity = (
-        [(0.0, base)]
-        + [(float(ro(z)) - t, z) for z in zi]
-        + [(float(ro(H)) - t, H + 0.01), (0.0, H + 0.01)]
-    )
+    cavity = [(0.0, base)] + [(float(ro(z)) - t, z) for z in zi] + [(float(ro(H)) - t, H + 0.01), (0.0, H + 0.01)]
     OUTER, CAVITY, HANDLE = 0, 1, 2
     groups: dict = {}
     solid = tag(lathe(outer), OUTER, groups)
@@ -193,14 +193,38 @@ def _cap_profile(rc: float, z_cap: float, H: float, cr: float) -> list:
 
 # Parameter ranges (m) per bottle family, drawn in this order.
 _BOTTLE_RANGES = {
-    "round_bottle": (("height", 0.15, 0.26), ("body_diameter", 0.045, 0.072), ("neck_diameter", 0.02, 0.032),
-                     ("shoulder_height", 0.025, 0.045), ("neck_height", 0.015, 0.03), ("cap_height", 0.012, 0.022)),
-    "wine_bottle": (("height", 0.28, 0.30), ("body_diameter", 0.068, 0.072), ("neck_diameter", 0.025, 0.03),
-                    ("shoulder_height", 0.05, 0.07), ("neck_height", 0.06, 0.08), ("cap_height", 0.03, 0.045)),
-    "flask_bottle": (("height", 0.16, 0.24), ("body_diameter", 0.06, 0.072), ("neck_diameter", 0.02, 0.035),
-                     ("shoulder_height", 0.015, 0.03), ("neck_height", 0.025, 0.04), ("cap_height", 0.012, 0.022)),
-    "square_bottle": (("height", 0.16, 0.26), ("body_width", 0.045, 0.065), ("neck_diameter", 0.02, 0.032),
-                      ("shoulder_height", 0.025, 0.045), ("neck_height", 0.015, 0.03), ("cap_height", 0.012, 0.022)),
+    "round_bottle": (
+        ("height", 0.15, 0.26),
+        ("body_diameter", 0.045, 0.072),
+        ("neck_diameter", 0.02, 0.032),
+        ("shoulder_height", 0.025, 0.045),
+        ("neck_height", 0.015, 0.03),
+        ("cap_height", 0.012, 0.022),
+    ),
+    "wine_bottle": (
+        ("height", 0.28, 0.30),
+        ("body_diameter", 0.068, 0.072),
+        ("neck_diameter", 0.025, 0.03),
+        ("shoulder_height", 0.05, 0.07),
+        ("neck_height", 0.06, 0.08),
+        ("cap_height", 0.03, 0.045),
+    ),
+    "flask_bottle": (
+        ("height", 0.16, 0.24),
+        ("body_diameter", 0.06, 0.072),
+        ("neck_diameter", 0.02, 0.035),
+        ("shoulder_height", 0.015, 0.03),
+        ("neck_height", 0.025, 0.04),
+        ("cap_height", 0.012, 0.022),
+    ),
+    "square_bottle": (
+        ("height", 0.16, 0.26),
+        ("body_width", 0.045, 0.065),
+        ("neck_diameter", 0.02, 0.032),
+        ("shoulder_height", 0.025, 0.045),
+        ("neck_height", 0.015, 0.03),
+        ("cap_height", 0.012, 0.022),
+    ),
 }
 
 

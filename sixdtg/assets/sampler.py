@@ -54,10 +54,19 @@ class SamplerConfig:
     """Ray origins start this far inside the surface (m)."""
 
     def __post_init__(self):
-        check_fields(self, "assets.sampler", {
-            "n_points": (None, 10**7), "n_approaches": (None, 10**4), "friction_coef": (None, 100),
-            "max_grasps": (1, 10**7), "oversample": (None, 1000), "max_rounds": (None, 10**5),
-            "surface_offset": (0, 0.01)})  # lower bounds: below, with their own messages
+        check_fields(
+            self,
+            "assets.sampler",
+            {
+                "n_points": (None, 10**7),
+                "n_approaches": (None, 10**4),
+                "friction_coef": (None, 100),
+                "max_grasps": (1, 10**7),
+                "oversample": (None, 1000),
+                "max_rounds": (None, 10**5),
+                "surface_offset": (0, 0.01),
+            },
+        )  # lower bounds: below, with their own messages
         if self.n_points <= 0 or self.n_approaches <= 0 or self.max_rounds <= 0 or self.oversample < 1:
             raise ConfigError("sampler n_points, n_approaches and max_rounds must be positive, oversample >= 1")
         if not 0 < self.min_width < self.max_width <= gripper.MAX_WIDTH:
@@ -113,7 +122,9 @@ def _frames(p1, p2, phases, n_approaches):
     ang = phases[:, None] + 2 * np.pi * np.arange(n_approaches)[None] / n_approaches  # (P,K)
     a = detmath.cos(ang)[..., None] * u[:, None] + detmath.sin(ang)[..., None] * v[:, None]
     mid = np.repeat(((p1 + p2) / 2)[:, None], n_approaches, 1)
-    T = gripper.from_grasp_point(mid.reshape(-1, 3), a.reshape(-1, 3), np.repeat(axis[:, None], n_approaches, 1).reshape(-1, 3))
+    T = gripper.from_grasp_point(
+        mid.reshape(-1, 3), a.reshape(-1, 3), np.repeat(axis[:, None], n_approaches, 1).reshape(-1, 3)
+    )
     return T, np.repeat(np.arange(len(p1)), n_approaches)
 
 
@@ -191,20 +202,41 @@ def sample_antipodal_naive(mesh: trimesh.Trimesh, pts, nrm, fid, phases, cfg: Sa
             worst, q = _pair_quality(n[None], mesh.face_normals[j][None], axis[None], cone)
             if worst[0] > cone:
                 continue
-            keep_src.append(i); P1.append(p); P2.append(p2); W.append(w); Q.append(q[0]); FF.append((fid[i], j))
+            keep_src.append(i)
+            P1.append(p)
+            P2.append(p2)
+            W.append(w)
+            Q.append(q[0])
+            FF.append((fid[i], j))
     if not keep_src:
         return _empty()
 
     def collides(T, openings):
         return np.array([naive_gripper_collides(t, mesh, o) for t, o in zip(T, openings)], dtype=bool)
 
-    return _finish(mesh, np.array(keep_src), np.array(P1), np.array(P2), np.array(W), np.array(Q),
-                   np.array(FF, dtype=np.int64), phases, cfg, collides)
+    return _finish(
+        mesh,
+        np.array(keep_src),
+        np.array(P1),
+        np.array(P2),
+        np.array(W),
+        np.array(Q),
+        np.array(FF, dtype=np.int64),
+        phases,
+        cfg,
+        collides,
+    )
 
 
-def sample_antipodal(mesh: trimesh.Trimesh, cfg: SamplerConfig = SamplerConfig(),
-                     rng: np.random.Generator | None = None, *, face_strata: np.ndarray | None = None,
-                     grasp_strata=None, min_per_stratum: int = 0) -> SampledGrasps:
+def sample_antipodal(
+    mesh: trimesh.Trimesh,
+    cfg: SamplerConfig = SamplerConfig(),
+    rng: np.random.Generator | None = None,
+    *,
+    face_strata: np.ndarray | None = None,
+    grasp_strata=None,
+    min_per_stratum: int = 0,
+) -> SampledGrasps:
     """Collision-free antipodal grasp candidates on ``mesh`` (metres). Deterministic for a given ``rng``.
 
     Rounds of fresh samples run until ``oversample * max_grasps`` candidates are found or
@@ -240,7 +272,9 @@ def sample_antipodal(mesh: trimesh.Trimesh, cfg: SamplerConfig = SamplerConfig()
     return SampledGrasps(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
 
 
-def select_grasps(n_candidates: int, n_keep: int, rng: np.random.Generator, strata: np.ndarray | None = None) -> np.ndarray:
+def select_grasps(
+    n_candidates: int, n_keep: int, rng: np.random.Generator, strata: np.ndarray | None = None
+) -> np.ndarray:
     """Sorted indices of ``n_keep`` candidates, balanced over ``strata`` (e.g. task masks).
 
     Every stratum first gets up to ``n_keep // n_strata`` of its candidates (uniformly at random);

@@ -48,8 +48,9 @@ class CGNConfig:
 
     @classmethod
     def tiny(cls) -> CGNConfig:
-        return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)), head=32,
-                   grasp_samples=32)
+        return cls(
+            levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)), head=32, grasp_samples=32
+        )
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,9 @@ class CGN(nn.Module):
         self.grasp = head_mlp(c + (cfg.n_categories + cfg.n_tasks if cfg.conditioned else 0), cfg.head, 8)
         self.stable = head_mlp(c, cfg.head, 8)
 
-    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
+    def forward(
+        self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None
+    ) -> dict:
         """points (B, N, 3) -> per-point task grasps (B, N, 4, 4) and confidences (B, N), and the stable
         head's. ``guide`` is accepted for a common training interface and not used (no selection);
         ``plan``: the batch's PointNet++ neighbourhoods, or None to compute them."""
@@ -86,8 +89,10 @@ class CGN(nn.Module):
 
 def losses(model: CGN, batch: dict, out: dict, step: int = 0) -> dict:
     tsk, tgt = batch["taskness"], batch["target"]
-    L = {"task_conf": F.binary_cross_entropy_with_logits(out["task_conf"], tsk),
-         "stable_conf": F.binary_cross_entropy_with_logits(out["stable_conf"], tgt)}
+    L = {
+        "task_conf": F.binary_cross_entropy_with_logits(out["task_conf"], tsk),
+        "stable_conf": F.binary_cross_entropy_with_logits(out["stable_conf"], tgt),
+    }
     gen = torch.Generator().manual_seed(step)
     gl, sl = [], []
     k = model.cfg.grasp_samples

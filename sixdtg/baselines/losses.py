@@ -57,7 +57,7 @@ def nearest_grasp(p: torch.Tensor, cand: torch.Tensor) -> torch.Tensor:
     c = cand.transpose(0, 1)  # (5, C, 3)
     out = []
     for i in range(0, len(p), rows):
-        d = torch.cdist(p[i:i + rows].transpose(0, 1), c, compute_mode="donot_use_mm_for_euclid_dist")  # (5, r, C)
+        d = torch.cdist(p[i : i + rows].transpose(0, 1), c, compute_mode="donot_use_mm_for_euclid_dist")  # (5, r, C)
         out.append(d.sum(0).argmin(-1))
     return torch.cat(out)
 

@@ -55,8 +55,15 @@ class OSTGConfig:
     @classmethod
     def tiny(cls) -> OSTGConfig:
         """A configuration for tests: runs in about 0.1 s per step on CPU."""
-        return cls(levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))), fp=((64,), (32,)),
-                   n_obj=128, n_target=64, n_task=32, head=32, stable_samples=32)
+        return cls(
+            levels=((64, 0.1, 16, (16, 32)), (16, 0.3, 16, (32, 64))),
+            fp=((64,), (32,)),
+            n_obj=128,
+            n_target=64,
+            n_task=32,
+            head=32,
+            stable_samples=32,
+        )
 
 
 @dataclass(frozen=True)
@@ -67,8 +74,12 @@ class TPSConfig(OSTGConfig):
 
 
 def head_mlp(c_in: int, c_hidden: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(PointwiseConv1d(c_in, c_hidden), nn.GroupNorm(min(8, c_hidden), c_hidden), nn.ReLU(inplace=True),
-                         PointwiseConv1d(c_hidden, c_out))
+    return nn.Sequential(
+        PointwiseConv1d(c_in, c_hidden),
+        nn.GroupNorm(min(8, c_hidden), c_hidden),
+        nn.ReLU(inplace=True),
+        PointwiseConv1d(c_hidden, c_out),
+    )
 
 
 def heads_to_grasps(xyz, out):
@@ -99,7 +110,9 @@ class OSTG(nn.Module):
         self.grasp = head_mlp(c + (cfg.n_tasks if cfg.task_guided else 0), cfg.head, 8)  # a 3, b 3, width 1, conf 1
         self.stable = head_mlp(c, cfg.head, 8)
 
-    def forward(self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None) -> dict:
+    def forward(
+        self, points, category_onehot, task_onehot, guide: dict | None = None, plan: dict | None = None
+    ) -> dict:
         """points (B, N, 3) -> heads' logits, the selected indices and the grasps of both grasp heads.
         ``plan``: the batch's PointNet++ neighbourhoods (``TripletDataset(plan=...)``), or None to compute them.
 
@@ -133,8 +146,18 @@ class OSTG(nn.Module):
         head_in = torch.cat([f3, task.expand(-1, -1, f3.shape[2])], 1) if self.cfg.task_guided else f3
         g_task, c_task = heads_to_grasps(gather(points, i3), self.grasp(head_in))
         g_stable, c_stable = heads_to_grasps(points, self.stable(f))
-        return {"objectness": lo, "target": lt, "taskness": lk, "i1": i1, "i2": i2, "i3": i3,
-                "task_grasps": g_task, "task_conf": c_task, "stable_grasps": g_stable, "stable_conf": c_stable}
+        return {
+            "objectness": lo,
+            "target": lt,
+            "taskness": lk,
+            "i1": i1,
+            "i2": i2,
+            "i3": i3,
+            "task_grasps": g_task,
+            "task_conf": c_task,
+            "stable_grasps": g_stable,
+            "stable_conf": c_stable,
+        }
 
 
 def losses(model: OSTG, batch: dict, out: dict, step: int = 0) -> dict:

@@ -95,6 +95,7 @@ def three_nn(xyz_fine: torch.Tensor, xyz_coarse: torch.Tensor) -> tuple[torch.Te
 
 # --- the same neighbourhoods in torch (sixdtg.baselines.plan computes them in numpy) ---------------
 
+
 def torch_plan(xyz: torch.Tensor, levels, n_fp: int) -> dict:
     """:func:`geometry_plan` for a batch (B, N, 3) in torch (on the tensor's device): the reference."""
     pts = [xyz]
@@ -113,6 +114,7 @@ def torch_plan(xyz: torch.Tensor, levels, n_fp: int) -> dict:
 
 
 # --- layers ----------------------------------------------------------------------------------------
+
 
 def _pointwise(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
     """A 1x1 convolution of x (B, C, ...) as one batched matrix product (B, C', L) = W (C', C) @ x (B, C, L)
@@ -181,8 +183,12 @@ class SetAbstraction(nn.Module):
             raise ValueError(f"SetAbstraction: a plan of {ball.shape[-1]} neighbours for a level of {self.nsample}")
         # relative coordinates in units of the radius: O(1) inputs, as PointNet++ has on unit-sphere objects;
         # in metres (about 0.01) the first layer's bias swamps the geometry after GroupNorm
-        rel = (gather_channels(xyz.transpose(1, 2).contiguous(), ball) - new_xyz.transpose(1, 2).unsqueeze(-1)) / self.radius
-        grouped = rel if features is None else torch.cat([rel, gather_channels(features, ball)], dim=1)  # (B, 3 + C, S, K)
+        rel = (
+            gather_channels(xyz.transpose(1, 2).contiguous(), ball) - new_xyz.transpose(1, 2).unsqueeze(-1)
+        ) / self.radius
+        grouped = (
+            rel if features is None else torch.cat([rel, gather_channels(features, ball)], dim=1)
+        )  # (B, 3 + C, S, K)
         x = self.mlp(grouped)  # (B, C', S, K)
         return new_xyz, x.max(dim=-1).values
 

@@ -43,6 +43,11 @@ def predict(dataset, out, *, split: str = "test", seed: int = 0, progress: bool 
     masks = candidate_masks(GroundTruth(ds), idx, progress=progress)
     n = len(vocabulary().tasks)
     ids = ds.ids
-    return write_two_stage(out, triplet_ids=[ids[i] for i in idx],
-                           labels=[labels(len(m), n, seed, int(i)) for i, m in zip(idx, masks)],
-                           dataset_hash=dataset_hash(ds), split=split, method=f"{NAME} (seed {seed})")
+    return write_two_stage(
+        out,
+        triplet_ids=[ids[i] for i in idx],
+        labels=[labels(len(m), n, seed, int(i)) for i, m in zip(idx, masks)],
+        dataset_hash=dataset_hash(ds),
+        split=split,
+        method=f"{NAME} (seed {seed})",
+    )

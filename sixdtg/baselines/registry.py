@@ -50,8 +50,9 @@ METHODS = {
     # the paper's ablation (Table 4): Contact-GraspNet, + TPS, and the full OSTG (TPS + TGPD) above
     "cgn-plain": Method("cgn-plain", cgn.CGN, cgn.CGNPlainConfig, cgn_step, cgn.predict_one, backbone_plan),
     "cgn-tps": Method("cgn-tps", ostg.OSTG, ostg.TPSConfig, ostg_step, ostg.predict_one, backbone_plan),
-    "two-stage": Method("two-stage", two_stage.TaskEvaluator, two_stage.EvaluatorConfig, two_stage_step,
-                        two_stage.predict_one),
+    "two-stage": Method(
+        "two-stage", two_stage.TaskEvaluator, two_stage.EvaluatorConfig, two_stage_step, two_stage.predict_one
+    ),
 }
 
 

@@ -88,13 +88,33 @@ def save_atomic(path, state: dict) -> None:
         torch.save(state, tmp)
 
 
-def save_checkpoint(path, *, method: str, model, model_config: dict, train_config: dict, dataset_hash: str,
-                    loss_history: list, train_seconds: float) -> None:
+def save_checkpoint(
+    path,
+    *,
+    method: str,
+    model,
+    model_config: dict,
+    train_config: dict,
+    dataset_hash: str,
+    loss_history: list,
+    train_seconds: float,
+) -> None:
     """Write a checkpoint (``format: sixdtg-checkpoint``): the method, state dict, model and training
     configs, the dataset's benchmark hash, the loss history and the training time."""
-    save_atomic(path, {"format": fmt.CHECKPOINT_FORMAT, "format_version": fmt.CHECKPOINT_VERSION, "method": method,
-                       "state_dict": model.state_dict(), "model_config": model_config, "train_config": train_config,
-                       "dataset_hash": dataset_hash, "loss_history": loss_history, "train_seconds": train_seconds})
+    save_atomic(
+        path,
+        {
+            "format": fmt.CHECKPOINT_FORMAT,
+            "format_version": fmt.CHECKPOINT_VERSION,
+            "method": method,
+            "state_dict": model.state_dict(),
+            "model_config": model_config,
+            "train_config": train_config,
+            "dataset_hash": dataset_hash,
+            "loss_history": loss_history,
+            "train_seconds": train_seconds,
+        },
+    )
 
 
 def read_checkpoint(checkpoint, dev="cpu", expect: str | None = None) -> dict:
@@ -107,8 +127,10 @@ def read_checkpoint(checkpoint, dev="cpu", expect: str | None = None) -> dict:
     if not isinstance(ck, dict) or ck.get("format") != fmt.CHECKPOINT_FORMAT:
         raise InputError(f"{checkpoint}: not a sixdtg checkpoint (field 'format' should be '{fmt.CHECKPOINT_FORMAT}')")
     if ck.get("format_version") != fmt.CHECKPOINT_VERSION:
-        raise InputError(f"{checkpoint}: checkpoint format_version {ck.get('format_version')!r}, "
-                         f"this sixdtg reads {fmt.CHECKPOINT_VERSION}")
+        raise InputError(
+            f"{checkpoint}: checkpoint format_version {ck.get('format_version')!r}, "
+            f"this sixdtg reads {fmt.CHECKPOINT_VERSION}"
+        )
     if expect is not None and ck.get("method") != expect:
         raise InputError(f"{checkpoint}: a checkpoint of {ck.get('method')!r}, expected {expect!r}")
     return ck
@@ -116,6 +138,7 @@ def read_checkpoint(checkpoint, dev="cpu", expect: str | None = None) -> dict:
 
 def config_from_dict(config: type, d: dict):
     """A model config from a checkpoint's dict (nested lists back to tuples)."""
+
     def t(x):
         return tuple(t(y) for y in x) if isinstance(x, (list, tuple)) else x
 

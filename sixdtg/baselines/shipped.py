@@ -69,14 +69,17 @@ def shipped(name: str, dataset_hash: str, directory=None) -> tuple[Path, dict]:
     ck, card_path = d / f"{stem(name, dataset_hash)}.pt", d / f"{stem(name, dataset_hash)}.json"
     if not ck.is_file() or not card_path.is_file():
         have = sorted(p.stem for p in d.glob("*.pt")) if d.is_dir() else []
-        raise InputError(f"--pretrained: no shipped {name} checkpoint for dataset {dataset_hash[:12]} "
-                         f"(shipped: {', '.join(have) or 'none'}); train one (drop --pretrained)")
+        raise InputError(
+            f"--pretrained: no shipped {name} checkpoint for dataset {dataset_hash[:12]} "
+            f"(shipped: {', '.join(have) or 'none'}); train one (drop --pretrained)"
+        )
     card = read_card(card_path)
     if card["sha256"] != file_sha256(ck):
         raise InputError(f"{ck}: its SHA-256 is not the one in {card_path.name} (field 'sha256'); the file was changed")
     if card["dataset_hash"] != dataset_hash or card["method"] != name:
-        raise InputError(f"{card_path}: describes {card['method']} on {card['dataset_hash'][:12]}, not {name} on "
-                         f"{dataset_hash[:12]}")
+        raise InputError(
+            f"{card_path}: describes {card['method']} on {card['dataset_hash'][:12]}, not {name} on {dataset_hash[:12]}"
+        )
     return ck, card
 
 
@@ -109,8 +112,11 @@ def build_probe_dataset(out, *, library=None, workers: int = 2) -> Path:
         lib = out / "lib"
         build_library(lib, AssetBuildConfig(**PROBE_LIBRARY), workers=workers)
     data = out / "data"
-    build_scenes(lib, data, SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5,
-                                        novel_scene_fraction=0.2, seed=11))
+    build_scenes(
+        lib,
+        data,
+        SceneConfig(n_scenes=6, scenes_per_shard=3, novel_object_fraction=0.5, novel_scene_fraction=0.2, seed=11),
+    )
     build_render(data, RenderConfig(views_per_shard=4, n_points=4000, min_target_points=40), backend="egl")
     return data
 
@@ -128,8 +134,10 @@ def probe(name: str, checkpoint, dataset, work) -> dict:
 
         path, _ = predict_track(dataset, checkpoint, work / "probe.h5", allow_other_dataset=True)
         sub = read_two_stage(path)
-        sample = {"ids": list(sub.triplet_ids[:PROBE_TRIPLETS]),
-                  "labels": [sub.labels[sub.of(k)].tolist() for k in range(min(PROBE_TRIPLETS, len(sub.triplet_ids)))]}
+        sample = {
+            "ids": list(sub.triplet_ids[:PROBE_TRIPLETS]),
+            "labels": [sub.labels[sub.of(k)].tolist() for k in range(min(PROBE_TRIPLETS, len(sub.triplet_ids)))],
+        }
     else:
         from sixdtg.baselines.train import predict  # needs torch: see the imports above
 
@@ -141,8 +149,12 @@ def probe(name: str, checkpoint, dataset, work) -> dict:
             sample["transforms"].append(np.asarray(pr.transforms[sl][:PROBE_GRASPS], np.float64).round(6).tolist())
             sample["scores"].append(np.asarray(pr.scores[sl][:PROBE_GRASPS], np.float64).round(6).tolist())
     r = score(path, dataset, bootstrap=0)
-    return {"dataset_hash": ds.benchmark_hash, "metrics": {k: v["mean"] for k, v in r["metrics"].items()},
-            "n_triplets": r["n_triplets"], "sample": sample}
+    return {
+        "dataset_hash": ds.benchmark_hash,
+        "metrics": {k: v["mean"] for k, v in r["metrics"].items()},
+        "n_triplets": r["n_triplets"],
+        "sample": sample,
+    }
 
 
 def ship(name: str, run_dir, dest=None, *, probe_dataset, work) -> Path:
@@ -165,11 +177,19 @@ def ship(name: str, run_dir, dest=None, *, probe_dataset, work) -> Path:
         raise InputError(f"{target}: a different checkpoint is already shipped there; remove it first")
     run = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").is_file() else {}
     result = json.loads((run_dir / "result-test.json").read_text()) if (run_dir / "result-test.json").is_file() else {}
-    card = {"format": CARD_FORMAT, "format_version": CARD_VERSION, "method": name, "dataset_hash": ck["dataset_hash"],
-            "sha256": digest, "bytes": src.stat().st_size, "train_config": ck.get("train_config"),
-            "train_seconds": ck.get("train_seconds"), "hardware": run.get("hardware"),
-            "test_metrics": {k: v["mean"] for k, v in result.get("metrics", {}).items()},
-            "probe": probe(name, src, probe_dataset, work)}
+    card = {
+        "format": CARD_FORMAT,
+        "format_version": CARD_VERSION,
+        "method": name,
+        "dataset_hash": ck["dataset_hash"],
+        "sha256": digest,
+        "bytes": src.stat().st_size,
+        "train_config": ck.get("train_config"),
+        "train_seconds": ck.get("train_seconds"),
+        "hardware": run.get("hardware"),
+        "test_metrics": {k: v["mean"] for k, v in result.get("metrics", {}).items()},
+        "probe": probe(name, src, probe_dataset, work),
+    }
     shutil.copyfile(src, target)
     atomic_write_text(target.with_suffix(".json"), json.dumps(card, indent=1) + "\n")
     return target

@@ -107,18 +107,26 @@ def _resume_state(path, cfg, ds_hash: str) -> dict:
     try:
         st = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises several kinds on a damaged file
-        raise InputError(f"{path}: not a readable resume state ({type(exc).__name__}: {exc}); delete it to start afresh")
+        raise InputError(
+            f"{path}: not a readable resume state ({type(exc).__name__}: {exc}); delete it to start afresh"
+        ) from None
     if not isinstance(st, dict) or st.get("format") != RESUME_FORMAT:
         raise InputError(f"{path}: not a sixdtg resume state (field 'format' should be '{RESUME_FORMAT}')")
     if st.get("format_version") != RESUME_VERSION:
-        raise InputError(f"{path}: resume state format_version {st.get('format_version')!r}, this sixdtg reads "
-                         f"{RESUME_VERSION}; drop --resume to start afresh")
+        raise InputError(
+            f"{path}: resume state format_version {st.get('format_version')!r}, this sixdtg reads "
+            f"{RESUME_VERSION}; drop --resume to start afresh"
+        )
     if st.get("train_config") != cfg.to_dict():
         diff = sorted(k for k, v in cfg.to_dict().items() if st.get("train_config", {}).get(k) != v)
-        raise InputError(f"--resume: {path} was saved by a run with other settings ({', '.join(diff)} differ); "
-                         f"rerun with the same options, or drop --resume to start afresh")
+        raise InputError(
+            f"--resume: {path} was saved by a run with other settings ({', '.join(diff)} differ); "
+            f"rerun with the same options, or drop --resume to start afresh"
+        )
     if st.get("dataset_hash") != ds_hash:
-        raise InputError(f"--resume: {path} was saved on dataset {str(st.get('dataset_hash'))[:12]}, not {ds_hash[:12]}")
+        raise InputError(
+            f"--resume: {path} was saved on dataset {str(st.get('dataset_hash'))[:12]}, not {ds_hash[:12]}"
+        )
     return st
 
 
@@ -181,16 +189,33 @@ def _setup(dataset, cfg: TrainConfig) -> _Run:
     if len(train_idx) == 0:
         raise InputError(f"{dataset}: the train split has no triplets")
     mcfg = m.config.tiny() if cfg.tiny else m.config()
-    data = TripletDataset(dataset, n_points=cfg.n_points, seed=cfg.seed, index=train_idx,
-                          plan=m.plan(mcfg) if m.plan else None)
+    data = TripletDataset(
+        dataset, n_points=cfg.n_points, seed=cfg.seed, index=train_idx, plan=m.plan(mcfg) if m.plan else None
+    )
     model = m.model(mcfg).to(dev)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     scaler = torch.amp.GradScaler("cuda", enabled=amp == torch.float16)
     rng = np.random.default_rng([cfg.seed, 1])
-    batches = [[int(i) for i in rng.choice(len(data), min(cfg.batch_size, len(data)), replace=False)] for _ in range(cfg.steps)]
+    batches = [
+        [int(i) for i in rng.choice(len(data), min(cfg.batch_size, len(data)), replace=False)] for _ in range(cfg.steps)
+    ]
     validate = Validator(dataset, val_idx, m, mcfg, cfg, dev) if cfg.val_every and len(val_idx) else None
-    return _Run(cfg, m, dev, amp, ds, val_how, mcfg, data, model, opt, scaler, batches, validate,
-                loader_workers(cfg.workers, dev))
+    return _Run(
+        cfg,
+        m,
+        dev,
+        amp,
+        ds,
+        val_how,
+        mcfg,
+        data,
+        model,
+        opt,
+        scaler,
+        batches,
+        validate,
+        loader_workers(cfg.workers, dev),
+    )
 
 
 def _resume(run: _Run, state_path: Path) -> None:
@@ -210,7 +235,7 @@ def _start(run: _Run) -> tuple:
     """(batch iterator, its first batch, the workers' start-up seconds): the loader workers start and
     deliver the first batch before the segment's clock starts."""
     t_start = time.perf_counter()
-    it = batch_iterator(run.data, run.batches[run.start:], run.workers, run.dev)  # workers start here
+    it = batch_iterator(run.data, run.batches[run.start :], run.workers, run.dev)  # workers start here
     first = next(it, None)  # waits for the workers to start: timed apart from the steps
     run.t0 = time.perf_counter()
     run.val_before = run.val_seconds
@@ -243,11 +268,25 @@ def _validate(run: _Run, done: int) -> None:
 
 def _save_state(run: _Run, state_path: Path, done: int) -> None:
     """The resume state after ``done`` steps: what :func:`_resume` needs to continue to the same run."""
-    save_atomic(state_path, {"format": RESUME_FORMAT, "format_version": RESUME_VERSION, "train_config": run.cfg.to_dict(),
-                             "dataset_hash": _identity(run.ds), "step": done, "model": run.model.state_dict(),
-                             "optimizer": run.opt.state_dict(), "scaler": run.scaler.state_dict(), "loss": run.hist,
-                             "terms": run.terms, "val": run.val, "seconds": run.train_seconds(),
-                             "validation_seconds": run.val_seconds, "torch_rng": torch.get_rng_state()})
+    save_atomic(
+        state_path,
+        {
+            "format": RESUME_FORMAT,
+            "format_version": RESUME_VERSION,
+            "train_config": run.cfg.to_dict(),
+            "dataset_hash": _identity(run.ds),
+            "step": done,
+            "model": run.model.state_dict(),
+            "optimizer": run.opt.state_dict(),
+            "scaler": run.scaler.state_dict(),
+            "loss": run.hist,
+            "terms": run.terms,
+            "val": run.val,
+            "seconds": run.train_seconds(),
+            "validation_seconds": run.val_seconds,
+            "torch_rng": torch.get_rng_state(),
+        },
+    )
 
 
 def _steps(run: _Run, it, first, *, progress: bool, save_every: int, state_path: Path) -> None:
@@ -264,9 +303,14 @@ def _steps(run: _Run, it, first, *, progress: bool, save_every: int, state_path:
             done = step + 1
             _validate(run, done)
             if not progress and done % report_every == 0:
-                _report(run.m.name, done, cfg.steps, run.hist[-report_every:],
-                        (done - run.start) / max(run.train_seconds() - run.before, 1e-9),
-                        run.val[-1] if run.val and run.val[-1]["step"] == done else None)
+                _report(
+                    run.m.name,
+                    done,
+                    cfg.steps,
+                    run.hist[-report_every:],
+                    (done - run.start) / max(run.train_seconds() - run.before, 1e-9),
+                    run.val[-1] if run.val and run.val[-1]["step"] == done else None,
+                )
             if save_every and done % save_every == 0 and done < cfg.steps:
                 _save_state(run, state_path, done)
             bar.update(1)
@@ -276,26 +320,60 @@ def _finish(run: _Run, checkpoint, startup: float) -> dict:
     """Write the checkpoint and its history; the run's statistics."""
     cfg, m, hist = run.cfg, run.m, run.hist
     seconds = run.train_seconds()
-    save_checkpoint(checkpoint, method=m.name, model=run.model, model_config=run.mcfg.to_dict(), train_config=cfg.to_dict(),
-                    dataset_hash=_identity(run.ds), loss_history=hist, train_seconds=seconds)
-    stats = {"method": m.name, "config": cfg.to_dict(), "steps": cfg.steps, "seconds": seconds,
-             "iterations_per_second": cfg.steps / max(seconds, 1e-9), "startup_seconds": startup,
-             "validation_seconds": run.val_seconds, "first_loss": hist[0] if hist else None,
-             "last_loss": hist[-1] if hist else None, "device": str(next(run.model.parameters()).device),
-             "amp": None if run.amp is None else str(run.amp).removeprefix("torch."), "workers": run.workers,
-             "torch_threads": torch.get_num_threads()}
-    history = {"format": HISTORY_FORMAT, "format_version": HISTORY_VERSION, "method": m.name, "checkpoint": Path(checkpoint).name,
-               "dataset_hash": _identity(run.ds), "train_config": cfg.to_dict(),
-               "validation": {"how": run.val_how, "triplets": len(run.validate) if run.validate else 0,
-                              "metrics": ["loss", *VAL_METRICS]},
-               "loss": {"step": list(range(1, len(hist) + 1)), "total": hist, **run.terms}, "val": run.val,
-               "stats": {k: v for k, v in stats.items() if k != "config"}}
+    save_checkpoint(
+        checkpoint,
+        method=m.name,
+        model=run.model,
+        model_config=run.mcfg.to_dict(),
+        train_config=cfg.to_dict(),
+        dataset_hash=_identity(run.ds),
+        loss_history=hist,
+        train_seconds=seconds,
+    )
+    stats = {
+        "method": m.name,
+        "config": cfg.to_dict(),
+        "steps": cfg.steps,
+        "seconds": seconds,
+        "iterations_per_second": cfg.steps / max(seconds, 1e-9),
+        "startup_seconds": startup,
+        "validation_seconds": run.val_seconds,
+        "first_loss": hist[0] if hist else None,
+        "last_loss": hist[-1] if hist else None,
+        "device": str(next(run.model.parameters()).device),
+        "amp": None if run.amp is None else str(run.amp).removeprefix("torch."),
+        "workers": run.workers,
+        "torch_threads": torch.get_num_threads(),
+    }
+    history = {
+        "format": HISTORY_FORMAT,
+        "format_version": HISTORY_VERSION,
+        "method": m.name,
+        "checkpoint": Path(checkpoint).name,
+        "dataset_hash": _identity(run.ds),
+        "train_config": cfg.to_dict(),
+        "validation": {
+            "how": run.val_how,
+            "triplets": len(run.validate) if run.validate else 0,
+            "metrics": ["loss", *VAL_METRICS],
+        },
+        "loss": {"step": list(range(1, len(hist) + 1)), "total": hist, **run.terms},
+        "val": run.val,
+        "stats": {k: v for k, v in stats.items() if k != "config"},
+    }
     atomic_write_text(history_path(checkpoint), json.dumps(history) + "\n")
     return stats
 
 
-def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bool = False, resume: bool = False,
-          save_every: int = SAVE_EVERY) -> dict:
+def train(
+    dataset,
+    checkpoint,
+    cfg: TrainConfig = TrainConfig(),
+    *,
+    progress: bool = False,
+    resume: bool = False,
+    save_every: int = SAVE_EVERY,
+) -> dict:
     """Train ``cfg.method`` on the train split; writes ``checkpoint`` and its history
     (:func:`history_path`: loss terms per step, validation loss and metrics every ``val_every`` steps)
     and returns training statistics.
@@ -322,9 +400,22 @@ def train(dataset, checkpoint, cfg: TrainConfig = TrainConfig(), *, progress: bo
 
 
 @torch.no_grad()
-def predict(dataset, checkpoint, out, *, split: str = "test", top_k: int = 100, device: str = "cpu",
-            n_points: int = 2048, seed: int = 0, allow_other_dataset: bool = False, expect: str | None = None,
-            progress: bool = False, workers: int | None = None, **options) -> tuple[Path, dict]:
+def predict(
+    dataset,
+    checkpoint,
+    out,
+    *,
+    split: str = "test",
+    top_k: int = 100,
+    device: str = "cpu",
+    n_points: int = 2048,
+    seed: int = 0,
+    allow_other_dataset: bool = False,
+    expect: str | None = None,
+    progress: bool = False,
+    workers: int | None = None,
+    **options,
+) -> tuple[Path, dict]:
     """Predict the top-k task grasps of every triplet of a split with a checkpoint; writes a predictions
     file. ``options`` go to the method's ``predict_one`` (two-stage: ``threshold``, ``max_candidates``).
     ``workers``: data loader processes as in :class:`TrainConfig`."""
@@ -333,8 +424,10 @@ def predict(dataset, checkpoint, out, *, split: str = "test", top_k: int = 100, 
     m = method(ck["method"])
     data = TripletDataset(dataset, split, n_points=n_points, seed=seed, plan=m.plan(model.cfg) if m.plan else None)
     if ck["dataset_hash"] != _identity(data.ds) and not allow_other_dataset:
-        raise InputError(f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {_identity(data.ds)[:12]}; "
-                         "pass --allow-other-dataset to predict anyway (e.g. AGD -> procedural)")
+        raise InputError(
+            f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {_identity(data.ds)[:12]}; "
+            "pass --allow-other-dataset to predict anyway (e.g. AGD -> procedural)"
+        )
     top_k = min(top_k, fmt.MAX_GRASPS_PER_TRIPLET)
     T, S, ids = [], [], []
     t0 = time.perf_counter()
@@ -349,6 +442,7 @@ def predict(dataset, checkpoint, out, *, split: str = "test", top_k: int = 100, 
             ids.append(b["id"][0])
             bar.update(1)
     seconds = time.perf_counter() - t0
-    path = write_predictions(out, triplet_ids=ids, transforms=T, scores=S, dataset_hash=_identity(data.ds),
-                             split=split, method=m.name)
+    path = write_predictions(
+        out, triplet_ids=ids, transforms=T, scores=S, dataset_hash=_identity(data.ds), split=split, method=m.name
+    )
     return path, {"triplets": len(ids), "seconds": seconds, "seconds_per_triplet": seconds / max(1, len(ids))}

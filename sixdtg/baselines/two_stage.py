@@ -71,10 +71,14 @@ class TaskEvaluator(nn.Module):
         c = levels[-1][3][-1]
         # PointNet++'s "group all" stage: the coarsest centres' gripper-frame positions with their features,
         # so the code knows where each local shape lies relative to the fingers
-        self.group_all = nn.Sequential(nn.Conv1d(c + 3, cfg.head, 1), nn.GroupNorm(min(8, cfg.head), cfg.head),
-                                       nn.ReLU(inplace=True))
-        self.mlp = nn.Sequential(nn.Linear(cfg.head + cfg.n_categories + cfg.n_tasks, cfg.head), nn.ReLU(inplace=True),
-                                 nn.Linear(cfg.head, 1))
+        self.group_all = nn.Sequential(
+            nn.Conv1d(c + 3, cfg.head, 1), nn.GroupNorm(min(8, cfg.head), cfg.head), nn.ReLU(inplace=True)
+        )
+        self.mlp = nn.Sequential(
+            nn.Linear(cfg.head + cfg.n_categories + cfg.n_tasks, cfg.head),
+            nn.ReLU(inplace=True),
+            nn.Linear(cfg.head, 1),
+        )
 
     def encode(self, crop: torch.Tensor) -> torch.Tensor:
         """crop (G, K, 4) -> (G, head) codes (independent of the task, so shared by every task's query)."""
@@ -108,8 +112,12 @@ def loss(model: TaskEvaluator, item: dict, n_grasps: int, gen: torch.Generator) 
     st, lab = item["stable_grasps"], labels_of(item["stable_grasps"], item["gt_grasps"])
     pos, neg = torch.nonzero(lab > 0).flatten(), torch.nonzero(lab == 0).flatten()
     half = n_grasps // 2
-    pick = torch.cat([pos[torch.randperm(len(pos), generator=gen)[:half]],
-                      neg[torch.randperm(len(neg), generator=gen)[: n_grasps - min(half, len(pos))]]])
+    pick = torch.cat(
+        [
+            pos[torch.randperm(len(pos), generator=gen)[:half]],
+            neg[torch.randperm(len(neg), generator=gen)[: n_grasps - min(half, len(pos))]],
+        ]
+    )
     if len(pick) == 0:
         return torch.zeros((), requires_grad=True)
     logits = model(crops(item["points"], st[pick], model.cfg.crop), item["category_onehot"], item["task_onehot"])
@@ -124,8 +132,13 @@ def object_points(points: torch.Tensor, target: torch.Tensor, min_points: int = 
 
 
 def _item(batch: dict, b: int) -> dict:
-    return {"points": object_points(batch["points"][b], batch["target"][b]), "stable_grasps": batch["stable_grasps"][b], "gt_grasps": batch["gt_grasps"][b],
-            "category_onehot": batch["category_onehot"][b], "task_onehot": batch["task_onehot"][b]}
+    return {
+        "points": object_points(batch["points"][b], batch["target"][b]),
+        "stable_grasps": batch["stable_grasps"][b],
+        "gt_grasps": batch["gt_grasps"][b],
+        "category_onehot": batch["category_onehot"][b],
+        "task_onehot": batch["task_onehot"][b],
+    }
 
 
 def losses(model: TaskEvaluator, batch: dict, step: int = 0, n_grasps: int = 32) -> dict:
@@ -137,8 +150,16 @@ def losses(model: TaskEvaluator, batch: dict, step: int = 0, n_grasps: int = 32)
 
 
 @torch.no_grad()
-def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: float | None = None, max_candidates: int = 512,
-                chunk: int = 256, seed: int = 0):
+def predict_one(
+    model: TaskEvaluator,
+    batch: dict,
+    top_k: int,
+    *,
+    threshold: float | None = None,
+    max_candidates: int = 512,
+    chunk: int = 256,
+    seed: int = 0,
+):
     """Score the target's ground-truth stable grasps of one triplet and keep those assigned the queried task.
 
     The evaluator is asked about every task of the object's category (one shared crop code per grasp); a
@@ -155,7 +176,9 @@ def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: flo
     if len(st) == 0:
         return st, torch.zeros(0, device=st.device)
     cat, task = it["category_onehot"], it["task_onehot"]
-    code = torch.cat([model.encode(crops(it["points"], st[i:i + chunk], model.cfg.crop)) for i in range(0, len(st), chunk)])
+    code = torch.cat(
+        [model.encode(crops(it["points"], st[i : i + chunk], model.cfg.crop)) for i in range(0, len(st), chunk)]
+    )
     p = torch.sigmoid(model.classify(code, cat, task))
     if threshold is not None:
         keep = torch.nonzero(p >= threshold).flatten()
@@ -171,9 +194,17 @@ def predict_one(model: TaskEvaluator, batch: dict, top_k: int, *, threshold: flo
 
 # --- the two-stage track: a task label for every candidate ----------------------------------------
 
+
 @torch.no_grad()
-def classify_one(model: TaskEvaluator, item: dict, *, threshold: float | None = None, max_candidates: int | None = None,
-                 chunk: int = 256, seed: int = 0):
+def classify_one(
+    model: TaskEvaluator,
+    item: dict,
+    *,
+    threshold: float | None = None,
+    max_candidates: int | None = None,
+    chunk: int = 256,
+    seed: int = 0,
+):
     """Labels of the candidates of one triplet (``item``: a ``TripletDataset`` item; its
     ``stable_grasps`` are the candidates in candidate order).
 
@@ -195,7 +226,9 @@ def classify_one(model: TaskEvaluator, item: dict, *, threshold: float | None = 
         return labels.numpy(), conf.numpy()
     cat, task = it["category_onehot"], it["task_onehot"]
     sub = st[sel.to(st.device)]
-    code = torch.cat([model.encode(crops(it["points"], sub[i:i + chunk], model.cfg.crop)) for i in range(0, len(sub), chunk)])
+    code = torch.cat(
+        [model.encode(crops(it["points"], sub[i : i + chunk], model.cfg.crop)) for i in range(0, len(sub), chunk)]
+    )
     voc = vocabulary()
     tasks = [voc.task_id(t) for t in voc.tasks_of(voc.categories[int(cat.argmax())])]
     eye = torch.eye(len(task), device=task.device)
@@ -207,9 +240,20 @@ def classify_one(model: TaskEvaluator, item: dict, *, threshold: float | None = 
     return labels.numpy(), conf.numpy()
 
 
-def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: float | None = None,
-                  max_candidates: int | None = 512, device: str = "cpu", n_points: int = 2048, seed: int = 0,
-                  allow_other_dataset: bool = False, progress: bool = False):
+def predict_track(
+    dataset,
+    checkpoint,
+    out,
+    *,
+    split: str = "test",
+    threshold: float | None = None,
+    max_candidates: int | None = 512,
+    device: str = "cpu",
+    n_points: int = 2048,
+    seed: int = 0,
+    allow_other_dataset: bool = False,
+    progress: bool = False,
+):
     """Write the evaluator's two-stage submission for a split (format ``sixdtg-two-stage``): a label for
     every candidate of every triplet. The labels do not depend on the queried task, so the triplets of
     one object in one view share one classification. Returns (path, statistics)."""
@@ -219,8 +263,10 @@ def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: f
     data = TripletDataset(dataset, split, n_points=n_points, seed=seed)
     ds = data.ds
     if ck["dataset_hash"] != ds.benchmark_hash and not allow_other_dataset:
-        raise InputError(f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {ds.benchmark_hash[:12]}; "
-                         "pass --allow-other-dataset to predict anyway")
+        raise InputError(
+            f"{checkpoint}: trained on dataset {ck['dataset_hash'][:12]}, not on {ds.benchmark_hash[:12]}; "
+            "pass --allow-other-dataset to predict anyway"
+        )
     done: dict = {}
     ids, L, S = [], [], []
     t0 = time.perf_counter()
@@ -237,6 +283,7 @@ def predict_track(dataset, checkpoint, out, *, split: str = "test", threshold: f
             S.append(conf)
             bar.update(1)
     seconds = time.perf_counter() - t0
-    path = write_two_stage(out, triplet_ids=ids, labels=L, scores=S, dataset_hash=ds.benchmark_hash, split=split,
-                           method="two-stage")
+    path = write_two_stage(
+        out, triplet_ids=ids, labels=L, scores=S, dataset_hash=ds.benchmark_hash, split=split, method="two-stage"
+    )
     return path, {"triplets": len(ids), "seconds": seconds, "seconds_per_triplet": seconds / max(1, len(ids))}

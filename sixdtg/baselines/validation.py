@@ -36,7 +36,7 @@ def validation_split(ds) -> tuple[np.ndarray, np.ndarray, str]:
     scene = np.asarray(ds.table["scene_index"])[train]
     scenes = np.unique(scene)
     n_val = int(np.ceil(VAL_SCENE_FRACTION * len(scenes))) if len(scenes) >= 2 else 0
-    held = scenes[len(scenes) - n_val:]
+    held = scenes[len(scenes) - n_val :]
     is_val = np.isin(scene, held)
     how = f"train-split scenes held out: {', '.join(str(int(s)) for s in held)}" if n_val else "none (one train scene)"
     return train[~is_val], train[is_val], how

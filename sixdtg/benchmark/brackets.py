@@ -78,13 +78,20 @@ def write_bracket(dataset, kind: str, out, *, split: str = "test", n: int = N_GR
         T[int(i)] = g
         S[int(i)] = np.random.default_rng([seed, int(i), seeds.BRACKET_STREAMS[kind], 1]).random(len(g))
     ids = ds.ids
-    return write_predictions(out, triplet_ids=[ids[i] for i in idx], transforms=[T[int(i)] for i in idx],
-                             scores=[S[int(i)] for i in idx], dataset_hash=dataset_hash(ds), split=split,
-                             method=METHOD_NAMES[kind])
+    return write_predictions(
+        out,
+        triplet_ids=[ids[i] for i in idx],
+        transforms=[T[int(i)] for i in idx],
+        scores=[S[int(i)] for i in idx],
+        dataset_hash=dataset_hash(ds),
+        split=split,
+        method=METHOD_NAMES[kind],
+    )
 
 
-def run_brackets(dataset, out_dir, *, split: str = "test", n: int = N_GRASPS, seed: int = 0, kinds=KINDS,
-                 bootstrap: int = 1000) -> list[tuple[str, Path, dict]]:
+def run_brackets(
+    dataset, out_dir, *, split: str = "test", n: int = N_GRASPS, seed: int = 0, kinds=KINDS, bootstrap: int = 1000
+) -> list[tuple[str, Path, dict]]:
     """Write and score every bracketing row: ``[(kind, predictions path, result), ...]``; the files are
     ``<out_dir>/<kind>-<split>.h5`` and the results ``<kind>-<split>.json`` beside them."""
     ds = open_dataset(dataset)

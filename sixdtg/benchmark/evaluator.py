@@ -93,10 +93,12 @@ class Evaluator:
             counts.append(len(s))
         offsets = np.zeros(len(ids) + 1, np.int64)
         offsets[1:] = np.cumsum(counts)
-        data = {"triplet_ids": np.array([i.encode("ascii", "replace") for i in ids] or [b""])[:len(ids)],
-                "offsets": offsets,
-                "transforms": (np.concatenate(T) if T else np.zeros((0, 4, 4))).astype(np.float32),
-                "scores": np.concatenate(S) if S else np.zeros(0)}
+        data = {
+            "triplet_ids": np.array([i.encode("ascii", "replace") for i in ids] or [b""])[: len(ids)],
+            "offsets": offsets,
+            "transforms": (np.concatenate(T) if T else np.zeros((0, 4, 4))).astype(np.float32),
+            "scores": np.concatenate(S) if S else np.zeros(0),
+        }
         if with_widths:
             data["widths"] = np.concatenate(W)
         attrs = {"split": self.split}
@@ -112,10 +114,18 @@ class Evaluator:
         for k in sorted(data):
             h.update(k.encode())
             h.update(np.ascontiguousarray(data[k]).tobytes())
-        return Predictions(path=f"{IN_MEMORY}:{id(data)}", method=method, split=self.split,
-                           dataset_hash=dataset_hash(self.ds), triplet_ids=got, offsets=offsets, sha256=h.hexdigest(),
-                           transforms=data["transforms"], scores=data["scores"].astype(np.float64),
-                           widths=data["widths"].astype(np.float64) if with_widths else None)
+        return Predictions(
+            path=f"{IN_MEMORY}:{id(data)}",
+            method=method,
+            split=self.split,
+            dataset_hash=dataset_hash(self.ds),
+            triplet_ids=got,
+            offsets=offsets,
+            sha256=h.hexdigest(),
+            transforms=data["transforms"],
+            scores=data["scores"].astype(np.float64),
+            widths=data["widths"].astype(np.float64) if with_widths else None,
+        )
 
 
 def _unpack(tid: str, p, label: str):
@@ -123,8 +133,9 @@ def _unpack(tid: str, p, label: str):
     if isinstance(p, dict):
         unknown = set(p) - {"transforms", "scores", "widths"}
         if unknown or "transforms" not in p or "scores" not in p:
-            raise InputError(f"{label}: {tid}: expected keys 'transforms', 'scores' (and optionally 'widths'), "
-                             f"got {sorted(p)}")
+            raise InputError(
+                f"{label}: {tid}: expected keys 'transforms', 'scores' (and optionally 'widths'), got {sorted(p)}"
+            )
         t, s, w = p["transforms"], p["scores"], p.get("widths")
     elif isinstance(p, (tuple, list)) and len(p) == 2:
         (t, s), w = p, None
@@ -137,8 +148,9 @@ def _unpack(tid: str, p, label: str):
     except (TypeError, ValueError) as exc:
         raise InputError(f"{label}: {tid}: not numeric arrays ({exc})") from None
     if t.ndim != 3 or t.shape[1:] != (4, 4) or s.shape != (len(t),):
-        raise InputError(f"{label}: {tid}: transforms has shape {t.shape} and scores {s.shape}; expected (n, 4, 4) "
-                         f"and (n,)")
+        raise InputError(
+            f"{label}: {tid}: transforms has shape {t.shape} and scores {s.shape}; expected (n, 4, 4) and (n,)"
+        )
     if w is not None and w.shape != (len(t),):
         raise InputError(f"{label}: {tid}: widths has shape {w.shape}, expected ({len(t)},)")
     return t, s, w

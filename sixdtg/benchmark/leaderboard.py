@@ -36,26 +36,60 @@ ENTRY_VERSION = fmt.ENTRY_VERSION
 TRACKS = fmt.TRACKS
 KINDS = ("reference", "reproduced", "submitted", "bracket")
 VERIFICATION = ("verified", "self-reported")
-REQUIRED = ("format", "format_version", "method", "paper", "code", "dataset", "scorer_version", "split", "track",
-            "uses_gt_grasps", "metrics", "kind", "verification", "command")
+REQUIRED = (
+    "format",
+    "format_version",
+    "method",
+    "paper",
+    "code",
+    "dataset",
+    "scorer_version",
+    "split",
+    "track",
+    "uses_gt_grasps",
+    "metrics",
+    "kind",
+    "verification",
+    "command",
+)
 NOT_COMPARABLE = "reported on the original 6DTG data, not comparable to this dataset"
 MANY_GRASPS = fmt.MANY_GRASPS
 """One-stage entries with more grasps than this for some triplet are flagged beside success_rate@all."""
-LEGACY_NOTE = ("scored by scorer 1.0 as one-stage predictions (the kept candidates matched at 3 cm / 30 deg), "
-               "not by the two-stage task classification: rerun it to get the two-stage metrics")
+LEGACY_NOTE = (
+    "scored by scorer 1.0 as one-stage predictions (the kept candidates matched at 3 cm / 30 deg), "
+    "not by the two-stage task classification: rerun it to get the two-stage metrics"
+)
 
-ONE_STAGE_COLUMNS = (("success_rate@1", "SR@1"), ("success_rate@10", "SR@10"), ("precision", "Prec"),
-                     ("strict_success_rate@1", "SR@1 strict"), ("strict_success_rate@10", "SR@10 strict"),
-                     ("strict_precision", "Prec strict"), ("success_rate@all", "SR@all"), ("coverage@all", "Cov@all"),
-                     ("gt_coverage", "GT cov"))
-TWO_STAGE_COLUMNS = (("task_precision", "Task precision (SR)"), ("task_precision_macro", "Macro precision"),
-                     ("task_accuracy", "Accuracy"), ("task_recall", "Recall"))
+ONE_STAGE_COLUMNS = (
+    ("success_rate@1", "SR@1"),
+    ("success_rate@10", "SR@10"),
+    ("precision", "Prec"),
+    ("strict_success_rate@1", "SR@1 strict"),
+    ("strict_success_rate@10", "SR@10 strict"),
+    ("strict_precision", "Prec strict"),
+    ("success_rate@all", "SR@all"),
+    ("coverage@all", "Cov@all"),
+    ("gt_coverage", "GT cov"),
+)
+TWO_STAGE_COLUMNS = (
+    ("task_precision", "Task precision (SR)"),
+    ("task_precision_macro", "Macro precision"),
+    ("task_accuracy", "Accuracy"),
+    ("task_recall", "Recall"),
+)
 TRACK_COLUMNS = {fmt.ONE_STAGE: ONE_STAGE_COLUMNS, fmt.TWO_STAGE: TWO_STAGE_COLUMNS}
 COLUMNS = TWO_STAGE_COLUMNS + ONE_STAGE_COLUMNS
 """Every metric the tables know, with its column label."""
-_LABEL_WORDS = (("task_precision_macro", "Macro precision"), ("task_precision", "Task precision (SR)"),
-                ("task_accuracy", "Accuracy"), ("task_recall", "Recall"), ("success_rate", "SR"), ("gt_coverage", "GT cov"),
-                ("coverage", "Cov"), ("precision", "Prec"))
+_LABEL_WORDS = (
+    ("task_precision_macro", "Macro precision"),
+    ("task_precision", "Task precision (SR)"),
+    ("task_accuracy", "Accuracy"),
+    ("task_recall", "Recall"),
+    ("success_rate", "SR"),
+    ("gt_coverage", "GT cov"),
+    ("coverage", "Cov"),
+    ("precision", "Prec"),
+)
 
 
 def metric_label(metric: str) -> str:
@@ -66,26 +100,32 @@ def metric_label(metric: str) -> str:
     if metric in known:
         return known[metric]
     strict = metric.startswith("strict_")
-    base = metric[len("strict_"):] if strict else metric
+    base = metric[len("strict_") :] if strict else metric
     name, at, k = base.partition("@")
     for word, label in _LABEL_WORDS:
         if name == word:
             return f"{label}{at}{k}" + (" strict" if strict else "")
     return metric
+
+
 TRACK_TITLES = {
     fmt.TWO_STAGE: "Two-stage track: task classification of the given ground-truth stable grasps",
     fmt.ONE_STAGE: "One-stage track: task-oriented grasps predicted from the point cloud",
 }
 TRACK_LEGENDS = {
-    fmt.TWO_STAGE: ("Each method is handed every stable grasp of the target (the candidates) and assigns each a task "
-                  "class or none; Task precision is the paper's two-stage Success Rate (right labels / labels given), "
-                  "pooled over all candidates."),
-    fmt.ONE_STAGE: ("No method here is handed ground-truth grasps. Headline: SR@1, SR@10 and precision at the paper's "
-                  "3 cm / 30 deg, then the strict 1.5 cm / 15 deg variant. SR@all rises with the number of grasps sent: "
-                  "it shows the most grasps sent for one triplet, and more than 100 is flagged. Bracketing rows "
-                  "(computed by the toolkit, not methods) follow the methods in italics: the ground truth (upper "
-                  "bound), random orientations at the target's task points (what location alone earns), uniform "
-                  "random poses (the floor)."),
+    fmt.TWO_STAGE: (
+        "Each method is handed every stable grasp of the target (the candidates) and assigns each a task "
+        "class or none; Task precision is the paper's two-stage Success Rate (right labels / labels given), "
+        "pooled over all candidates."
+    ),
+    fmt.ONE_STAGE: (
+        "No method here is handed ground-truth grasps. Headline: SR@1, SR@10 and precision at the paper's "
+        "3 cm / 30 deg, then the strict 1.5 cm / 15 deg variant. SR@all rises with the number of grasps sent: "
+        "it shows the most grasps sent for one triplet, and more than 100 is flagged. Bracketing rows "
+        "(computed by the toolkit, not methods) follow the methods in italics: the ground truth (upper "
+        "bound), random orientations at the target's task points (what location alone earns), uniform "
+        "random poses (the floor)."
+    ),
 }
 
 
@@ -105,8 +145,9 @@ def entries_dir() -> Path:
 
 def _v1_two_stage(e: dict) -> bool:
     cmd = str(e.get("command", ""))
-    return fmt.TWO_STAGE in str(e.get("method", "")).lower() or cmd.startswith(("sixdtg baseline random",
-                                                                            "sixdtg baseline two-stage"))
+    return fmt.TWO_STAGE in str(e.get("method", "")).lower() or cmd.startswith(
+        ("sixdtg baseline random", "sixdtg baseline two-stage")
+    )
 
 
 def migrate_entry(e: dict, where: str = "entry") -> dict:
@@ -117,8 +158,10 @@ def migrate_entry(e: dict, where: str = "entry") -> dict:
     if v == ENTRY_VERSION:
         return e
     if v != 1:
-        raise FormatVersionError(f"{where}: leaderboard entry format_version {v!r}; this sixdtg reads version "
-                                 f"{ENTRY_VERSION} and migrates version 1")
+        raise FormatVersionError(
+            f"{where}: leaderboard entry format_version {v!r}; this sixdtg reads version "
+            f"{ENTRY_VERSION} and migrates version 1"
+        )
     e = dict(e)
     two = _v1_two_stage(e)
     e["track"] = fmt.TWO_STAGE if two else fmt.ONE_STAGE
@@ -157,21 +200,29 @@ def check_entry(e: dict, where: str = "entry") -> None:
     if "uses_gt_grasps" in e and not isinstance(e["uses_gt_grasps"], bool):
         problems.append("uses_gt_grasps must be true or false")
     elif e.get("track") == fmt.ONE_STAGE and e.get("uses_gt_grasps") is True:
-        problems.append("uses_gt_grasps is true on the one-stage track: a method handed the ground-truth stable grasps "
-                        "belongs to the two-stage track")
+        problems.append(
+            "uses_gt_grasps is true on the one-stage track: a method handed the ground-truth stable grasps "
+            "belongs to the two-stage track"
+        )
     elif e.get("track") == fmt.TWO_STAGE and e.get("uses_gt_grasps") is False:
-        problems.append("uses_gt_grasps is false on the two-stage track, whose methods are all handed the ground-truth "
-                        "stable grasps")
+        problems.append(
+            "uses_gt_grasps is false on the two-stage track, whose methods are all handed the ground-truth "
+            "stable grasps"
+        )
     if e.get("kind") == "bracket" and e.get("track") != fmt.ONE_STAGE:
         problems.append("kind 'bracket' (the toolkit's bracketing rows) exists on the one-stage track only")
     g = e.get("grasps_per_triplet")
-    if g is not None and (not isinstance(g, dict) or not isinstance(g.get("max"), int) or isinstance(g.get("max"), bool)
-                          or not isinstance(g.get("mean"), (int, float))):
-        problems.append("grasps_per_triplet must be {\"mean\": number, \"max\": integer}")
+    if g is not None and (
+        not isinstance(g, dict)
+        or not isinstance(g.get("max"), int)
+        or isinstance(g.get("max"), bool)
+        or not isinstance(g.get("mean"), (int, float))
+    ):
+        problems.append('grasps_per_triplet must be {"mean": number, "max": integer}')
     d = e.get("dataset")
     if "dataset" in e:
         if not isinstance(d, dict) or not isinstance(d.get("name"), str) or "hash" not in d:
-            problems.append("dataset must be {\"name\": str, \"hash\": str or null}")
+            problems.append('dataset must be {"name": str, "hash": str or null}')
         elif d["hash"] is None and e.get("kind") != "reference":
             problems.append("dataset.hash may be null only for reference entries")
         elif d["hash"] is not None and not re.fullmatch(r"[0-9a-f]{64}", str(d["hash"])):
@@ -179,7 +230,7 @@ def check_entry(e: dict, where: str = "entry") -> None:
     m = e.get("metrics")
     if "metrics" in e:
         if not isinstance(m, dict) or not m:
-            problems.append("metrics must be a non-empty object {name: {\"mean\": number, \"std\": number?}}")
+            problems.append('metrics must be a non-empty object {name: {"mean": number, "std": number?}}')
         else:
             for name, v in m.items():
                 if not isinstance(v, dict) or not isinstance(v.get("mean"), (int, float)) or not 0 <= v["mean"] <= 1:
@@ -208,28 +259,54 @@ def load_entries(directory=None) -> list[dict]:
     return out
 
 
-def entry_from_result(result: dict, *, method: str, paper: str, code: str, command: str, dataset_name: str,
-                      kind: str = "submitted", verification: str = "self-reported", **extra) -> dict:
+def entry_from_result(
+    result: dict,
+    *,
+    method: str,
+    paper: str,
+    code: str,
+    command: str,
+    dataset_name: str,
+    kind: str = "submitted",
+    verification: str = "self-reported",
+    **extra,
+) -> dict:
     """A leaderboard entry from a ``sixdtg score`` JSON result of either track."""
     for k in ("scorer_version", "dataset_hash", "metrics", "split"):
         if k not in result:
             raise InputError(f"result: missing {k!r}; pass the JSON written by 'sixdtg score --out'")
     track = result.get("track")
     if track not in TRACKS:
-        raise InputError(f"result: no track (scorer {result.get('scorer_version')!r}); score the file again with this "
-                         "sixdtg ('sixdtg score FILE --dataset D --out result.json')")
-    e = {"format": fmt.ENTRY_FORMAT, "format_version": ENTRY_VERSION, "method": method, "paper": paper,
-         "code": code, "dataset": {"name": dataset_name, "hash": result["dataset_hash"]},
-         "scorer_version": result["scorer_version"], "split": result["split"], "track": track,
-         "uses_gt_grasps": track == fmt.TWO_STAGE,
-         "metrics": {k: {"mean": v["mean"]} for k, v in result["metrics"].items() if v.get("mean") is not None},
-         "kind": kind, "verification": verification, "command": command, "toolkit_version": __version__,
-         "submission_sha256": result.get("submission_sha256")}
+        raise InputError(
+            f"result: no track (scorer {result.get('scorer_version')!r}); score the file again with this "
+            "sixdtg ('sixdtg score FILE --dataset D --out result.json')"
+        )
+    e = {
+        "format": fmt.ENTRY_FORMAT,
+        "format_version": ENTRY_VERSION,
+        "method": method,
+        "paper": paper,
+        "code": code,
+        "dataset": {"name": dataset_name, "hash": result["dataset_hash"]},
+        "scorer_version": result["scorer_version"],
+        "split": result["split"],
+        "track": track,
+        "uses_gt_grasps": track == fmt.TWO_STAGE,
+        "metrics": {k: {"mean": v["mean"]} for k, v in result["metrics"].items() if v.get("mean") is not None},
+        "kind": kind,
+        "verification": verification,
+        "command": command,
+        "toolkit_version": __version__,
+        "submission_sha256": result.get("submission_sha256"),
+    }
     if track == fmt.ONE_STAGE and isinstance(result.get("grasps_per_triplet"), dict):
         e["grasps_per_triplet"] = result["grasps_per_triplet"]
     if isinstance(result.get("breakdowns"), dict) and "task" in result["breakdowns"]:
-        e["breakdowns"] = {"task": {t: {m: v for m, v in row.items() if v is not None}
-                                    for t, row in result["breakdowns"]["task"].items()}}
+        e["breakdowns"] = {
+            "task": {
+                t: {m: v for m, v in row.items() if v is not None} for t, row in result["breakdowns"]["task"].items()
+            }
+        }
     if isinstance(result.get("per_class"), dict):
         e["per_class"] = {t: v["mean"] for t, v in result["per_class"].items() if v.get("mean") is not None}
     e.update(extra)
@@ -259,8 +336,15 @@ def local_rows(result_paths) -> list[dict]:
         except (OSError, json.JSONDecodeError) as exc:
             raise InputError(f"{p}: cannot read a score result ({exc})") from exc
         kind = "bracket" if str(r.get("method", "")).startswith("bracket:") else "submitted"
-        e = entry_from_result(r, method=str(r.get("method") or Path(p).parent.name), paper="local run", code="local",
-                              command="-", dataset_name="this dataset", kind=kind)
+        e = entry_from_result(
+            r,
+            method=str(r.get("method") or Path(p).parent.name),
+            paper="local run",
+            code="local",
+            command="-",
+            dataset_name="this dataset",
+            kind=kind,
+        )
         e["_local"] = str(p)
         rows.append(e)
     return rows
@@ -268,13 +352,16 @@ def local_rows(result_paths) -> list[dict]:
 
 # --- tables ---------------------------------------------------------------------------------------
 
+
 def group_entries(entries: list[dict]) -> list[tuple[tuple, list[dict]]]:
     """``[((track, hash, scorer_version, split), entries), ...]``: two-stage track first (as in the paper's
     Table 3), within a track hashed groups first and the paper's (null hash) last."""
     groups: dict = {}
     for e in entries:
         groups.setdefault((e["track"], e["dataset"]["hash"], str(e["scorer_version"]), e["split"]), []).append(e)
-    return sorted(groups.items(), key=lambda kv: (TRACKS.index(kv[0][0]), kv[0][1] is None, str(kv[0][1]), kv[0][2], kv[0][3]))
+    return sorted(
+        groups.items(), key=lambda kv: (TRACKS.index(kv[0][0]), kv[0][1] is None, str(kv[0][1]), kv[0][2], kv[0][3])
+    )
 
 
 def columns_of(track: str, es: list[dict]) -> tuple:
@@ -319,8 +406,17 @@ def render_markdown(entries: list[dict], header: bool = True) -> str:
     """The leaderboard as Markdown: one section per track (two-stage first), in each a table per dataset
     hash, scorer version and split; best headline first, bracketing rows last (``header``: the page
     title and legend before the sections)."""
-    lines = ["# sixdtg leaderboard", "", "Generated by `sixdtg leaderboard` from `benchmark/entries/`. Values in %,",
-             "mean +- std over seeds where available. Numbers are comparable only inside one table.", ""] if header else []
+    lines = (
+        [
+            "# sixdtg leaderboard",
+            "",
+            "Generated by `sixdtg leaderboard` from `benchmark/entries/`. Values in %,",
+            "mean +- std over seeds where available. Numbers are comparable only inside one table.",
+            "",
+        ]
+        if header
+        else []
+    )
     groups = group_entries(entries)
     for track in TRACKS:
         mine = [(k, es) for k, es in groups if k[0] == track]
@@ -330,14 +426,22 @@ def render_markdown(entries: list[dict], header: bool = True) -> str:
         for (_, h, scorer, split), es in mine:
             names = [e["dataset"]["name"] for e in es if not e.get("_local")]
             name = names[0] if names else f"dataset {h[:12]}"
-            lines += [f"### {name}, split {split}, scorer {scorer}", "",
-                      f"dataset hash: `{h}`" if h else f"*{NOT_COMPARABLE}*", ""]
+            lines += [
+                f"### {name}, split {split}, scorer {scorer}",
+                "",
+                f"dataset hash: `{h}`" if h else f"*{NOT_COMPARABLE}*",
+                "",
+            ]
             cols = columns_of(track, es)
             lines.append("| method | " + " | ".join(c[1] for c in cols) + " | kind | command |")
             lines.append("|" + "---|" * (len(cols) + 3))
             for e in sorted(es, key=rank_key):
                 cells = [_cell(e, k) for k, _ in cols]
-                kind = f"local run ({e['_local']}), not an entry" if e.get("_local") else f"{e['kind']}, {e['verification']}"
+                kind = (
+                    f"local run ({e['_local']}), not an entry"
+                    if e.get("_local")
+                    else f"{e['kind']}, {e['verification']}"
+                )
                 if e.get("legacy"):
                     kind += " (legacy scorer 1.0 protocol)"
                 who = f"[{e['method']}]({e['code']})" if str(e["code"]).startswith("http") else e["method"]

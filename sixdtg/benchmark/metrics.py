@@ -68,16 +68,24 @@ TOPK = (1, 10, None)
 EPS = 1e-9
 _FLIP = np.diag([-1.0, -1.0, 1.0])
 # the closing region of the gripper (between the finger inner faces at full opening), gripper frame
-CLOSING_BOX = np.array([[-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
-                        [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]]])
+CLOSING_BOX = np.array(
+    [
+        [-gripper.FINGER_INNER_X, -gripper.FINGER_HALF_Y, gripper.FINGER_Z[0]],
+        [gripper.FINGER_INNER_X, gripper.FINGER_HALF_Y, gripper.FINGER_Z[1]],
+    ]
+)
 BOX_CENTRE = CLOSING_BOX.mean(0)
 _LO, _HI = CLOSING_BOX[0] - EPS, CLOSING_BOX[1] + EPS
 """The closing box's bounds as every box test compares them (inclusive, grown by ``EPS``)."""
-ONE_STAGE_METRICS = tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK) \
-    + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK) + ("gt_coverage", "precision", "strict_precision")
+ONE_STAGE_METRICS = (
+    tuple(f"{p}success_rate@{'all' if k is None else k}" for p in TOLERANCES for k in TOPK)
+    + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK)
+    + ("gt_coverage", "precision", "strict_precision")
+)
 
 
 # --- one-stage: reference (dense) implementations -----------------------------------------------
+
 
 def rotation_distance(R1: np.ndarray, R2: np.ndarray) -> np.ndarray:
     """(n, m) angle (rad) between rotations R1 (n,3,3) and R2 (m,3,3), minimum over R2's flip."""
@@ -123,6 +131,7 @@ def closing_region_hits_dense(pred: np.ndarray, points: np.ndarray) -> np.ndarra
 
 # --- one-stage: fast implementations ------------------------------------------------------------
 
+
 def grasp_points(T: np.ndarray) -> np.ndarray:
     """(n, 3) grasp points of (n, 4, 4) poses, elementwise (no BLAS: the same bits on every machine)."""
     return T[:, :3, 3] + gripper.GRIPPER_DEPTH * T[:, :3, 2]
@@ -135,8 +144,13 @@ def pair_distance(a: np.ndarray, b: np.ndarray, i: np.ndarray, j: np.ndarray) ->
     return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
-def gt_covered(gt_points: np.ndarray, pred_points: np.ndarray, radius: float = GT_COVERAGE_RADIUS, *,
-               pred_tree: cKDTree | None = None) -> np.ndarray:
+def gt_covered(
+    gt_points: np.ndarray,
+    pred_points: np.ndarray,
+    radius: float = GT_COVERAGE_RADIUS,
+    *,
+    pred_tree: cKDTree | None = None,
+) -> np.ndarray:
     """(m,) bool: ground-truth grasp point j has a predicted grasp point within ``radius`` (inclusive,
     by :func:`pair_distance`). The KD-tree's nearest distance decides every point except the few
     within 1 nm of the radius, which are decided again over all predictions."""
@@ -149,12 +163,20 @@ def gt_covered(gt_points: np.ndarray, pred_points: np.ndarray, radius: float = G
     out = d <= r
     near = np.flatnonzero(np.abs(d - r) <= 1e-9)
     for q in near:  # almost never any
-        out[q] = bool((pair_distance(gt_points[q:q + 1], pred_points, np.zeros(len(pred_points), np.int64),
-                                     np.arange(len(pred_points))) <= r).any())
+        out[q] = bool(
+            (
+                pair_distance(
+                    gt_points[q : q + 1], pred_points, np.zeros(len(pred_points), np.int64), np.arange(len(pred_points))
+                )
+                <= r
+            ).any()
+        )
     return out
 
 
-def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, pred_tree: cKDTree | None = None) -> dict:
+def matched(
+    pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, pred_tree: cKDTree | None = None
+) -> dict:
     """``{prefix: (n,) bool}``: prediction i matches some ground-truth grasp under each tolerance
     ``(distance m, angle rad)`` (inclusive, flip-aware). pred (n,4,4), gt (m,4,4) in one frame.
     ``pred_tree`` is a KD-tree over the predictions' grasp points, when the caller has one.
@@ -191,7 +213,7 @@ def matched(pred: np.ndarray, gt: np.ndarray, tolerances: dict = TOLERANCES, *, 
 
 
 _BOX_HALF = (CLOSING_BOX[1] - CLOSING_BOX[0]) / 2 + EPS
-BOX_RADIUS = pair_tests.outward(float(np.sqrt((_BOX_HALF ** 2).sum())))
+BOX_RADIUS = pair_tests.outward(float(np.sqrt((_BOX_HALF**2).sum())))
 """Metres: a point farther than this from the centre of the (tolerance-grown) closing box is outside it."""
 _SURE_MARGIN = 2e-6
 """Metres: float32 coordinates (about 1e-8 m off at object scale) decide every point farther than this
@@ -269,8 +291,16 @@ def closing_region_hits(pred: np.ndarray, points: np.ndarray, *, tree: cKDTree |
     return out
 
 
-def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_points: np.ndarray, *,
-                    points_tree: cKDTree | None = None, chunks: tuple | None = None, compiled: bool = False) -> dict:
+def triplet_metrics(
+    pred: np.ndarray,
+    scores: np.ndarray,
+    gt: np.ndarray,
+    task_points: np.ndarray,
+    *,
+    points_tree: cKDTree | None = None,
+    chunks: tuple | None = None,
+    compiled: bool = False,
+) -> dict:
     """Every one-stage metric of one triplet. pred (n,4,4), scores (n,), gt (m,4,4), task_points (P,3),
     all in one frame (every metric is invariant to the choice); ``points_tree`` an optional KD-tree over
     ``task_points`` (numpy path), ``chunks`` their :func:`sixdtg.benchmark.pair_tests.chunked` order
@@ -305,7 +335,6 @@ def triplet_metrics(pred: np.ndarray, scores: np.ndarray, gt: np.ndarray, task_p
     out["n_pred"] = int(n)
     out["n_gt"] = int(len(gt))
     return out
-
 
 
 _TH_D = np.array([d + EPS for d, _ in TOLERANCES.values()])
@@ -357,8 +386,8 @@ def classification_counts(labels: np.ndarray, task_mask: np.ndarray, n_classes: 
     right = cls & (((mask >> np.where(cls, labels, 0)) & 1) == 1)
     out = np.zeros(2 * n_classes + 4, np.int64)
     out[:n_classes] = np.bincount(labels[cls], minlength=n_classes)[:n_classes]
-    out[n_classes:2 * n_classes] = np.bincount(labels[right], minlength=n_classes)[:n_classes]
-    out[2 * n_classes:] = [len(labels), int((mask != 0).sum()), int((~cls & (mask == 0)).sum()), int((~cls).sum())]
+    out[n_classes : 2 * n_classes] = np.bincount(labels[right], minlength=n_classes)[:n_classes]
+    out[2 * n_classes :] = [len(labels), int((mask != 0).sum()), int((~cls & (mask == 0)).sum()), int((~cls).sum())]
     return out
 
 
@@ -366,16 +395,20 @@ def classification_metrics(counts: np.ndarray, n_classes: int) -> dict:
     """Pooled two-stage metrics from summed counts (:func:`classification_counts`), (..., K) -> dict of
     (...) float arrays; NaN where undefined (no pair assigned a class, no labelled candidate)."""
     counts = np.asarray(counts, np.float64)
-    assigned, right = counts[..., :n_classes], counts[..., n_classes:2 * n_classes]
+    assigned, right = counts[..., :n_classes], counts[..., n_classes : 2 * n_classes]
     n, labelled, right_none = counts[..., 2 * n_classes], counts[..., 2 * n_classes + 1], counts[..., 2 * n_classes + 2]
     with np.errstate(invalid="ignore", divide="ignore"):
         per_class = np.where(assigned > 0, right / assigned, np.nan)
         tot_a, tot_r = assigned.sum(-1), right.sum(-1)
         defined = (assigned > 0).sum(-1)
         macro = np.where(defined > 0, np.nansum(per_class, axis=-1) / np.maximum(defined, 1), np.nan)
-        return {"precision": np.where(tot_a > 0, tot_r / tot_a, np.nan), "precision_macro": macro,
-                "accuracy": np.where(n > 0, (tot_r + right_none) / n, np.nan),
-                "recall": np.where(labelled > 0, tot_r / labelled, np.nan), "per_class": per_class}
+        return {
+            "precision": np.where(tot_a > 0, tot_r / tot_a, np.nan),
+            "precision_macro": macro,
+            "accuracy": np.where(n > 0, (tot_r + right_none) / n, np.nan),
+            "recall": np.where(labelled > 0, tot_r / labelled, np.nan),
+            "per_class": per_class,
+        }
 
 
 def random_classifier_expectation(task_masks: list, n_classes: int) -> dict:
@@ -389,14 +422,22 @@ def random_classifier_expectation(task_masks: list, n_classes: int) -> dict:
         return {"precision": float("nan"), "precision_macro": float("nan"), "labelled_share": float("nan")}
     bits = (m[:, None] >> np.arange(n_classes)) & 1
     share = bits.mean(0)
-    return {"precision": float(bits.sum(1).mean() / n_classes), "accuracy": float(bits.sum(1).mean() / n_classes),
-            "precision_macro": float(share.mean()), "labelled_share": float((m != 0).mean()),
-            "labelled_share_over_classes": float((m != 0).mean() / n_classes), "per_class": share.tolist()}
+    return {
+        "precision": float(bits.sum(1).mean() / n_classes),
+        "accuracy": float(bits.sum(1).mean() / n_classes),
+        "precision_macro": float(share.mean()),
+        "labelled_share": float((m != 0).mean()),
+        "labelled_share_over_classes": float((m != 0).mean() / n_classes),
+        "per_class": share.tolist(),
+    }
 
 
 # --- bootstrap ------------------------------------------------------------------------------------
 
-def bootstrap_ci(values: np.ndarray, n: int = 1000, seed: int = 0, index: np.ndarray | None = None) -> tuple[float, float]:
+
+def bootstrap_ci(
+    values: np.ndarray, n: int = 1000, seed: int = 0, index: np.ndarray | None = None
+) -> tuple[float, float]:
     """95% percentile interval of the mean over triplets (n resamples, seeded).
 
     ``index`` (n, len(values)) reuses one set of resamples for several metrics (:func:`resample_index`).

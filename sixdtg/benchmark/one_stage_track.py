@@ -71,9 +71,15 @@ def score_triplet(ctx: GroundTruth, i: int, transforms, scores, *, compiled: boo
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
         key = ctx.asset_task(i)  # each path gets the search structure it uses
-        r = M.triplet_metrics(detmath.matmul(T_oc, T), S, gt, pts, compiled=compiled,
-                              chunks=ctx.task_chunks(*key) if compiled else None,
-                              points_tree=None if compiled else ctx.task_tree(*key))
+        r = M.triplet_metrics(
+            detmath.matmul(T_oc, T),
+            S,
+            gt,
+            pts,
+            compiled=compiled,
+            chunks=ctx.task_chunks(*key) if compiled else None,
+            points_tree=None if compiled else ctx.task_tree(*key),
+        )
     else:  # nothing predicted: the ground truth need not be read
         r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
         r["n_gt"] = int(ctx.ds.table["n_gt"][i])
@@ -90,11 +96,15 @@ def split_parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.nd
     if n_parts == 1 or len(order) == 0:
         return [order] if len(order) else []
     c = np.cumsum(cost)
-    cuts = np.unique(np.clip(np.searchsorted(c, c[-1] * np.arange(1, n_parts) / n_parts, side="right"), 1, len(order) - 1))
+    cuts = np.unique(
+        np.clip(np.searchsorted(c, c[-1] * np.arange(1, n_parts) / n_parts, side="right"), 1, len(order) - 1)
+    )
     return [p for p in np.split(order, cuts) if len(p)]
 
 
-def score_predictions(pred: Predictions, ds: Dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2) -> dict:
+def score_predictions(
+    pred: Predictions, ds: Dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2
+) -> dict:
     """Score validated one-stage predictions (:class:`sixdtg.benchmark.predictions.Predictions`, read from a
     file or built in memory) against a dataset: the result dict of :func:`score`."""
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
@@ -121,19 +131,31 @@ def score_predictions(pred: Predictions, ds: Dataset, *, per_triplet_csv=None, b
         _SHARED.pop(key, None)
     label_rows(rows, ds)
     result: dict = {
-        "track": fmt.ONE_STAGE, "scorer_version": SCORER_VERSION, "format": fmt.PREDICTIONS_FORMAT,
-        "format_version": fmt.PREDICTIONS_VERSION, "dataset_hash": dataset_hash(ds), "submission_sha256": pred.sha256,
-        "method": pred.method, "split": pred.split, "n_triplets": len(rows),
-        "grasps_per_triplet": {"mean": float(n_pred.mean()) if len(n_pred) else 0.0,
-                               "max": int(n_pred.max()) if len(n_pred) else 0},
-        "tolerances": {("loose" if p == "" else p.rstrip("_")): {"distance_m": d, "angle_deg": float(np.rad2deg(a))}
-                       for p, (d, a) in M.TOLERANCES.items()},
-        "metrics": _aggregate(rows, bootstrap), "breakdowns": {},
+        "track": fmt.ONE_STAGE,
+        "scorer_version": SCORER_VERSION,
+        "format": fmt.PREDICTIONS_FORMAT,
+        "format_version": fmt.PREDICTIONS_VERSION,
+        "dataset_hash": dataset_hash(ds),
+        "submission_sha256": pred.sha256,
+        "method": pred.method,
+        "split": pred.split,
+        "n_triplets": len(rows),
+        "grasps_per_triplet": {
+            "mean": float(n_pred.mean()) if len(n_pred) else 0.0,
+            "max": int(n_pred.max()) if len(n_pred) else 0,
+        },
+        "tolerances": {
+            ("loose" if p == "" else p.rstrip("_")): {"distance_m": d, "angle_deg": float(np.rad2deg(a))}
+            for p, (d, a) in M.TOLERANCES.items()
+        },
+        "metrics": _aggregate(rows, bootstrap),
+        "breakdowns": {},
     }
     for k in ("task", "category", "split"):
         groups = sorted({r[k] for r in rows})
-        result["breakdowns"][k] = {g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[k] == g], 0).items()}
-                                   for g in groups}
+        result["breakdowns"][k] = {
+            g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[k] == g], 0).items()} for g in groups
+        }
     if per_triplet_csv:
         write_csv(per_triplet_csv, rows, ["id", "split", "category", "task", "n_pred", "n_gt", *METRICS])
     return result
@@ -146,7 +168,9 @@ def _aggregate(rows: list, bootstrap: int) -> dict:
     shared = M.resample_index(len(rows), bootstrap) if bootstrap and rows else None
     for m in METRICS:
         v = np.array([r[m] for r in rows if r[m] is not None], np.float64)
-        out[m] = {"mean": float(v.mean()) if len(v) else None}  # None: no triplet defines it (precision, no predictions)
+        out[m] = {
+            "mean": float(v.mean()) if len(v) else None
+        }  # None: no triplet defines it (precision, no predictions)
         if bootstrap:
             same = shared is not None and len(v) == shared.shape[1]
             lo, hi = M.bootstrap_ci(v, bootstrap, index=shared if same else None)
@@ -157,10 +181,16 @@ def _aggregate(rows: list, bootstrap: int) -> dict:
 def format_table(result: dict) -> str:
     """A readable terminal table of a one-stage result."""
     g = result.get("grasps_per_triplet", {})
-    lines = [f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), one-stage track, scorer "
-             f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}; grasps per triplet: mean "
-             f"{g.get('mean', 0):.1f}, max {g.get('max', 0)}"
-             + (f" (over {fmt.MANY_GRASPS}: success_rate@all is flagged on the leaderboard)" if g.get("max", 0) > fmt.MANY_GRASPS else "")]
+    lines = [
+        f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), one-stage track, scorer "
+        f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}; grasps per triplet: mean "
+        f"{g.get('mean', 0):.1f}, max {g.get('max', 0)}"
+        + (
+            f" (over {fmt.MANY_GRASPS}: success_rate@all is flagged on the leaderboard)"
+            if g.get("max", 0) > fmt.MANY_GRASPS
+            else ""
+        )
+    ]
     lines.append(f"{'metric':<24} {'value':>7}  95% CI")
     for m, v in result["metrics"].items():
         ci = v.get("ci95")
@@ -172,5 +202,7 @@ def format_table(result: dict) -> str:
     keys = ("success_rate@1", "success_rate@10", "precision", "coverage@all")
     lines.append(f"{'per task':<18} " + " ".join(f"{k:>16}" for k in keys))
     for t, vals in result["breakdowns"]["task"].items():
-        lines.append(f"{t:<18} " + " ".join(f"{'-':>16}" if vals[k] is None else f"{100 * vals[k]:16.2f}" for k in keys))
+        lines.append(
+            f"{t:<18} " + " ".join(f"{'-':>16}" if vals[k] is None else f"{100 * vals[k]:16.2f}" for k in keys)
+        )
     return "\n".join(lines)

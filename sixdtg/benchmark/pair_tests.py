@@ -116,12 +116,23 @@ def box_hits(R: np.ndarray, t: np.ndarray, chunks: tuple, lo: np.ndarray, hi: np
     pts, starts, centres, radii = chunks
     out = np.zeros(len(R), np.bool_)
     if len(R) and len(pts):
-        _k().box_hits(np.ascontiguousarray(R, np.float64), np.ascontiguousarray(t, np.float64), pts, starts, centres,
-                  radii, np.asarray(lo, np.float64), np.asarray(hi, np.float64), out)
+        _k().box_hits(
+            np.ascontiguousarray(R, np.float64),
+            np.ascontiguousarray(t, np.float64),
+            pts,
+            starts,
+            centres,
+            radii,
+            np.asarray(lo, np.float64),
+            np.asarray(hi, np.float64),
+            out,
+        )
     return out
 
 
-def match(gp: np.ndarray, Rp: np.ndarray, gg: np.ndarray, Rg: np.ndarray, th_d: np.ndarray, cos_th: np.ndarray) -> np.ndarray:
+def match(
+    gp: np.ndarray, Rp: np.ndarray, gg: np.ndarray, Rg: np.ndarray, th_d: np.ndarray, cos_th: np.ndarray
+) -> np.ndarray:
     """(K, n) bool: prediction i (grasp point gp (n, 3), row-major rotation Rp (n, 9)) matches some
     ground-truth grasp (gg (m, 3), Rg (m, 9)) under tolerance k: distance <= th_d[k] and the flip-aware
     rotation cosine >= cos_th[k]."""
@@ -129,8 +140,16 @@ def match(gp: np.ndarray, Rp: np.ndarray, gg: np.ndarray, Rg: np.ndarray, th_d: 
     out = np.zeros((len(th_d), len(gp)), np.bool_)
     if len(gp) and len(gg):
         reach = outward(float(th_d.max()))
-        _k().match(np.ascontiguousarray(gp, np.float64), np.ascontiguousarray(Rp, np.float64), np.ascontiguousarray(gg, np.float64),
-               np.ascontiguousarray(Rg, np.float64), th_d, cos_th, reach * reach, out)
+        _k().match(
+            np.ascontiguousarray(gp, np.float64),
+            np.ascontiguousarray(Rp, np.float64),
+            np.ascontiguousarray(gg, np.float64),
+            np.ascontiguousarray(Rg, np.float64),
+            th_d,
+            cos_th,
+            reach * reach,
+            out,
+        )
     return out
 
 
@@ -139,5 +158,11 @@ def covered(gg: np.ndarray, gp: np.ndarray, radius: float) -> np.ndarray:
     out = np.zeros(len(gg), np.bool_)
     if len(gg) and len(gp):
         reach = outward(radius)
-        _k().covered(np.ascontiguousarray(gg, np.float64), np.ascontiguousarray(gp, np.float64), float(radius), reach * reach, out)
+        _k().covered(
+            np.ascontiguousarray(gg, np.float64),
+            np.ascontiguousarray(gp, np.float64),
+            float(radius),
+            reach * reach,
+            out,
+        )
     return out

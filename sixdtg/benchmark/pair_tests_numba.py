@@ -10,6 +10,7 @@ OPTIONS: dict = dict(nogil=True, boundscheck=False, fastmath=False)
 """numba's options for every kernel (besides ``cache=True``); the machine-code test recompiles with them."""
 _jit = numba.njit(cache=True, **OPTIONS)
 
+
 @_jit
 def box_hits(R, t, pts, starts, centres, radii, lo, hi, out):  # pragma: no cover - compiled
     n = R.shape[0]
@@ -47,6 +48,7 @@ def box_hits(R, t, pts, starts, centres, radii, lo, hi, out):  # pragma: no cove
                 break
         out[i] = hit
 
+
 @_jit
 def match(gp, Rp, gg, Rg, th_d, cos_th, reach2, out):  # pragma: no cover - compiled
     n, m, K = gp.shape[0], gg.shape[0], th_d.shape[0]
@@ -74,6 +76,7 @@ def match(gp, Rp, gg, Rg, th_d, cos_th, reach2, out):  # pragma: no cover - comp
             if left == 0:
                 break
 
+
 @_jit
 def covered(gg, gp, radius, reach2, out):  # pragma: no cover - compiled
     for j in range(gg.shape[0]):
@@ -83,5 +86,3 @@ def covered(gg, gp, radius, reach2, out):  # pragma: no cover - compiled
             if s <= reach2 and math.sqrt(s) <= radius:
                 out[j] = True
                 break
-
-

@@ -37,12 +37,14 @@ from sixdtg.errors import InputError
 from sixdtg.fileio import h5_writing, temp_beside
 from sixdtg.problems import Problem, ValidationError
 
-CODES = codes({
-    "E030": "NaN or inf values",
-    "E031": "non-rigid rotation (not orthonormal with det +1, or last row not [0, 0, 0, 1])",
-    "E050": "more grasps for a triplet than the cap",
-    "E051": f"more rows than the split allows (one per triplet; {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet)",
-})
+CODES = codes(
+    {
+        "E030": "NaN or inf values",
+        "E031": "non-rigid rotation (not orthonormal with det +1, or last row not [0, 0, 0, 1])",
+        "E050": "more grasps for a triplet than the cap",
+        "E051": f"more rows than the split allows (one per triplet; {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet)",
+    }
+)
 """The one-stage file's error codes (``sixdtg score --print-format`` lists them)."""
 
 
@@ -58,8 +60,9 @@ class Predictions(Submission):
     widths: np.ndarray | None
 
 
-def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: str, split: str, method: str,
-                      widths=None) -> Path:
+def write_predictions(
+    path, *, triplet_ids, transforms, scores, dataset_hash: str, split: str, method: str, widths=None
+) -> Path:
     """Write a submission in one call.
 
     ``transforms``/``scores``/``widths`` are lists (one entry per triplet) of (n_i, 4, 4) / (n_i,)
@@ -72,7 +75,11 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
     counts = [len(np.asarray(s).reshape(-1)) for s in scores]
     offsets = np.zeros(len(ids) + 1, np.int64)
     offsets[1:] = np.cumsum(counts)
-    T = np.concatenate([np.asarray(t, np.float64).reshape(-1, 4, 4) for t in transforms]) if ids else np.zeros((0, 4, 4))
+    T = (
+        np.concatenate([np.asarray(t, np.float64).reshape(-1, 4, 4) for t in transforms])
+        if ids
+        else np.zeros((0, 4, 4))
+    )
     S = np.concatenate([np.asarray(s, np.float64).reshape(-1) for s in scores]) if ids else np.zeros(0)
     if len(T) != offsets[-1]:
         raise InputError("write_predictions: each triplet needs as many transforms as scores")
@@ -92,7 +99,10 @@ def write_predictions(path, *, triplet_ids, transforms, scores, dataset_hash: st
         f.create_dataset("transforms", data=T.astype(np.float32))
         f.create_dataset("scores", data=S)
         if widths is not None:
-            f.create_dataset("widths", data=np.concatenate([np.asarray(w, np.float64).reshape(-1) for w in widths]) if ids else np.zeros(0))
+            f.create_dataset(
+                "widths",
+                data=np.concatenate([np.asarray(w, np.float64).reshape(-1) for w in widths]) if ids else np.zeros(0),
+            )
     os.replace(tmp, path)
     return path
 
@@ -122,12 +132,18 @@ def _checks_of(found: dict) -> dict:
     M = found["scores"].shape[0] if "scores" in found and found["scores"].ndim == 1 else None
     if M is None and "transforms" in found and found["transforms"].ndim == 3:
         M = found["transforms"].shape[0]
-    return {"triplet_ids": ((T_n,), "S", True), "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
-            "transforms": ((M, 4, 4), "f", True), "scores": ((M,), "f", True), "widths": ((M,), "f", False)}
+    return {
+        "triplet_ids": ((T_n,), "S", True),
+        "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
+        "transforms": ((M, 4, 4), "f", True),
+        "scores": ((M,), "f", True),
+        "widths": ((M,), "f", False),
+    }
 
 
-def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS,
-                     known_ids=None) -> Predictions:
+def read_predictions(
+    path, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS, known_ids=None
+) -> Predictions:
     """Read and validate a predictions file; raises :class:`ValidationError` listing every problem.
 
     expected_ids : the triplet ids of the split (for missing/extra ids), or None to skip that check.
@@ -136,20 +152,28 @@ def read_predictions(path, *, expected_ids=None, dataset_hash: str | None = None
         split), ids are still checked against them, and row counts are capped by their number.
     """
     with open_root(path, fmt.MAX_PREDICTIONS_BYTES) as root:
-        return predictions_from_root(root, expected_ids=expected_ids, dataset_hash=dataset_hash, splits=splits,
-                                     known_ids=known_ids)
+        return predictions_from_root(
+            root, expected_ids=expected_ids, dataset_hash=dataset_hash, splits=splits, known_ids=known_ids
+        )
 
 
-def predictions_from_root(root: SubmissionRoot, *, expected_ids=None, dataset_hash: str | None = None,
-                          splits=fmt.SPLITS, known_ids=None) -> Predictions:
+def predictions_from_root(
+    root: SubmissionRoot, *, expected_ids=None, dataset_hash: str | None = None, splits=fmt.SPLITS, known_ids=None
+) -> Predictions:
     """:func:`read_predictions` of a file already open (:func:`sixdtg.benchmark.submission.open_root`)."""
     problems = root.problems
     n_cap = len(expected_ids) if expected_ids is not None else (len(known_ids) if known_ids is not None else None)
     names = PREDICTION_NAMES
-    data = read_datasets(root, names, _checks_of, max_bytes=fmt.MAX_PREDICTIONS_BYTES,
-                         max_rows=row_caps(n_cap, ("transforms", "scores", "widths")),
-                         header=dict(fmt_name=fmt.PREDICTIONS_FORMAT, version=fmt.PREDICTIONS_VERSION, splits=splits,
-                                     dataset_hash=dataset_hash))
+    data = read_datasets(
+        root,
+        names,
+        _checks_of,
+        max_bytes=fmt.MAX_PREDICTIONS_BYTES,
+        max_rows=row_caps(n_cap, ("transforms", "scores", "widths")),
+        header=dict(
+            fmt_name=fmt.PREDICTIONS_FORMAT, version=fmt.PREDICTIONS_VERSION, splits=splits, dataset_hash=dataset_hash
+        ),
+    )
     M = len(data["scores"]) if "scores" in data else (len(data["transforms"]) if "transforms" in data else None)
     if len([n for n in names[:4] if n in data]) < 4 and not problems:
         problems.append(Problem("E020", "required datasets are missing"))
@@ -158,11 +182,18 @@ def predictions_from_root(root: SubmissionRoot, *, expected_ids=None, dataset_ha
     if problems or ids is None:
         raise ValidationError(root.path, problems)
     attrs = root.attrs
-    return Predictions(path=str(root.path), method=attrs["method"], split=attrs["split"],
-                       dataset_hash=attrs["dataset_hash"], triplet_ids=ids, offsets=data["offsets"].astype(np.int64),
-                       sha256=file_sha256(root.path), transforms=data["transforms"],
-                       scores=data["scores"].astype(np.float64),
-                       widths=data["widths"].astype(np.float64) if "widths" in data else None)
+    return Predictions(
+        path=str(root.path),
+        method=attrs["method"],
+        split=attrs["split"],
+        dataset_hash=attrs["dataset_hash"],
+        triplet_ids=ids,
+        offsets=data["offsets"].astype(np.int64),
+        sha256=file_sha256(root.path),
+        transforms=data["transforms"],
+        scores=data["scores"].astype(np.float64),
+        widths=data["widths"].astype(np.float64) if "widths" in data else None,
+    )
 
 
 def check_values(data: dict, ids, M, problems: list) -> None:
@@ -176,11 +207,11 @@ def check_values(data: dict, ids, M, problems: list) -> None:
         step = 1 << 15
         finite_t, rigid = np.ones(len(T), bool), np.ones(len(T), bool)
         for s in range(0, len(T), step):
-            rows = np.ascontiguousarray(np.asarray(T[s:s + step]).reshape(-1, 16).T)
+            rows = np.ascontiguousarray(np.asarray(T[s : s + step]).reshape(-1, 16).T)
             if rows.dtype.kind != "f":
                 rows = rows.astype(np.float64)
-            finite_t[s:s + step] = np.isfinite(rows).all(axis=0)
-            rigid[s:s + step] = gripper.rigid_columns(rows, atol=1e-3)
+            finite_t[s : s + step] = np.isfinite(rows).all(axis=0)
+            rigid[s : s + step] = gripper.rigid_columns(rows, atol=1e-3)
     for name in ("transforms", "scores", "widths"):
         if name in data:
             a = data[name]
@@ -189,7 +220,9 @@ def check_values(data: dict, ids, M, problems: list) -> None:
             else:
                 bad = ~np.isfinite(a).all(axis=tuple(range(1, a.ndim))) if a.ndim > 1 else ~np.isfinite(a)
             if bad.any():
-                problems.append(Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum())))
+                problems.append(
+                    Problem("E030", f"/{name} has NaN or inf values", np.nonzero(bad)[0][:5].tolist(), int(bad.sum()))
+                )
     if rigid is not None and finite_t is not None:
         rigid |= ~finite_t  # a row with NaN is reported once, as E030
         if not rigid.all():
@@ -200,7 +233,9 @@ def check_values(data: dict, ids, M, problems: list) -> None:
         over = np.nonzero(n > fmt.MAX_GRASPS_PER_TRIPLET)[0]
         if len(over):
             ex = [f"{ids[i] if ids else i}: {int(n[i])}" for i in over[:5]]
-            problems.append(Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over)))
+            problems.append(
+                Problem("E050", f"more than {fmt.MAX_GRASPS_PER_TRIPLET} grasps for a triplet", ex, len(over))
+            )
 
 
 def expected_input_format() -> str:
@@ -210,9 +245,13 @@ def expected_input_format() -> str:
     lines += ["", "datasets:"]
     for a in fmt.PREDICTION_ARRAYS:
         lines.append(f"  /{a.path:<12} {a.shape:<10} {a.dtype:<26} {a.doc}")
-    lines += ["", f"at most {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet; every triplet of the split must be listed",
-              "(with zero grasps if you predict none). Write one from Python with",
-              "  sixdtg.benchmark.write_predictions(path, triplet_ids=..., transforms=[...], scores=[...],",
-              "                                     dataset_hash=ds.benchmark_hash, split='test', method='mine')",
-              "", "error codes:"] + [f"  {k} {v}" for k, v in CODES.items()]
+    lines += [
+        "",
+        f"at most {fmt.MAX_GRASPS_PER_TRIPLET} grasps per triplet; every triplet of the split must be listed",
+        "(with zero grasps if you predict none). Write one from Python with",
+        "  sixdtg.benchmark.write_predictions(path, triplet_ids=..., transforms=[...], scores=[...],",
+        "                                     dataset_hash=ds.benchmark_hash, split='test', method='mine')",
+        "",
+        "error codes:",
+    ] + [f"  {k} {v}" for k, v in CODES.items()]
     return "\n".join(lines)

@@ -24,8 +24,12 @@ def label_rows(rows: list, ds: Dataset) -> None:
     voc = vocabulary()
     for r in rows:
         i = r.pop("index")
-        r.update(id=ids[i], task=voc.tasks[int(ds.table["task"][i])], category=voc.categories[int(ds.table["category"][i])],
-                 split=fmt.SPLITS[int(ds.table["split"][i])])
+        r.update(
+            id=ids[i],
+            task=voc.tasks[int(ds.table["task"][i])],
+            category=voc.categories[int(ds.table["category"][i])],
+            split=fmt.SPLITS[int(ds.table["split"][i])],
+        )
     rows.sort(key=lambda r: r["id"])
 
 

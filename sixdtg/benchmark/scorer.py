@@ -39,8 +39,9 @@ def _open(path, ds: Dataset, *, progress: bool = False) -> tuple[Submission, tup
             extra = two_stage_track.whole_dataset(ds) if expected is None else {}
             two = two_stage_file.two_stage_from_root(root, expected=expected, dataset_hash=dataset_hash(ds), **extra)
             return two, (idx, masks)
-        one = one_stage_file.predictions_from_root(root, expected_ids=_split_ids(ds, root.attrs["split"]),
-                                                   dataset_hash=dataset_hash(ds), known_ids=ds.ids)
+        one = one_stage_file.predictions_from_root(
+            root, expected_ids=_split_ids(ds, root.attrs["split"]), dataset_hash=dataset_hash(ds), known_ids=ds.ids
+        )
         return one, ()
 
 
@@ -57,8 +58,9 @@ validate = open_submission
 """``sixdtg validate``: :func:`open_submission` (the record is returned, and every problem raised)."""
 
 
-def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2,
-          progress: bool = False) -> dict:
+def score(
+    submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2, progress: bool = False
+) -> dict:
     """Validate and score a submission file of either track. Returns the result dict
     (``docs/benchmark.md``). ``progress``: a bar while a two-stage file's candidates are read (one-stage
     scoring takes seconds)."""
@@ -66,11 +68,13 @@ def score(submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, w
     sub, candidates = _open(submission, ds, progress=progress)
     if isinstance(sub, two_stage_file.TwoStageSubmission):
         idx, masks = candidates
-        return two_stage_track.score_two_stage(sub, ds, np.asarray(idx), masks, per_triplet_csv=per_triplet_csv,
-                                               bootstrap=bootstrap)
+        return two_stage_track.score_two_stage(
+            sub, ds, np.asarray(idx), masks, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap
+        )
     assert isinstance(sub, one_stage_file.Predictions)  # _open returns one of the two records
-    return one_stage_track.score_predictions(sub, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap,
-                                             workers=workers)
+    return one_stage_track.score_predictions(
+        sub, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap, workers=workers
+    )
 
 
 def format_table(result: dict) -> str:
@@ -83,12 +87,22 @@ def format_table(result: dict) -> str:
 def expected_input_format() -> str:
     """Both tracks' submission formats, as printed by ``sixdtg score --print-format``."""
     rule = "=" * 78
-    return "\n".join([rule, "ONE-STAGE TRACK: grasp poses predicted from the cloud", rule,
-                      one_stage_file.expected_input_format(), "", rule,
-                      "TWO-STAGE TRACK: a task class for each given candidate (the target's stable grasps)", rule,
-                      two_stage_file.expected_input_format(), "",
-                      f"sixdtg score FILE --dataset D reads the file's 'format' attribute and scores its track "
-                      f"(scorer {SCORER_VERSION}; definitions: docs/benchmark.md)."])
+    return "\n".join(
+        [
+            rule,
+            "ONE-STAGE TRACK: grasp poses predicted from the cloud",
+            rule,
+            one_stage_file.expected_input_format(),
+            "",
+            rule,
+            "TWO-STAGE TRACK: a task class for each given candidate (the target's stable grasps)",
+            rule,
+            two_stage_file.expected_input_format(),
+            "",
+            f"sixdtg score FILE --dataset D reads the file's 'format' attribute and scores its track "
+            f"(scorer {SCORER_VERSION}; definitions: docs/benchmark.md).",
+        ]
+    )
 
 
 __all__ = ["expected_input_format", "format_table", "open_submission", "score", "validate", "write_result"]

@@ -122,8 +122,16 @@ def _declared_problem(name: str, d: h5py.Dataset, check: tuple, cap) -> Problem 
     return untrusted.storage_problem(name, d)
 
 
-def read_datasets(root: SubmissionRoot, names: tuple, checks_of: Callable[[dict], dict], *, max_bytes: int,
-                  header: dict, max_rows: dict | None = None, min_itemsize: int = 1) -> dict:
+def read_datasets(
+    root: SubmissionRoot,
+    names: tuple,
+    checks_of: Callable[[dict], dict],
+    *,
+    max_bytes: int,
+    header: dict,
+    max_rows: dict | None = None,
+    min_itemsize: int = 1,
+) -> dict:
     """The checked read of a format's datasets from an open file: ``{name: array}``.
 
     names : the datasets of the format, in order; the last ones may be optional (``checks_of`` says).
@@ -179,7 +187,9 @@ def check_root_attrs(attrs: dict, problems: list, *, fmt_name: str, version: int
     if attrs["format"] != fmt_name:
         problems.append(Problem("E002", f"attribute format is {short(attrs['format'])}, expected {fmt_name!r}"))
     if attrs["format_version"] != version:
-        problems.append(Problem("E002", f"attribute format_version is {short(attrs['format_version'])}, expected {version}"))
+        problems.append(
+            Problem("E002", f"attribute format_version is {short(attrs['format_version'])}, expected {version}")
+        )
     for k in ("dataset_hash", "split", "method"):
         if not isinstance(attrs[k], str) or not attrs[k]:
             if not any(p.message.startswith(f"attribute {k} ") for p in problems):
@@ -187,8 +197,13 @@ def check_root_attrs(attrs: dict, problems: list, *, fmt_name: str, version: int
     if isinstance(attrs["split"], str) and attrs["split"] and attrs["split"] not in splits:
         problems.append(Problem("E061", f"split {short(attrs['split'])} is not one of {', '.join(splits)}"))
     if dataset_hash is not None and isinstance(attrs["dataset_hash"], str) and attrs["dataset_hash"] != dataset_hash:
-        problems.append(Problem("E060", f"dataset_hash {attrs['dataset_hash'][:16]!r}... was made for another dataset "
-                                        f"(this one is {dataset_hash[:16]}...)"))
+        problems.append(
+            Problem(
+                "E060",
+                f"dataset_hash {attrs['dataset_hash'][:16]!r}... was made for another dataset "
+                f"(this one is {dataset_hash[:16]}...)",
+            )
+        )
 
 
 def short(v, n: int = 64) -> str:
@@ -213,14 +228,28 @@ def check_ids(data: dict, attrs: dict, problems: list, expected_ids, known_ids) 
         missing = sorted(exp - got)
         extra = sorted(got - exp)
         if missing:
-            problems.append(Problem("E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)))
+            problems.append(
+                Problem(
+                    "E010", f"triplet ids of split {attrs['split']!r} missing from the file", missing[:5], len(missing)
+                )
+            )
         if extra:
-            problems.append(Problem("E011", f"triplet ids not in split {attrs['split']!r}", [short(e) for e in extra[:5]], len(extra)))
+            problems.append(
+                Problem(
+                    "E011", f"triplet ids not in split {attrs['split']!r}", [short(e) for e in extra[:5]], len(extra)
+                )
+            )
     elif known_ids is not None:
         extra = sorted(set(ids) - set(known_ids))
         if extra:
-            problems.append(Problem("E011", "triplet ids not in the dataset (the file names no valid split)",
-                                    [short(e) for e in extra[:5]], len(extra)))
+            problems.append(
+                Problem(
+                    "E011",
+                    "triplet ids not in the dataset (the file names no valid split)",
+                    [short(e) for e in extra[:5]],
+                    len(extra),
+                )
+            )
     return ids
 
 
@@ -234,8 +263,9 @@ def check_offsets(data: dict, M, problems: list):
     m = M if M is not None else -1
     if len(o) == 0 or o[0] != 0 or (np.diff(o) < 0).any() or (m >= 0 and o[-1] != m):
         where = np.nonzero(np.diff(o) < 0)[0][:5].tolist() if len(o) else []
-        problems.append(Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where,
-                                max(1, len(where))))
+        problems.append(
+            Problem("E040", f"/offsets must start at 0, never decrease and end at M = {m}", where, max(1, len(where)))
+        )
         return None
     return np.diff(o)
 

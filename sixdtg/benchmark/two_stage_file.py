@@ -45,12 +45,14 @@ MAX_BYTES = 1024**3
 """Largest two-stage file read (a paper-scale file is a few MB)."""
 NONE = NONE_LABEL
 
-CODES = codes({
-    "E030": "NaN or inf scores",
-    "E032": "label not a task id of the vocabulary nor -1 (none)",
-    "E041": "number of labels of a triplet differs from its number of candidates",
-    "E051": "more rows than the split allows (one per triplet; labels at most the split's candidates)",
-})
+CODES = codes(
+    {
+        "E030": "NaN or inf scores",
+        "E032": "label not a task id of the vocabulary nor -1 (none)",
+        "E041": "number of labels of a triplet differs from its number of candidates",
+        "E051": "more rows than the split allows (one per triplet; labels at most the split's candidates)",
+    }
+)
 """The two-stage file's error codes (``sixdtg score --print-format`` lists them)."""
 
 
@@ -76,13 +78,20 @@ def write_two_stage(path, *, triplet_ids, labels, dataset_hash: str, split: str,
     offsets[1:] = np.cumsum([len(x) for x in lab])
     L = np.concatenate(lab).astype(np.int64) if lab else np.zeros(0, np.int64)
     if len(L) and (L.min() < NONE or L.max() > 127):
-        raise InputError(f"write_two_stage: labels must be task ids or {NONE} (none), found {int(L.min())}..{int(L.max())}")
+        raise InputError(
+            f"write_two_stage: labels must be task ids or {NONE} (none), found {int(L.min())}..{int(L.max())}"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_beside(path)  # a fresh name: a file of the user's called NAME.tmp is never touched
     width = max([len(i) for i in ids] + [1])
     with h5_writing(tmp) as f:
-        for k, v in (("format", FORMAT), ("format_version", VERSION), ("dataset_hash", dataset_hash), ("split", split),
-                     ("method", method)):
+        for k, v in (
+            ("format", FORMAT),
+            ("format_version", VERSION),
+            ("dataset_hash", dataset_hash),
+            ("split", split),
+            ("method", method),
+        ):
             f.attrs[k] = v
         f.create_dataset("triplet_ids", data=np.array([i.encode("ascii") for i in ids], dtype=f"S{width}"))
         f.create_dataset("offsets", data=offsets)
@@ -112,12 +121,24 @@ def _checks_of(found: dict) -> dict:
     """Expected (shape, dtype kinds, required) of each dataset, from the declared shapes found."""
     T_n = found["triplet_ids"].shape[0] if "triplet_ids" in found and found["triplet_ids"].ndim == 1 else None
     M_n = found["labels"].shape[0] if "labels" in found and found["labels"].ndim == 1 else None
-    return {"triplet_ids": ((T_n,), "S", True), "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
-            "labels": ((M_n,), "iu", True), "scores": ((M_n,), "f", False)}
+    return {
+        "triplet_ids": ((T_n,), "S", True),
+        "offsets": (((T_n + 1) if T_n is not None else None,), "iu", True),
+        "labels": ((M_n,), "iu", True),
+        "scores": ((M_n,), "f", False),
+    }
 
 
-def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | None = None, n_classes: int | None = None,
-                   splits=fmt.SPLITS, known_ids=None, max_candidates: int | None = None) -> TwoStageSubmission:
+def read_two_stage(
+    path,
+    *,
+    expected: dict | None = None,
+    dataset_hash: str | None = None,
+    n_classes: int | None = None,
+    splits=fmt.SPLITS,
+    known_ids=None,
+    max_candidates: int | None = None,
+) -> TwoStageSubmission:
     """Read and validate a two-stage file; raises :class:`ValidationError` listing every problem.
 
     expected : ``{triplet id: number of candidates}`` of the split (missing/extra ids and label counts),
@@ -129,8 +150,15 @@ def read_two_stage(path, *, expected: dict | None = None, dataset_hash: str | No
     max_candidates : with ``known_ids``, the most candidate rows the dataset can have (caps the labels).
     """
     with open_root(path, MAX_BYTES) as root:
-        return two_stage_from_root(root, expected=expected, dataset_hash=dataset_hash, n_classes=n_classes,
-                                   splits=splits, known_ids=known_ids, max_candidates=max_candidates)
+        return two_stage_from_root(
+            root,
+            expected=expected,
+            dataset_hash=dataset_hash,
+            n_classes=n_classes,
+            splits=splits,
+            known_ids=known_ids,
+            max_candidates=max_candidates,
+        )
 
 
 def _check_labels(data: dict, n_classes: int, problems: list) -> None:
@@ -139,24 +167,43 @@ def _check_labels(data: dict, n_classes: int, problems: list) -> None:
         lab = data["labels"].astype(np.int64)
         bad = np.nonzero((lab < NONE) | (lab >= n_classes))[0]
         if len(bad):
-            problems.append(Problem("E032", f"/labels must be task ids 0..{n_classes - 1} or {NONE} (none)",
-                                    [f"row {int(b)}: {int(lab[b])}" for b in bad[:5]], len(bad)))
+            problems.append(
+                Problem(
+                    "E032",
+                    f"/labels must be task ids 0..{n_classes - 1} or {NONE} (none)",
+                    [f"row {int(b)}: {int(lab[b])}" for b in bad[:5]],
+                    len(bad),
+                )
+            )
     if "scores" in data and not np.isfinite(data["scores"]).all():
         bad = np.nonzero(~np.isfinite(data["scores"]))[0]
         problems.append(Problem("E030", "/scores has NaN or inf values", bad[:5].tolist(), len(bad)))
 
 
-def two_stage_from_root(root: SubmissionRoot, *, expected: dict | None = None, dataset_hash: str | None = None,
-                        n_classes: int | None = None, splits=fmt.SPLITS, known_ids=None,
-                        max_candidates: int | None = None) -> TwoStageSubmission:
+def two_stage_from_root(
+    root: SubmissionRoot,
+    *,
+    expected: dict | None = None,
+    dataset_hash: str | None = None,
+    n_classes: int | None = None,
+    splits=fmt.SPLITS,
+    known_ids=None,
+    max_candidates: int | None = None,
+) -> TwoStageSubmission:
     """:func:`read_two_stage` of a file already open (:func:`sixdtg.benchmark.submission.open_root`)."""
     n_classes = len(vocabulary().tasks) if n_classes is None else n_classes
     problems = root.problems
     if root.size > MAX_BYTES:  # opened under the larger one-stage limit before its format was known
         raise ValidationError(root.path, [Problem("E003", f"file is {root.size} bytes, the limit is {MAX_BYTES}")])
-    data = read_datasets(root, tuple(a.path for a in ARRAYS), _checks_of, max_bytes=MAX_BYTES,
-                         max_rows=_label_caps(expected, known_ids, max_candidates), min_itemsize=8,
-                         header=dict(fmt_name=FORMAT, version=VERSION, splits=splits, dataset_hash=dataset_hash))
+    data = read_datasets(
+        root,
+        tuple(a.path for a in ARRAYS),
+        _checks_of,
+        max_bytes=MAX_BYTES,
+        max_rows=_label_caps(expected, known_ids, max_candidates),
+        min_itemsize=8,
+        header=dict(fmt_name=FORMAT, version=VERSION, splits=splits, dataset_hash=dataset_hash),
+    )
     M_n = len(data["labels"]) if "labels" in data else None
     ids = check_ids(data, root.attrs, problems, list(expected) if expected is not None else None, known_ids)
     _check_labels(data, n_classes, problems)
@@ -164,16 +211,28 @@ def two_stage_from_root(root: SubmissionRoot, *, expected: dict | None = None, d
     if n is not None and ids is not None and expected is not None:
         wrong = [(t, int(k), expected[t]) for t, k in zip(ids, n) if t in expected and expected[t] != k]
         if wrong:
-            problems.append(Problem("E041", "a triplet needs exactly one label per candidate",
-                                    [f"{t}: {k} labels, {e} candidates" for t, k, e in wrong[:5]], len(wrong)))
+            problems.append(
+                Problem(
+                    "E041",
+                    "a triplet needs exactly one label per candidate",
+                    [f"{t}: {k} labels, {e} candidates" for t, k, e in wrong[:5]],
+                    len(wrong),
+                )
+            )
     if problems or ids is None:
         raise ValidationError(root.path, problems)
     attrs = root.attrs
-    return TwoStageSubmission(path=str(root.path), method=attrs["method"], split=attrs["split"],
-                              dataset_hash=attrs["dataset_hash"], triplet_ids=ids,
-                              offsets=data["offsets"].astype(np.int64), sha256=file_sha256(root.path),
-                              labels=data["labels"].astype(np.int64),
-                              scores=data["scores"].astype(np.float64) if "scores" in data else None)
+    return TwoStageSubmission(
+        path=str(root.path),
+        method=attrs["method"],
+        split=attrs["split"],
+        dataset_hash=attrs["dataset_hash"],
+        triplet_ids=ids,
+        offsets=data["offsets"].astype(np.int64),
+        sha256=file_sha256(root.path),
+        labels=data["labels"].astype(np.int64),
+        scores=data["scores"].astype(np.float64) if "scores" in data else None,
+    )
 
 
 def expected_input_format() -> str:
@@ -181,14 +240,18 @@ def expected_input_format() -> str:
     voc = vocabulary()
     lines = [f"{FORMAT} version {VERSION} (HDF5)", "", "root attributes:"] + [f"  {a}" for a in ATTRS]
     lines += ["", "datasets:"] + [f"  /{a.path:<12} {a.shape:<7} {a.dtype:<26} {a.doc}" for a in ARRAYS]
-    lines += ["", "labels: " + ", ".join(f"{i} {t}" for i, t in enumerate(voc.tasks)) + f", {NONE} none",
-              "candidates of a triplet: every scene-level stable grasp of the target, ordered by its row in the",
-              "asset's object-level grasps. Get them (with their true task masks) from Python:",
-              "  from sixdtg.benchmark.truth import GroundTruth",
-              "  from sixdtg.benchmark.two_stage_track import candidates",
-              "  from sixdtg.benchmark.two_stage_file import write_two_stage",
-              "  c = candidates(GroundTruth(ds), i)     # c.transforms (S,4,4) T_cam_gripper, c.task_mask (S,)",
-              "  write_two_stage(path, triplet_ids=..., labels=[...], dataset_hash=ds.benchmark_hash, split='test',",
-              "                  method='mine')",
-              "", "error codes:"] + [f"  {k} {v}" for k, v in CODES.items()]
+    lines += [
+        "",
+        "labels: " + ", ".join(f"{i} {t}" for i, t in enumerate(voc.tasks)) + f", {NONE} none",
+        "candidates of a triplet: every scene-level stable grasp of the target, ordered by its row in the",
+        "asset's object-level grasps. Get them (with their true task masks) from Python:",
+        "  from sixdtg.benchmark.truth import GroundTruth",
+        "  from sixdtg.benchmark.two_stage_track import candidates",
+        "  from sixdtg.benchmark.two_stage_file import write_two_stage",
+        "  c = candidates(GroundTruth(ds), i)     # c.transforms (S,4,4) T_cam_gripper, c.task_mask (S,)",
+        "  write_two_stage(path, triplet_ids=..., labels=[...], dataset_hash=ds.benchmark_hash, split='test',",
+        "                  method='mine')",
+        "",
+        "error codes:",
+    ] + [f"  {k} {v}" for k, v in CODES.items()]
     return "\n".join(lines)

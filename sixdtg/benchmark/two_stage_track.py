@@ -31,6 +31,7 @@ from sixdtg.vocab import vocabulary
 
 # --- candidates -----------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Candidates:
     """The candidates of one triplet: transforms (S, 4, 4) float64 T_cam_gripper, task_mask (S,) uint8
@@ -53,8 +54,11 @@ def candidates(ctx, i: int) -> Candidates:
     sc = ctx.scene(int(t["scene_index"][i]))
     rows = _rows(sc, int(t["object"][i]))
     T_cw = np.linalg.inv(ctx.camera(int(t["view_index"][i])))
-    return Candidates(T_cw @ sc["grasp_pose"][rows].astype(np.float64), sc["grasp_task_mask"][rows].astype(np.uint8),
-                      sc["grasp_source"][rows].astype(np.int32))
+    return Candidates(
+        T_cw @ sc["grasp_pose"][rows].astype(np.float64),
+        sc["grasp_task_mask"][rows].astype(np.uint8),
+        sc["grasp_source"][rows].astype(np.int32),
+    )
 
 
 def candidate_masks(ctx, indices, *, progress: bool = False) -> list[np.ndarray]:
@@ -87,6 +91,7 @@ def random_expectation(ds, split: str = "test") -> dict:
 
 
 # --- what a split expects -------------------------------------------------------------------------
+
 
 def expected_of(ds, split, *, progress: bool = False) -> tuple[dict | None, np.ndarray | None, list | None]:
     """(``{id: n candidates}``, dataset indices, candidate masks) of the split a file names (all None when
@@ -147,8 +152,9 @@ def _pooled(counts: np.ndarray, n_classes: int, tasks, bootstrap: int) -> tuple[
     return out, per
 
 
-def score_two_stage(sub: TwoStageSubmission, ds, idx: np.ndarray, masks: list, *, per_triplet_csv=None,
-                    bootstrap: int = 1000) -> dict:
+def score_two_stage(
+    sub: TwoStageSubmission, ds, idx: np.ndarray, masks: list, *, per_triplet_csv=None, bootstrap: int = 1000
+) -> dict:
     """Score a validated two-stage submission: the result dict (``docs/benchmark.md``). ``idx`` and
     ``masks`` are the split's dataset indices and candidate masks (:func:`expected_of`)."""
     voc = vocabulary()
@@ -158,20 +164,37 @@ def score_two_stage(sub: TwoStageSubmission, ds, idx: np.ndarray, masks: list, *
     for j, tid in enumerate(sub.triplet_ids):
         c = M.classification_counts(sub.labels[sub.of(j)], mask_of[tid], n)
         m = M.classification_metrics(c, n)
-        rows.append({"index": ds.index_of(tid), "_counts": c, "n_candidates": int(c[2 * n]), "n_labelled": int(c[2 * n + 1]),
-                     "n_assigned": int(c[:n].sum()), "n_right": int(c[n:2 * n].sum()),
-                     **{name: (None if not np.isfinite(m[k]) else float(m[k])) for k, name in _NAMES.items()}})
+        rows.append(
+            {
+                "index": ds.index_of(tid),
+                "_counts": c,
+                "n_candidates": int(c[2 * n]),
+                "n_labelled": int(c[2 * n + 1]),
+                "n_assigned": int(c[:n].sum()),
+                "n_right": int(c[n : 2 * n].sum()),
+                **{name: (None if not np.isfinite(m[k]) else float(m[k])) for k, name in _NAMES.items()},
+            }
+        )
     label_rows(rows, ds)
     C = np.array([r.pop("_counts") for r in rows]).reshape(len(rows), 2 * n + 4)
     metrics, per_class = _pooled(C, n, voc.tasks, bootstrap)
     exp = M.random_classifier_expectation([mask_of[r["id"]] for r in rows], n)
     result: dict = {
-        "track": fmt.TWO_STAGE, "scorer_version": SCORER_VERSION, "format": FORMAT, "format_version": VERSION,
-        "dataset_hash": dataset_hash(ds), "submission_sha256": sub.sha256, "method": sub.method, "split": sub.split,
-        "n_triplets": len(rows), "n_candidates": int(C[:, 2 * n].sum()), "n_labelled": int(C[:, 2 * n + 1].sum()),
-        "metrics": metrics, "per_class": per_class,
-        "random_expectation": {_NAMES[k]: exp[k] for k in ("precision", "precision_macro")} | {
-            "labelled_share": exp["labelled_share"], "n_classes": n},
+        "track": fmt.TWO_STAGE,
+        "scorer_version": SCORER_VERSION,
+        "format": FORMAT,
+        "format_version": VERSION,
+        "dataset_hash": dataset_hash(ds),
+        "submission_sha256": sub.sha256,
+        "method": sub.method,
+        "split": sub.split,
+        "n_triplets": len(rows),
+        "n_candidates": int(C[:, 2 * n].sum()),
+        "n_labelled": int(C[:, 2 * n + 1].sum()),
+        "metrics": metrics,
+        "per_class": per_class,
+        "random_expectation": {_NAMES[k]: exp[k] for k in ("precision", "precision_macro")}
+        | {"labelled_share": exp["labelled_share"], "n_classes": n},
         "breakdowns": {},
     }
     for key in ("task", "category", "split"):
@@ -182,27 +205,35 @@ def score_two_stage(sub: TwoStageSubmission, ds, idx: np.ndarray, masks: list, *
             mm, _ = _pooled(C[sel], n, voc.tasks, 0)
             result["breakdowns"][key][g] = {k: v["mean"] for k, v in mm.items()}
     if per_triplet_csv:
-        write_csv(per_triplet_csv, rows, ["id", "split", "category", "task", "n_candidates", "n_labelled", "n_assigned",
-                                          "n_right", *METRICS])
+        write_csv(
+            per_triplet_csv,
+            rows,
+            ["id", "split", "category", "task", "n_candidates", "n_labelled", "n_assigned", "n_right", *METRICS],
+        )
     return result
 
 
 def format_table(result: dict) -> str:
     """A readable terminal table of a two-stage result."""
+
     def pct(v):
         return "   -   " if v is None else f"{100 * v:7.2f}"
 
     e = result.get("random_expectation", {})
-    lines = [f"{result['method']} on {result['split']} ({result['n_triplets']} triplets, {result['n_candidates']} candidates, "
-             f"{100 * result['n_labelled'] / max(1, result['n_candidates']):.1f}% with a task), two-stage track, scorer "
-             f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}",
-             f"{'metric':<22} {'value':>7}  95% CI"]
+    lines = [
+        f"{result['method']} on {result['split']} ({result['n_triplets']} triplets, {result['n_candidates']} candidates, "
+        f"{100 * result['n_labelled'] / max(1, result['n_candidates']):.1f}% with a task), two-stage track, scorer "
+        f"{result['scorer_version']}, dataset {result['dataset_hash'][:12]}",
+        f"{'metric':<22} {'value':>7}  95% CI",
+    ]
     for m, v in result["metrics"].items():
         ci = v.get("ci95")
         lines.append(f"{m:<22} {pct(v['mean'])}  " + (f"[{pct(ci[0]).strip()}, {pct(ci[1]).strip()}]" if ci else ""))
     if e:
-        lines.append(f"{'Random expects':<22} {pct(e.get('task_precision'))}  (task_precision of a uniform draw from all "
-                     f"{e.get('n_classes')} tasks: mean number of true tasks per candidate / {e.get('n_classes')})")
+        lines.append(
+            f"{'Random expects':<22} {pct(e.get('task_precision'))}  (task_precision of a uniform draw from all "
+            f"{e.get('n_classes')} tasks: mean number of true tasks per candidate / {e.get('n_classes')})"
+        )
     lines += ["", f"{'per class':<22} {'precision':>9} {'assigned':>9}"]
     for t, v in result["per_class"].items():
         lines.append(f"{t:<22} {pct(v['mean']):>9} {v['assigned']:>9}")

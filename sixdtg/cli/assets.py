@@ -20,7 +20,9 @@ def _print_summary(summary: dict, echo=click.echo):
     voc = vocabulary()
     no_labels = "no task labels" + (" (no good_* sets)" if summary.get("source") == "acronym" else "")
     unlabelled = summary.get("unlabelled", {})
-    echo(f"objects: {summary['n_objects']}   stable grasps: {summary['n_grasps']}   task grasps: {summary['n_task_grasps']}")
+    echo(
+        f"objects: {summary['n_objects']}   stable grasps: {summary['n_grasps']}   task grasps: {summary['n_task_grasps']}"
+    )
     width = max(len(c) for c in voc.categories)
     echo(f"{'category':<{width}}  objects  grasps  task grasps")
     for c in voc.categories:
@@ -40,8 +42,10 @@ def _print_summary(summary: dict, echo=click.echo):
     n_none = summary.get("n_no_contacts")
     if n_none:
         per = ", ".join(f"{c} {n}" for c, n in summary["no_contacts"].items() if n)
-        echo(f"stable grasps without contacts or width: {n_none} of {summary['n_grasps']} "
-             f"({100 * n_none / summary['n_grasps']:.1f}%; {per})")
+        echo(
+            f"stable grasps without contacts or width: {n_none} of {summary['n_grasps']} "
+            f"({100 * n_none / summary['n_grasps']:.1f}%; {per})"
+        )
         echo(f"  why: {NO_CONTACTS_REASON}.")
         echo("  They stay stable grasps, with a NaN width, and add no task-oriented points.")
     skipped = summary.get("skipped") or []
@@ -59,10 +63,16 @@ def _print_summary(summary: dict, echo=click.echo):
 @click.option("--category", "categories", multiple=True, help="Only these categories (repeatable).")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--workers", default=1, show_default=True, help="Worker processes.")
-@click.option("--affordance-dir", type=click.Path(exists=True, file_okay=False),
-              help="Folder of <asset_id>.npz per-point affordance files (3D AffordanceNet names).")
-@click.option("--verification", type=click.Path(exists=True, dir_okay=False),
-              help="Verification list (default: annotations/verification.csv).")
+@click.option(
+    "--affordance-dir",
+    type=click.Path(exists=True, file_okay=False),
+    help="Folder of <asset_id>.npz per-point affordance files (3D AffordanceNet names).",
+)
+@click.option(
+    "--verification",
+    type=click.Path(exists=True, dir_okay=False),
+    help="Verification list (default: annotations/verification.csv).",
+)
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def assets_build(source, path, out, per_category, categories, seed, workers, affordance_dir, verification, progress):
     """Build an asset library.
@@ -79,8 +89,15 @@ def assets_build(source, path, out, per_category, categories, seed, workers, aff
         raise ConfigError("--source acronym needs PATH, the folder holding grasps/ and meshes/")
     if source == "procedural" and path:
         raise ConfigError("--source procedural takes no PATH")
-    cfg = AssetBuildConfig(source=source, path=path, per_category=per_category, categories=tuple(categories) or None,
-                           seed=seed, affordance_dir=affordance_dir, verification=verification)
+    cfg = AssetBuildConfig(
+        source=source,
+        path=path,
+        per_category=per_category,
+        categories=tuple(categories) or None,
+        seed=seed,
+        affordance_dir=affordance_dir,
+        verification=verification,
+    )
     manifest = build_library(out, cfg, workers=workers, progress=progress)
     click.echo(f"asset library written to {out}")
     _print_summary(summarize(manifest, out))
@@ -106,8 +123,13 @@ def assets_info(library):
 @assets.command("sample-grasps")
 @click.argument("mesh", type=click.Path(exists=True, dir_okay=False))
 @click.option("--category", required=True, help="6DTG category of the object (names the output file).")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="ACRONYM-layout folder to add the object to (grasps/ and meshes/).")
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="ACRONYM-layout folder to add the object to (grasps/ and meshes/).",
+)
 @click.option("--scale", default=1.0, show_default=True, help="Scale applied to the mesh (to metres).")
 @click.option("--seed", default=0, show_default=True)
 @click.option("--max-grasps", default=2000, show_default=True)

@@ -31,12 +31,23 @@ def baseline():
 @click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False))
 @click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
 @click.option("--seed", default=0, show_default=True)
-@click.option("--out-dir", type=click.Path(file_okay=False),
-              help="Run folder, as for the learned baselines [default: runs/random-seed<SEED>].")
-@click.option("--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: OUT_DIR/random-<split>.h5].")
-@click.option("--result", type=click.Path(dir_okay=False), help="Score result JSON [default: OUT_DIR/result-<split>.json].")
-@click.option("--progress/--no-progress", default=True, show_default=True,
-              help="Progress bars while the candidates are read (for the submission, then for scoring).")
+@click.option(
+    "--out-dir",
+    type=click.Path(file_okay=False),
+    help="Run folder, as for the learned baselines [default: runs/random-seed<SEED>].",
+)
+@click.option(
+    "--out", "out", type=click.Path(dir_okay=False), help="Two-stage file [default: OUT_DIR/random-<split>.h5]."
+)
+@click.option(
+    "--result", type=click.Path(dir_okay=False), help="Score result JSON [default: OUT_DIR/result-<split>.json]."
+)
+@click.option(
+    "--progress/--no-progress",
+    default=True,
+    show_default=True,
+    help="Progress bars while the candidates are read (for the submission, then for scoring).",
+)
 def baseline_random(dataset, split, seed, out_dir, out, result, progress):
     """Random (paper, two-stage track): a task drawn uniformly from all tasks for every candidate.
 
@@ -67,30 +78,47 @@ _METHOD_HELP = {
     "cgn-plain": "Ablation 'Contact-GraspNet': the Contact-GraspNet-style model told neither the object nor the task.",
     "cgn-tps": "Ablation 'Contact-GraspNet + TPS': OSTG's task-oriented point selection, grasp head without the task.",
     "two-stage": "Baseline 1, two-stage TaskGrasp-style: a learned task evaluator labels the ground-truth stable grasps "
-                 "(two-stage track).",
+    "(two-stage track).",
 }
 
 
 def _train_options(f):
-    for opt in reversed([
-        click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
-        click.option("--steps", type=int, help="Training steps [default: 6000, the CPU reference budget (docs/baselines.md)]."),
-        click.option("--batch-size", type=int, help="Clouds per step [default: 4 on cpu, 32 on cuda]."),
-        click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
-        click.option("--lr", default=1e-3, show_default=True),
-        click.option("--seed", default=0, show_default=True),
-        click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True),
-        click.option("--tiny", is_flag=True, help="A tiny network (smoke runs and tests)."),
-        click.option("--amp/--no-amp", default=None,
-                     help="Mixed precision (float16 autocast and gradient scaling on cuda) [default: on for cuda only]."),
-        click.option("--workers", type=int, help="Data loader processes [default: 1 on cpu, up to 8 on cuda]."),
-        click.option("--val-every", type=int, default=100, show_default=True,
-                     help="Validate on held-out train scenes every this many steps (0: never); see the history file."),
-        click.option("--progress/--no-progress", default=True, show_default=True),
-        click.option("--resume", is_flag=True,
-                     help="Continue an interrupted run from the state it saves every 250 steps (NAME.resume.pt beside "
-                          "the checkpoint); give the same options."),
-    ]):
+    for opt in reversed(
+        [
+            click.option("--dataset", required=True, type=click.Path(exists=True, file_okay=False)),
+            click.option(
+                "--steps",
+                type=int,
+                help="Training steps [default: 6000, the CPU reference budget (docs/baselines.md)].",
+            ),
+            click.option("--batch-size", type=int, help="Clouds per step [default: 4 on cpu, 32 on cuda]."),
+            click.option("--n-points", default=2048, show_default=True, help="Points per cloud (seeded subsample)."),
+            click.option("--lr", default=1e-3, show_default=True),
+            click.option("--seed", default=0, show_default=True),
+            click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True),
+            click.option("--tiny", is_flag=True, help="A tiny network (smoke runs and tests)."),
+            click.option(
+                "--amp/--no-amp",
+                default=None,
+                help="Mixed precision (float16 autocast and gradient scaling on cuda) [default: on for cuda only].",
+            ),
+            click.option("--workers", type=int, help="Data loader processes [default: 1 on cpu, up to 8 on cuda]."),
+            click.option(
+                "--val-every",
+                type=int,
+                default=100,
+                show_default=True,
+                help="Validate on held-out train scenes every this many steps (0: never); see the history file.",
+            ),
+            click.option("--progress/--no-progress", default=True, show_default=True),
+            click.option(
+                "--resume",
+                is_flag=True,
+                help="Continue an interrupted run from the state it saves every 250 steps (NAME.resume.pt beside "
+                "the checkpoint); give the same options.",
+            ),
+        ]
+    ):
         f = opt(f)
     return f
 
@@ -103,56 +131,128 @@ def _predict_options(f, two_stage: bool = True):
     ]
     if two_stage:
         opts += [
-            click.option("--threshold", type=float, default=None,
-                         help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the "
-                              "category only when that probability is >= this, else none [default: always]; 'baseline "
-                              "predict two-stage' keeps grasps whose probability for the queried task is >= this."),
-            click.option("--max-candidates", default=512, show_default=True,
-                         help="two-stage: classify at most this many candidates per triplet (a seeded random subset; "
-                              "the others get none)."),
+            click.option(
+                "--threshold",
+                type=float,
+                default=None,
+                help="two-stage: 'baseline two-stage' labels a candidate with its most probable task of the "
+                "category only when that probability is >= this, else none [default: always]; 'baseline "
+                "predict two-stage' keeps grasps whose probability for the queried task is >= this.",
+            ),
+            click.option(
+                "--max-candidates",
+                default=512,
+                show_default=True,
+                help="two-stage: classify at most this many candidates per triplet (a seeded random subset; "
+                "the others get none).",
+            ),
         ]
-    opts.append(click.option("--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."))
+    opts.append(
+        click.option(
+            "--allow-other-dataset", is_flag=True, help="Predict with a checkpoint trained on another dataset."
+        )
+    )
     for opt in reversed(opts):
         f = opt(f)
     return f
 
 
-def _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp=None, workers=None,
-           val_every=100, resume=False):
+def _train(
+    name,
+    dataset,
+    checkpoint,
+    steps,
+    batch_size,
+    n_points,
+    lr,
+    seed,
+    device,
+    tiny,
+    progress,
+    amp=None,
+    workers=None,
+    val_every=100,
+    resume=False,
+):
     from sixdtg.baselines.train import TrainConfig, train
 
-    cfg = TrainConfig.for_device(device, method=name, steps=steps or TrainConfig.steps, batch_size=batch_size,
-                                 n_points=n_points, lr=lr, seed=seed, tiny=tiny, amp=amp, workers=workers, val_every=val_every)
+    cfg = TrainConfig.for_device(
+        device,
+        method=name,
+        steps=steps or TrainConfig.steps,
+        batch_size=batch_size,
+        n_points=n_points,
+        lr=lr,
+        seed=seed,
+        tiny=tiny,
+        amp=amp,
+        workers=workers,
+        val_every=val_every,
+    )
     st = train(dataset, checkpoint, cfg, progress=progress, resume=resume)
-    click.echo(f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s, "
-               f"batch {cfg.batch_size}, {st['device']}{', ' + st['amp'] if st['amp'] else ''}), "
-               f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}")
+    click.echo(
+        f"trained {name} {st['steps']} steps in {st['seconds']:.1f} s ({st['iterations_per_second']:.2f} it/s, "
+        f"batch {cfg.batch_size}, {st['device']}{', ' + st['amp'] if st['amp'] else ''}), "
+        f"loss {st['first_loss']:.3f} -> {st['last_loss']:.3f}; checkpoint {checkpoint}"
+    )
     v = st.get("validation")
     if v:
-        click.echo(f"validation at step {v['step']}: loss {v['loss']:.3f}, "
-                   + ", ".join(f"{k} {100 * v[k]:.1f}%" for k in v if k not in ("step", "loss") and v[k] is not None)
-                   + f"; history {st['history']} (sixdtg show curve)")
+        click.echo(
+            f"validation at step {v['step']}: loss {v['loss']:.3f}, "
+            + ", ".join(f"{k} {100 * v[k]:.1f}%" for k in v if k not in ("step", "loss") and v[k] is not None)
+            + f"; history {st['history']} (sixdtg show curve)"
+        )
     return st
 
 
-def _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed, device,
-             progress):
+def _predict(
+    name,
+    dataset,
+    checkpoint,
+    out,
+    split,
+    top_k,
+    threshold,
+    max_candidates,
+    allow_other_dataset,
+    n_points,
+    seed,
+    device,
+    progress,
+):
     from sixdtg.baselines.train import predict
 
     opts = {"threshold": threshold, "max_candidates": max_candidates} if name == "two-stage" else {}
-    path, ps = predict(dataset, checkpoint, out, split=split, top_k=top_k, device=device, n_points=n_points, seed=seed,
-                       allow_other_dataset=allow_other_dataset, expect=name, progress=progress, **opts)
+    path, ps = predict(
+        dataset,
+        checkpoint,
+        out,
+        split=split,
+        top_k=top_k,
+        device=device,
+        n_points=n_points,
+        seed=seed,
+        allow_other_dataset=allow_other_dataset,
+        expect=name,
+        progress=progress,
+        **opts,
+    )
     _echo_predicted(ps, path)
     return path, ps
 
 
 def _echo_predicted(ps: dict, path) -> None:
-    click.echo(f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
-               f"predictions written to {path}")
+    click.echo(
+        f"predicted {ps['triplets']} triplets in {ps['seconds']:.1f} s ({ps['seconds_per_triplet']:.3f} s per triplet); "
+        f"predictions written to {path}"
+    )
 
 
 def _learned_command(name):
-    @baseline.command(name, help=_METHOD_HELP[name] + f"""
+    @baseline.command(
+        name,
+        help=_METHOD_HELP[name]
+        + f"""
 
     Trains on the train split, predicts the test split, scores and prints the result; writes
     {name}.pt, predictions-SPLIT.h5, result-SPLIT.json and run.json into --out-dir.
@@ -160,17 +260,43 @@ def _learned_command(name):
     \b
     Example:
       sixdtg baseline {name} --dataset data --seed 0
-    """)
+    """,
+    )
     @_train_options
     @functools.partial(_predict_options, two_stage=name == "two-stage")
     @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
     @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-    @click.option("--pretrained", is_flag=True,
-                  help="Predict with the shipped reference checkpoint for this dataset (benchmark/checkpoints), "
-                       "without training.")
+    @click.option(
+        "--pretrained",
+        is_flag=True,
+        help="Predict with the shipped reference checkpoint for this dataset (benchmark/checkpoints), "
+        "without training.",
+    )
     @click.pass_context
-    def cmd(ctx, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, resume, split,
-            top_k, allow_other_dataset, out_dir, skip_train, pretrained, threshold=None, max_candidates=512):
+    def cmd(
+        ctx,
+        dataset,
+        steps,
+        batch_size,
+        n_points,
+        lr,
+        seed,
+        device,
+        tiny,
+        amp,
+        workers,
+        val_every,
+        progress,
+        resume,
+        split,
+        top_k,
+        allow_other_dataset,
+        out_dir,
+        skip_train,
+        pretrained,
+        threshold=None,
+        max_candidates=512,
+    ):
         from sixdtg.benchmark.scorer import format_table, score, write_result
 
         out = Path(out_dir or f"runs/{name}-seed{seed}")
@@ -179,24 +305,69 @@ def _learned_command(name):
         if pretrained:
             ck, st = _pretrained(ctx, name, dataset)
         elif not skip_train:
-            st = _train(name, dataset, ck, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every,
-                        resume)
+            st = _train(
+                name,
+                dataset,
+                ck,
+                steps,
+                batch_size,
+                n_points,
+                lr,
+                seed,
+                device,
+                tiny,
+                progress,
+                amp,
+                workers,
+                val_every,
+                resume,
+            )
         elif not ck.is_file():
             raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
         if name == "two-stage":  # the two-stage track: a task label for every candidate
             from sixdtg.baselines.two_stage import predict_track
 
-            path, ps = predict_track(dataset, ck, out / f"two-stage-{split}.h5", split=split, threshold=threshold,
-                                     max_candidates=max_candidates, device=device, n_points=n_points, seed=seed,
-                                     allow_other_dataset=allow_other_dataset, progress=progress)
+            path, ps = predict_track(
+                dataset,
+                ck,
+                out / f"two-stage-{split}.h5",
+                split=split,
+                threshold=threshold,
+                max_candidates=max_candidates,
+                device=device,
+                n_points=n_points,
+                seed=seed,
+                allow_other_dataset=allow_other_dataset,
+                progress=progress,
+            )
             _echo_predicted(ps, path)
         else:
-            path, ps = _predict(name, dataset, ck, out / f"predictions-{split}.h5", split, top_k, threshold, max_candidates,
-                                allow_other_dataset, n_points, seed, device, progress)
+            path, ps = _predict(
+                name,
+                dataset,
+                ck,
+                out / f"predictions-{split}.h5",
+                split,
+                top_k,
+                threshold,
+                max_candidates,
+                allow_other_dataset,
+                n_points,
+                seed,
+                device,
+                progress,
+            )
         r = score(path, dataset)
         write_result(r, out / f"result-{split}.json")
-        run = {"method": name, "seed": seed, "device": device, "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
-               + (f", {_cuda_name()}" if device == "cuda" else ""), "train": st, "predict": ps}
+        run = {
+            "method": name,
+            "seed": seed,
+            "device": device,
+            "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
+            + (f", {_cuda_name()}" if device == "cuda" else ""),
+            "train": st,
+            "predict": ps,
+        }
         atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
         click.echo(format_table(r))
         print_leaderboard_rows(out / f"result-{split}.json")
@@ -212,11 +383,16 @@ def _pretrained(ctx, name, dataset):
     from sixdtg.baselines.shipped import shipped
     from sixdtg.dataset import open_dataset
 
-    given = [f"--{p.replace('_', '-')}" for p in _TRAIN_ONLY + ("skip_train", "allow_other_dataset")
-             if ctx.get_parameter_source(p) is ParameterSource.COMMANDLINE]
+    given = [
+        f"--{p.replace('_', '-')}"
+        for p in _TRAIN_ONLY + ("skip_train", "allow_other_dataset")
+        if ctx.get_parameter_source(p) is ParameterSource.COMMANDLINE
+    ]
     if given:
-        raise InputError(f"--pretrained predicts with the shipped checkpoint; {', '.join(given)} does not apply "
-                         "(drop it, or drop --pretrained to train)")
+        raise InputError(
+            f"--pretrained predicts with the shipped checkpoint; {', '.join(given)} does not apply "
+            "(drop it, or drop --pretrained to train)"
+        )
     ds = open_dataset(dataset)
     try:
         ck, card = shipped(name, ds.benchmark_hash)
@@ -224,15 +400,23 @@ def _pretrained(ctx, name, dataset):
         ref = ds.attrs.get("reference") or {}
         if ref.get("benchmark_hash") and ref["benchmark_hash"] != ds.benchmark_hash:
             # the config has a reference build and this build differs from it: say so, it is the real cause
-            raise InputError(f"{exc}. {dataset} was built from {ref.get('name', 'a config')} but its benchmark hash "
-                             f"{ds.benchmark_hash[:12]} is not that config's reference {ref['benchmark_hash'][:12]}; "
-                             f"`sixdtg info {dataset}` says where it differs (the same config, toolkit version and "
-                             "dependency versions should give the reference on every machine: please report it)") from None
+            raise InputError(
+                f"{exc}. {dataset} was built from {ref.get('name', 'a config')} but its benchmark hash "
+                f"{ds.benchmark_hash[:12]} is not that config's reference {ref['benchmark_hash'][:12]}; "
+                f"`sixdtg info {dataset}` says where it differs (the same config, toolkit version and "
+                "dependency versions should give the reference on every machine: please report it)"
+            ) from None
         raise
-    click.echo(f"shipped checkpoint {ck.name} ({card['bytes'] / 1e6:.1f} MB; trained {card['train_config']['steps']} "
-               f"steps, seed {card['train_config']['seed']}, {card['train_seconds'] / 60:.1f} min on {card['hardware']})")
-    return ck, {"pretrained": ck.name, "sha256": card["sha256"], "config": card["train_config"],
-                "seconds": card["train_seconds"]}
+    click.echo(
+        f"shipped checkpoint {ck.name} ({card['bytes'] / 1e6:.1f} MB; trained {card['train_config']['steps']} "
+        f"steps, seed {card['train_config']['seed']}, {card['train_seconds'] / 60:.1f} min on {card['hardware']})"
+    )
+    return ck, {
+        "pretrained": ck.name,
+        "sha256": card["sha256"],
+        "config": card["train_config"],
+        "seconds": card["train_seconds"],
+    }
 
 
 def _cuda_name() -> str:
@@ -250,16 +434,46 @@ for _name in LEARNED:
 @click.argument("name", type=click.Choice(list(LEARNED)))
 @_train_options
 @click.option("--checkpoint", required=True, type=click.Path(dir_okay=False), help="Where to write the checkpoint.")
-def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device, tiny, amp, workers, val_every, progress, resume,
-                   checkpoint):
+def baseline_train(
+    name,
+    dataset,
+    steps,
+    batch_size,
+    n_points,
+    lr,
+    seed,
+    device,
+    tiny,
+    amp,
+    workers,
+    val_every,
+    progress,
+    resume,
+    checkpoint,
+):
     """Train a learned baseline on the train split and write a checkpoint (state dict, configs, dataset hash).
 
     \b
     Example:
       sixdtg baseline train cgn --dataset data --steps 6000 --checkpoint runs/cgn.pt
     """
-    _train(name, dataset, checkpoint, steps, batch_size, n_points, lr, seed, device, tiny, progress, amp, workers, val_every,
-           resume)
+    _train(
+        name,
+        dataset,
+        checkpoint,
+        steps,
+        batch_size,
+        n_points,
+        lr,
+        seed,
+        device,
+        tiny,
+        progress,
+        amp,
+        workers,
+        val_every,
+        resume,
+    )
 
 
 @baseline.command("predict")
@@ -272,13 +486,39 @@ def baseline_train(name, dataset, steps, batch_size, n_points, lr, seed, device,
 @click.option("--seed", default=0, show_default=True)
 @click.option("--device", type=click.Choice(["cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--progress/--no-progress", default=True, show_default=True)
-def baseline_predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points,
-                     seed, device, progress):
+def baseline_predict(
+    name,
+    dataset,
+    checkpoint,
+    out,
+    split,
+    top_k,
+    threshold,
+    max_candidates,
+    allow_other_dataset,
+    n_points,
+    seed,
+    device,
+    progress,
+):
     """Write a benchmark predictions file for a split with a trained checkpoint (score it with 'sixdtg score').
 
     \b
     Example:
       sixdtg baseline predict cgn --dataset data --checkpoint runs/cgn.pt --out cgn-test.h5
     """
-    _predict(name, dataset, checkpoint, out, split, top_k, threshold, max_candidates, allow_other_dataset, n_points, seed,
-             device, progress)
+    _predict(
+        name,
+        dataset,
+        checkpoint,
+        out,
+        split,
+        top_k,
+        threshold,
+        max_candidates,
+        allow_other_dataset,
+        n_points,
+        seed,
+        device,
+        progress,
+    )

@@ -13,7 +13,6 @@ from sixdtg.errors import InputError
 def _load_config_file(path) -> dict:
     import json
 
-
     try:
         d = json.loads(open(path).read())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -24,10 +23,16 @@ def _load_config_file(path) -> dict:
 
 
 @main.command("build-scenes")
-@click.option("--assets", "library", required=True, type=click.Path(exists=True, file_okay=False), help="Asset library folder.")
+@click.option(
+    "--assets", "library", required=True, type=click.Path(exists=True, file_okay=False), help="Asset library folder."
+)
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset store folder (zarr v3).")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="JSON file of SceneConfig fields (see docs/scenes.md); options below override it.")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="JSON file of SceneConfig fields (see docs/scenes.md); options below override it.",
+)
 @click.option("--n-scenes", type=int, help="Number of scenes [default: 4391, paper scale].")
 @click.option("--seed", type=int, help="Seed of every scene's generator [default: 0].")
 @click.option("--scenes-per-shard", type=int, help="Scenes per shard [default: 32].")
@@ -52,8 +57,15 @@ def build_scenes_cmd(library, out, config_file, n_scenes, seed, scenes_per_shard
             d[k] = v
     cfg = SceneConfig.from_dict(d)
     note = "" if "n_scenes" in d else " (the paper scale: the default; --n-scenes for fewer)"
-    s = build_scenes(library, out, cfg, workers=workers, dask_scheduler=dask_scheduler, progress=progress,
-                     plan=lambda n: plan_notice(n, "scenes", SECONDS_PER_SCENE, workers, default_note=note))
+    s = build_scenes(
+        library,
+        out,
+        cfg,
+        workers=workers,
+        dask_scheduler=dask_scheduler,
+        progress=progress,
+        plan=lambda n: plan_notice(n, "scenes", SECONDS_PER_SCENE, workers, default_note=note),
+    )
     click.echo(f"scenes written to {out}")
     _print_scene_summary(s)
 
@@ -80,8 +92,11 @@ def plan_notice(n: int, what: str, seconds_each: float, workers: int, default_no
     if est < LONG_RUN_SECONDS and not default_note:
         return
     when = f"{est / 60:.0f} min" if est >= 90 else f"{est:.0f} s"
-    click.echo(f"building {n} {what}{default_note} with {w} worker{'s' * (w > 1)}: about {when} "
-               f"on a machine like the development one", err=True)
+    click.echo(
+        f"building {n} {what}{default_note} with {w} worker{'s' * (w > 1)}: about {when} "
+        f"on a machine like the development one",
+        err=True,
+    )
 
 
 def _print_scene_summary(s: dict, echo=click.echo):
@@ -93,12 +108,20 @@ def _print_scene_summary(s: dict, echo=click.echo):
 
 @main.command("info")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
-@click.option("--reference", "reference_file", type=click.Path(exists=True, dir_okay=False),
-              help="Compare with this reference build: a build config with a 'reference' section, or a "
-                   "NAME.reference.json file (default: the reference recorded by 'sixdtg build --config').")
-@click.option("--write-reference", "write_reference", type=click.Path(dir_okay=False),
-              help="Write this dataset's reference-build record (benchmark hash, versions, per-scene digests) "
-                   "to a new file, or over an earlier reference-build file.")
+@click.option(
+    "--reference",
+    "reference_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="Compare with this reference build: a build config with a 'reference' section, or a "
+    "NAME.reference.json file (default: the reference recorded by 'sixdtg build --config').",
+)
+@click.option(
+    "--write-reference",
+    "write_reference",
+    type=click.Path(dir_okay=False),
+    help="Write this dataset's reference-build record (benchmark hash, versions, per-scene digests) "
+    "to a new file, or over an earlier reference-build file.",
+)
 def info_cmd(dataset, reference_file, write_reference):
     """Print what a dataset store holds: scenes, views, triplets per split, grasps per task and category,
     its benchmark hash and whether it matches its reference build.
@@ -114,17 +137,26 @@ def info_cmd(dataset, reference_file, write_reference):
 
     reader = StoreReader(dataset)
     attrs = reader.attrs
-    click.echo(f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), "
-               f"seed {reader.scene_config.get('seed') if 'config' in attrs else None}")
+    click.echo(
+        f"{dataset}: {attrs.get('format')} v{attrs.get('format_version')} (sixdtg {attrs.get('toolkit_version')}), "
+        f"seed {reader.scene_config.get('seed') if 'config' in attrs else None}"
+    )
     _print_scene_summary(summarize_scenes(dataset))
     if attrs.get("render_complete"):
         from sixdtg.dataset import dataset_summary, grasps_per_category_task
 
         d = dataset_summary(dataset)
-        click.echo(f"views: {d['views']}  triplets: {d['triplets']} ({', '.join(f'{k} {v}' for k, v in d['triplets_per_split'].items())})")
+        click.echo(
+            f"views: {d['views']}  triplets: {d['triplets']} ({', '.join(f'{k} {v}' for k, v in d['triplets_per_split'].items())})"
+        )
         click.echo("triplets per task: " + ", ".join(f"{t} {n}" for t, n in d["triplets_per_task"].items()))
-        click.echo("scene-level task grasps per category: " + "; ".join(
-            f"{c}: " + ", ".join(f"{t} {n}" for t, n in tasks.items()) for c, tasks in grasps_per_category_task(dataset).items()))
+        click.echo(
+            "scene-level task grasps per category: "
+            + "; ".join(
+                f"{c}: " + ", ".join(f"{t} {n}" for t, n in tasks.items())
+                for c, tasks in grasps_per_category_task(dataset).items()
+            )
+        )
         click.echo(f"benchmark hash: {d['benchmark_hash']}  (identity v{attrs.get('identity_version')})")
         click.echo(f"content hash: {d['content_hash']}  (rendered with {attrs.get('render_backend')})")
         deps = attrs.get("dependencies") or {}
@@ -158,7 +190,9 @@ def _reference_for_info(reference_file, attrs):
         return rec
     rec = load_config_reference(d, reference_file)
     if rec is None:
-        raise click.UsageError(f"{reference_file}: neither a reference-build file nor a build config with a 'reference' section")
+        raise click.UsageError(
+            f"{reference_file}: neither a reference-build file nor a build config with a 'reference' section"
+        )
     return rec
 
 
@@ -171,11 +205,19 @@ def _render_cfg(config_file):
 
 @main.command("render")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="JSON file of RenderConfig fields (or a full build config with a 'render' section).")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="JSON file of RenderConfig fields (or a full build config with a 'render' section).",
+)
 @click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
-@click.option("--workers", default=1, show_default=True,
-              help="Local worker processes (one per core at most; more are capped with a notice).")
+@click.option(
+    "--workers",
+    default=1,
+    show_default=True,
+    help="Local worker processes (one per core at most; more are capped with a notice).",
+)
 @click.option("--dask-scheduler", help="Address of an existing Dask scheduler (needs sixdtg[dask]).")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress):
@@ -189,20 +231,37 @@ def render_cmd(dataset, config_file, backend, workers, dask_scheduler, progress)
     """
     from sixdtg.render.views import build_render
 
-    s = build_render(dataset, _render_cfg(config_file), backend=backend, workers=workers, dask_scheduler=dask_scheduler,
-                     progress=progress, plan=lambda n: plan_notice(n, "views", SECONDS_PER_VIEW, workers))
-    click.echo(f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
-               f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})")
+    s = build_render(
+        dataset,
+        _render_cfg(config_file),
+        backend=backend,
+        workers=workers,
+        dask_scheduler=dask_scheduler,
+        progress=progress,
+        plan=lambda n: plan_notice(n, "views", SECONDS_PER_VIEW, workers),
+    )
+    click.echo(
+        f"rendered {s['views']} views with {s['backend']}: {s['triplets']} triplets "
+        f"({', '.join(f'{k} {v}' for k, v in s['triplets_per_split'].items())})"
+    )
     click.echo(f"benchmark hash: {s['benchmark_hash']}")
     click.echo(f"content hash: {s['content_hash']}")
 
 
 @main.command("build")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="JSON with optional sections 'assets', 'scenes' and 'render' (see docs/dataset.md).")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="JSON with optional sections 'assets', 'scenes' and 'render' (see docs/dataset.md).",
+)
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset folder.")
-@click.option("--workers", default=1, show_default=True,
-              help="Local worker processes (one per core at most; more are capped with a notice).")
+@click.option(
+    "--workers",
+    default=1,
+    show_default=True,
+    help="Local worker processes (one per core at most; more are capped with a notice).",
+)
 @click.option("--backend", type=click.Choice(["auto", "egl", "osmesa", "raycast"]), default="auto", show_default=True)
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def build_cmd(config_file, out, workers, backend, progress):
@@ -223,8 +282,10 @@ def build_cmd(config_file, out, workers, backend, progress):
     click.echo(f"dataset written to {out}")
     _print_scene_summary(s["scenes"])
     r = s["render"]
-    click.echo(f"views: {r['views']} ({r['backend']})  triplets: {r['triplets']} "
-               f"({', '.join(f'{k} {v}' for k, v in r['triplets_per_split'].items())})")
+    click.echo(
+        f"views: {r['views']} ({r['backend']})  triplets: {r['triplets']} "
+        f"({', '.join(f'{k} {v}' for k, v in r['triplets_per_split'].items())})"
+    )
     click.echo(f"benchmark hash: {r['benchmark_hash']}")
     click.echo(f"content hash: {r['content_hash']}")
     if "reference" in s:

@@ -29,7 +29,9 @@ def validate_cmd(predictions, dataset):
 
     p = validate(predictions, open_dataset(dataset))
     n_rows = int(p.offsets[-1]) if len(p.offsets) else 0
-    what = f"{n_rows} candidate labels, {p.track} track" if p.track == "two-stage" else f"{n_rows} grasps, {p.track} track"
+    what = (
+        f"{n_rows} candidate labels, {p.track} track" if p.track == "two-stage" else f"{n_rows} grasps, {p.track} track"
+    )
     click.echo(f"{predictions}: valid ({len(p.triplet_ids)} triplets, {what}, method {p.method!r}, split {p.split!r})")
 
 
@@ -75,10 +77,17 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
 
 
 @main.group("leaderboard", invoke_without_command=True)
-@click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
+@click.option(
+    "--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries)."
+)
 @click.option("--write", "write_path", type=click.Path(dir_okay=False), help="Also write the Markdown to this file.")
-@click.option("--result", "results", multiple=True, type=click.Path(exists=True, dir_okay=False),
-              help="A local score result JSON to show beside the entries (repeatable).")
+@click.option(
+    "--result",
+    "results",
+    multiple=True,
+    type=click.Path(exists=True, dir_okay=False),
+    help="A local score result JSON to show beside the entries (repeatable).",
+)
 @click.pass_context
 def leaderboard(ctx, entries, write_path, results):
     """Print the leaderboard (Markdown) from the entries: the two-stage and the one-stage track, each
@@ -112,7 +121,9 @@ def leaderboard(ctx, entries, write_path, results):
 @click.option("--dataset-name", required=True, help="A readable name of the dataset (the hash comes from the result).")
 @click.option("--kind", type=click.Choice(["submitted", "reproduced"]), default="submitted", show_default=True)
 @click.option("--verified", is_flag=True, help="The maintainers reran the command and got this result.")
-@click.option("--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries).")
+@click.option(
+    "--entries", type=click.Path(exists=True, file_okay=False), help="Entries folder (default benchmark/entries)."
+)
 def leaderboard_add(result, method, paper, code, command, dataset_name, kind, verified, entries):
     """Check a score result and add it to the leaderboard entries."""
     import json
@@ -124,8 +135,16 @@ def leaderboard_add(result, method, paper, code, command, dataset_name, kind, ve
         r = json.loads(open(result).read())
     except json.JSONDecodeError as exc:
         raise InputError(f"{result}: not valid JSON ({exc})") from exc
-    e = entry_from_result(r, method=method, paper=paper, code=code, command=command, dataset_name=dataset_name,
-                          kind=kind, verification="verified" if verified else "self-reported")
+    e = entry_from_result(
+        r,
+        method=method,
+        paper=paper,
+        code=code,
+        command=command,
+        dataset_name=dataset_name,
+        kind=kind,
+        verification="verified" if verified else "self-reported",
+    )
     click.echo(f"entry written to {add_entry(e, entries)}")
 
 
@@ -134,10 +153,18 @@ def leaderboard_add(result, method, paper, code, command, dataset_name, kind, ve
 @click.option("--split", type=click.Choice(["test", "test_novel", "train"]), default="test", show_default=True)
 @click.option("--grasps", default=100, show_default=True, help="Grasps per triplet of each row.")
 @click.option("--seed", default=0, show_default=True)
-@click.option("--out-dir", type=click.Path(file_okay=False), default="runs/brackets", show_default=True,
-              help="Where the predictions files and results go (<kind>-<split>.h5 / .json).")
-@click.option("--entries", type=click.Path(exists=True, file_okay=False),
-              help="Also add the rows as leaderboard entries (kind 'bracket') to this folder.")
+@click.option(
+    "--out-dir",
+    type=click.Path(file_okay=False),
+    default="runs/brackets",
+    show_default=True,
+    help="Where the predictions files and results go (<kind>-<split>.h5 / .json).",
+)
+@click.option(
+    "--entries",
+    type=click.Path(exists=True, file_okay=False),
+    help="Also add the rows as leaderboard entries (kind 'bracket') to this folder.",
+)
 @click.option("--dataset-name", help="With --entries: a readable name of the dataset.")
 def brackets_cmd(dataset, split, grasps, seed, out_dir, entries, dataset_name):
     """The one-stage track's bracketing rows: ground truth (upper bound), random orientations at the
@@ -157,15 +184,27 @@ def brackets_cmd(dataset, split, grasps, seed, out_dir, entries, dataset_name):
     rows = run_brackets(dataset, out_dir, split=split, n=grasps, seed=seed)
     for _kind, path, r in rows:
         m = r["metrics"]
-        click.echo(f"{r['method']:<48} SR@1 {100 * m['success_rate@1']['mean']:6.2f}  SR@10 {100 * m['success_rate@10']['mean']:6.2f}  "
-                   f"precision {100 * m['precision']['mean']:6.2f}  SR@all {100 * m['success_rate@all']['mean']:6.2f}  "
-                   f"coverage@all {100 * m['coverage@all']['mean']:6.2f}   ({path.with_suffix('.json')})")
+        click.echo(
+            f"{r['method']:<48} SR@1 {100 * m['success_rate@1']['mean']:6.2f}  SR@10 {100 * m['success_rate@10']['mean']:6.2f}  "
+            f"precision {100 * m['precision']['mean']:6.2f}  SR@all {100 * m['success_rate@all']['mean']:6.2f}  "
+            f"coverage@all {100 * m['coverage@all']['mean']:6.2f}   ({path.with_suffix('.json')})"
+        )
         if entries:
             cmd = f"sixdtg brackets --dataset DATASET --split {split} --grasps {grasps} --seed {seed}"
-            e = entry_from_result(r, method=r["method"], paper="sixdtg bracketing row (docs/benchmark.md)", code="sixdtg brackets",
-                                  command=cmd, dataset_name=dataset_name, kind="bracket", verification="verified")
+            e = entry_from_result(
+                r,
+                method=r["method"],
+                paper="sixdtg bracketing row (docs/benchmark.md)",
+                code="sixdtg brackets",
+                command=cmd,
+                dataset_name=dataset_name,
+                kind="bracket",
+                verification="verified",
+            )
             click.echo(f"entry written to {add_entry(e, entries)}")
-    print_leaderboard_rows(Path(out_dir) / f"{rows[0][0]}-{split}.json", [Path(out_dir) / f"{k}-{split}.json" for k, _, _ in rows])
+    print_leaderboard_rows(
+        Path(out_dir) / f"{rows[0][0]}-{split}.json", [Path(out_dir) / f"{k}-{split}.json" for k, _, _ in rows]
+    )
 
 
 def print_leaderboard_rows(result_path, results=None) -> None:

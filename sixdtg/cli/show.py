@@ -18,8 +18,11 @@ _BACKENDS = click.Choice(["auto", "egl", "osmesa"])
 
 
 def _out(f):
-    return click.option("--out", type=click.Path(dir_okay=False),
-                        help="Output PNG file (folders are created) [default: named after the figure, in this folder].")(f)
+    return click.option(
+        "--out",
+        type=click.Path(dir_okay=False),
+        help="Output PNG file (folders are created) [default: named after the figure, in this folder].",
+    )(f)
 
 
 def _size(f):
@@ -27,8 +30,13 @@ def _size(f):
 
 
 def _backend(f):
-    return click.option("--backend", type=_BACKENDS, default="auto", show_default=True,
-                        help="Offscreen GL platform (auto: EGL, then OSMesa).")(f)
+    return click.option(
+        "--backend",
+        type=_BACKENDS,
+        default="auto",
+        show_default=True,
+        help="Offscreen GL platform (auto: EGL, then OSMesa).",
+    )(f)
 
 
 @click.group("show", cls=ErrorGroup)
@@ -74,8 +82,17 @@ def show_cloud(dataset, view_or_triplet_id, color_by, task, out, size, backend):
     """
     from sixdtg.viz.figures import cloud_figure
 
-    click.echo(cloud_figure(dataset, view_or_triplet_id, out or f"cloud-{view_or_triplet_id}.png", color_by, task=task,
-                            size=size, backend=backend))
+    click.echo(
+        cloud_figure(
+            dataset,
+            view_or_triplet_id,
+            out or f"cloud-{view_or_triplet_id}.png",
+            color_by,
+            task=task,
+            size=size,
+            backend=backend,
+        )
+    )
 
 
 @show.command("grasps")
@@ -97,8 +114,19 @@ def show_grasps(dataset, scene, object, tasks, max_markers, seed, out, size, bac
     """
     from sixdtg.viz.figures import grasps_figure
 
-    click.echo(grasps_figure(dataset, scene, object, out or f"grasps-{scene:06d}-o{object}.png", tasks=list(tasks) or None,
-                             max_markers=max_markers, seed=seed, size=size, backend=backend))
+    click.echo(
+        grasps_figure(
+            dataset,
+            scene,
+            object,
+            out or f"grasps-{scene:06d}-o{object}.png",
+            tasks=list(tasks) or None,
+            max_markers=max_markers,
+            seed=seed,
+            size=size,
+            backend=backend,
+        )
+    )
 
 
 @show.command("prediction")
@@ -118,14 +146,27 @@ def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, ba
     """
     from sixdtg.viz.figures import prediction_figure
 
-    click.echo(prediction_figure(dataset, predictions, triplet_id, out or f"prediction-{triplet_id}.png",
-                                 max_markers=max_markers, size=size, backend=backend))
+    click.echo(
+        prediction_figure(
+            dataset,
+            predictions,
+            triplet_id,
+            out or f"prediction-{triplet_id}.png",
+            max_markers=max_markers,
+            size=size,
+            backend=backend,
+        )
+    )
 
 
 @show.command("chart")
 @click.argument("result_json", nargs=-1, required=True)
-@click.option("--metric", "metrics", multiple=True,
-              help="Metrics to draw (repeatable; default success_rate@1, success_rate@10, precision, success_rate@all, coverage@all).")
+@click.option(
+    "--metric",
+    "metrics",
+    multiple=True,
+    help="Metrics to draw (repeatable; default success_rate@1, success_rate@10, precision, success_rate@all, coverage@all).",
+)
 @_out
 @_size
 def show_chart(result_json, metrics, out, size):
@@ -143,8 +184,11 @@ def show_chart(result_json, metrics, out, size):
 
     first = Path(result_json[0])
     if len(result_json) > 1:
-        click.echo(methods_chart(list(result_json), out or first.with_name("methods.chart.png"),
-                                 metrics=list(metrics) or None, size=size))
+        click.echo(
+            methods_chart(
+                list(result_json), out or first.with_name("methods.chart.png"), metrics=list(metrics) or None, size=size
+            )
+        )
         return
     default = first.with_name(first.stem + ".chart.png")
     result_json = result_json[0]
@@ -153,8 +197,11 @@ def show_chart(result_json, metrics, out, size):
 
 @show.command("curve")
 @click.argument("run", type=click.Path(exists=True))
-@click.option("--out", type=click.Path(dir_okay=False),
-              help="Output PNG [default: NAME.curve.png beside each NAME.history.json]; only for a single run.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    help="Output PNG [default: NAME.curve.png beside each NAME.history.json]; only for a single run.",
+)
 @_size
 def show_curve(run, out, size):
     """Loss and validation metrics against step of a training run: RUN is a run folder (one PNG for each
@@ -171,8 +218,10 @@ def show_curve(run, out, size):
     if not histories:
         raise InputError(f"{run}: no training history (NAME.history.json, written by 'sixdtg baseline train') in it")
     if out is not None and len(histories) > 1:
-        raise InputError(f"{run}: --out names one PNG but the folder holds {len(histories)} training histories "
-                         f"({', '.join(h.name for h in histories)}); drop --out or pass one history file")
+        raise InputError(
+            f"{run}: --out names one PNG but the folder holds {len(histories)} training histories "
+            f"({', '.join(h.name for h in histories)}); drop --out or pass one history file"
+        )
     for h in histories:
         png = Path(out) if out else h.with_name(h.name.removesuffix(".history.json") + ".curve.png")
         click.echo(training_curve(h, png, size=size))

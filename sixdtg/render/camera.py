@@ -82,8 +82,9 @@ PRESETS: dict[str, Intrinsics] = {
 
 
 # --- camera poses --------------------------------------------------------------------------------
-def _range(name: str, value, lo_bound: float | None = None, hi_bound: float | None = None,
-           open_bounds: bool = False) -> tuple[float, float]:
+def _range(
+    name: str, value, lo_bound: float | None = None, hi_bound: float | None = None, open_bounds: bool = False
+) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
@@ -131,18 +132,18 @@ class CameraConfig:
         check_fields(self, "render.camera")  # types first; the ranges below
         object.__setattr__(self, "distance", _range("distance", self.distance, 0.0, open_bounds=True))
         if self.distance[1] >= ZFAR:
-            raise ConfigError(f"camera config: distance must be < {ZFAR} m (the far clipping plane), "
-                              f"got {self.distance!r}")
+            raise ConfigError(
+                f"camera config: distance must be < {ZFAR} m (the far clipping plane), got {self.distance!r}"
+            )
         # At +-90 deg the camera looks along world z and "up" (world +z) gives no image direction.
-        object.__setattr__(self, "elevation_deg",
-                           _range("elevation_deg", self.elevation_deg, -90.0, 90.0, open_bounds=True))
+        object.__setattr__(
+            self, "elevation_deg", _range("elevation_deg", self.elevation_deg, -90.0, 90.0, open_bounds=True)
+        )
         object.__setattr__(self, "azimuth_deg", _range("azimuth_deg", self.azimuth_deg))
         try:
             jitter = float(self.lookat_jitter)
         except (TypeError, ValueError):
-            raise ConfigError(
-                f"camera config: lookat_jitter must be a number, got {self.lookat_jitter!r}"
-            ) from None
+            raise ConfigError(f"camera config: lookat_jitter must be a number, got {self.lookat_jitter!r}") from None
         if not (math.isfinite(jitter) and jitter >= 0):
             raise ConfigError(f"camera config: lookat_jitter must be >= 0 metres, got {self.lookat_jitter!r}")
         object.__setattr__(self, "lookat_jitter", jitter)
@@ -151,13 +152,13 @@ class CameraConfig:
         except (TypeError, ValueError):
             lookat = ()
         if len(lookat) != 3 or not all(math.isfinite(v) for v in lookat):
-            raise ConfigError(
-                f"camera config: lookat must be 3 finite numbers (x, y, z metres), got {self.lookat!r}"
-            )
+            raise ConfigError(f"camera config: lookat must be 3 finite numbers (x, y, z metres), got {self.lookat!r}")
         object.__setattr__(self, "lookat", lookat)
         if self.intrinsics not in PRESETS:
-            raise ConfigError(f"camera config: unknown intrinsics preset {self.intrinsics!r}; presets are: "
-                              f"{', '.join(sorted(PRESETS))}")
+            raise ConfigError(
+                f"camera config: unknown intrinsics preset {self.intrinsics!r}; presets are: "
+                f"{', '.join(sorted(PRESETS))}"
+            )
         try:
             self.resolved_intrinsics()
         except InputError as exc:
@@ -271,12 +272,14 @@ def project_points(points: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:
         raise InputError(f"points has shape {p.shape}, expected (P, 3)")
-    return np.stack([intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx,
-                     intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy], axis=1)
+    return np.stack(
+        [intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx, intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy], axis=1
+    )
 
 
-def add_depth_noise(depth: np.ndarray, rng: np.random.Generator, sigma: float = 0.001,
-                    clip: float = 0.005) -> np.ndarray:
+def add_depth_noise(
+    depth: np.ndarray, rng: np.random.Generator, sigma: float = 0.001, clip: float = 0.005
+) -> np.ndarray:
     """(H, W) float32 copy of ``depth`` with Gaussian noise on the valid (> 0) pixels.
 
     Contact-GraspNet's recipe: noise ~ N(0, sigma^2) metres, clipped to
@@ -291,8 +294,6 @@ def add_depth_noise(depth: np.ndarray, rng: np.random.Generator, sigma: float = 
     noise = np.clip(rng.normal(0.0, sigma, size=int(valid.sum())), -clip, clip)
     out[valid] += noise.astype(np.float32)
     return out
-
-
 
 
 @dataclass(frozen=True)
@@ -317,8 +318,15 @@ class Camera:
 
     def to_json(self) -> dict:
         i = self.intrinsics
-        return {"T_world_cam": np.asarray(self.T_world_cam).tolist(), "fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy,
-                "width": i.width, "height": i.height}
+        return {
+            "T_world_cam": np.asarray(self.T_world_cam).tolist(),
+            "fx": i.fx,
+            "fy": i.fy,
+            "cx": i.cx,
+            "cy": i.cy,
+            "width": i.width,
+            "height": i.height,
+        }
 
 
 def world_to_pixels(points_world, T_world_cam: np.ndarray, K: np.ndarray) -> np.ndarray:

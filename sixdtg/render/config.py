@@ -33,14 +33,33 @@ class RenderConfig:
     """``float32``, ``float16`` or ``int16_mm`` (the default, chosen by scripts/perf/bench_dataset.py)."""
 
     def __post_init__(self):
-        check_fields(self, "render", {
-            "views_per_scene": (1, 1000), "n_points": (1, 10**7), "noise_sigma": (0, 1), "noise_clip": (0, 1),
-            "min_target_points": (1, 10**7), "visibility_stride": (1, 1000), "views_per_shard": (1, 10**5)})
-        if (self.views_per_scene < 1 or self.n_points < 1 or self.views_per_shard < 1 or self.min_target_points < 1
-                or self.visibility_stride < 1):
-            raise ConfigError("views_per_scene, n_points, views_per_shard, min_target_points and visibility_stride must be >= 1")
+        check_fields(
+            self,
+            "render",
+            {
+                "views_per_scene": (1, 1000),
+                "n_points": (1, 10**7),
+                "noise_sigma": (0, 1),
+                "noise_clip": (0, 1),
+                "min_target_points": (1, 10**7),
+                "visibility_stride": (1, 1000),
+                "views_per_shard": (1, 10**5),
+            },
+        )
+        if (
+            self.views_per_scene < 1
+            or self.n_points < 1
+            or self.views_per_shard < 1
+            or self.min_target_points < 1
+            or self.visibility_stride < 1
+        ):
+            raise ConfigError(
+                "views_per_scene, n_points, views_per_shard, min_target_points and visibility_stride must be >= 1"
+            )
         if self.point_encoding not in fmt.POINT_ENCODINGS:
-            raise ConfigError(f"unknown point_encoding {self.point_encoding!r}; valid: {', '.join(fmt.POINT_ENCODINGS)}")
+            raise ConfigError(
+                f"unknown point_encoding {self.point_encoding!r}; valid: {', '.join(fmt.POINT_ENCODINGS)}"
+            )
         if self.noise_sigma < 0 or self.noise_clip < 0:
             raise ConfigError("noise_sigma and noise_clip must be >= 0")
 
@@ -58,6 +77,7 @@ class RenderConfig:
 
 
 # --- point encodings -----------------------------------------------------------------------------
+
 
 def encode_points(p: np.ndarray, encoding: str) -> np.ndarray:
     if encoding == "float32":

@@ -65,8 +65,9 @@ def _probe_gl(platform: str) -> tuple[bool, str]:
         return probe_cache[platform]
     env = dict(os.environ, PYOPENGL_PLATFORM=platform)
     try:
-        proc = subprocess.run([sys.executable, "-c", _PROBE_SCRIPT], env=env, capture_output=True,
-                              text=True, timeout=_PROBE_TIMEOUT_S)
+        proc = subprocess.run(
+            [sys.executable, "-c", _PROBE_SCRIPT], env=env, capture_output=True, text=True, timeout=_PROBE_TIMEOUT_S
+        )
     except (OSError, subprocess.TimeoutExpired) as exc:
         result = (False, f"probe failed: {exc}")
     else:
@@ -82,9 +83,11 @@ def _probe_gl(platform: str) -> tuple[bool, str]:
 
 
 def _mixed_platform_message(wanted: str, current: str) -> str:
-    return (f"render backend {wanted!r}: this process already initialised PyOpenGL with {current!r}; "
-            "PyOpenGL picks one platform per process, so egl and osmesa cannot both be used in one "
-            f"process (use backend={current!r} or 'raycast' here, or another process for {wanted!r})")
+    return (
+        f"render backend {wanted!r}: this process already initialised PyOpenGL with {current!r}; "
+        "PyOpenGL picks one platform per process, so egl and osmesa cannot both be used in one "
+        f"process (use backend={current!r} or 'raycast' here, or another process for {wanted!r})"
+    )
 
 
 def available_backend(preferred: str = "auto") -> str:
@@ -220,8 +223,10 @@ class Renderer:
                 self.backend = "raycast"
                 self._offscreen = None
         if self.backend == "raycast" and not trimesh.ray.has_embree:
-            log.warning("render: embreex is not installed; ray casting uses trimesh's slow pure-numpy "
-                        "intersector (pip install embreex)")
+            log.warning(
+                "render: embreex is not installed; ray casting uses trimesh's slow pure-numpy "
+                "intersector (pip install embreex)"
+            )
         log.info("render backend: %s (%dx%d)", self.backend, intrinsics.width, intrinsics.height)
 
     @property
@@ -251,8 +256,9 @@ class Renderer:
         self._ray_key = self._ray_scene = None
         self._closed = True
 
-    def render(self, meshes: list[trimesh.Trimesh], poses: list[np.ndarray], instance_ids: list[int],
-               T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def render(
+        self, meshes: list[trimesh.Trimesh], poses: list[np.ndarray], instance_ids: list[int], T_world_cam: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Render a depth image and an instance-id image.
 
         meshes : M triangle meshes, each in its own frame, metres.
@@ -268,17 +274,18 @@ class Renderer:
         poses = [_check_transform(p, f"poses[{i}]") for i, p in enumerate(poses)]
         ids = list(instance_ids)
         if not (len(meshes) == len(poses) == len(ids)):
-            raise InputError(f"Renderer.render: got {len(meshes)} meshes, {len(poses)} poses and "
-                             f"{len(ids)} instance ids; expected one of each per mesh")
+            raise InputError(
+                f"Renderer.render: got {len(meshes)} meshes, {len(poses)} poses and "
+                f"{len(ids)} instance ids; expected one of each per mesh"
+            )
         for i, (m, inst) in enumerate(zip(meshes, ids)):
             if not isinstance(m, trimesh.Trimesh):
-                raise InputError(
-                    f"Renderer.render: meshes[{i}] is a {type(m).__name__}, expected trimesh.Trimesh"
-                )
+                raise InputError(f"Renderer.render: meshes[{i}] is a {type(m).__name__}, expected trimesh.Trimesh")
             is_int = isinstance(inst, (int, np.integer)) and not isinstance(inst, bool)
             if not is_int or not 0 <= inst <= MAX_INSTANCE_ID:
-                raise InputError(f"Renderer.render: instance_ids[{i}] = {inst!r}, expected an int in "
-                                 f"[0, {MAX_INSTANCE_ID}]")
+                raise InputError(
+                    f"Renderer.render: instance_ids[{i}] = {inst!r}, expected an int in [0, {MAX_INSTANCE_ID}]"
+                )
         ids = [int(i) for i in ids]
         T_world_cam = _check_transform(T_world_cam, "T_world_cam")
         if not np.allclose(T_world_cam[:3, :3] @ T_world_cam[:3, :3].T, np.eye(3), atol=1e-6):
@@ -302,8 +309,9 @@ class Renderer:
         faces = np.asarray(mesh.faces, dtype=np.uint32)
         # Both windings: pyrender culls back faces, a camera sees a surface from either side.
         both = np.concatenate([faces, faces[:, ::-1]], axis=0)
-        prim = pr.Primitive(positions=np.asarray(mesh.vertices, dtype=np.float32), indices=both,
-                            mode=pr.constants.GLTF.TRIANGLES)
+        prim = pr.Primitive(
+            positions=np.asarray(mesh.vertices, dtype=np.float32), indices=both, mode=pr.constants.GLTF.TRIANGLES
+        )
         gl_mesh = pr.Mesh(primitives=[prim])
         self._gl_meshes[key] = (mesh, h, gl_mesh)  # holding mesh keeps id(mesh) unique
         while len(self._gl_meshes) > self._MESH_CACHE_SIZE:
@@ -393,4 +401,3 @@ class Renderer:
             depth[ray[ok]] = t[ok]
             inst_img[ray[ok]] = face_inst[tri[ok]]
         return depth.reshape(h, w), inst_img.reshape(h, w)
-

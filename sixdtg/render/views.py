@@ -47,9 +47,12 @@ from sixdtg.vocab import count_task, vocabulary
 
 # --- one view --------------------------------------------------------------------------------------
 
+
 def camera_poses(seed: int, scene: int, cfg: RenderConfig) -> np.ndarray:
     """(views_per_scene, 4, 4) T_world_cam of a scene's cameras."""
-    return sample_camera_poses(np.random.default_rng([seed, scene, seeds.CAMERA_STREAM]), cfg.camera, cfg.views_per_scene)
+    return sample_camera_poses(
+        np.random.default_rng([seed, scene, seeds.CAMERA_STREAM]), cfg.camera, cfg.views_per_scene
+    )
 
 
 _TREES: dict = {}
@@ -76,8 +79,9 @@ def _reader(store_path: str) -> StoreReader:
     return StoreReader(store_path)
 
 
-def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfig, cfg: RenderConfig,
-                backend: str, view_index: int) -> tuple[dict, list]:
+def render_view(
+    store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfig, cfg: RenderConfig, backend: str, view_index: int
+) -> tuple[dict, list]:
     """Render one view: its arrays (see ``VIEW_ARRAYS``) and its triplets, as rows of
     ``(view, scene, object, category, task, split, asset, n_points, n_gt)`` (``TRIPLET_ARRAYS``)."""
     voc = vocabulary()
@@ -103,7 +107,9 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
     seen = visible_ids(meshes, poses, ids, T_wc, intr, cfg.visibility_stride)
     n_seen = int(np.count_nonzero(seen >= 0))
     if cfg.depth_noise:
-        depth = add_depth_noise(depth, np.random.default_rng([seed, scene_index, j, seeds.NOISE_STREAM]), cfg.noise_sigma, cfg.noise_clip)
+        depth = add_depth_noise(
+            depth, np.random.default_rng([seed, scene_index, j, seeds.NOISE_STREAM]), cfg.noise_sigma, cfg.noise_clip
+        )
     pts, pix = depth_to_points(depth, intr)
     lab = inst.ravel()[pix]
     n_valid = len(pts)
@@ -149,10 +155,15 @@ def render_view(store_path: str, lib_path: str, seed: int, scene_cfg: SceneConfi
                 if n_gt:
                     triplets.append((view_index, scene_index, k, a.category, voc.task_id(t), split, ai, n_on, n_gt))
     arrays = {
-        "view_index": view_index, "scene_index": scene_index, "T_world_cam": T_wc,
+        "view_index": view_index,
+        "scene_index": scene_index,
+        "T_world_cam": T_wc,
         "intrinsics": np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height], np.float64),
-        "points": encode_points(pts, cfg.point_encoding), "instance": np.where(lab < 0, -1, lab).astype(np.int16),
-        "category": category, "task_mask": mask, "n_valid": n_valid,
+        "points": encode_points(pts, cfg.point_encoding),
+        "instance": np.where(lab < 0, -1, lab).astype(np.int16),
+        "category": category,
+        "task_mask": mask,
+        "n_valid": n_valid,
     }
     return arrays, triplets
 
@@ -192,16 +203,28 @@ def render_shard(task) -> dict:
     for i, spec in enumerate(fmt.TRIPLET_ARRAYS):  # the column order of render_view's rows
         out[f"trip_{spec.path}"] = tr[:, i].astype(spec.dtype)
     digest = _hash_arrays(out)
-    store.write_group(Path(store_path) / fmt.VIEWS_GROUP / store.shard_name(shard), out,
-                      {"shard": shard, "first_view": first, "n_views": len(rows), "sha256": digest},
-                      row_chunked=("points", "instance", "category", "task_mask"))
+    store.write_group(
+        Path(store_path) / fmt.VIEWS_GROUP / store.shard_name(shard),
+        out,
+        {"shard": shard, "first_view": first, "n_views": len(rows), "sha256": digest},
+        row_chunked=("points", "instance", "category", "task_mask"),
+    )
     return {"shard": shard, "views": len(rows), "triplets": len(tr), "seconds": time.perf_counter() - t0}
 
 
 # --- the build -------------------------------------------------------------------------------------
 
-def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = "auto", workers: int = 1,
-                 dask_scheduler: str | None = None, progress: bool = False, plan=None) -> dict:
+
+def build_render(
+    dataset,
+    cfg: RenderConfig = RenderConfig(),
+    *,
+    backend: str = "auto",
+    workers: int = 1,
+    dask_scheduler: str | None = None,
+    progress: bool = False,
+    plan=None,
+) -> dict:
     """Render the views of a scene store, write triplets and the content hash. Resumable.
 
     ``plan(n)``, when given, is called after the checks and before the first view shard with the number
@@ -226,19 +249,32 @@ def build_render(dataset, cfg: RenderConfig = RenderConfig(), *, backend: str = 
             plan(sum(min(cfg.views_per_shard, n_views - t * cfg.views_per_shard) for t in todo))
         pending = path / fmt.RENDER_PENDING
         if todo:  # the config and backend of the views under way; the root takes them once complete
-            atomic_write_text(pending, json.dumps({"render_config": cfg.to_dict(), "render_backend": used}, sort_keys=True))
+            atomic_write_text(
+                pending, json.dumps({"render_config": cfg.to_dict(), "render_backend": used}, sort_keys=True)
+            )
             if "render_complete" in attrs:  # views are missing again (a damaged shard deleted): not complete now
                 store.update_root_attrs(path, render_complete=False)
-        tasks = [(str(path.resolve()), lib_path, scene_cfg.seed, scene_cfg.to_dict(), cfg.to_dict(), used, s) for s in todo]
+        tasks = [
+            (str(path.resolve()), lib_path, scene_cfg.seed, scene_cfg.to_dict(), cfg.to_dict(), used, s) for s in todo
+        ]
         if dask_scheduler and tasks:  # a complete store needs no scheduler
             run_dask(render_shard, tasks, dask_scheduler, progress, desc="view shards")
         else:
-            for _ in run_tasks(render_shard, tasks, workers=workers, progress=progress, desc="view shards", unit="shard"):
+            for _ in run_tasks(
+                render_shard, tasks, workers=workers, progress=progress, desc="view shards", unit="shard"
+            ):
                 pass
         content, bench = finalize(path, n_shards, scene_cfg, cfg)
-        store.update_root_attrs(path, render_config=cfg.to_dict(), render_complete=True, render_backend=used, content_hash=content,
-                                benchmark_hash=bench, identity_version=identity.IDENTITY_VERSION,
-                                dependencies=identity.dependency_versions())
+        store.update_root_attrs(
+            path,
+            render_config=cfg.to_dict(),
+            render_complete=True,
+            render_backend=used,
+            content_hash=content,
+            benchmark_hash=bench,
+            identity_version=identity.IDENTITY_VERSION,
+            dependencies=identity.dependency_versions(),
+        )
         pending.unlink(missing_ok=True)
     s = dataset_summary(path)
     s["seconds"] = time.perf_counter() - t0
@@ -263,13 +299,17 @@ def _check_resume(path: Path, attrs: dict, cfg: RenderConfig, used: str, have_vi
     if rec is None or not have_views:
         return used
     if rec.get("render_config") != cfg.to_dict():
-        raise InputError(f"{path}: views were rendered with another render config; use a new dataset or the same config")
+        raise InputError(
+            f"{path}: views were rendered with another render config; use a new dataset or the same config"
+        )
     old = rec.get("render_backend")
     if old != used:
         if not have_todo:  # nothing left to render: the views stay as they were rendered
             return old
-        raise InputError(f"{path}: views were rendered with backend {old!r}; resuming with {used!r} would mix two backends "
-                         f"in one dataset; rerun with --backend {old}")
+        raise InputError(
+            f"{path}: views were rendered with backend {old!r}; resuming with {used!r} would mix two backends "
+            f"in one dataset; rerun with --backend {old}"
+        )
     return used
 
 
@@ -294,11 +334,13 @@ def finalize(path: Path, n_shards: int, scene_cfg: SceneConfig, cfg: RenderConfi
     table = {n: np.concatenate(parts[n]) for n in names}
     store.write_group(path / fmt.TRIPLETS_GROUP, table, {"n_triplets": int(len(table["task"]))})
     h.update(_hash_arrays(table).encode())
-    digests = identity.scene_digests(path, scene_cfg.n_scenes, scene_cfg.scenes_per_shard, cfg.views_per_scene,
-                                     cfg.views_per_shard, table)
+    digests = identity.scene_digests(
+        path, scene_cfg.n_scenes, scene_cfg.scenes_per_shard, cfg.views_per_scene, cfg.views_per_shard, table
+    )
     bench = identity.benchmark_hash(identity.assets_digest(path), digests)
-    store.write_group(path / fmt.IDENTITY_GROUP, {"scene_digest": digests},
-                      {"benchmark_hash": bench, "identity_version": identity.IDENTITY_VERSION})
+    store.write_group(
+        path / fmt.IDENTITY_GROUP,
+        {"scene_digest": digests},
+        {"benchmark_hash": bench, "identity_version": identity.IDENTITY_VERSION},
+    )
     return h.hexdigest(), bench
-
-

@@ -37,6 +37,19 @@ from sixdtg.scenes.placement import generate_scene
 from sixdtg.scenes.pruning import prune_grasps, scene_geometry
 from sixdtg.scenes.stable_poses import stable_poses
 
-__all__ = ["SceneAsset", "SceneConfig", "Table", "TableConfig", "asset_table", "build_scenes", "build_shard",
-           "generate_scene", "load_scene_assets", "make_table", "prune_grasps", "scene_geometry", "stable_poses",
-           "summarize_scenes"]
+__all__ = [
+    "SceneAsset",
+    "SceneConfig",
+    "Table",
+    "TableConfig",
+    "asset_table",
+    "build_scenes",
+    "build_shard",
+    "generate_scene",
+    "load_scene_assets",
+    "make_table",
+    "prune_grasps",
+    "scene_geometry",
+    "stable_poses",
+    "summarize_scenes",
+]

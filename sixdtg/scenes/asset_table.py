@@ -67,9 +67,13 @@ def asset_table(lib: AssetLibrary, cfg: SceneConfig, *, workers=1, progress=Fals
         res[i] = r
     offs = np.zeros(len(ids) + 1, dtype=np.int64)
     offs[1:] = np.cumsum([len(r[1]) for r in res])
-    arrays = {"category": cats, "held_out": held, "stable_offsets": offs,
-              "stable_poses": np.concatenate([r[0] for r in res]).astype(np.float64),
-              "stable_probs": np.concatenate([r[1] for r in res]).astype(np.float64)}
+    arrays = {
+        "category": cats,
+        "held_out": held,
+        "stable_offsets": offs,
+        "stable_poses": np.concatenate([r[0] for r in res]).astype(np.float64),
+        "stable_probs": np.concatenate([r[1] for r in res]).astype(np.float64),
+    }
     return arrays, {"asset_ids": ids, "library": str(lib.path)}
 
 
@@ -86,8 +90,19 @@ def load_scene_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset],
         s0, s1 = arrays["stable_offsets"][i], arrays["stable_offsets"][i + 1]
         hull = a.mesh.convex_hull.vertices if len(a.mesh.vertices) > 3 else a.mesh.vertices
         com = detmath.center_mass(a.mesh.vertices, a.mesh.faces)
-        out.append(SceneAsset(aid, int(arrays["category"][i]), a.mesh, np.asarray(hull, dtype=np.float64), com,
-                              arrays["stable_poses"][s0:s1], a.grasps, a.task_mask, a.width, a.point_xyz, a.point_mask))
+        out.append(
+            SceneAsset(
+                aid,
+                int(arrays["category"][i]),
+                a.mesh,
+                np.asarray(hull, dtype=np.float64),
+                com,
+                arrays["stable_poses"][s0:s1],
+                a.grasps,
+                a.task_mask,
+                a.width,
+                a.point_xyz,
+                a.point_mask,
+            )
+        )
     return out, arrays
-
-

@@ -25,6 +25,7 @@ from sixdtg.vocab import count_task, vocabulary
 
 # --- shards ----------------------------------------------------------------------------------------
 
+
 def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -> dict:
     def offs(counts):
         o = np.zeros(len(counts) + 1, np.int64)
@@ -57,14 +58,15 @@ def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -
         "n_checked": np.array(checked, np.int64),
     }
     if set(packed) != set(SCENE_FIELDS):  # the writer and format.SCENE_ARRAYS must agree, name for name
-        raise AssertionError(f"scene shard arrays {sorted(set(packed) ^ set(SCENE_FIELDS))} differ from format.SCENE_ARRAYS")
+        raise AssertionError(
+            f"scene shard arrays {sorted(set(packed) ^ set(SCENE_FIELDS))} differ from format.SCENE_ARRAYS"
+        )
     return packed
 
 
 GRASP_CHUNK_ROWS = 8192
 """Scene-level grasp arrays are stored in chunks of this many rows, so that one scene's grasps read
 without decoding the whole shard."""
-
 
 
 def build_shard(task) -> dict:
@@ -84,11 +86,19 @@ def build_shard(task) -> dict:
         grasps.append(g)
         checked.append(n)
     packed = _pack(scenes, grasps, checked, assets)
-    store.write_group(Path(store_path) / fmt.SCENES_GROUP / store.shard_name(shard), packed,
-                      {"shard": shard, "first_scene": first, "n_scenes": len(scenes)},
-                      chunk_rows={k: GRASP_CHUNK_ROWS for k in packed if k.startswith("grasp_") and k != "grasp_offsets"})
-    return {"shard": shard, "scenes": len(scenes), "grasps": int(len(packed["grasp_pose"])),
-            "checked": int(packed["n_checked"].sum()), "seconds": time.perf_counter() - t0}
+    store.write_group(
+        Path(store_path) / fmt.SCENES_GROUP / store.shard_name(shard),
+        packed,
+        {"shard": shard, "first_scene": first, "n_scenes": len(scenes)},
+        chunk_rows={k: GRASP_CHUNK_ROWS for k in packed if k.startswith("grasp_") and k != "grasp_offsets"},
+    )
+    return {
+        "shard": shard,
+        "scenes": len(scenes),
+        "grasps": int(len(packed["grasp_pose"])),
+        "checked": int(packed["n_checked"].sum()),
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def check_config(cfg: SceneConfig, assets_arrays: dict, hulls: dict, table: Table) -> None:
@@ -97,18 +107,26 @@ def check_config(cfg: SceneConfig, assets_arrays: dict, hulls: dict, table: Tabl
     cats = assets_arrays["category"]
     present = {int(c) for c in np.unique(cats)}
     if cfg.max_objects > len(present):
-        raise ConfigError(f"max_objects = {cfg.max_objects} but the library has only {len(present)} categories "
-                          f"({', '.join(voc.categories[c] for c in sorted(present))}); objects in a scene have different categories")
+        raise ConfigError(
+            f"max_objects = {cfg.max_objects} but the library has only {len(present)} categories "
+            f"({', '.join(voc.categories[c] for c in sorted(present))}); objects in a scene have different categories"
+        )
     for c in present:
         if not np.any((cats == c) & ~assets_arrays["held_out"]):
-            raise ConfigError(f"category {voc.categories[c]} has no seen (not held-out) objects; lower novel_object_fraction")
+            raise ConfigError(
+                f"category {voc.categories[c]} has no seen (not held-out) objects; lower novel_object_fraction"
+            )
     if cfg.novel_scene_fraction > 0 and not assets_arrays["held_out"].any():
-        raise ConfigError("novel_scene_fraction > 0 but no object is held out; set novel_scene_fraction = 0 or hold objects out")
+        raise ConfigError(
+            "novel_scene_fraction > 0 but no object is held out; set novel_scene_fraction = 0 or hold objects out"
+        )
     top = table.bounds_xy[1] - table.bounds_xy[0] - 2 * cfg.table.margin
     for aid, (_cat, foot) in hulls.items():
         if foot > top.min():
-            raise ConfigError(f"table top ({top[0]:.3f} x {top[1]:.3f} m inside the margin) is smaller than object {aid} "
-                              f"(footprint {foot:.3f} m in its flattest stable pose)")
+            raise ConfigError(
+                f"table top ({top[0]:.3f} x {top[1]:.3f} m inside the margin) is smaller than object {aid} "
+                f"(footprint {foot:.3f} m in its flattest stable pose)"
+            )
 
 
 def _footprints(assets: list[SceneAsset]) -> dict:
@@ -128,8 +146,16 @@ def _library_digest(lib: AssetLibrary) -> str:
     return hashlib.sha256((lib.path / fmt.MANIFEST).read_bytes()).hexdigest()[:16]
 
 
-def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_scheduler: str | None = None,
-                 progress: bool = False, plan=None) -> dict:
+def build_scenes(
+    library,
+    out,
+    cfg: SceneConfig,
+    *,
+    workers: int = 1,
+    dask_scheduler: str | None = None,
+    progress: bool = False,
+    plan=None,
+) -> dict:
     """Build (or resume) the scenes of a dataset store. Returns a summary dict.
 
     ``plan(n)``, when given, is called once every input has been checked and before the first shard,
@@ -137,8 +163,13 @@ def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_sched
     lib = AssetLibrary(library)
     out = Path(out)
     workers = check_workers(workers)
-    check_output(out, own=store.DATASET_ENTRIES, inputs={"asset library": lib.path},
-                 marker=("zarr.json", store.is_dataset_root), what="dataset")
+    check_output(
+        out,
+        own=store.DATASET_ENTRIES,
+        inputs={"asset library": lib.path},
+        marker=("zarr.json", store.is_dataset_root),
+        what="dataset",
+    )
     existed = out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -149,11 +180,20 @@ def build_scenes(library, out, cfg: SceneConfig, *, workers: int = 1, dask_sched
     try:
         with build_lock(out / fmt.LOCK):
             created = not (out / "zarr.json").is_file()
-            attrs = {"format": fmt.DATASET_FORMAT, "format_version": fmt.DATASET_VERSION, "toolkit_version": __version__,
-                     "config": {"scenes": cfg.to_dict()}, "library": str(lib.path.resolve()),
-                     "library_digest": _library_digest(lib)}
-            store.create_or_open_root(out, attrs, compare_keys=("format", "format_version", "config", "library_digest"),
-                                      reset_entries=_unfinished_scene_entries(out))
+            attrs = {
+                "format": fmt.DATASET_FORMAT,
+                "format_version": fmt.DATASET_VERSION,
+                "toolkit_version": __version__,
+                "config": {"scenes": cfg.to_dict()},
+                "library": str(lib.path.resolve()),
+                "library_digest": _library_digest(lib),
+            }
+            store.create_or_open_root(
+                out,
+                attrs,
+                compare_keys=("format", "format_version", "config", "library_digest"),
+                reset_entries=_unfinished_scene_entries(out),
+            )
             agroup = out / fmt.ASSETS_GROUP
             if not (agroup / "zarr.json").is_file():
                 arrays, aattrs = asset_table(lib, cfg, workers=workers, progress=progress)
@@ -181,17 +221,20 @@ def _unfinished_scene_entries(out: Path):
     """For :func:`sixdtg.store.create_or_open_root`: a store of another config that holds no complete
     scene shard (a run refused or stopped before its first shard) is started again; one with shards is
     refused."""
+
     def reset(old: dict):
         if old.get("format") != fmt.DATASET_FORMAT or old.get("scenes_complete"):
             return None
         if store.complete_groups(out / fmt.SCENES_GROUP):
             return None
         return [fmt.ASSETS_GROUP, fmt.SCENES_GROUP]
+
     return reset
 
 
-def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_scheduler, progress: bool, t0: float,
-                        plan=None) -> dict:
+def _build_scene_shards(
+    lib, out: Path, cfg: SceneConfig, workers: int, dask_scheduler, progress: bool, t0: float, plan=None
+) -> dict:
     """The scene shards still to build, then the summary (under the build lock)."""
     sdir = out / fmt.SCENES_GROUP
     store.remove_partial(sdir)
@@ -205,12 +248,16 @@ def _build_scene_shards(lib, out: Path, cfg: SceneConfig, workers: int, dask_sch
     if dask_scheduler and tasks:  # a complete store needs no scheduler
         stats = run_dask(build_shard, tasks, dask_scheduler, progress, desc="scene shards")
     else:
-        for _, r in run_tasks(build_shard, tasks, workers=workers, progress=progress, desc="scene shards", unit="shard"):
+        for _, r in run_tasks(
+            build_shard, tasks, workers=workers, progress=progress, desc="scene shards", unit="shard"
+        ):
             stats.append(r)
     summary = summarize_scenes(out)
     summary["built_shards"] = len(todo)
     summary["seconds"] = time.perf_counter() - t0
-    store.update_root_attrs(out, scenes_complete=True, scenes_summary={k: v for k, v in summary.items() if k != "seconds"})
+    store.update_root_attrs(
+        out, scenes_complete=True, scenes_summary={k: v for k, v in summary.items() if k != "seconds"}
+    )
     return summary
 
 
@@ -234,8 +281,15 @@ def summarize_scenes(path) -> dict:
         stable_only += int(np.count_nonzero(m == 0))
         for t in voc.tasks:
             per_task[t] += count_task(m, t)
-    return {"scenes": n_sc, "objects": n_obj, "cubes": n_cube, "skipped_objects": n_skip, "grasps_checked": n_chk,
-            "grasps_kept": n_g, "task_grasps": sum(per_task.values()), "stable_only_grasps": stable_only,
-            "task_grasps_per_task": per_task, "scenes_per_split": per_split}
-
-
+    return {
+        "scenes": n_sc,
+        "objects": n_obj,
+        "cubes": n_cube,
+        "skipped_objects": n_skip,
+        "grasps_checked": n_chk,
+        "grasps_kept": n_g,
+        "task_grasps": sum(per_task.values()),
+        "stable_only_grasps": stable_only,
+        "task_grasps_per_task": per_task,
+        "scenes_per_split": per_split,
+    }

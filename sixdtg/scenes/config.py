@@ -66,12 +66,28 @@ class SceneConfig:
     table: TableConfig = field(default_factory=TableConfig)
 
     def __post_init__(self):
-        check_fields(self, "scenes", {
-            "n_scenes": (1, 10**8), "seed": (0, MAX_SEED), "min_objects": (1, 64), "max_objects": (1, 64),
-            "sigma": (0, 100, "lo_open"), "max_tries": (1, 10**6), "clearance": (0, 1), "support_gap": (0, 1),
-            "stable_threshold": (0, 1, "hi_open"), "lift_height": (0, 10, "lo_open"), "cube_xy": (0, 10, "lo_open"),
-            "train_fraction": (0, 1, "open"), "novel_scene_fraction": (0, 1, "hi_open"), "val_fraction": (0, 1, "hi_open"),
-            "novel_object_fraction": (0, 1, "hi_open"), "scenes_per_shard": (1, 10**6)})
+        check_fields(
+            self,
+            "scenes",
+            {
+                "n_scenes": (1, 10**8),
+                "seed": (0, MAX_SEED),
+                "min_objects": (1, 64),
+                "max_objects": (1, 64),
+                "sigma": (0, 100, "lo_open"),
+                "max_tries": (1, 10**6),
+                "clearance": (0, 1),
+                "support_gap": (0, 1),
+                "stable_threshold": (0, 1, "hi_open"),
+                "lift_height": (0, 10, "lo_open"),
+                "cube_xy": (0, 10, "lo_open"),
+                "train_fraction": (0, 1, "open"),
+                "novel_scene_fraction": (0, 1, "hi_open"),
+                "val_fraction": (0, 1, "hi_open"),
+                "novel_object_fraction": (0, 1, "hi_open"),
+                "scenes_per_shard": (1, 10**6),
+            },
+        )
         if self.n_scenes < 1:
             raise ConfigError(f"n_scenes must be >= 1, got {self.n_scenes}")
         if not 1 <= self.min_objects <= self.max_objects:
@@ -99,6 +115,7 @@ class SceneConfig:
 
 
 # --- the table -----------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Table:
@@ -143,7 +160,12 @@ def make_table(cfg: TableConfig) -> Table:
         sx, sy, sz = cfg.size
         m = trimesh.creation.box(extents=[sx, sy, sz])
         m.apply_translation([0, 0, -sz / 2])
-        tri = np.array([[[-sx / 2, -sy / 2], [sx / 2, -sy / 2], [sx / 2, sy / 2]], [[-sx / 2, -sy / 2], [sx / 2, sy / 2], [-sx / 2, sy / 2]]])
+        tri = np.array(
+            [
+                [[-sx / 2, -sy / 2], [sx / 2, -sy / 2], [sx / 2, sy / 2]],
+                [[-sx / 2, -sy / 2], [sx / 2, sy / 2], [-sx / 2, sy / 2]],
+            ]
+        )
         return Table(m, tri, np.array([[-sx / 2, -sy / 2], [sx / 2, sy / 2]]), True, np.array([sx / 2, sy / 2]), -sz)
     path = Path(cfg.mesh)
     if not path.is_file():
@@ -175,8 +197,6 @@ def make_table(cfg: TableConfig) -> Table:
     tri = tri - centre
     b = np.array([tri.reshape(-1, 2).min(0), tri.reshape(-1, 2).max(0)])
     return Table(m, tri, b, False, (b[1] - b[0]) / 2, float(m.bounds[0, 2]))
-
-
 
 
 @functools.lru_cache(maxsize=4)

@@ -16,6 +16,7 @@ from sixdtg.vocab import vocabulary
 
 # --- one scene -------------------------------------------------------------------------------------
 
+
 def _fcl_obj(model, T):
     return fcl.CollisionObject(model, fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3])))
 
@@ -106,7 +107,9 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
                 new_boxes.append((Tc[:3, 3] - ext / 2, Tc[:3, 3] + ext / 2))
             if _too_close(new, placed_fcl, cfg.clearance, new_boxes, placed_boxes):
                 continue
-            if table_obj is not None and any(fcl.collide(o, table_obj, fcl.CollisionRequest(), fcl.CollisionResult()) for o in new):
+            if table_obj is not None and any(
+                fcl.collide(o, table_obj, fcl.CollisionRequest(), fcl.CollisionResult()) for o in new
+            ):
                 continue  # a mesh table's lip, bump or frame
             placed_fcl.extend(new)
             placed_boxes.extend(new_boxes)
@@ -120,5 +123,3 @@ def generate_scene(index: int, assets: list[SceneAsset], arrays: dict, table: Ta
         if not ok:
             skipped.append(ai)
     return Scene(index, split, objects, cubes, skipped)
-
-

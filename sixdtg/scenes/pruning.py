@@ -62,7 +62,11 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
     """
     corners = _gripper_corners()
     geo = scene_geometry(scene, assets, table)
-    models = [table_model(table)] + [box_model(tuple(c.extents)) for c in scene.cubes] + [assets[o.asset].model for o in scene.objects]
+    models = (
+        [table_model(table)]
+        + [box_model(tuple(c.extents)) for c in scene.cubes]
+        + [assets[o.asset].model for o in scene.objects]
+    )
     poses = [g[3] for g in geo]
     aabbs = []
     for kind, _, mesh, T in geo:
@@ -84,7 +88,12 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         any_below = below.any(0)
         certain = np.zeros(len(Tw), bool)
         if table.is_box:
-            inside = below & (cw[:, :, 2] > table.bottom_z) & (np.abs(cw[:, :, 0]) < table.half_xy[0]) & (np.abs(cw[:, :, 1]) < table.half_xy[1])
+            inside = (
+                below
+                & (cw[:, :, 2] > table.bottom_z)
+                & (np.abs(cw[:, :, 0]) < table.half_xy[0])
+                & (np.abs(cw[:, :, 1]) < table.half_xy[1])
+            )
             certain = inside.any(0)
         others = [g for g in range(1, len(geo)) if not (geo[g][0] == "object" and geo[g][1] == k)]
         overlap = np.zeros(len(Tw), bool)
@@ -95,7 +104,9 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         free = ~certain & ~undecided
         if undecided.any():
             sel = [0] + others
-            col = GeometryCollider.from_models([models[g] for g in sel], [poses[g] for g in sel], [aabbs[g] for g in sel])
+            col = GeometryCollider.from_models(
+                [models[g] for g in sel], [poses[g] for g in sel], [aabbs[g] for g in sel]
+            )
             idx = np.nonzero(undecided)[0]
             free[idx] = ~col.gripper_collides(Tw[idx])
         idx = np.nonzero(free)[0]
@@ -105,8 +116,11 @@ def prune_grasps(scene: Scene, assets: list[SceneAsset], table: Table):
         out["task_mask"].append(a.task_mask[idx])
         out["width"].append(a.width[idx])
     if not out["pose"]:
-        return {"pose": np.zeros((0, 4, 4)), "object": np.zeros(0, np.int8), "source": np.zeros(0, np.int32),
-                "task_mask": np.zeros(0, np.uint8), "width": np.zeros(0, np.float32)}, n_checked
+        return {
+            "pose": np.zeros((0, 4, 4)),
+            "object": np.zeros(0, np.int8),
+            "source": np.zeros(0, np.int32),
+            "task_mask": np.zeros(0, np.uint8),
+            "width": np.zeros(0, np.float32),
+        }, n_checked
     return {k: np.concatenate(v) for k, v in out.items()}, n_checked
-
-

@@ -63,7 +63,9 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     cvh = mesh.convex_hull
     V = np.asarray(cvh.vertices, dtype=np.float64)
     tri = V[np.asarray(cvh.faces, dtype=np.int64)]
-    com = detmath.volume_center_mass(np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces, dtype=np.int64)])
+    com = detmath.volume_center_mass(
+        np.asarray(mesh.vertices, dtype=np.float64)[np.asarray(mesh.faces, dtype=np.int64)]
+    )
     v0, v1, v2 = tri[:, 0], tri[:, 1], tri[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         cr = detmath.cross3(v1 - v0, v2 - v0)

@@ -31,8 +31,18 @@ from sixdtg.vocab import vocabulary
 
 DEFAULT_METRICS = ("success_rate@1", "success_rate@10", "precision", "success_rate@all", "coverage@all")
 """Metrics of :func:`task_bar_chart` unless ``metrics`` is given."""
-METHOD_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-                 (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+METHOD_COLORS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
 """One colour per method in :func:`methods_chart` (tab10, in the order the results are given)."""
 LOSS_COLOR = (40, 90, 200)
 """Training loss per step (thin) and its moving average (thick)."""
@@ -45,6 +55,7 @@ HISTORY_FORMAT = fmt.HISTORY_FORMAT
 
 
 # --- bar charts of score results -------------------------------------------------------------------
+
 
 def _load_result(result) -> tuple[dict, str]:
     if isinstance(result, dict):
@@ -65,7 +76,11 @@ def _chart_frame(size, title: str, legend: list, what: str):
     W, H = size
     s = min(W / 960, H / 720)
     img, d = new_canvas(size)
-    f_title, f_lab, f_val = load_font(max(10, int(17 * s))), load_font(max(9, int(13 * s))), load_font(max(8, int(11 * s)))
+    f_title, f_lab, f_val = (
+        load_font(max(10, int(17 * s))),
+        load_font(max(9, int(13 * s))),
+        load_font(max(8, int(11 * s))),
+    )
     d.text((W / 2, 10 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
     sw = max(8, int(12 * s))
     ly = 10 * s + text_size(d, title, f_title)[1] + 12 * s
@@ -94,7 +109,9 @@ def task_bar_chart(result, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     size = parse_size(size)
     res, where = _load_result(result)
     tasks, metrics, vals = _task_values(res, where, metrics)
-    title = f"per-task scores: {res.get('method', '?')} on {res.get('split', '?')} ({res.get('n_triplets', '?')} triplets)"
+    title = (
+        f"per-task scores: {res.get('method', '?')} on {res.get('split', '?')} ({res.get('n_triplets', '?')} triplets)"
+    )
     labels = [(t, task_color(t)) for t in tasks] + [("all tasks", OVERALL_COLOR)]
     img, d, s, fonts, box = _chart_frame(size, title, labels, "the bar chart")
     left, right, top, bottom = box
@@ -131,8 +148,9 @@ def _task_values(res: dict, where: str, metrics):
             v = per_task[t].get(m) if isinstance(per_task[t], dict) else None
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
                 have = ", ".join(sorted(per_task[t])) if isinstance(per_task[t], dict) else "nothing"
-                raise InputError(f"{where}: breakdowns.task.{t}.{m} is {v!r}, expected a number in [0, 1] "
-                                 f"(metrics there: {have})")
+                raise InputError(
+                    f"{where}: breakdowns.task.{t}.{m} is {v!r}, expected a number in [0, 1] (metrics there: {have})"
+                )
             vals[i, j] = v
         o = overall.get(m, {})
         o = o.get("mean") if isinstance(o, dict) else o
@@ -198,8 +216,10 @@ def methods_chart(results, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
         raise InputError("methods_chart: no result given")
     tracks = {r.get("track", fmt.ONE_STAGE) for r, _ in loaded}
     if len(tracks) > 1:
-        raise InputError(f"results of both tracks given ({', '.join(w for _, w in loaded)}): their metrics differ; "
-                         "chart one track at a time")
+        raise InputError(
+            f"results of both tracks given ({', '.join(w for _, w in loaded)}): their metrics differ; "
+            "chart one track at a time"
+        )
     if metrics is None:
         have = set.intersection(*[set(r.get("metrics", {})) for r, _ in loaded])
         metrics = [m for m in DEFAULT_METRICS if m in have] or sorted(have)
@@ -214,7 +234,8 @@ def methods_chart(results, out, *, metrics=None, size=DEFAULT_SIZE) -> Path:
     splits = sorted({str(r.get("split", "?")) for r, _ in loaded})
     title = f"{len(loaded)} methods on {', '.join(splits)} (bars: mean; whiskers: 95% bootstrap interval)"
     img, d, s, fonts, box = _chart_frame(
-        size, title, [(n, METHOD_COLORS[i % len(METHOD_COLORS)]) for i, n in enumerate(names)], "the chart")
+        size, title, [(n, METHOD_COLORS[i % len(METHOD_COLORS)]) for i, n in enumerate(names)], "the chart"
+    )
     _method_bars(d, s, fonts, box, metrics, vals)
     return save_png(img, out, "chart")
 
@@ -236,7 +257,9 @@ def _method_bars(d, s: float, fonts, box, metrics: list, vals: list) -> None:
             if mean is None:
                 continue
             x0 = g0 + j * slot + (slot - bar) / 2
-            d.rectangle([x0, min(to_y(mean), bottom - 1), x0 + bar, bottom - 1], fill=METHOD_COLORS[j % len(METHOD_COLORS)])
+            d.rectangle(
+                [x0, min(to_y(mean), bottom - 1), x0 + bar, bottom - 1], fill=METHOD_COLORS[j % len(METHOD_COLORS)]
+            )
             y_text = to_y(mean)
             if ci is not None:
                 xc, cap = x0 + bar / 2, max(2.0, bar / 4)
@@ -252,6 +275,7 @@ def _method_bars(d, s: float, fonts, box, metrics: list, vals: list) -> None:
 
 # --- training curves -------------------------------------------------------------------------------
 
+
 def _load_history(history) -> tuple[dict, str]:
     if isinstance(history, dict):
         h, where = history, "history"
@@ -266,8 +290,12 @@ def _load_history(history) -> tuple[dict, str]:
     if not isinstance(h, dict) or h.get("format") != HISTORY_FORMAT:
         raise InputError(f"{where}: not a training history (field 'format' should be '{HISTORY_FORMAT}')")
     loss = h.get("loss")
-    if not isinstance(loss, dict) or not isinstance(loss.get("step"), list) or not isinstance(loss.get("total"), list) \
-            or len(loss["step"]) != len(loss["total"]):
+    if (
+        not isinstance(loss, dict)
+        or not isinstance(loss.get("step"), list)
+        or not isinstance(loss.get("total"), list)
+        or len(loss["step"]) != len(loss["total"])
+    ):
         raise InputError(f"{where}: field loss should hold equally long lists 'step' and 'total'")
     if not isinstance(h.get("val", []), list):
         raise InputError(f"{where}: field val should be a list of {{step, loss, metric: value}}")
@@ -304,7 +332,9 @@ def training_curve(history, out, *, size=DEFAULT_SIZE, legend: bool = True) -> P
     img, d = new_canvas(size)
     f_title, f_lab = load_font(max(10, int(17 * s))), load_font(max(9, int(13 * s)))
     cfg = h.get("train_config", {}) or {}
-    title = f"{h.get('method', '?')}: seed {cfg.get('seed', '?')}, batch {cfg.get('batch_size', '?')}, {len(steps)} steps"
+    title = (
+        f"{h.get('method', '?')}: seed {cfg.get('seed', '?')}, batch {cfg.get('batch_size', '?')}, {len(steps)} steps"
+    )
     d.text((W / 2, 8 * s), title, fill=TEXT_COLOR, font=f_title, anchor="mt")
     left, right = int(80 * s), W - int(24 * s)
     top = int(8 * s + text_size(d, title, f_title)[1] + 34 * s)
@@ -359,7 +389,7 @@ def _loss_panel(d, panel, xpx, lr, steps: list, total: list, val: list, s: float
 
         for k in range(math.floor(lo), math.ceil(hi) + 1):
             for m in (1, 2, 5):
-                v = m * 10.0 ** k
+                v = m * 10.0**k
                 if lo <= math.log10(v) <= hi:
                     yy = lpx(0, v)[1]
                     d.line([(left + 1, yy), (right, yy)], fill=(228, 228, 228), width=1)
@@ -370,7 +400,9 @@ def _loss_panel(d, panel, xpx, lr, steps: list, total: list, val: list, s: float
         ys = np.array([y for _, y in ok])
         if len(ys):
             smooth = np.convolve(ys, np.ones(win) / win, mode="valid")
-            _polyline(d, [ok[i + win - 1][0] for i in range(len(smooth))], list(smooth), lpx, LOSS_COLOR, max(2, int(3 * s)))
+            _polyline(
+                d, [ok[i + win - 1][0] for i in range(len(smooth))], list(smooth), lpx, LOSS_COLOR, max(2, int(3 * s))
+            )
         r = max(3, int(4 * s))
         for x, y in val_loss:
             if y > 0:
@@ -395,8 +427,14 @@ def _metrics_panel(d, panel, xpx, lr, val: list, names: list, h: dict, s: float,
     for i, name in enumerate(names):
         pts = [(float(v["step"]), v.get(name)) for v in val]
         pts = [(x, float(y)) for x, y in pts if isinstance(y, (int, float)) and not isinstance(y, bool)]
-        _polyline(d, [x for x, _ in pts], [y for _, y in pts], mpx, CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)],
-                  max(2, int(3 * s)))
+        _polyline(
+            d,
+            [x for x, _ in pts],
+            [y for _, y in pts],
+            mpx,
+            CURVE_METRIC_COLORS[i % len(CURVE_METRIC_COLORS)],
+            max(2, int(3 * s)),
+        )
     if not val:
         d.text(((left + right) / 2, (y0 + y1) / 2), "no validation recorded", fill=TEXT_COLOR, font=f_lab, anchor="mm")
     how = (h.get("validation", {}) or {}).get("how")

@@ -21,6 +21,7 @@ from sixdtg.scenes import SceneConfig
 @dataclass
 class FigureStore:
     """A figure's view of a store: its reader (scenes must be complete) and, once rendered, its Dataset."""
+
     path: Path
     reader: object  # sixdtg.reader.StoreReader
     scene_cfg: object
@@ -64,8 +65,10 @@ def scene_objects(st: FigureStore, sc) -> list[tuple[trimesh.Trimesh, np.ndarray
     """(mesh, T_world_obj, category id) of every object of a scene."""
     table = st.reader.assets
     lib = st.attrs.get("library", table.library)
-    return [(_asset_mesh(str(lib), table.ids[o.asset]), np.asarray(o.pose, np.float64), int(table.category[o.asset]))
-            for o in sc.objects]
+    return [
+        (_asset_mesh(str(lib), table.ids[o.asset]), np.asarray(o.pose, np.float64), int(table.category[o.asset]))
+        for o in sc.objects
+    ]
 
 
 def resolve_view(ds, view_or_triplet):
@@ -92,6 +95,7 @@ def scene_of_view(ds, view: int):
 
 
 # --- geometry that frames a picture ----------------------------------------------------------------
+
 
 def box_mesh(ext) -> trimesh.Trimesh:
     """A box of extents ``ext`` centred on its frame (a lift cube)."""

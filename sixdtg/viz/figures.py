@@ -90,9 +90,21 @@ def _count(n: int, noun: str) -> str:
 
 # --- 1. the scene ----------------------------------------------------------------------------------
 
-def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = "auto", azimuth_deg: float = -55.0,
-                 elevation_deg: float = 38.0, frustum_depth: float = 0.2, legend: bool = True,
-                 supersample: int = 2, frame_margin: float = 0.06) -> Path:
+
+def scene_figure(
+    dataset,
+    scene: int,
+    out,
+    *,
+    size=DEFAULT_SIZE,
+    backend: str = "auto",
+    azimuth_deg: float = -55.0,
+    elevation_deg: float = 38.0,
+    frustum_depth: float = 0.2,
+    legend: bool = True,
+    supersample: int = 2,
+    frame_margin: float = 0.06,
+) -> Path:
     """Overview of a scene: object k's mesh in ``object_color(k)``, lift cubes, the table, and the scene's
     camera frusta (its views ``scene * views_per_scene + k``), seen from an oblique camera that frames
     the objects and cubes with ``frame_margin`` metres of table around them (the cameras stand farther
@@ -116,11 +128,16 @@ def scene_figure(dataset, scene: int, out, *, size=DEFAULT_SIZE, backend: str = 
     if cams:
         _label_cameras(img, cam, cams, scale)
     split = fmt.SPLITS[sc.split] if 0 <= sc.split < len(fmt.SPLITS) else str(sc.split)
-    draw_caption(img, [f"scene {scene} ({split}): {_count(len(sc.objects), 'object')}, "
-                       f"{_count(len(sc.cubes), 'lift cube')}, "
-                       f"{len(st.reader.grasps(scene, names=('object',))['object'])} scene-level grasps"
-                       + ("" if st.ds is not None else "; views not rendered")],
-                 scale)
+    draw_caption(
+        img,
+        [
+            f"scene {scene} ({split}): {_count(len(sc.objects), 'object')}, "
+            f"{_count(len(sc.cubes), 'lift cube')}, "
+            f"{len(st.reader.grasps(scene, names=('object',))['object'])} scene-level grasps"
+            + ("" if st.ds is not None else "; views not rendered")
+        ],
+        scale,
+    )
     if legend:
         draw_legend(img, items + ([("lift cube", CUBE_COLOR)] if sc.cubes else []), "tr", scale)
     return save_png(img, out, "scene", cam.to_json())
@@ -221,8 +238,11 @@ def _label_cameras(img, cam: Camera, cams: list, scale: float) -> None:
             if not any(box[0] < o[2] and o[0] < box[2] and box[1] < o[3] and o[1] < box[3] for o in placed):
                 break
         placed.append(box)
-        d.rectangle([x - tw / 2 - 3, y - th / 2 - 2, x + tw / 2 + 3, y + th / 2 + 3], fill=(255, 255, 255),
-                    outline=FRUSTUM_COLOR)
+        d.rectangle(
+            [x - tw / 2 - 3, y - th / 2 - 2, x + tw / 2 + 3, y + th / 2 + 3],
+            fill=(255, 255, 255),
+            outline=FRUSTUM_COLOR,
+        )
         d.text((x, y), label, fill=TEXT_COLOR, font=font, anchor="mm")
 
 
@@ -239,9 +259,21 @@ def _label_anchors(a: np.ndarray, b: np.ndarray, W: int, H: int, top: int) -> li
 
 # --- 2. a view's point cloud -----------------------------------------------------------------------
 
-def cloud_figure(dataset, view_or_triplet, out, color_by: str = "instance", *, task: str | None = None,
-                 size=DEFAULT_SIZE, backend: str = "auto", yaw_deg: float = 25.0, pitch_deg: float = 10.0,
-                 legend: bool = True, supersample: int = 2) -> Path:
+
+def cloud_figure(
+    dataset,
+    view_or_triplet,
+    out,
+    color_by: str = "instance",
+    *,
+    task: str | None = None,
+    size=DEFAULT_SIZE,
+    backend: str = "auto",
+    yaw_deg: float = 25.0,
+    pitch_deg: float = 10.0,
+    legend: bool = True,
+    supersample: int = 2,
+) -> Path:
     """A view's point cloud as points, coloured by instance or by task.
 
     ``view_or_triplet``: a view index (int or digit string), a triplet id or a
@@ -292,11 +324,15 @@ def _check_cloud_task(voc, task: str, color_by: str, trip) -> None:
     category has the task."""
     voc.task_id(task)
     if color_by != "task":
-        raise InputError(f"task {task!r} colours points only with color_by='task' (--color-by task); "
-                         f"color_by={color_by!r} would ignore it")
+        raise InputError(
+            f"task {task!r} colours points only with color_by='task' (--color-by task); "
+            f"color_by={color_by!r} would ignore it"
+        )
     if trip is not None and task not in voc.tasks_of(trip.category):
-        raise InputError(f"triplet {trip.id} is a {trip.category}, whose tasks are "
-                         f"{', '.join(voc.tasks_of(trip.category))}; task {task!r} would colour nothing")
+        raise InputError(
+            f"triplet {trip.id} is a {trip.category}, whose tasks are "
+            f"{', '.join(voc.tasks_of(trip.category))}; task {task!r} would colour nothing"
+        )
 
 
 def _instance_groups(ds, view: int, pts: np.ndarray, inst: np.ndarray):
@@ -371,6 +407,7 @@ def _cloud_framing(pts: np.ndarray, inst: np.ndarray, trip) -> np.ndarray:
 
 # --- 3. one object's task grasps -------------------------------------------------------------------
 
+
 def select_task_grasps(task_mask, tasks, max_markers: int = GRASP_MARKERS, seed: int = 0) -> list[tuple[int, int]]:
     """(grasp index, task id) pairs to draw: each grasp once, under one of its tasks, at most about
     ``max_markers`` in all, stratified by task (every task with grasps keeps at least one), drawn from
@@ -395,9 +432,23 @@ def select_task_grasps(task_mask, tasks, max_markers: int = GRASP_MARKERS, seed:
     return sorted(out)
 
 
-def grasps_figure(dataset, scene: int, object: int, out, *, tasks=None, size=DEFAULT_SIZE, backend: str = "auto",
-                  max_markers: int = GRASP_MARKERS, seed: int = 0, azimuth_deg: float = -55.0, elevation_deg: float = 40.0,
-                  marker_px: float = 2.5, legend: bool = True, supersample: int = 2) -> Path:
+def grasps_figure(
+    dataset,
+    scene: int,
+    object: int,
+    out,
+    *,
+    tasks=None,
+    size=DEFAULT_SIZE,
+    backend: str = "auto",
+    max_markers: int = GRASP_MARKERS,
+    seed: int = 0,
+    azimuth_deg: float = -55.0,
+    elevation_deg: float = 40.0,
+    marker_px: float = 2.5,
+    legend: bool = True,
+    supersample: int = 2,
+) -> Path:
     """The scene-level task grasps of object ``object`` of scene ``scene`` as gripper markers coloured by
     task (``TASK_COLORS``), with the object mesh (and its lift cube and a patch of table).
 
@@ -426,15 +477,15 @@ def grasps_figure(dataset, scene: int, object: int, out, *, tasks=None, size=DEF
     shown = np.array([i for i, _ in pairs], dtype=np.int64)
     if len(shown):
         frame_pts += [poses[shown][:, :3, 3], gripper.to_grasp_point(poses[shown])[0]]
-    cam = frame_camera(np.concatenate(frame_pts), view_direction(azimuth_deg, elevation_deg), size,
-                       top=caption_rows(size))
+    cam = frame_camera(
+        np.concatenate(frame_pts), view_direction(azimuth_deg, elevation_deg), size, top=caption_rows(size)
+    )
     radius = world_length(cam, T_wo[:3, 3], marker_px / 2)
     overlays, items = [], []
     for t in sorted({t for _, t in pairs}):
         sel = np.array([i for i, tt in pairs if tt == t])
         overlays.append((grasp_markers(poses[sel], widths[sel], radius), task_color(t)))
-        items.append((f"{voc.tasks[t]} ({count_task(tmask, t)})",
-                      task_color(t)))
+        items.append((f"{voc.tasks[t]} ({count_task(tmask, t)})", task_color(t)))
     img = render(cam, _object_solids(sc, k, mesh, T_wo), overlays, backend=backend, supersample=supersample)
     scale = min(size) / 720
     n_task = int(np.count_nonzero(tmask))
@@ -455,8 +506,9 @@ def _object_tasks(voc, k: int, cname: str, tasks) -> list[int]:
     for t in tasks:
         tid = voc.task_id(t)
         if tid not in ctasks:
-            raise InputError(f"task {t!r} is not a task of object {k} (a {cname}); its tasks: "
-                             f"{', '.join(voc.tasks_of(cname))}")
+            raise InputError(
+                f"task {t!r} is not a task of object {k} (a {cname}); its tasks: {', '.join(voc.tasks_of(cname))}"
+            )
         want.append(tid)
     return want
 
@@ -480,10 +532,24 @@ def _object_solids(sc, k: int, mesh, T_wo) -> list:
 
 # --- 4. predictions against ground truth -----------------------------------------------------------
 
-def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAULT_SIZE, backend: str = "auto",
-                      max_markers: int = 200, max_gt: int = 150, seed: int = 0, yaw_deg: float = 15.0,
-                      pitch_deg: float = 10.0, marker_px: float = 3.0, legend: bool = True,
-                      supersample: int = 2) -> Path:
+
+def prediction_figure(
+    dataset,
+    predictions,
+    triplet_id: str,
+    out,
+    *,
+    size=DEFAULT_SIZE,
+    backend: str = "auto",
+    max_markers: int = 200,
+    max_gt: int = 150,
+    seed: int = 0,
+    yaw_deg: float = 15.0,
+    pitch_deg: float = 10.0,
+    marker_px: float = 3.0,
+    legend: bool = True,
+    supersample: int = 2,
+) -> Path:
     """One triplet of a predictions file: its cloud (faint grey, the target darker), the predictions
     that match a ground-truth task grasp in ``MATCHED_COLOR``, the others in ``UNMATCHED_COLOR``, and the
     ground truth in ``GT_COLOR`` (thinner).
@@ -509,8 +575,13 @@ def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAUL
     frame, centre, outside = _prediction_framing(t, pts, GT, PW)
     az, el = azimuth_elevation(T_wc[:3, 2])
     rows = caption_rows(size)
-    cam = frame_camera(np.concatenate(frame), view_direction(az + yaw_deg, el + pitch_deg), size, margin=0.06,
-                       top=(3 if legend else 2) * rows)
+    cam = frame_camera(
+        np.concatenate(frame),
+        view_direction(az + yaw_deg, el + pitch_deg),
+        size,
+        margin=0.06,
+        top=(3 if legend else 2) * rows,
+    )
     r = world_length(cam, centre, marker_px / 2)
     overlays = _triplet_cloud(t, pts)
     overlays.append((grasp_markers(GT, t.gt_widths[gt_sel], 0.5 * r), GT_COLOR))
@@ -520,9 +591,18 @@ def prediction_figure(dataset, predictions, triplet_id: str, out, *, size=DEFAUL
     scale = min(size) / 720
     draw_caption(img, _prediction_caption(t, pred, len(P), int(matched.sum()), len(order), outside, len(gt_sel)), scale)
     if legend:  # a row under the caption, above the picture: it never covers a marker
-        draw_legend_band(img, [("matched", MATCHED_COLOR), ("unmatched", UNMATCHED_COLOR), ("ground truth", GT_COLOR),
-                               (f"target: object {t.object} ({t.category})", shade(object_color(t.object), 0.8))],
-                         2 * rows, rows, scale)
+        draw_legend_band(
+            img,
+            [
+                ("matched", MATCHED_COLOR),
+                ("unmatched", UNMATCHED_COLOR),
+                ("ground truth", GT_COLOR),
+                (f"target: object {t.object} ({t.category})", shade(object_color(t.object), 0.8)),
+            ],
+            2 * rows,
+            rows,
+            scale,
+        )
     return save_png(img, out, "prediction", cam.to_json())
 
 
@@ -536,8 +616,10 @@ def _triplet_predictions(ds, predictions, triplet_id):
     try:
         j = pred.triplet_ids.index(t.id)
     except ValueError:
-        raise InputError(f"{predictions}: no entry for triplet {t.id!r} (the file lists {len(pred.triplet_ids)} "
-                         f"triplets of split {pred.split!r})") from None
+        raise InputError(
+            f"{predictions}: no entry for triplet {t.id!r} (the file lists {len(pred.triplet_ids)} "
+            f"triplets of split {pred.split!r})"
+        ) from None
     P = pred.transforms[pred.of(j)]
     S = pred.scores[pred.of(j)]
     Wd = pred.widths[pred.of(j)] if pred.widths is not None else np.full(len(P), np.nan)
@@ -564,8 +646,10 @@ def _triplet_cloud(t, pts: np.ndarray) -> list:
     """Point overlays of a triplet's cloud: each object in its own colour (the target darker, the others
     lighter), table and cubes grey."""
     inst = np.asarray(t.instance_labels, np.int64)
-    overlays = [(pts[inst < 1], shade(TABLE_POINT_COLOR, 1.3)),
-                (pts[(inst >= 1) & (inst < fmt.OBJECT_INSTANCE_BASE)], shade(CUBE_COLOR, 1.5))]
+    overlays = [
+        (pts[inst < 1], shade(TABLE_POINT_COLOR, 1.3)),
+        (pts[(inst >= 1) & (inst < fmt.OBJECT_INSTANCE_BASE)], shade(CUBE_COLOR, 1.5)),
+    ]
     for i in np.unique(inst[inst >= fmt.OBJECT_INSTANCE_BASE]):
         k = int(i) - fmt.OBJECT_INSTANCE_BASE
         overlays.append((pts[inst == i], shade(object_color(k), 0.8 if k == t.object else 1.5)))
@@ -575,15 +659,18 @@ def _triplet_cloud(t, pts: np.ndarray) -> list:
 def _prediction_caption(t, pred, n_pred: int, n_matched: int, n_drawn: int, outside: int, n_gt_drawn: int) -> list:
     """The prediction figure's two caption lines."""
     nm = n_matched
-    return [f"{t.id} ({t.category}, {t.task}), {pred.method}",
-            f"{n_pred} predictions: {nm} matched, {n_pred - nm} unmatched"
-            + (f" (best {n_drawn} by score drawn)" if n_drawn < n_pred else "")
-            + (f", {outside} of them more than {PREDICTION_FRAME_RADIUS:g} m from the target" if outside else "")
-            + f"; {len(t.gt_grasps)} ground-truth grasps"
-            + (f" ({n_gt_drawn} drawn)" if n_gt_drawn < len(t.gt_grasps) else "")]
+    return [
+        f"{t.id} ({t.category}, {t.task}), {pred.method}",
+        f"{n_pred} predictions: {nm} matched, {n_pred - nm} unmatched"
+        + (f" (best {n_drawn} by score drawn)" if n_drawn < n_pred else "")
+        + (f", {outside} of them more than {PREDICTION_FRAME_RADIUS:g} m from the target" if outside else "")
+        + f"; {len(t.gt_grasps)} ground-truth grasps"
+        + (f" ({n_gt_drawn} drawn)" if n_gt_drawn < len(t.gt_grasps) else ""),
+    ]
 
 
 # --- 5. the benchmark's match tolerance and closing region -----------------------------------------
+
 
 def _box_edges(T: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(12, 2, 3) world segments of the edges of the gripper-frame box [lo, hi] of grasp T (4, 4)."""
@@ -614,8 +701,18 @@ def moved_grasp(T: np.ndarray, dist: float, deg: float, direction, axis) -> np.n
     return out
 
 
-def tolerance_figure(dataset, triplet, out, *, size=DEFAULT_SIZE, backend: str = "auto", azimuth_deg: float = -55.0,
-                     elevation_deg: float = 35.0, marker_px: float = 2.5, supersample: int = 2) -> Path:
+def tolerance_figure(
+    dataset,
+    triplet,
+    out,
+    *,
+    size=DEFAULT_SIZE,
+    backend: str = "auto",
+    azimuth_deg: float = -55.0,
+    elevation_deg: float = 35.0,
+    marker_px: float = 2.5,
+    supersample: int = 2,
+) -> Path:
     """The one-stage track's geometry over a real object: one ground-truth task grasp of a triplet (grey)
     with its closing-region box (the coverage test's box between the fingers, black wire), the target's
     task-oriented points for the task (task colour; the asset's surface sample), rings of the match
@@ -643,26 +740,45 @@ def tolerance_figure(dataset, triplet, out, *, size=DEFAULT_SIZE, backend: str =
     p = gripper.to_grasp_point(g)[0][0]
     view = view_direction(azimuth_deg, elevation_deg)
     moved = _tolerance_examples(g, view)
-    frame_pts = np.concatenate([box_corners(mesh, T_wo),
-                                gripper.control_points(np.stack([g] + [T for T, _ in moved])).reshape(-1, 3),
-                                p + M.TH_DIST * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.0]])])
+    frame_pts = np.concatenate(
+        [
+            box_corners(mesh, T_wo),
+            gripper.control_points(np.stack([g] + [T for T, _ in moved])).reshape(-1, 3),
+            p + M.TH_DIST * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.0]]),
+        ]
+    )
     cam = frame_camera(frame_pts, view, size, top=caption_rows(size))
     task = int(t["task"][i])
     overlays = _tolerance_overlays(g, p, view, world_length(cam, p, marker_px / 2), moved)
     if len(pts_w):
         overlays.append((pts_w, task_color(task)))
-    img = render(cam, [(mesh, T_wo, object_color(k))], overlays, backend=backend, supersample=supersample,
-                 point_size=3.0)
+    img = render(
+        cam, [(mesh, T_wo, object_color(k))], overlays, backend=backend, supersample=supersample, point_size=3.0
+    )
     scale = min(size) / 720
     voc = vocabulary()
-    draw_caption(img, [f"{ds.ids[i]}: match tolerance and closing region",
-                       f"box |x| <= {M.CLOSING_BOX[1][0]:.4f}, |y| <= {M.CLOSING_BOX[1][1]:.4f}, "
-                       f"{M.CLOSING_BOX[0][2]:.4f} <= z <= {M.CLOSING_BOX[1][2]:.4f} m (gripper frame)"], scale)
-    draw_legend(img, [("ground-truth grasp", GT_COLOR), ("closing region", BOX_COLOR),
-                      ("3 cm / 30 deg: 2.9 cm, 29 deg matches", MATCHED_COLOR),
-                      ("1.5 cm / 15 deg (strict): 1.4 cm, 14 deg", STRICT_COLOR),
-                      ("3.1 cm or 31 deg: no match", UNMATCHED_COLOR),
-                      (f"task points ({voc.tasks[task]})", task_color(task))], "tr", scale)
+    draw_caption(
+        img,
+        [
+            f"{ds.ids[i]}: match tolerance and closing region",
+            f"box |x| <= {M.CLOSING_BOX[1][0]:.4f}, |y| <= {M.CLOSING_BOX[1][1]:.4f}, "
+            f"{M.CLOSING_BOX[0][2]:.4f} <= z <= {M.CLOSING_BOX[1][2]:.4f} m (gripper frame)",
+        ],
+        scale,
+    )
+    draw_legend(
+        img,
+        [
+            ("ground-truth grasp", GT_COLOR),
+            ("closing region", BOX_COLOR),
+            ("3 cm / 30 deg: 2.9 cm, 29 deg matches", MATCHED_COLOR),
+            ("1.5 cm / 15 deg (strict): 1.4 cm, 14 deg", STRICT_COLOR),
+            ("3.1 cm or 31 deg: no match", UNMATCHED_COLOR),
+            (f"task points ({voc.tasks[task]})", task_color(task)),
+        ],
+        "tr",
+        scale,
+    )
     return save_png(img, out, "tolerance", cam.to_json())
 
 
@@ -671,13 +787,20 @@ def _tolerance_examples(g: np.ndarray, view: np.ndarray) -> list:
     viewing direction, each coloured by the scorer's verdict (checked against :func:`metrics.matched`)."""
     side = np.cross(view, g[:3, 2])
     side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else g[:3, 0]
-    examples = [(2.9e-2, 29.0, MATCHED_COLOR), (1.4e-2, 14.0, STRICT_COLOR), (3.1e-2, 0.0, UNMATCHED_COLOR),
-                (0.0, 31.0, UNMATCHED_COLOR)]
+    examples = [
+        (2.9e-2, 29.0, MATCHED_COLOR),
+        (1.4e-2, 14.0, STRICT_COLOR),
+        (3.1e-2, 0.0, UNMATCHED_COLOR),
+        (0.0, 31.0, UNMATCHED_COLOR),
+    ]
     moved = [(moved_grasp(g, d, a, side if j % 2 == 0 else -side, view), col) for j, (d, a, col) in enumerate(examples)]
     for T, col in moved:  # the colours state the scorer's verdict: check that it agrees
         hit = M.matched(T[None], g[None])
-        want = {MATCHED_COLOR: hit[""][0] and not hit["strict_"][0], STRICT_COLOR: hit["strict_"][0],
-                UNMATCHED_COLOR: not hit[""][0]}[col]
+        want = {
+            MATCHED_COLOR: hit[""][0] and not hit["strict_"][0],
+            STRICT_COLOR: hit["strict_"][0],
+            UNMATCHED_COLOR: not hit[""][0],
+        }[col]
         if not want:
             raise InputError("tolerance_figure: an example grasp disagrees with the scorer's match")
     return moved
@@ -686,10 +809,12 @@ def _tolerance_examples(g: np.ndarray, view: np.ndarray) -> list:
 def _tolerance_overlays(g: np.ndarray, p: np.ndarray, view: np.ndarray, radius: float, moved: list) -> list:
     """The grasp ``g`` (grasp point ``p``) with its closing box, the two match-distance rings and the moved
     copies, as overlays ``radius`` metres thick."""
-    overlays = [(grasp_markers(g[None], [np.nan], radius * 1.4), GT_COLOR),
-                (segment_cylinders(_box_edges(g, M.CLOSING_BOX[0], M.CLOSING_BOX[1]), radius * 0.8), BOX_COLOR),
-                (segment_cylinders(_ring(p, view, M.TH_DIST), radius * 0.6), MATCHED_COLOR),
-                (segment_cylinders(_ring(p, view, M.STRICT_DIST), radius * 0.6), STRICT_COLOR)]
+    overlays = [
+        (grasp_markers(g[None], [np.nan], radius * 1.4), GT_COLOR),
+        (segment_cylinders(_box_edges(g, M.CLOSING_BOX[0], M.CLOSING_BOX[1]), radius * 0.8), BOX_COLOR),
+        (segment_cylinders(_ring(p, view, M.TH_DIST), radius * 0.6), MATCHED_COLOR),
+        (segment_cylinders(_ring(p, view, M.STRICT_DIST), radius * 0.6), STRICT_COLOR),
+    ]
     for col in (MATCHED_COLOR, STRICT_COLOR, UNMATCHED_COLOR):
         Ts = [T for T, c in moved if c == col]
         overlays.append((grasp_markers(np.stack(Ts), [np.nan] * len(Ts), radius), col))

@@ -40,8 +40,18 @@ from sixdtg.benchmark.leaderboard import (
 )
 from sixdtg.errors import InputError
 
-SERIES_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-                 "#bcbd22", "#17becf"]
+SERIES_COLORS = [
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+]
 _KNOWN = [c[0] for c in COLUMNS]
 _e = html.escape
 
@@ -125,14 +135,18 @@ def bar_chart(title: str, categories: list[str], series: list[tuple[str, list]],
     left, top, ph = 44, 28, 180
     width = max(480, left + n_cat * gw + 10)
     height = top + ph + 64
-    out = [f'<svg class="chart" width="{width}" height="{height}" '
-           f'viewBox="0 0 {width} {height}" role="img" data-chart="{_e(chart_id, quote=True)}" '
-           f'aria-label="{_e(title, quote=True)}">',
-           f'<text x="{left}" y="16" class="chart-title">{_e(title)}</text>']
+    out = [
+        f'<svg class="chart" width="{width}" height="{height}" '
+        f'viewBox="0 0 {width} {height}" role="img" data-chart="{_e(chart_id, quote=True)}" '
+        f'aria-label="{_e(title, quote=True)}">',
+        f'<text x="{left}" y="16" class="chart-title">{_e(title)}</text>',
+    ]
     for pct in (0, 25, 50, 75, 100):
         y = top + ph - ph * pct / 100
-        out.append(f'<line x1="{left}" x2="{width - 6}" y1="{y:.1f}" y2="{y:.1f}" class="grid"/>'
-                   f'<text x="{left - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{pct}%</text>')
+        out.append(
+            f'<line x1="{left}" x2="{width - 6}" y1="{y:.1f}" y2="{y:.1f}" class="grid"/>'
+            f'<text x="{left - 6}" y="{y + 4:.1f}" class="tick" text-anchor="end">{pct}%</text>'
+        )
     for ci, cat in enumerate(categories):
         x0 = left + ci * gw + 9
         for si, (name, vals) in enumerate(series):
@@ -142,10 +156,14 @@ def bar_chart(title: str, categories: list[str], series: list[tuple[str, list]],
             h = ph * max(0.0, min(1.0, v))
             x = x0 + si * bw
             col = SERIES_COLORS[si % len(SERIES_COLORS)]
-            out.append(f'<rect class="bar" x="{x}" y="{top + ph - h:.1f}" width="{bw - 2}" height="{max(h, 0.5):.1f}" '
-                       f'fill="{col}"><title>{_e(name)}, {_e(cat)}: {100 * v:.2f}%</title></rect>')
-        out.append(f'<text x="{x0 + n_ser * bw / 2:.1f}" y="{top + ph + 14}" class="tick" text-anchor="middle">'
-                   f'{_e(metric_label(cat))}</text>')
+            out.append(
+                f'<rect class="bar" x="{x}" y="{top + ph - h:.1f}" width="{bw - 2}" height="{max(h, 0.5):.1f}" '
+                f'fill="{col}"><title>{_e(name)}, {_e(cat)}: {100 * v:.2f}%</title></rect>'
+            )
+        out.append(
+            f'<text x="{x0 + n_ser * bw / 2:.1f}" y="{top + ph + 14}" class="tick" text-anchor="middle">'
+            f"{_e(metric_label(cat))}</text>"
+        )
     ly = top + ph + 32
     lx = left
     for si, (name, _) in enumerate(series):
@@ -154,14 +172,19 @@ def bar_chart(title: str, categories: list[str], series: list[tuple[str, list]],
         w = 26 + 7 * len(label)
         if lx > left and lx + w > width - 6:
             lx, ly = left, ly + 15
-        out.append(f'<rect x="{lx}" y="{ly - 9}" width="10" height="10" fill="{col}"/>'
-                   f'<text x="{lx + 14}" y="{ly}" class="tick">{_e(label)}</text>')
+        out.append(
+            f'<rect x="{lx}" y="{ly - 9}" width="10" height="10" fill="{col}"/>'
+            f'<text x="{lx + 14}" y="{ly}" class="tick">{_e(label)}</text>'
+        )
         lx += w
     out.append("</svg>")
     svg = "".join(out)
     if ly > top + ph + 32:  # the legend wrapped: make room
-        svg = svg.replace(f'height="{height}" viewBox="0 0 {width} {height}"',
-                          f'height="{ly + 12}" viewBox="0 0 {width} {ly + 12}"', 1)
+        svg = svg.replace(
+            f'height="{height}" viewBox="0 0 {width} {height}"',
+            f'height="{ly + 12}" viewBox="0 0 {width} {ly + 12}"',
+            1,
+        )
     return svg
 
 
@@ -173,39 +196,58 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
     splits = sorted({e["split"] for e in es})
     if h is None:
         heading = "original 6DTG data, not comparable"
-        sub = (f'<p class="warn">{_e(NOT_COMPARABLE)}: numbers as reported in the paper '
-               f'({_e(", ".join(names))}, scorer {_e(scorer)}).</p>')
+        sub = (
+            f'<p class="warn">{_e(NOT_COMPARABLE)}: numbers as reported in the paper '
+            f"({_e(', '.join(names))}, scorer {_e(scorer)}).</p>"
+        )
     else:
         heading = f"{', '.join(names)}, scorer {scorer}"
         sub = f'<p class="meta">dataset hash <code>{_e(h)}</code>, scorer version {_e(scorer)}</p>'
-    p = [f'<section class="group" id="group-{gi}" data-track="{_e(track, quote=True)}" '
-         f'data-hash="{_e(str(h) if h else "null", quote=True)}" '
-         f'data-scorer="{_e(scorer, quote=True)}" data-entries="{len(es)}">',
-         f"<h3>{_e(heading)}</h3>", sub,
-         f'<p class="meta">{len(es)} entr{"y" if len(es) == 1 else "ies"}; split{"s" if len(splits) > 1 else ""} '
-         f'{_e(", ".join(splits))}. Values in %, mean &plusmn; std over seeds where available. '
-         f'Click a column header to sort.</p>']
+    p = [
+        f'<section class="group" id="group-{gi}" data-track="{_e(track, quote=True)}" '
+        f'data-hash="{_e(str(h) if h else "null", quote=True)}" '
+        f'data-scorer="{_e(scorer, quote=True)}" data-entries="{len(es)}">',
+        f"<h3>{_e(heading)}</h3>",
+        sub,
+        f'<p class="meta">{len(es)} entr{"y" if len(es) == 1 else "ies"}; split{"s" if len(splits) > 1 else ""} '
+        f"{_e(', '.join(splits))}. Values in %, mean &plusmn; std over seeds where available. "
+        f"Click a column header to sort.</p>",
+    ]
     split_col = len(splits) > 1  # a group is one split: the column shows only when a group holds several
-    cols = [("method", "Method", "text")] + ([("split", "Split", "text")] if split_col else []) \
-        + [(m, metric_label(m), "num") for m in metrics] \
+    cols = (
+        [("method", "Method", "text")]
+        + ([("split", "Split", "text")] if split_col else [])
+        + [(m, metric_label(m), "num") for m in metrics]
         + [("kind", "Kind", "text"), ("verification", "Verification", "text"), ("command", "Command", "text")]
+    )
     p.append(f'<table class="board" data-group="{gi}"><thead><tr>')
     for k, label, typ in cols:
-        p.append(f'<th data-key="{_e(k, quote=True)}" data-type="{typ}" title="{_e(k, quote=True)}" tabindex="0">'
-                 f'{_e(label)}<span class="arrow"></span></th>')
+        p.append(
+            f'<th data-key="{_e(k, quote=True)}" data-type="{typ}" title="{_e(k, quote=True)}" tabindex="0">'
+            f'{_e(label)}<span class="arrow"></span></th>'
+        )
     p.append("</tr></thead><tbody>")
     in_brackets = False
     for rank, e in enumerate(es):
         if e["kind"] == "bracket" and not in_brackets:  # a second body: sorting moves the methods only
             p.append('</tbody><tbody class="brackets">')
             in_brackets = True
-        note = e.get("note") if not e.get("legacy") else f'{e.get("note") or ""} [legacy: {e["legacy"]}]'.strip()
+        note = e.get("note") if not e.get("legacy") else f"{e.get('note') or ''} [legacy: {e['legacy']}]".strip()
         cls = ' class="bracket"' if e["kind"] == "bracket" else ""
-        p.append(f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
-                 f'data-rank="{rank}">')
-        facts = [(lbl, e.get(f)) for f, lbl in (("paper", "paper"), ("seeds", "seeds"), ("hardware", "hardware"),
-                                                ("training_time", "training"))] + [("note", note)]
-        facts = "".join(f'<div><b>{_e(lbl)}</b>: {_e(str(v))}</div>' for lbl, v in facts if v not in (None, ""))
+        p.append(
+            f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
+            f'data-rank="{rank}">'
+        )
+        facts = [
+            (lbl, e.get(f))
+            for f, lbl in (
+                ("paper", "paper"),
+                ("seeds", "seeds"),
+                ("hardware", "hardware"),
+                ("training_time", "training"),
+            )
+        ] + [("note", note)]
+        facts = "".join(f"<div><b>{_e(lbl)}</b>: {_e(str(v))}</div>" for lbl, v in facts if v not in (None, ""))
         details = f'<details class="facts"><summary>details</summary>{facts}</details>' if facts else ""
         p.append(f'<td class="method" data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{details}</td>')
         if split_col:
@@ -215,11 +257,17 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
             if v is None:
                 p.append('<td class="num" data-value="">&ndash;</td>')
             else:
-                p.append(f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>')
+                p.append(
+                    f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>'
+                )
         kind, ver = ("local", "not an entry") if e.get("_local") else (e["kind"], e["verification"])
-        p.append(f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>')
+        p.append(
+            f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>'
+        )
         mark = "\u2713 " if ver == "verified" else ""
-        p.append(f'<td data-value="{_e(ver, quote=True)}"><span class="badge ver-{_e(ver, quote=True)}">{mark}{_e(ver)}</span></td>')
+        p.append(
+            f'<td data-value="{_e(ver, quote=True)}"><span class="badge ver-{_e(ver, quote=True)}">{mark}{_e(ver)}</span></td>'
+        )
         p.append(f'<td data-value="{_e(e["command"], quote=True)}"><code>{_e(e["command"])}</code></td></tr>')
     p.append("</tbody></table>")
     series = [(e["method"], [(_mean(e["metrics"].get(m))) for m in metrics]) for e in es]
@@ -381,19 +429,26 @@ def render_leaderboard(entries_or_dir=None, *, title: str = "sixdtg leaderboard"
             continue
         items, secs = [], []
         for (tr, h, scorer, split), es in mine:
-            name = "original 6DTG data, not comparable" if h is None else \
-                ", ".join(sorted({e["dataset"]["name"] for e in es})) + f", split {split}, scorer {scorer}"
+            name = (
+                "original 6DTG data, not comparable"
+                if h is None
+                else ", ".join(sorted({e["dataset"]["name"] for e in es})) + f", split {split}, scorer {scorer}"
+            )
             items.append(f'<li><a href="#group-{gi}">{_e(name)}</a> ({len(es)})</li>')
             secs.append(_group_section(gi, (tr, h, scorer, split), es))
             gi += 1
         toc.append(f'<li><a href="#track-{track}">{_e(TRACK_TITLES[track])}</a><ul>{"".join(items)}</ul></li>')
-        parts.append(f'<section class="track" id="track-{track}" data-track="{track}"><h2>{_e(TRACK_TITLES[track])}</h2>'
-                     f'<p class="meta">{_e(TRACK_LEGENDS[track])}</p>\n' + "\n".join(secs) + "</section>")
+        parts.append(
+            f'<section class="track" id="track-{track}" data-track="{track}"><h2>{_e(TRACK_TITLES[track])}</h2>'
+            f'<p class="meta">{_e(TRACK_LEGENDS[track])}</p>\n' + "\n".join(secs) + "</section>"
+        )
     toc = "".join(toc)
     sections = "\n".join(parts)
     if not groups:
         sections = '<p class="meta">No entries.</p>'
-    return page_head(title, _CSS) + f"""<body data-status="loading" data-errors="" data-groups="{len(groups)}" data-entries="{len(entries)}">
+    return (
+        page_head(title, _CSS)
+        + f"""<body data-status="loading" data-errors="" data-groups="{len(groups)}" data-entries="{len(entries)}">
 <script>{ERROR_HOOK}</script>
 <h1>{_e(title)}</h1>
 <p class="meta">{len(entries)} entries in {len(groups)} group{"" if len(groups) == 1 else "s"}, in two tracks as in the paper's
@@ -408,6 +463,7 @@ the command, <span class="badge ver-self-reported">self-reported</span> not reru
 </body>
 </html>
 """
+    )
 
 
 def leaderboard_page(entries_dir_or_entries=None, out="leaderboard.html", *, title: str = "sixdtg leaderboard") -> Path:

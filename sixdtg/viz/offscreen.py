@@ -35,6 +35,7 @@ _VFOV_DEG = 40.0
 
 # --- the camera a PNG records ----------------------------------------------------------------------
 
+
 def read_camera(png) -> tuple[np.ndarray, np.ndarray]:
     """``(T_world_cam (4, 4) OpenCV, K (3, 3))`` of a 3-D figure, from its ``sixdtg:camera`` text chunk."""
     with Image.open(png) as im:
@@ -55,6 +56,7 @@ def project(png_or_camera, points_world) -> np.ndarray:
 
 # --- cameras ---------------------------------------------------------------------------------------
 
+
 def view_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     """Viewing direction (eye -> target) of a camera at this azimuth and elevation around the target."""
     az, el = np.radians(azimuth_deg), np.radians(np.clip(elevation_deg, -85.0, 85.0))
@@ -72,8 +74,12 @@ def azimuth_elevation(forward: np.ndarray) -> tuple[float, float]:
 def _fit_distance(q: np.ndarray, tx: float, ty: float) -> float:
     """Distance back along the optical axis at which points ``q`` (camera-aligned, about the target) fit
     the half-extents ``tx``, ``ty`` (tangents) of the picture."""
-    return max(float(np.max(np.abs(q[:, 0]) / tx - q[:, 2])), float(np.max(np.abs(q[:, 1]) / ty - q[:, 2])),
-               float(np.max(-q[:, 2])) + 0.05, 0.05)
+    return max(
+        float(np.max(np.abs(q[:, 0]) / tx - q[:, 2])),
+        float(np.max(np.abs(q[:, 1]) / ty - q[:, 2])),
+        float(np.max(-q[:, 2])) + 0.05,
+        0.05,
+    )
 
 
 def frame_camera(points, forward, size, margin: float = 0.08, top: int = 0) -> Camera:
@@ -123,6 +129,7 @@ def auto_point_size(cam: Camera, pts) -> float:
 
 # --- meshes ----------------------------------------------------------------------------------------
 
+
 def segment_cylinders(segs, radius: float) -> trimesh.Trimesh:
     """Thin cylinders along (S, 2, 3) world segments, as one mesh."""
     parts = []
@@ -138,7 +145,9 @@ def grasp_markers(T, widths, radius: float) -> trimesh.Trimesh:
     if len(T) == 0:
         return trimesh.Trimesh()
     ws = gripper.pregrasp_opening(np.asarray(widths, dtype=np.float64).reshape(-1))
-    return trimesh.util.concatenate([gripper.marker_mesh(t, float(w), radius=radius) for t, w in zip(T, ws, strict=False)])
+    return trimesh.util.concatenate(
+        [gripper.marker_mesh(t, float(w), radius=radius) for t, w in zip(T, ws, strict=False)]
+    )
 
 
 def _plain(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -148,14 +157,16 @@ def _plain(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 # --- the two passes --------------------------------------------------------------------------------
 
+
 def _solids_pass(pr, off, camera, pose, solids):
     """Pass 1: ``(colour (H, W, 3) uint8, depth (H, W))`` of the lit solids ``(mesh, T_world_mesh, rgb)``."""
     scene = pr.Scene(bg_color=np.array([*BACKGROUND, 255]) / 255.0, ambient_light=(0.3, 0.3, 0.3))
     for mesh, T, rgb in solids:
         if len(mesh.faces) == 0:
             continue
-        mat = pr.MetallicRoughnessMaterial(baseColorFactor=(*(np.asarray(rgb) / 255.0), 1.0), metallicFactor=0.0,
-                                           roughnessFactor=0.9, doubleSided=True)
+        mat = pr.MetallicRoughnessMaterial(
+            baseColorFactor=(*(np.asarray(rgb) / 255.0), 1.0), metallicFactor=0.0, roughnessFactor=0.9, doubleSided=True
+        )
         scene.add(pr.Mesh.from_trimesh(_plain(mesh), material=mat, smooth=False), pose=np.asarray(T, np.float64))
     scene.add(camera, pose=pose)
     scene.add(pr.DirectionalLight(color=np.ones(3), intensity=1.6), pose=pose)
@@ -203,8 +214,10 @@ def render(cam: Camera, solids, overlays, *, backend: str, supersample: int, poi
     intr = Intrinsics(cam.fx * ss, cam.fy * ss, cam.cx * ss, cam.cy * ss, W, H)
     with Renderer(intr, backend) as r:
         if r.backend not in GL_BACKENDS:
-            raise ConfigError(f"figures need a GL render backend (egl or osmesa); backend {backend!r} gave "
-                              f"{r.backend!r} here (install the GL libraries named in docs/render.md)")
+            raise ConfigError(
+                f"figures need a GL render backend (egl or osmesa); backend {backend!r} gave "
+                f"{r.backend!r} here (install the GL libraries named in docs/render.md)"
+            )
         pr, off = r.gl
         camera = pr.IntrinsicsCamera(intr.fx, intr.fy, intr.cx, intr.cy, znear=_ZNEAR, zfar=_ZFAR)
         pose = cam.T_world_cam @ CV_TO_GL

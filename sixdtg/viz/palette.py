@@ -7,27 +7,56 @@ import numpy as np
 
 from sixdtg.vocab import vocabulary
 
-__all__ = ["TASK_COLORS", "OBJECT_COLORS", "TABLE_COLOR", "CUBE_COLOR", "TABLE_POINT_COLOR",
-           "NO_TASK_COLOR", "BACKGROUND", "FRUSTUM_COLOR", "MATCHED_COLOR", "UNMATCHED_COLOR", "GT_COLOR", "CLOUD_COLOR",
-           "TARGET_CLOUD_COLOR", "OVERALL_COLOR", "TEXT_COLOR", "object_color", "shade", "task_color"]
+__all__ = [
+    "TASK_COLORS",
+    "OBJECT_COLORS",
+    "TABLE_COLOR",
+    "CUBE_COLOR",
+    "TABLE_POINT_COLOR",
+    "NO_TASK_COLOR",
+    "BACKGROUND",
+    "FRUSTUM_COLOR",
+    "MATCHED_COLOR",
+    "UNMATCHED_COLOR",
+    "GT_COLOR",
+    "CLOUD_COLOR",
+    "TARGET_CLOUD_COLOR",
+    "OVERALL_COLOR",
+    "TEXT_COLOR",
+    "object_color",
+    "shade",
+    "task_color",
+]
 
 TASK_COLORS: tuple[tuple[int, int, int], ...] = (
-    (31, 119, 180),   # task 0 (grasp): blue
-    (255, 127, 14),   # task 1 (wrap): orange
+    (31, 119, 180),  # task 0 (grasp): blue
+    (255, 127, 14),  # task 1 (wrap): orange
     (148, 103, 189),  # task 2 (pour): purple
-    (140, 86, 75),    # task 3 (contain): brown
-    (23, 190, 207),   # task 4 (handover): cyan
-    (188, 189, 34),   # task 5 (cut): olive
+    (140, 86, 75),  # task 3 (contain): brown
+    (23, 190, 207),  # task 4 (handover): cyan
+    (188, 189, 34),  # task 5 (cut): olive
     (227, 119, 194),  # task 6 (wear): pink
-    (0, 90, 160), (200, 80, 0), (90, 60, 140),  # for tasks appended to the vocabulary later
+    (0, 90, 160),
+    (200, 80, 0),
+    (90, 60, 140),  # for tasks appended to the vocabulary later
 )
 """One saturated colour per task, indexed by task id (``annotations/vocabulary.json`` order); a task
 id past the end reuses the palette cyclically. tab10 without its green, red and grey, which mean matched,
 unmatched and ground truth in the prediction figures (the figures and the web pages share this palette). Solid
 geometry uses desaturated colours, so these stand out."""
 OBJECT_COLORS: tuple[tuple[int, int, int], ...] = (
-    (102, 194, 165), (252, 141, 98), (141, 160, 203), (231, 138, 195), (166, 216, 84), (255, 217, 47),
-    (229, 196, 148), (128, 177, 211), (190, 186, 218), (251, 128, 114), (253, 180, 98), (179, 179, 179),
+    (102, 194, 165),
+    (252, 141, 98),
+    (141, 160, 203),
+    (231, 138, 195),
+    (166, 216, 84),
+    (255, 217, 47),
+    (229, 196, 148),
+    (128, 177, 211),
+    (190, 186, 218),
+    (251, 128, 114),
+    (253, 180, 98),
+    (179, 179, 179),
 )
 """Object k of a scene is drawn in ``OBJECT_COLORS[k % 12]`` in every view: its mesh in the scene,
 grasp and tolerance figures and the web pages, its points in instance-coloured clouds and in the

@@ -65,6 +65,7 @@ TABLE_DROP = 0.002
 
 # --- geometry helpers ----------------------------------------------------------------------------
 
+
 def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering to at most ``max_faces`` triangles (the unchanged mesh when it fits).
 
@@ -130,8 +131,17 @@ def grasp_segments(T: np.ndarray, widths=None) -> np.ndarray:
 def camera_segments(T_world_cam: np.ndarray, intrinsics, depth: float = 0.12) -> np.ndarray:
     """A camera frustum (OpenCV frame: z forward, y down) as (8, 2, 3) world-frame segments."""
     fx, fy, cx, cy, w, h = [float(x) for x in intrinsics[:6]]
-    corners = np.array([[(0 - cx) / fx, (0 - cy) / fy, 1], [(w - cx) / fx, (0 - cy) / fy, 1],
-                        [(w - cx) / fx, (h - cy) / fy, 1], [(0 - cx) / fx, (h - cy) / fy, 1]]) * depth
+    corners = (
+        np.array(
+            [
+                [(0 - cx) / fx, (0 - cy) / fy, 1],
+                [(w - cx) / fx, (0 - cy) / fy, 1],
+                [(w - cx) / fx, (h - cy) / fy, 1],
+                [(0 - cx) / fx, (h - cy) / fy, 1],
+            ]
+        )
+        * depth
+    )
     c = corners @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
     o = T_world_cam[:3, 3]
     segs = [(o, c[i]) for i in range(4)] + [(c[i], c[(i + 1) % 4]) for i in range(4)]
@@ -151,6 +161,7 @@ def _to_world(T_world_cam: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 # --- layers --------------------------------------------------------------------------------------
 
+
 def _b64(a: np.ndarray, dtype: str) -> dict:
     np_dtype = {"f4": "<f4", "u4": "<u4", "u2": "<u2", "u1": "u1"}[dtype]
     return {"b64": base64.b64encode(np.ascontiguousarray(a, dtype=np_dtype).tobytes()).decode("ascii"), "dtype": dtype}
@@ -168,26 +179,60 @@ def mesh_layer(layer_id: str, group: str, label: str, parts: list, visible: bool
     f = np.concatenate(fs) if fs else np.zeros((0, 3), np.int64)
     c = np.concatenate(cs) if cs else np.zeros((0, 3), np.uint8)
     swatch = list(parts[0][2]) if len(parts) == 1 else None
-    return {"id": layer_id, "group": group, "label": label, "type": "mesh", "visible": visible,
-            "positions": _b64(v, "f4"), "indices": _b64(f, "u4"), "colors": _b64(c, "u1"), "swatch": swatch,
-            "n_triangles": int(len(f))}
+    return {
+        "id": layer_id,
+        "group": group,
+        "label": label,
+        "type": "mesh",
+        "visible": visible,
+        "positions": _b64(v, "f4"),
+        "indices": _b64(f, "u4"),
+        "colors": _b64(c, "u1"),
+        "swatch": swatch,
+        "n_triangles": int(len(f)),
+    }
 
 
-def points_layer(layer_id: str, group: str, label: str, points: np.ndarray, colors: np.ndarray, visible: bool = True,
-                 size: float = 1.0) -> dict:
+def points_layer(
+    layer_id: str,
+    group: str,
+    label: str,
+    points: np.ndarray,
+    colors: np.ndarray,
+    visible: bool = True,
+    size: float = 1.0,
+) -> dict:
     p = np.asarray(points, np.float32).reshape(-1, 3)
     c = np.broadcast_to(np.asarray(colors, np.uint8), (len(p), 3))
-    return {"id": layer_id, "group": group, "label": label, "type": "points", "visible": visible, "size": size,
-            "positions": _b64(p, "f4"), "colors": _b64(c, "u1"), "n_points": int(len(p))}
+    return {
+        "id": layer_id,
+        "group": group,
+        "label": label,
+        "type": "points",
+        "visible": visible,
+        "size": size,
+        "positions": _b64(p, "f4"),
+        "colors": _b64(c, "u1"),
+        "n_points": int(len(p)),
+    }
 
 
 def lines_layer(layer_id: str, group: str, label: str, segments: np.ndarray, color, visible: bool = True) -> dict:
     s = np.asarray(segments, np.float32).reshape(-1, 3)
-    return {"id": layer_id, "group": group, "label": label, "type": "lines", "visible": visible,
-            "positions": _b64(s, "f4"), "color": [int(x) for x in color], "n_segments": int(len(s) // 2)}
+    return {
+        "id": layer_id,
+        "group": group,
+        "label": label,
+        "type": "lines",
+        "visible": visible,
+        "positions": _b64(s, "f4"),
+        "color": [int(x) for x in color],
+        "n_segments": int(len(s) // 2),
+    }
 
 
 # --- reading a scene's geometry ------------------------------------------------------------------
+
 
 def scene_meshes(ds, scene_obj, max_triangles: int = MAX_TRIANGLES, highlight: int | None = None) -> tuple[list, list]:
     """Mesh layers of a scene in the world frame (objects, lift cubes, table) and notes.
@@ -219,11 +264,19 @@ def scene_meshes(ds, scene_obj, max_triangles: int = MAX_TRIANGLES, highlight: i
         for k, o in enumerate(scene_obj.objects):
             a = lib[ids[o.asset]]
             T = np.asarray(o.pose, np.float64)
-            objs.append((k, a.category, np.asarray(a.mesh.vertices, np.float64) @ T[:3, :3].T + T[:3, 3],
-                         np.asarray(a.mesh.faces, np.int64)))
+            objs.append(
+                (
+                    k,
+                    a.category,
+                    np.asarray(a.mesh.vertices, np.float64) @ T[:3, :3].T + T[:3, 3],
+                    np.asarray(a.mesh.faces, np.int64),
+                )
+            )
     except Exception as exc:  # noqa: BLE001 - a moved library leaves the clouds and grasps usable
-        notes.append(f"object meshes not shown: asset library {lib_path!r} (dataset attribute 'library') "
-                     f"could not be read ({exc})")
+        notes.append(
+            f"object meshes not shown: asset library {lib_path!r} (dataset attribute 'library') "
+            f"could not be read ({exc})"
+        )
         objs = []
     budget = max(1000, max_triangles - len(tf) - sum(len(c[1]) for c in cubes))
     total = sum(len(o[3]) for o in objs) or 1
@@ -235,7 +288,9 @@ def scene_meshes(ds, scene_obj, max_triangles: int = MAX_TRIANGLES, highlight: i
     if target:
         layers.append(mesh_layer("mesh-target", "meshes", "target object", target))
     if parts:
-        layers.append(mesh_layer("mesh-objects", "meshes", "other objects" if highlight is not None else "objects", parts))
+        layers.append(
+            mesh_layer("mesh-objects", "meshes", "other objects" if highlight is not None else "objects", parts)
+        )
     if cubes:
         layers.append(mesh_layer("mesh-cubes", "meshes", f"lift cubes ({len(cubes)})", cubes))
     layers.append(mesh_layer("mesh-table", "meshes", "table", [(tv, tf, TABLE_COLOR)]))
@@ -265,6 +320,7 @@ def _bounds(layers_pts: list, pad: float = 0.05) -> list:
 
 # --- pages ---------------------------------------------------------------------------------------
 
+
 def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_grasps: int = MAX_GRASPS) -> dict:
     """The viewer payload of a scene (see :func:`scene_page`)."""
     ds = as_dataset(dataset)
@@ -283,7 +339,9 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
         vw = ds.view(scene * vps + j)
         p = _to_world(vw["T_world_cam"], vw["points"])
         cloud_pts.append(p[vw["instance"] >= fmt.OBJECT_INSTANCE_BASE])
-        layers.append(points_layer(f"cloud-v{j}", "cloud", f"view {j} ({len(p)} points)", p, instance_colors(vw["instance"])))
+        layers.append(
+            points_layer(f"cloud-v{j}", "cloud", f"view {j} ({len(p)} points)", p, instance_colors(vw["instance"]))
+        )
         cams.append(camera_segments(vw["T_world_cam"], vw["intrinsics"]))
     layers.append(lines_layer("cameras", "cameras", f"cameras ({vps})", np.concatenate(cams), CAMERA_COLOR))
     legend = []
@@ -293,22 +351,50 @@ def scene_data(dataset, scene: int, *, max_triangles: int = MAX_TRIANGLES, max_g
         if not len(sel):
             continue
         pick = sel[_subsample(len(sel), max_grasps)]
-        layers.append(lines_layer(f"grasps-{t}", "grasps", f"{t} ({len(pick)} of {len(sel)})",
-                                  grasp_segments(pose[pick], width[pick]), task_color(t)))
+        layers.append(
+            lines_layer(
+                f"grasps-{t}",
+                "grasps",
+                f"{t} ({len(pick)} of {len(sel)})",
+                grasp_segments(pose[pick], width[pick]),
+                task_color(t),
+            )
+        )
         legend.append({"label": f"{t} grasps", "color": list(task_color(t))})
     stable = np.nonzero(mask == 0)[0]
     if len(stable):
         pick = stable[_subsample(len(stable), max_grasps)]
-        layers.append(lines_layer("grasps-stable", "grasps", f"stable, no task ({len(pick)} of {len(stable)})",
-                                  grasp_segments(pose[pick], width[pick]), STABLE_COLOR, visible=False))
+        layers.append(
+            lines_layer(
+                "grasps-stable",
+                "grasps",
+                f"stable, no task ({len(pick)} of {len(stable)})",
+                grasp_segments(pose[pick], width[pick]),
+                STABLE_COLOR,
+                visible=False,
+            )
+        )
     ids = ds.reader.assets.ids
     objs = [f"o{k}: {ids[o.asset]}" for k, o in enumerate(sc.objects)]
     obj_pts = [np.asarray(o.pose)[:3, 3][None] for o in sc.objects] + cloud_pts
-    info = [("dataset", ds.path.name), ("benchmark hash", ds.benchmark_hash[:16]), ("scene", str(scene)),
-            ("split", fmt.SPLITS[sc.split]), ("objects", ", ".join(objs)), ("lift cubes", str(len(sc.cubes))),
-            ("scene grasps", str(len(pose)))]
-    return {"title": f"scene {scene}", "subtitle": f"benchmark {ds.benchmark_hash[:12]}, split {fmt.SPLITS[sc.split]}",
-            "info": info, "notes": notes, "bounds": _bounds(obj_pts, 0.12), "layers": layers, "legend": legend}
+    info = [
+        ("dataset", ds.path.name),
+        ("benchmark hash", ds.benchmark_hash[:16]),
+        ("scene", str(scene)),
+        ("split", fmt.SPLITS[sc.split]),
+        ("objects", ", ".join(objs)),
+        ("lift cubes", str(len(sc.cubes))),
+        ("scene grasps", str(len(pose))),
+    ]
+    return {
+        "title": f"scene {scene}",
+        "subtitle": f"benchmark {ds.benchmark_hash[:12]}, split {fmt.SPLITS[sc.split]}",
+        "info": info,
+        "notes": notes,
+        "bounds": _bounds(obj_pts, 0.12),
+        "layers": layers,
+        "legend": legend,
+    }
 
 
 def _load_predictions(predictions, ds, tid: str):
@@ -323,7 +409,12 @@ def _load_predictions(predictions, ds, tid: str):
         if len(s) != len(T):
             raise InputError(f"predictions: {len(T)} transforms but {len(s)} scores")
         w = predictions.get("widths")
-        return T, s, (None if w is None else np.asarray(w, np.float64).reshape(-1)), str(predictions.get("method", "predictions"))
+        return (
+            T,
+            s,
+            (None if w is None else np.asarray(w, np.float64).reshape(-1)),
+            str(predictions.get("method", "predictions")),
+        )
     else:
         raise InputError(f"predictions must be a predictions file path, got {type(predictions).__name__}")
     try:
@@ -335,8 +426,15 @@ def _load_predictions(predictions, ds, tid: str):
     return np.asarray(pred.transforms[sl], np.float64), np.asarray(pred.scores[sl], np.float64), w, pred.method
 
 
-def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = MAX_TRIANGLES,
-                 max_grasps: int = TRIPLET_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> dict:
+def triplet_data(
+    dataset,
+    triplet_id,
+    predictions=None,
+    *,
+    max_triangles: int = MAX_TRIANGLES,
+    max_grasps: int = TRIPLET_GRASPS,
+    max_predictions: int = MAX_PREDICTIONS,
+) -> dict:
     """The viewer payload of a triplet (see :func:`triplet_page`)."""
     ds = as_dataset(dataset)
     key = triplet_id
@@ -355,56 +453,121 @@ def triplet_data(dataset, triplet_id, predictions=None, *, max_triangles: int = 
     tc = task_color(t.task)
     oc = shade(object_color(t.object), 0.8)  # the target's colour, a little darker than its mesh
     rest = ~on
-    layers.append(points_layer("cloud-rest", "cloud", f"scene ({int(rest.sum())} points)", p[rest],
-                               instance_colors(inst[rest], dim=0.55)))
-    layers.append(points_layer("cloud-target", "cloud", f"target object ({int((on & ~task_pts).sum())} points)",
-                               p[on & ~task_pts], oc, size=1.5))
+    layers.append(
+        points_layer(
+            "cloud-rest", "cloud", f"scene ({int(rest.sum())} points)", p[rest], instance_colors(inst[rest], dim=0.55)
+        )
+    )
+    layers.append(
+        points_layer(
+            "cloud-target",
+            "cloud",
+            f"target object ({int((on & ~task_pts).sum())} points)",
+            p[on & ~task_pts],
+            oc,
+            size=1.5,
+        )
+    )
     layers[-1]["swatch"] = list(oc)
-    layers.append(points_layer("cloud-task", "cloud", f"task-oriented points for {t.task} ({int(task_pts.sum())})",
-                               p[task_pts], tc, size=2.0))
+    layers.append(
+        points_layer(
+            "cloud-task",
+            "cloud",
+            f"task-oriented points for {t.task} ({int(task_pts.sum())})",
+            p[task_pts],
+            tc,
+            size=2.0,
+        )
+    )
     layers[-1]["swatch"] = list(tc)
-    layers.append(lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR,
-                              visible=False))
+    layers.append(
+        lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR, visible=False)
+    )
     gt = np.asarray(t.gt_grasps, np.float64)
     pick = _subsample(len(gt), max_grasps)
-    layers.append(lines_layer("grasps-gt", "grasps", f"ground truth: {t.task} ({len(pick)} of {len(gt)})",
-                              grasp_segments(T_wc @ gt[pick] if len(pick) else np.zeros((0, 4, 4)),
-                                             np.asarray(t.gt_widths)[pick]), GT_COLOR))
-    legend = [{"label": f"ground-truth grasps ({t.task})", "color": list(GT_COLOR)},
-              {"label": f"task-oriented points ({t.task})", "color": list(tc)},
-              {"label": f"target: object {t.object} ({t.category})", "color": list(oc)}]
+    layers.append(
+        lines_layer(
+            "grasps-gt",
+            "grasps",
+            f"ground truth: {t.task} ({len(pick)} of {len(gt)})",
+            grasp_segments(T_wc @ gt[pick] if len(pick) else np.zeros((0, 4, 4)), np.asarray(t.gt_widths)[pick]),
+            GT_COLOR,
+        )
+    )
+    legend = [
+        {"label": f"ground-truth grasps ({t.task})", "color": list(GT_COLOR)},
+        {"label": f"task-oriented points ({t.task})", "color": list(tc)},
+        {"label": f"target: object {t.object} ({t.category})", "color": list(oc)},
+    ]
     st = np.asarray(t.stable_grasps, np.float64)
     if len(st):
         sp = _subsample(len(st), max_grasps)
-        layers.append(lines_layer("grasps-stable", "grasps", f"all grasps of the target ({len(sp)} of {len(st)})",
-                                  grasp_segments(T_wc @ st[sp], np.asarray(t.stable_widths)[sp]), STABLE_COLOR, visible=False))
-    info = [("dataset", ds.path.name), ("benchmark hash", ds.benchmark_hash[:16]), ("triplet", t.id), ("index", str(t.index)),
-            ("split", t.split), ("scene / view", f"{t.scene} / {t.view}"), ("target", f"object {t.object}, {t.category}"),
-            ("task", t.task), ("target points", str(int(on.sum()))), ("task-oriented points", str(int(task_pts.sum()))),
-            ("ground-truth grasps", str(len(gt)))]
+        layers.append(
+            lines_layer(
+                "grasps-stable",
+                "grasps",
+                f"all grasps of the target ({len(sp)} of {len(st)})",
+                grasp_segments(T_wc @ st[sp], np.asarray(t.stable_widths)[sp]),
+                STABLE_COLOR,
+                visible=False,
+            )
+        )
+    info = [
+        ("dataset", ds.path.name),
+        ("benchmark hash", ds.benchmark_hash[:16]),
+        ("triplet", t.id),
+        ("index", str(t.index)),
+        ("split", t.split),
+        ("scene / view", f"{t.scene} / {t.view}"),
+        ("target", f"object {t.object}, {t.category}"),
+        ("task", t.task),
+        ("target points", str(int(on.sum()))),
+        ("task-oriented points", str(int(task_pts.sum()))),
+        ("ground-truth grasps", str(len(gt))),
+    ]
     if predictions is not None:
         T, s, w, method = _load_predictions(predictions, ds, t.id)
         order = np.argsort(-s, kind="stable")[:max_predictions]
         T, s = T[order], s[order]
         w = None if w is None else w[order]
         matched = match_matrix(T, gt).any(1) if len(T) else np.zeros(0, bool)
-        for name, sel, col in (("matching ground truth", matched, MATCHED_COLOR), ("not matching", ~matched, UNMATCHED_COLOR)):
-            layers.append(lines_layer("pred-" + ("match" if col == MATCHED_COLOR else "miss"), "predictions",
-                                      f"{name} ({int(sel.sum())})",
-                                      grasp_segments(T_wc @ T[sel] if sel.any() else np.zeros((0, 4, 4)),
-                                                     None if w is None else w[sel]), col))
+        for name, sel, col in (
+            ("matching ground truth", matched, MATCHED_COLOR),
+            ("not matching", ~matched, UNMATCHED_COLOR),
+        ):
+            layers.append(
+                lines_layer(
+                    "pred-" + ("match" if col == MATCHED_COLOR else "miss"),
+                    "predictions",
+                    f"{name} ({int(sel.sum())})",
+                    grasp_segments(T_wc @ T[sel] if sel.any() else np.zeros((0, 4, 4)), None if w is None else w[sel]),
+                    col,
+                )
+            )
             legend.append({"label": f"prediction {name}", "color": list(col)})
-        info += [("predictions", f"{method}: top {len(T)} by score"), ("matched", f"{int(matched.sum())} of {len(T)}"),
-                 ("top-1 matches", "yes" if len(T) and matched[0] else "no")]
+        info += [
+            ("predictions", f"{method}: top {len(T)} by score"),
+            ("matched", f"{int(matched.sum())} of {len(T)}"),
+            ("top-1 matches", "yes" if len(T) and matched[0] else "no"),
+        ]
     centre = p[on].mean(0) if on.any() else p.mean(0)
     eye = oblique_eye(centre, T_wc[:3, 3], p[on] if on.any() else p)
-    return {"title": t.id, "subtitle": f"{t.category}, task {t.task}, split {t.split}", "info": info, "notes": notes,
-            "bounds": _bounds([p[on]], 0.15), "camera": {"eye": eye.round(4).tolist(), "target": centre.round(4).tolist()},
-            "layers": layers, "legend": legend, "point_size": 2}
+    return {
+        "title": t.id,
+        "subtitle": f"{t.category}, task {t.task}, split {t.split}",
+        "info": info,
+        "notes": notes,
+        "bounds": _bounds([p[on]], 0.15),
+        "camera": {"eye": eye.round(4).tolist(), "target": centre.round(4).tolist()},
+        "layers": layers,
+        "legend": legend,
+        "point_size": 2,
+    }
 
 
-def oblique_eye(target: np.ndarray, camera: np.ndarray, points: np.ndarray, azimuth_deg: float = 40.0,
-                elevation_deg: float = 40.0) -> np.ndarray:
+def oblique_eye(
+    target: np.ndarray, camera: np.ndarray, points: np.ndarray, azimuth_deg: float = 40.0, elevation_deg: float = 40.0
+) -> np.ndarray:
     """Where the triplet page's viewer starts: turned ``azimuth_deg`` about the vertical from the
     camera's side of the target and looking down at ``elevation_deg``, far enough that the target's
     points (and a margin) fill about half of the view."""
@@ -421,16 +584,33 @@ def scene_page(dataset, scene: int, out, *, max_triangles: int = MAX_TRIANGLES, 
     return write_page(scene_data(dataset, scene, max_triangles=max_triangles, max_grasps=max_grasps), out)
 
 
-def triplet_page(dataset, triplet_id, out, predictions=None, *, max_triangles: int = MAX_TRIANGLES,
-                 max_grasps: int = TRIPLET_GRASPS, max_predictions: int = MAX_PREDICTIONS) -> Path:
+def triplet_page(
+    dataset,
+    triplet_id,
+    out,
+    predictions=None,
+    *,
+    max_triangles: int = MAX_TRIANGLES,
+    max_grasps: int = TRIPLET_GRASPS,
+    max_predictions: int = MAX_PREDICTIONS,
+) -> Path:
     """Write the interactive 3-D page of a triplet (id or index) to ``out``; returns the path.
 
     ``predictions``: a predictions file (``docs/benchmark.md``; its dataset hash must be this dataset's),
     a read :class:`~sixdtg.benchmark.predictions.Predictions`, or a dict with ``transforms`` (n,4,4)
     ``T_cam_gripper`` and ``scores`` (n,). The top ``max_predictions`` by score are drawn.
     """
-    return write_page(triplet_data(dataset, triplet_id, predictions, max_triangles=max_triangles,
-                                   max_grasps=max_grasps, max_predictions=max_predictions), out)
+    return write_page(
+        triplet_data(
+            dataset,
+            triplet_id,
+            predictions,
+            max_triangles=max_triangles,
+            max_grasps=max_grasps,
+            max_predictions=max_predictions,
+        ),
+        out,
+    )
 
 
 # --- the HTML ------------------------------------------------------------------------------------
@@ -469,7 +649,9 @@ def render_html(data: dict) -> str:
     notes = "".join(f'<p class="note">{e(str(n))}</p>' for n in data.get("notes", []))
     raw_title = str(data.get("title", "sixdtg"))
     title = e(raw_title)
-    return page_head(f"{raw_title} - sixdtg", _CSS) + f"""<body data-status="loading" data-errors="">
+    return (
+        page_head(f"{raw_title} - sixdtg", _CSS)
+        + f"""<body data-status="loading" data-errors="">
 <script>{ERROR_HOOK}</script>
 <div id="app">
 <canvas id="view" aria-label="3-D view"></canvas>
@@ -492,6 +674,7 @@ World frame, z up, metres.</p>
 </body>
 </html>
 """
+    )
 
 
 def write_page(data: dict, out) -> Path:

@@ -31,8 +31,11 @@ def numeric_environment() -> dict:
         blas = [i.get("architecture") for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"]
     except ImportError:
         pass
-    return {"numpy": np.__version__, "blas_architecture": blas,
-            "cpu_features": sorted(k for k, v in __cpu_features__.items() if v)}
+    return {
+        "numpy": np.__version__,
+        "blas_architecture": blas,
+        "cpu_features": sorted(k for k, v in __cpu_features__.items() if v),
+    }
 
 
 def main(argv=None) -> int:
@@ -50,8 +53,17 @@ def main(argv=None) -> int:
 
     s = build_all(CONFIG, args.out, workers=args.workers, backend=args.backend)
     r = s["render"]
-    print(json.dumps({"benchmark_hash": r["benchmark_hash"], "content_hash": r["content_hash"],
-                      "triplets": r["triplets"], "backend": r["backend"], "env": env}))
+    print(
+        json.dumps(
+            {
+                "benchmark_hash": r["benchmark_hash"],
+                "content_hash": r["content_hash"],
+                "triplets": r["triplets"],
+                "backend": r["backend"],
+                "env": env,
+            }
+        )
+    )
     return 0
 
 

@@ -16,5 +16,9 @@ def snapshot(path: Path, contents: bool = True) -> dict:
             p = Path(root) / n
             st = p.lstat()
             regular = p.is_file() and not p.is_symlink()
-            out[str(p.relative_to(path))] = (st.st_size, st.st_mtime_ns, p.read_bytes() if regular and contents else None)
+            out[str(p.relative_to(path))] = (
+                st.st_size,
+                st.st_mtime_ns,
+                p.read_bytes() if regular and contents else None,
+            )
     return out
