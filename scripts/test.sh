@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Installs sixdtg (no demo) and the headless browser the page tests use, and runs the whole test suite,
-# printing its 25 slowest tests (CI runs this, through .ci/run).
+# Installs sixdtg (no demo) and the headless browser the page tests use, checks lint, format and types
+# (ruff, mypy), and runs the whole test suite, printing its 25 slowest tests (CI runs this, through .ci/run).
 #   --fast   the fast lane: the suite without the slow, agd, browser, train and dask tests (markers in
 #            pyproject.toml), a few minutes on two cores; for the edit-and-test loop, not a replacement
 #            for the whole suite
@@ -13,6 +13,10 @@ for a in "$@"; do
   if [ "$a" = "--fast" ]; then fast=1; else args+=("$a"); fi
 done
 bash scripts/setup.sh --no-demo
+# lint, format and types first (seconds): the settings are in pyproject.toml
+.venv/bin/ruff check .
+.venv/bin/ruff format --check .
+.venv/bin/mypy
 if [ "$fast" = 1 ]; then
   exec .venv/bin/python -m pytest -q --durations=25 -m "not slow and not agd and not browser and not train and not dask" \
     ${args[@]+"${args[@]}"}

@@ -145,6 +145,26 @@ def read_data(name: str, d: h5py.Dataset, problems: list):
         return None
 
 
+def _slack_problem(size: int, datasets: dict, n_names: int) -> Problem | None:
+    """E025 when the file's bytes that its datasets do not account for exceed what ``n_names``
+    attributes may take (the bound on variable-length strings, read before their values), else None."""
+    stored = 0
+    for d in datasets.values():
+        try:
+            stored += int(d.id.get_storage_size())
+        except Exception:  # noqa: BLE001
+            pass
+    slack = size - stored
+    limit = MAX_ATTR_BYTES * n_names + (1 << 20)  # the attributes plus the file's own metadata
+    if slack > limit:
+        return Problem(
+            "E025",
+            f"the file holds {slack} bytes outside its datasets, more than its "
+            f"attributes may take ({limit}); refused before reading them",
+        )
+    return None
+
+
 def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -> dict:
     """The root attributes ``names`` as Python scalars (str, int, float) or None when absent or refused.
 
@@ -174,22 +194,9 @@ def read_attrs(f: h5py.File, names, size: int, datasets: dict, problems: list) -
                 continue
             vlen.append(k)
     if vlen:
-        stored = 0
-        for d in datasets.values():
-            try:
-                stored += int(d.id.get_storage_size())
-            except Exception:  # noqa: BLE001
-                pass
-        slack = size - stored
-        limit = MAX_ATTR_BYTES * len(names) + (1 << 20)  # the attributes plus the file's own metadata
-        if slack > limit:
-            problems.append(
-                Problem(
-                    "E025",
-                    f"the file holds {slack} bytes outside its datasets, more than its "
-                    f"attributes may take ({limit}); refused before reading them",
-                )
-            )
+        problem = _slack_problem(size, datasets, len(names))
+        if problem is not None:
+            problems.append(problem)
             return out
     for k in present:
         if any(p.message.startswith(f"attribute {k} ") for p in problems):

@@ -524,39 +524,20 @@ def judge_many(
     tbody = np.asarray(meshes.objects, np.int32)[tg] if N else np.zeros(0, np.int32)
     ny, nz = PAD_GRID
     centre, radius = meshes.spheres()
-    start, bc, br = meshes.body_spheres()
+    _, bc, br = meshes.body_spheres()
     order, cstart, cbody, cc, cr = meshes.clusters()
+    scene = (meshes.tri, meshes.body, bc, br, order, cstart, cbody, cc, cr, centre, radius)
+    boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
+    cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH, MU_SUCCESS])
     K.judge_all(
         T,
-        meshes.tri,
-        meshes.body,
-        bc,
-        br,
-        order,
-        cstart,
-        cbody,
-        cc,
-        cr,
+        scene,
         tbody,
-        centre,
-        radius,
-        FINGER_REGION[0],
-        FINGER_REGION[1],
-        PALM[0],
-        PALM[1],
-        HALF_Y,
-        Z0,
-        Z1,
-        S_MAX,
-        THICK,
-        G.MAX_WIDTH / S_MAX,
-        MIN_OPENING,
-        TIE,
-        PAD_DEPTH,
+        boxes,
+        cfg,
         np.linspace(-HALF_Y, HALF_Y, ny),
         np.linspace(Z0, Z1, nz),
         np.asarray(MU, np.float64),
-        MU_SUCCESS,
         reason,
         quality,
         opening,

@@ -274,51 +274,63 @@ def _best_pair(PL, NL, nl, PR, NR, nr):  # pragma: no cover - compiled
 
 
 @_jit
-def judge_all(
-    T,
-    tri,
-    body,
-    body_centre,
-    body_radius,
-    order,
-    cstart,
-    cbody,
-    ccentre,
-    cradius,
-    tbody,
-    centre,
-    radius,
-    reg_lo,
-    reg_hi,
-    palm_lo,
-    palm_hi,
-    half_y,
-    z0,
-    z1,
-    s_max,
-    thick,
-    ratio,
-    min_opening,
-    tie,
-    pad_depth,
-    ys,
-    zs,
-    mus,
-    mu_success,
-    reason,
-    quality,
-    opening,
-    contacts,
+def _friction(
+    gt, idx, keep, m, body, target, s, xl, xr, ys, zs, pad_depth, half_y, z0, z1, mus, mu_success, P, OK, pair
 ):  # pragma: no cover - compiled
+    """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3)."""
+    on = np.empty(m, np.int64)
+    mo = 0
+    for q in range(m):
+        if body[idx[keep[q]]] == target:
+            on[mo] = keep[q]
+            mo += 1
+    cap = len(ys) * len(zs) * mo + 1
+    PL, NL, PR, NR = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
+    nl = _patch(gt, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
+    nr = _patch(gt, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
+    best_c, bi, bj = _best_pair(PL, NL, nl, PR, NR, nr)
+    if best_c <= 0.0:
+        return 5, math.nan
+    cm = min(max(best_c, 0.0), 1.0)
+    tan = math.sqrt(max(0.0, 1.0 - cm * cm)) / cm
+    pair[0, :] = PL[bi]
+    pair[1, :] = PR[bj]
+    quality = math.nan
+    for mu in mus:
+        if tan <= mu:
+            quality = mu
+            break
+    if quality == quality and quality <= mu_success:
+        return 0, quality
+    return 5, quality
+
+
+@_jit
+def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, contacts):  # pragma: no cover
     """Every grasp's verdict: the steps of sixdtg.verdict.judge (codes as sixdtg.verdict.REASONS).
-    Bodies, then triangles, whose bounding spheres reach neither the palm nor the fingers' region are
-    skipped: they cannot change a decision (sixdtg.verdict.FINGER_REGION)."""
+
+    scene : (tri, body, body centres, body radii, cluster order, cluster starts, cluster bodies, cluster
+    centres, cluster radii, triangle centres, triangle radii); B (2, 2, 3) the palm box and the fingers'
+    region; cfg the constants (half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success).
+    Bodies, then triangles, whose bounding spheres reach neither box are skipped: they cannot change a
+    decision (sixdtg.verdict.FINGER_REGION)."""
+    tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius = scene
+    half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success = (
+        cfg[0],
+        cfg[1],
+        cfg[2],
+        cfg[3],
+        cfg[4],
+        cfg[5],
+        cfg[6],
+        cfg[7],
+        cfg[8],
+        cfg[9],
+    )
     P = np.empty((19, 3))
     OK = np.empty(19, np.bool_)
     cand = np.empty(tri.shape[0], np.int64)
     near_body = np.empty(len(body_centre), np.bool_)
-    B = np.empty((2, 2, 3))
-    B[0, 0], B[0, 1], B[1, 0], B[1, 1] = palm_lo, palm_hi, reg_lo, reg_hi
     for g in range(T.shape[0]):
         R = T[g]
         K = _gather(
@@ -343,30 +355,29 @@ def judge_all(
         if code:
             reason[g] = code
             continue
-        on = np.empty(m, np.int64)  # (c) friction: the patches of the target's slab pieces
-        mo = 0
-        for q in range(m):
-            if body[idx[keep[q]]] == tbody[g]:
-                on[mo] = keep[q]
-                mo += 1
-        cap = len(ys) * len(zs) * mo + 1
-        PL, NL, PR, NR = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
-        nl = _patch(gt, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
-        nr = _patch(gt, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
-        best_c, bi, bj = _best_pair(PL, NL, nl, PR, NR, nr)
-        reason[g] = 5
-        if best_c <= 0.0:
-            continue
-        cm = min(max(best_c, 0.0), 1.0)
-        tan = math.sqrt(max(0.0, 1.0 - cm * cm)) / cm
-        contacts[g, 0, :] = PL[bi]
-        contacts[g, 1, :] = PR[bj]
-        for mu in mus:
-            if tan <= mu:
-                quality[g] = mu
-                break
-        if quality[g] == quality[g] and quality[g] <= mu_success:
-            reason[g] = 0
+        # (c) friction: the patches of the target's slab pieces
+        reason[g], quality[g] = _friction(
+            gt,
+            idx,
+            keep,
+            m,
+            body,
+            tbody[g],
+            s,
+            xl,
+            xr,
+            ys,
+            zs,
+            pad_depth,
+            half_y,
+            z0,
+            z1,
+            mus,
+            mu_success,
+            P,
+            OK,
+            contacts[g],
+        )
 
 
 @_jit

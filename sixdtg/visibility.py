@@ -28,18 +28,8 @@ def sample_grid(width: int, height: int, stride: int) -> tuple[np.ndarray, np.nd
     return np.arange(stride // 2, width, stride, dtype=np.int64), np.arange(stride // 2, height, stride, dtype=np.int64)
 
 
-def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride: int = 8) -> np.ndarray:
-    """(ny, nx) int64 instance id seen by each sampled pixel ray; -1 where no surface is hit.
-
-    meshes : objects with ``vertices`` (V, 3) and ``faces`` (F, 3); poses : their (4, 4) T_world_mesh;
-    ids : their instance ids; T_world_cam : (4, 4) OpenCV camera pose; intrinsics : ``sixdtg.render.Intrinsics``.
-    """
-    fx, fy, cx, cy = float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy)
-    cols, rows = sample_grid(int(intrinsics.width), int(intrinsics.height), stride)
-    nx, ny = len(cols), len(rows)
-    out = np.full(nx * ny, -1, dtype=np.int64)
-    if not meshes or nx == 0 or ny == 0:
-        return out.reshape(ny, nx)
+def _camera_triangles(meshes, poses, ids, T_world_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All meshes as one: vertices (V, 3) float64 in the camera frame, faces (F, 3) and instance ids (F,) int64."""
     T_cw = detmath.inverse_rigid(T_world_cam)
     verts, faces, inst, base = [], [], [], 0
     for mesh, pose, i in zip(meshes, poses, ids):
@@ -53,7 +43,22 @@ def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride:
         base += len(v)
     vc = np.concatenate(verts)  # (V, 3) camera frame
     fa = np.concatenate(faces)  # (F, 3)
-    tri_inst = np.concatenate(inst)
+    return vc, fa, np.concatenate(inst)
+
+
+def visible_ids(meshes, poses, ids, T_world_cam: np.ndarray, intrinsics, stride: int = 8) -> np.ndarray:
+    """(ny, nx) int64 instance id seen by each sampled pixel ray; -1 where no surface is hit.
+
+    meshes : objects with ``vertices`` (V, 3) and ``faces`` (F, 3); poses : their (4, 4) T_world_mesh;
+    ids : their instance ids; T_world_cam : (4, 4) OpenCV camera pose; intrinsics : ``sixdtg.render.Intrinsics``.
+    """
+    fx, fy, cx, cy = float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy)
+    cols, rows = sample_grid(int(intrinsics.width), int(intrinsics.height), stride)
+    nx, ny = len(cols), len(rows)
+    out = np.full(nx * ny, -1, dtype=np.int64)
+    if not meshes or nx == 0 or ny == 0:
+        return out.reshape(ny, nx)
+    vc, fa, tri_inst = _camera_triangles(meshes, poses, ids, T_world_cam)
     # ray directions with unit z, so that the ray parameter of a hit is its depth
     dx = (cols.astype(np.float64) + 0.5 - cx) / fx
     dy = (rows.astype(np.float64) + 0.5 - cy) / fy

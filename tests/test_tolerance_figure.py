@@ -8,8 +8,8 @@ from PIL import Image
 from sixdtg import gripper
 from sixdtg.benchmark.truth import GroundTruth, ground_truth_object_frame
 from sixdtg.dataset import open_dataset
-from sixdtg.viz import figures as F
 from sixdtg.viz import palette
+from sixdtg.viz import tolerance_figure as F
 from sixdtg.viz.offscreen import project
 
 

@@ -248,10 +248,10 @@ def _echo_predicted(ps: dict, path) -> None:
     )
 
 
-def _learned_command(name):
-    @baseline.command(
-        name,
-        help=_METHOD_HELP[name]
+def _learned_help(name: str) -> str:
+    """The help text of ``sixdtg baseline NAME`` for a learned method."""
+    return (
+        _METHOD_HELP[name]
         + f"""
 
     Trains on the train split, predicts the test split, scores and prints the result; writes
@@ -260,119 +260,171 @@ def _learned_command(name):
     \b
     Example:
       sixdtg baseline {name} --dataset data --seed 0
-    """,
+    """
     )
-    @_train_options
-    @functools.partial(_predict_options, two_stage=name == "two-stage")
-    @click.option("--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>].")
-    @click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")
-    @click.option(
+
+
+def _learned_options(name: str, f):
+    """The options of ``sixdtg baseline NAME``, applied to ``f`` as the decorators would be (bottom up)."""
+    f = click.pass_context(f)
+    f = click.option(
         "--pretrained",
         is_flag=True,
         help="Predict with the shipped reference checkpoint for this dataset (benchmark/checkpoints), "
         "without training.",
-    )
-    @click.pass_context
-    def cmd(
-        ctx,
+    )(f)
+    f = click.option("--skip-train", is_flag=True, help="Predict with the checkpoint already in --out-dir.")(f)
+    f = click.option(
+        "--out-dir", type=click.Path(file_okay=False), help=f"Run folder [default: runs/{name}-seed<SEED>]."
+    )(f)
+    f = functools.partial(_predict_options, two_stage=name == "two-stage")(f)
+    return _train_options(f)
+
+
+def _learned_command(name):
+    def cmd(ctx, **kwargs):
+        _run_learned(ctx, name, **kwargs)
+
+    return baseline.command(name, help=_learned_help(name))(_learned_options(name, cmd))
+
+
+def _run_learned(
+    ctx,
+    name,
+    dataset,
+    steps,
+    batch_size,
+    n_points,
+    lr,
+    seed,
+    device,
+    tiny,
+    amp,
+    workers,
+    val_every,
+    progress,
+    resume,
+    split,
+    top_k,
+    allow_other_dataset,
+    out_dir,
+    skip_train,
+    pretrained,
+    threshold=None,
+    max_candidates=512,
+):
+    """``sixdtg baseline NAME``: train (or take a checkpoint), predict the split, score, write run.json."""
+    from sixdtg.benchmark.scorer import format_table, score, write_result
+
+    out = Path(out_dir or f"runs/{name}-seed{seed}")
+    ck = out / f"{name}.pt"
+    st = None
+    if pretrained:
+        ck, st = _pretrained(ctx, name, dataset)
+    elif not skip_train:
+        st = _train(
+            name,
+            dataset,
+            ck,
+            steps,
+            batch_size,
+            n_points,
+            lr,
+            seed,
+            device,
+            tiny,
+            progress,
+            amp,
+            workers,
+            val_every,
+            resume,
+        )
+    elif not ck.is_file():
+        raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
+    path, ps = _learned_predict(
+        name,
         dataset,
-        steps,
-        batch_size,
-        n_points,
-        lr,
-        seed,
-        device,
-        tiny,
-        amp,
-        workers,
-        val_every,
-        progress,
-        resume,
+        ck,
+        out,
         split,
         top_k,
+        threshold,
+        max_candidates,
         allow_other_dataset,
-        out_dir,
-        skip_train,
-        pretrained,
-        threshold=None,
-        max_candidates=512,
-    ):
-        from sixdtg.benchmark.scorer import format_table, score, write_result
+        n_points,
+        seed,
+        device,
+        progress,
+    )
+    r = score(path, dataset)
+    write_result(r, out / f"result-{split}.json")
+    _write_run(out, name, seed, device, st, ps)
+    click.echo(format_table(r))
+    print_leaderboard_rows(out / f"result-{split}.json")
 
-        out = Path(out_dir or f"runs/{name}-seed{seed}")
-        ck = out / f"{name}.pt"
-        st = None
-        if pretrained:
-            ck, st = _pretrained(ctx, name, dataset)
-        elif not skip_train:
-            st = _train(
-                name,
-                dataset,
-                ck,
-                steps,
-                batch_size,
-                n_points,
-                lr,
-                seed,
-                device,
-                tiny,
-                progress,
-                amp,
-                workers,
-                val_every,
-                resume,
-            )
-        elif not ck.is_file():
-            raise InputError(f"--skip-train: no checkpoint {ck}; train first (drop --skip-train)")
-        if name == "two-stage":  # the two-stage track: a task label for every candidate
-            from sixdtg.baselines.two_stage import predict_track
 
-            path, ps = predict_track(
-                dataset,
-                ck,
-                out / f"two-stage-{split}.h5",
-                split=split,
-                threshold=threshold,
-                max_candidates=max_candidates,
-                device=device,
-                n_points=n_points,
-                seed=seed,
-                allow_other_dataset=allow_other_dataset,
-                progress=progress,
-            )
-            _echo_predicted(ps, path)
-        else:
-            path, ps = _predict(
-                name,
-                dataset,
-                ck,
-                out / f"predictions-{split}.h5",
-                split,
-                top_k,
-                threshold,
-                max_candidates,
-                allow_other_dataset,
-                n_points,
-                seed,
-                device,
-                progress,
-            )
-        r = score(path, dataset)
-        write_result(r, out / f"result-{split}.json")
-        run = {
-            "method": name,
-            "seed": seed,
-            "device": device,
-            "hardware": f"{platform.machine()}, {os.cpu_count()} cores"
-            + (f", {_cuda_name()}" if device == "cuda" else ""),
-            "train": st,
-            "predict": ps,
-        }
-        atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
-        click.echo(format_table(r))
-        print_leaderboard_rows(out / f"result-{split}.json")
+def _learned_predict(
+    name,
+    dataset,
+    ck,
+    out,
+    split,
+    top_k,
+    threshold,
+    max_candidates,
+    allow_other_dataset,
+    n_points,
+    seed,
+    device,
+    progress,
+):
+    """(predictions path, prediction stats) of ``sixdtg baseline NAME`` in the run folder ``out``."""
+    if name == "two-stage":  # the two-stage track: a task label for every candidate
+        from sixdtg.baselines.two_stage import predict_track
 
-    return cmd
+        path, ps = predict_track(
+            dataset,
+            ck,
+            out / f"two-stage-{split}.h5",
+            split=split,
+            threshold=threshold,
+            max_candidates=max_candidates,
+            device=device,
+            n_points=n_points,
+            seed=seed,
+            allow_other_dataset=allow_other_dataset,
+            progress=progress,
+        )
+        _echo_predicted(ps, path)
+        return path, ps
+    return _predict(
+        name,
+        dataset,
+        ck,
+        out / f"predictions-{split}.h5",
+        split,
+        top_k,
+        threshold,
+        max_candidates,
+        allow_other_dataset,
+        n_points,
+        seed,
+        device,
+        progress,
+    )
+
+
+def _write_run(out: Path, name, seed, device, st, ps) -> None:
+    """Write the run record ``out/run.json``."""
+    run = {
+        "method": name,
+        "seed": seed,
+        "device": device,
+        "hardware": f"{platform.machine()}, {os.cpu_count()} cores" + (f", {_cuda_name()}" if device == "cuda" else ""),
+        "train": st,
+        "predict": ps,
+    }
+    atomic_write_text(out / "run.json", json.dumps(run, indent=1) + "\n")
 
 
 _TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume")

@@ -93,15 +93,7 @@ def render_view(
     g = reader.scene_rows(scene_index, ("grasp_object", "grasp_task_mask"))
     T_wc = camera_poses(seed, scene_index, cfg)[j]
     intr = cfg.camera.resolved_intrinsics()
-    meshes, poses, ids = [table.mesh], [np.eye(4)], [fmt.INSTANCE_TABLE]
-    for c, cube in enumerate(sc.cubes):
-        meshes.append(_cube_mesh(tuple(cube.extents)))
-        poses.append(cube.pose)
-        ids.append(1 + c)
-    for k, o in enumerate(sc.objects):
-        meshes.append(assets[o.asset].mesh)
-        poses.append(o.pose)
-        ids.append(fmt.OBJECT_INSTANCE_BASE + k)
+    meshes, poses, ids = _scene_meshes(table, sc, assets)
     depth, inst = _renderer(intr, backend).render(meshes, poses, ids, T_wc)
     # which objects are visible enough to be targets: the machine-independent float64 ray cast
     seen = visible_ids(meshes, poses, ids, T_wc, intr, cfg.visibility_stride)
@@ -113,22 +105,9 @@ def render_view(
     pts, pix = depth_to_points(depth, intr)
     lab = inst.ravel()[pix]
     n_valid = len(pts)
-    # Resampling by a random priority per *pixel*: the N valid pixels of lowest priority (cycled when
-    # fewer are valid). A pixel's chance does not depend on which other pixels are valid, so two
-    # backends that differ on a silhouette pixel still pick the same points everywhere else.
     rng = np.random.default_rng([seed, scene_index, j, seeds.RESAMPLE_STREAM])
     N = cfg.n_points
-    priority = rng.random(depth.size)
-    if n_valid == 0:
-        pts, lab = np.zeros((N, 3), np.float32), np.full(N, -1, np.int64)
-    else:
-        pr = priority[pix]
-        if n_valid > N:  # the N lowest priorities, in priority order (argpartition, then a small sort)
-            part = np.argpartition(pr, N - 1)[:N]
-            sel = part[np.argsort(pr[part], kind="stable")]
-        else:
-            sel = np.resize(np.argsort(pr, kind="stable"), N)
-        pts, lab = pts[sel], lab[sel]
+    pts, lab = _resample(pts, lab, pix, depth.size, rng, N)
     category = np.full(N, fmt.NO_CATEGORY, np.int8)
     mask = np.zeros(N, np.uint8)
     T_cw_points = detmath.transform(T_wc, pts.astype(np.float64))  # world frame
@@ -166,6 +145,38 @@ def render_view(
         "n_valid": n_valid,
     }
     return arrays, triplets
+
+
+def _scene_meshes(table, sc, assets) -> tuple[list, list, list]:
+    """(meshes, T_world_mesh poses, instance ids) of a scene: the table, its cubes, then its objects."""
+    meshes, poses, ids = [table.mesh], [np.eye(4)], [fmt.INSTANCE_TABLE]
+    for c, cube in enumerate(sc.cubes):
+        meshes.append(_cube_mesh(tuple(cube.extents)))
+        poses.append(cube.pose)
+        ids.append(1 + c)
+    for k, o in enumerate(sc.objects):
+        meshes.append(assets[o.asset].mesh)
+        poses.append(o.pose)
+        ids.append(fmt.OBJECT_INSTANCE_BASE + k)
+    return meshes, poses, ids
+
+
+def _resample(pts: np.ndarray, lab: np.ndarray, pix: np.ndarray, n_pixels: int, rng, N: int):
+    """(points (N, 3), labels (N,)) resampled from a view's valid pixels ``pix`` of ``n_pixels``.
+
+    Resampling by a random priority per *pixel*: the N valid pixels of lowest priority (cycled when
+    fewer are valid). A pixel's chance does not depend on which other pixels are valid, so two
+    backends that differ on a silhouette pixel still pick the same points everywhere else."""
+    priority = rng.random(n_pixels)
+    if len(pts) == 0:
+        return np.zeros((N, 3), np.float32), np.full(N, -1, np.int64)
+    pr = priority[pix]
+    if len(pts) > N:  # the N lowest priorities, in priority order (argpartition, then a small sort)
+        part = np.argpartition(pr, N - 1)[:N]
+        sel = part[np.argsort(pr[part], kind="stable")]
+    else:
+        sel = np.resize(np.argsort(pr, kind="stable"), N)
+    return pts[sel], lab[sel]
 
 
 @functools.lru_cache(maxsize=8)

@@ -40,6 +40,21 @@ def _orient(pa, pb, pc, pd) -> float:
     return float(adx * (bdy * cdz - bdz * cdy) + bdx * (cdy * adz - cdz * ady) + cdx * (ady * bdz - adz * bdy))
 
 
+def _merge_facets(prob: np.ndarray, nrm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(probabilities (K,), normals (K, 3))`` of the facets with a positive probability, those whose
+    normals round alike to 3 decimals merged into one (the first one's normal, the probabilities added)."""
+    merged: dict[tuple, list] = {}
+    for f in np.nonzero(prob > 0.0)[0].tolist():
+        key = tuple(np.around(nrm[f], decimals=3).tolist())
+        if key in merged:
+            merged[key][0] += prob[f]
+        else:
+            merged[key] = [prob[f], nrm[f]]
+    p = np.array([v[0] for v in merged.values()], dtype=np.float64)
+    normals = np.array([v[1] for v in merged.values()], dtype=np.float64).reshape(-1, 3)
+    return p, normals
+
+
 def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     """The quasi-static resting facets of ``mesh``: ``(probabilities (K,), outward unit normals (K, 3))``,
     unsorted, every value computed the same way on every machine.
@@ -112,16 +127,7 @@ def resting_facets(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
                 prob[f] = 0.0
                 nxt.append(to)
         frontier, rounds = nxt, rounds + 1
-    merged: dict[tuple, list] = {}
-    for f in np.nonzero(prob > 0.0)[0].tolist():
-        key = tuple(np.around(nrm[f], decimals=3).tolist())
-        if key in merged:
-            merged[key][0] += prob[f]
-        else:
-            merged[key] = [prob[f], nrm[f]]
-    p = np.array([v[0] for v in merged.values()], dtype=np.float64)
-    normals = np.array([v[1] for v in merged.values()], dtype=np.float64).reshape(-1, 3)
-    return p, normals
+    return _merge_facets(prob, nrm)
 
 
 def stable_poses(mesh: trimesh.Trimesh, threshold: float) -> tuple[np.ndarray, np.ndarray]:

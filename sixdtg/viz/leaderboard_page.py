@@ -194,15 +194,7 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
     metrics = _metric_order({m for e in es for m in e["metrics"]}, track)
     names = sorted({e["dataset"]["name"] for e in es})
     splits = sorted({e["split"] for e in es})
-    if h is None:
-        heading = "original 6DTG data, not comparable"
-        sub = (
-            f'<p class="warn">{_e(NOT_COMPARABLE)}: numbers as reported in the paper '
-            f"({_e(', '.join(names))}, scorer {_e(scorer)}).</p>"
-        )
-    else:
-        heading = f"{', '.join(names)}, scorer {scorer}"
-        sub = f'<p class="meta">dataset hash <code>{_e(h)}</code>, scorer version {_e(scorer)}</p>'
+    heading, sub = _group_heading(h, scorer, names)
     p = [
         f'<section class="group" id="group-{gi}" data-track="{_e(track, quote=True)}" '
         f'data-hash="{_e(str(h) if h else "null", quote=True)}" '
@@ -214,64 +206,99 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         f"Click a column header to sort.</p>",
     ]
     split_col = len(splits) > 1  # a group is one split: the column shows only when a group holds several
+    p += _table_head(gi, metrics, split_col)
+    in_brackets = False
+    for rank, e in enumerate(es):
+        if e["kind"] == "bracket" and not in_brackets:  # a second body: sorting moves the methods only
+            p.append('</tbody><tbody class="brackets">')
+            in_brackets = True
+        p += _entry_row(rank, e, metrics, split_col)
+    p.append("</tbody></table>")
+    p += _group_charts(gi, es, metrics)
+    p.append("</section>")
+    return "\n".join(p)
+
+
+def _group_heading(h, scorer: str, names: list[str]) -> tuple[str, str]:
+    """``(heading, the paragraph under it)`` of a group of dataset hash ``h`` (None: the paper's data)."""
+    if h is None:
+        heading = "original 6DTG data, not comparable"
+        sub = (
+            f'<p class="warn">{_e(NOT_COMPARABLE)}: numbers as reported in the paper '
+            f"({_e(', '.join(names))}, scorer {_e(scorer)}).</p>"
+        )
+    else:
+        heading = f"{', '.join(names)}, scorer {scorer}"
+        sub = f'<p class="meta">dataset hash <code>{_e(h)}</code>, scorer version {_e(scorer)}</p>'
+    return heading, sub
+
+
+def _table_head(gi: int, metrics: list[str], split_col: bool) -> list[str]:
+    """The lines that open a group's table, up to its first ``<tbody>``: a sortable header per column."""
     cols = (
         [("method", "Method", "text")]
         + ([("split", "Split", "text")] if split_col else [])
         + [(m, metric_label(m), "num") for m in metrics]
         + [("kind", "Kind", "text"), ("verification", "Verification", "text"), ("command", "Command", "text")]
     )
-    p.append(f'<table class="board" data-group="{gi}"><thead><tr>')
+    p = [f'<table class="board" data-group="{gi}"><thead><tr>']
     for k, label, typ in cols:
         p.append(
             f'<th data-key="{_e(k, quote=True)}" data-type="{typ}" title="{_e(k, quote=True)}" tabindex="0">'
             f'{_e(label)}<span class="arrow"></span></th>'
         )
     p.append("</tr></thead><tbody>")
-    in_brackets = False
-    for rank, e in enumerate(es):
-        if e["kind"] == "bracket" and not in_brackets:  # a second body: sorting moves the methods only
-            p.append('</tbody><tbody class="brackets">')
-            in_brackets = True
-        note = e.get("note") if not e.get("legacy") else f"{e.get('note') or ''} [legacy: {e['legacy']}]".strip()
-        cls = ' class="bracket"' if e["kind"] == "bracket" else ""
-        p.append(
-            f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
-            f'data-rank="{rank}">'
-        )
-        facts = [
-            (lbl, e.get(f))
-            for f, lbl in (
-                ("paper", "paper"),
-                ("seeds", "seeds"),
-                ("hardware", "hardware"),
-                ("training_time", "training"),
+    return p
+
+
+def _entry_facts(e: dict) -> str:
+    """The folded ``details`` of an entry's method cell (paper, seeds, hardware, training, note), or ``""``."""
+    note = e.get("note") if not e.get("legacy") else f"{e.get('note') or ''} [legacy: {e['legacy']}]".strip()
+    facts = [
+        (lbl, e.get(f))
+        for f, lbl in (("paper", "paper"), ("seeds", "seeds"), ("hardware", "hardware"), ("training_time", "training"))
+    ] + [("note", note)]
+    facts = "".join(f"<div><b>{_e(lbl)}</b>: {_e(str(v))}</div>" for lbl, v in facts if v not in (None, ""))
+    return f'<details class="facts"><summary>details</summary>{facts}</details>' if facts else ""
+
+
+def _entry_row(rank: int, e: dict, metrics: list[str], split_col: bool) -> list[str]:
+    """The lines of one entry's table row: method, (split), the metrics, kind, verification and command."""
+    cls = ' class="bracket"' if e["kind"] == "bracket" else ""
+    p = [
+        f'<tr{cls} data-method="{_e(e["method"], quote=True)}" data-file="{_e(str(e.get("_file", "")), quote=True)}" '
+        f'data-rank="{rank}">'
+    ]
+    p.append(
+        f'<td class="method" data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{_entry_facts(e)}</td>'
+    )
+    if split_col:
+        p.append(f'<td data-value="{_e(e["split"], quote=True)}">{_e(e["split"])}</td>')
+    for m in metrics:
+        v = e["metrics"].get(m)
+        if v is None:
+            p.append('<td class="num" data-value="">&ndash;</td>')
+        else:
+            p.append(
+                f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>'
             )
-        ] + [("note", note)]
-        facts = "".join(f"<div><b>{_e(lbl)}</b>: {_e(str(v))}</div>" for lbl, v in facts if v not in (None, ""))
-        details = f'<details class="facts"><summary>details</summary>{facts}</details>' if facts else ""
-        p.append(f'<td class="method" data-value="{_e(e["method"].lower(), quote=True)}">{_code_link(e)}{details}</td>')
-        if split_col:
-            p.append(f'<td data-value="{_e(e["split"], quote=True)}">{_e(e["split"])}</td>')
-        for m in metrics:
-            v = e["metrics"].get(m)
-            if v is None:
-                p.append('<td class="num" data-value="">&ndash;</td>')
-            else:
-                p.append(
-                    f'<td class="num" data-value="{float(v["mean"])!r}">{_fmt(v)}{_grasps_note(e) if m == "success_rate@all" else ""}</td>'
-                )
-        kind, ver = ("local", "not an entry") if e.get("_local") else (e["kind"], e["verification"])
-        p.append(
-            f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>'
-        )
-        mark = "\u2713 " if ver == "verified" else ""
-        p.append(
-            f'<td data-value="{_e(ver, quote=True)}"><span class="badge ver-{_e(ver, quote=True)}">{mark}{_e(ver)}</span></td>'
-        )
-        p.append(f'<td data-value="{_e(e["command"], quote=True)}"><code>{_e(e["command"])}</code></td></tr>')
-    p.append("</tbody></table>")
+    kind, ver = ("local", "not an entry") if e.get("_local") else (e["kind"], e["verification"])
+    p.append(
+        f'<td data-value="{_e(kind, quote=True)}"><span class="badge kind-{_e(kind, quote=True)}">{_e(kind)}</span></td>'
+    )
+    mark = "\u2713 " if ver == "verified" else ""
+    p.append(
+        f'<td data-value="{_e(ver, quote=True)}"><span class="badge ver-{_e(ver, quote=True)}">{mark}{_e(ver)}</span></td>'
+    )
+    p.append(f'<td data-value="{_e(e["command"], quote=True)}"><code>{_e(e["command"])}</code></td></tr>')
+    return p
+
+
+def _group_charts(gi: int, es: list[dict], metrics: list[str]) -> list[str]:
+    """The lines of a group's bar charts: the overall metrics, then each metric per task for the entries
+    that carry a per-task breakdown (or a note that none does)."""
     series = [(e["method"], [(_mean(e["metrics"].get(m))) for m in metrics]) for e in es]
-    p.append('<div class="charts">' + bar_chart("Overall", metrics, series, chart_id=f"{gi}-overall"))
+    p = ['<div class="charts">' + bar_chart("Overall", metrics, series, chart_id=f"{gi}-overall")]
     with_tasks = [(e, per_task(e)) for e in es]
     with_tasks = [(e, t) for e, t in with_tasks if t]
     if with_tasks:
@@ -284,8 +311,7 @@ def _group_section(gi: int, key: tuple, es: list[dict]) -> str:
         p.append("</div>")
     else:
         p.append('</div><p class="meta no-tasks">No per-task breakdown in these entries.</p>')
-    p.append("</section>")
-    return "\n".join(p)
+    return p
 
 
 SORT_JS = r"""(function () {

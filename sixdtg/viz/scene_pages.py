@@ -437,55 +437,92 @@ def triplet_data(
 ) -> dict:
     """The viewer payload of a triplet (see :func:`triplet_page`)."""
     ds = as_dataset(dataset)
+    t = _resolve_triplet(ds, triplet_id)
+    T_wc = np.asarray(t.T_world_cam, np.float64)
+    sc = ds.reader.scene(t.scene)
+    layers, notes = scene_meshes(ds, sc, max_triangles, highlight=t.object)
+    p = _to_world(T_wc, t.points)
+    on = np.asarray(t.instance_labels, np.int64) == t.instance
+    task_pts = on & has_task(t.task_mask, t.task)
+    tc = task_color(t.task)
+    oc = shade(object_color(t.object), 0.8)  # the target's colour, a little darker than its mesh
+    layers += _triplet_cloud_layers(t, p, on, task_pts, oc, tc)
+    layers.append(
+        lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR, visible=False)
+    )
+    gt = np.asarray(t.gt_grasps, np.float64)
+    layers += _triplet_grasp_layers(t, T_wc, gt, max_grasps)
+    legend = [
+        {"label": f"ground-truth grasps ({t.task})", "color": list(GT_COLOR)},
+        {"label": f"task-oriented points ({t.task})", "color": list(tc)},
+        {"label": f"target: object {t.object} ({t.category})", "color": list(oc)},
+    ]
+    info = _triplet_info(ds, t, on, task_pts, len(gt))
+    if predictions is not None:
+        pred_layers, pred_legend, pred_info = _prediction_layers(predictions, ds, t, T_wc, gt, max_predictions)
+        layers += pred_layers
+        legend += pred_legend
+        info += pred_info
+    centre = p[on].mean(0) if on.any() else p.mean(0)
+    eye = oblique_eye(centre, T_wc[:3, 3], p[on] if on.any() else p)
+    return {
+        "title": t.id,
+        "subtitle": f"{t.category}, task {t.task}, split {t.split}",
+        "info": info,
+        "notes": notes,
+        "bounds": _bounds([p[on]], 0.15),
+        "camera": {"eye": eye.round(4).tolist(), "target": centre.round(4).tolist()},
+        "layers": layers,
+        "legend": legend,
+        "point_size": 2,
+    }
+
+
+def _resolve_triplet(ds, triplet_id):
+    """The triplet of ``triplet_id``: an id, an index, or an index written in digits (checked against the
+    dataset's length)."""
     key = triplet_id
     if isinstance(key, str) and key.strip().isdigit():
         key = int(key)
     if isinstance(key, (int, np.integer)) and not 0 <= int(key) < len(ds):
         raise InputError(f"{ds.path}: triplet index {key} out of range [0, {len(ds)}) (TRIPLET_ID argument)")
-    t = ds[key]
-    T_wc = np.asarray(t.T_world_cam, np.float64)
-    sc = ds.reader.scene(t.scene)
-    layers, notes = scene_meshes(ds, sc, max_triangles, highlight=t.object)
-    p = _to_world(T_wc, t.points)
+    return ds[key]
+
+
+def _triplet_cloud_layers(t, p: np.ndarray, on: np.ndarray, task_pts: np.ndarray, target_rgb, task_rgb) -> list:
+    """Point layers of a triplet's cloud ``p`` (world frame): the rest of the scene (``~on``), the target's
+    other points (``target_rgb``) and its task-oriented points ``task_pts`` (``task_rgb``)."""
     inst = np.asarray(t.instance_labels, np.int64)
-    on = inst == t.instance
-    task_pts = on & has_task(t.task_mask, t.task)
-    tc = task_color(t.task)
-    oc = shade(object_color(t.object), 0.8)  # the target's colour, a little darker than its mesh
     rest = ~on
-    layers.append(
-        points_layer(
-            "cloud-rest", "cloud", f"scene ({int(rest.sum())} points)", p[rest], instance_colors(inst[rest], dim=0.55)
-        )
+    scene = points_layer(
+        "cloud-rest", "cloud", f"scene ({int(rest.sum())} points)", p[rest], instance_colors(inst[rest], dim=0.55)
     )
-    layers.append(
-        points_layer(
-            "cloud-target",
-            "cloud",
-            f"target object ({int((on & ~task_pts).sum())} points)",
-            p[on & ~task_pts],
-            oc,
-            size=1.5,
-        )
+    target = points_layer(
+        "cloud-target",
+        "cloud",
+        f"target object ({int((on & ~task_pts).sum())} points)",
+        p[on & ~task_pts],
+        target_rgb,
+        size=1.5,
     )
-    layers[-1]["swatch"] = list(oc)
-    layers.append(
-        points_layer(
-            "cloud-task",
-            "cloud",
-            f"task-oriented points for {t.task} ({int(task_pts.sum())})",
-            p[task_pts],
-            tc,
-            size=2.0,
-        )
+    target["swatch"] = list(target_rgb)
+    task = points_layer(
+        "cloud-task",
+        "cloud",
+        f"task-oriented points for {t.task} ({int(task_pts.sum())})",
+        p[task_pts],
+        task_rgb,
+        size=2.0,
     )
-    layers[-1]["swatch"] = list(tc)
-    layers.append(
-        lines_layer("camera", "cameras", "camera", camera_segments(T_wc, t.intrinsics), CAMERA_COLOR, visible=False)
-    )
-    gt = np.asarray(t.gt_grasps, np.float64)
+    task["swatch"] = list(task_rgb)
+    return [scene, target, task]
+
+
+def _triplet_grasp_layers(t, T_wc: np.ndarray, gt: np.ndarray, max_grasps: int) -> list:
+    """Line layers of a triplet's ground-truth task grasps ``gt`` and (hidden) all grasps of its target, at
+    most ``max_grasps`` of each, in the world frame."""
     pick = _subsample(len(gt), max_grasps)
-    layers.append(
+    layers = [
         lines_layer(
             "grasps-gt",
             "grasps",
@@ -493,11 +530,6 @@ def triplet_data(
             grasp_segments(T_wc @ gt[pick] if len(pick) else np.zeros((0, 4, 4)), np.asarray(t.gt_widths)[pick]),
             GT_COLOR,
         )
-    )
-    legend = [
-        {"label": f"ground-truth grasps ({t.task})", "color": list(GT_COLOR)},
-        {"label": f"task-oriented points ({t.task})", "color": list(tc)},
-        {"label": f"target: object {t.object} ({t.category})", "color": list(oc)},
     ]
     st = np.asarray(t.stable_grasps, np.float64)
     if len(st):
@@ -512,7 +544,12 @@ def triplet_data(
                 visible=False,
             )
         )
-    info = [
+    return layers
+
+
+def _triplet_info(ds, t, on: np.ndarray, task_pts: np.ndarray, n_gt: int) -> list:
+    """The triplet page's ``(name, value)`` info rows."""
+    return [
         ("dataset", ds.path.name),
         ("benchmark hash", ds.benchmark_hash[:16]),
         ("triplet", t.id),
@@ -523,46 +560,39 @@ def triplet_data(
         ("task", t.task),
         ("target points", str(int(on.sum()))),
         ("task-oriented points", str(int(task_pts.sum()))),
-        ("ground-truth grasps", str(len(gt))),
+        ("ground-truth grasps", str(n_gt)),
     ]
-    if predictions is not None:
-        T, s, w, method = _load_predictions(predictions, ds, t.id)
-        order = np.argsort(-s, kind="stable")[:max_predictions]
-        T, s = T[order], s[order]
-        w = None if w is None else w[order]
-        matched = match_matrix(T, gt).any(1) if len(T) else np.zeros(0, bool)
-        for name, sel, col in (
-            ("matching ground truth", matched, MATCHED_COLOR),
-            ("not matching", ~matched, UNMATCHED_COLOR),
-        ):
-            layers.append(
-                lines_layer(
-                    "pred-" + ("match" if col == MATCHED_COLOR else "miss"),
-                    "predictions",
-                    f"{name} ({int(sel.sum())})",
-                    grasp_segments(T_wc @ T[sel] if sel.any() else np.zeros((0, 4, 4)), None if w is None else w[sel]),
-                    col,
-                )
+
+
+def _prediction_layers(predictions, ds, t, T_wc: np.ndarray, gt: np.ndarray, max_predictions: int) -> tuple:
+    """``(layers, legend items, info rows)`` of a triplet's top ``max_predictions`` predictions by score,
+    split into those that match a ground-truth grasp of ``gt`` (the benchmark's match) and the others."""
+    T, s, w, method = _load_predictions(predictions, ds, t.id)
+    order = np.argsort(-s, kind="stable")[:max_predictions]
+    T, s = T[order], s[order]
+    w = None if w is None else w[order]
+    matched = match_matrix(T, gt).any(1) if len(T) else np.zeros(0, bool)
+    layers, legend = [], []
+    for name, sel, col in (
+        ("matching ground truth", matched, MATCHED_COLOR),
+        ("not matching", ~matched, UNMATCHED_COLOR),
+    ):
+        layers.append(
+            lines_layer(
+                "pred-" + ("match" if col == MATCHED_COLOR else "miss"),
+                "predictions",
+                f"{name} ({int(sel.sum())})",
+                grasp_segments(T_wc @ T[sel] if sel.any() else np.zeros((0, 4, 4)), None if w is None else w[sel]),
+                col,
             )
-            legend.append({"label": f"prediction {name}", "color": list(col)})
-        info += [
-            ("predictions", f"{method}: top {len(T)} by score"),
-            ("matched", f"{int(matched.sum())} of {len(T)}"),
-            ("top-1 matches", "yes" if len(T) and matched[0] else "no"),
-        ]
-    centre = p[on].mean(0) if on.any() else p.mean(0)
-    eye = oblique_eye(centre, T_wc[:3, 3], p[on] if on.any() else p)
-    return {
-        "title": t.id,
-        "subtitle": f"{t.category}, task {t.task}, split {t.split}",
-        "info": info,
-        "notes": notes,
-        "bounds": _bounds([p[on]], 0.15),
-        "camera": {"eye": eye.round(4).tolist(), "target": centre.round(4).tolist()},
-        "layers": layers,
-        "legend": legend,
-        "point_size": 2,
-    }
+        )
+        legend.append({"label": f"prediction {name}", "color": list(col)})
+    info = [
+        ("predictions", f"{method}: top {len(T)} by score"),
+        ("matched", f"{int(matched.sum())} of {len(T)}"),
+        ("top-1 matches", "yes" if len(T) and matched[0] else "no"),
+    ]
+    return layers, legend, info
 
 
 def oblique_eye(
