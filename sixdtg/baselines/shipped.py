@@ -21,8 +21,9 @@ import numpy as np
 from sixdtg import format as fmt
 from sixdtg.assets.library import AssetBuildConfig, build_library
 from sixdtg.benchmark.leaderboard import benchmark_dir
-from sixdtg.benchmark.predictions import file_sha256, read_predictions
+from sixdtg.benchmark.predictions import read_predictions
 from sixdtg.benchmark.scorer import score
+from sixdtg.benchmark.submission import file_sha256
 from sixdtg.benchmark.two_stage_file import read_two_stage
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError

@@ -28,9 +28,9 @@ from sixdtg.benchmark.submission import (
     check_ids,
     check_offsets,
     codes,
-    file_sha256,
     open_root,
     read_datasets,
+    record_fields,
     row_caps,
 )
 from sixdtg.errors import InputError
@@ -181,15 +181,8 @@ def predictions_from_root(
     check_values(data, ids, M, problems)
     if problems or ids is None:
         raise ValidationError(root.path, problems)
-    attrs = root.attrs
     return Predictions(
-        path=str(root.path),
-        method=attrs["method"],
-        split=attrs["split"],
-        dataset_hash=attrs["dataset_hash"],
-        triplet_ids=ids,
-        offsets=data["offsets"].astype(np.int64),
-        sha256=file_sha256(root.path),
+        **record_fields(root, ids, data),
         transforms=data["transforms"],
         scores=data["scores"].astype(np.float64),
         widths=data["widths"].astype(np.float64) if "widths" in data else None,

@@ -66,6 +66,20 @@ class Submission:
         return slice(int(self.offsets[i]), int(self.offsets[i + 1]))
 
 
+def record_fields(root: SubmissionRoot, ids: list, data: dict) -> dict:
+    """The :class:`Submission` fields of a checked file: its path, root attributes, ids, offsets and digest."""
+    a = root.attrs
+    return dict(
+        path=str(root.path),
+        method=a["method"],
+        split=a["split"],
+        dataset_hash=a["dataset_hash"],
+        triplet_ids=ids,
+        offsets=data["offsets"].astype(np.int64),
+        sha256=file_sha256(root.path),
+    )
+
+
 @dataclass
 class SubmissionRoot:
     """A submission file open for reading, after the checks of its root: its size, its hard-linked

@@ -28,9 +28,9 @@ from sixdtg.benchmark.submission import (
     check_ids,
     check_offsets,
     codes,
-    file_sha256,
     open_root,
     read_datasets,
+    record_fields,
 )
 from sixdtg.errors import InputError
 from sixdtg.fileio import h5_writing, temp_beside
@@ -221,15 +221,8 @@ def two_stage_from_root(
             )
     if problems or ids is None:
         raise ValidationError(root.path, problems)
-    attrs = root.attrs
     return TwoStageSubmission(
-        path=str(root.path),
-        method=attrs["method"],
-        split=attrs["split"],
-        dataset_hash=attrs["dataset_hash"],
-        triplet_ids=ids,
-        offsets=data["offsets"].astype(np.int64),
-        sha256=file_sha256(root.path),
+        **record_fields(root, ids, data),
         labels=data["labels"].astype(np.int64),
         scores=data["scores"].astype(np.float64) if "scores" in data else None,
     )
