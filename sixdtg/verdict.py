@@ -197,6 +197,7 @@ class SceneMeshes:
     _small: np.ndarray | None = field(default=None, repr=False)
     _big: np.ndarray | None = field(default=None, repr=False)
     _reach: float = 0.0
+    _broad: tuple | None = field(default=None, repr=False)
 
     @classmethod
     def from_parts(cls, parts) -> SceneMeshes:
@@ -228,14 +229,15 @@ class SceneMeshes:
         r = np.sqrt(((self.tri - c[:, None]) ** 2).sum(-1)).max(1)
         return c, r * (1 + 1e-6) + 1e-7
 
-    def clusters(self, size: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def clusters(
+        self, centre: np.ndarray, start: np.ndarray, size: int = 16
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The triangles grouped into spatially close clusters for the compiled broad phase: ``(order (F,)
         triangle indices cluster by cluster, cluster start (C+1,) into order, cluster body (C,), centres
         (C, 3), radii (C,))``. Each body's triangles are sorted along a Morton curve of their centres and cut
-        into runs of ``size``. (Only which triangles are looked at depends on this; the kernel sorts the
-        ones it keeps back into index order, so no decision does.)"""
-        centre, radius = self.spheres()
-        start, _, _ = self.body_spheres()
+        into runs of ``size``; ``centre`` (F, 3) and ``start`` are :meth:`spheres`' centres and
+        :meth:`body_spheres`' body starts. (Only which triangles are looked at depends on this; the kernel
+        sorts the ones it keeps back into index order, so no decision does.)"""
         order, cstart, cbody, cc, cr = [], [0], [], [], []
         for b in range(len(start) - 1):
             idx = np.arange(start[b], start[b + 1])
@@ -277,6 +279,16 @@ class SceneMeshes:
                 c[b] = (v.min(0) + v.max(0)) / 2
                 r[b] = np.sqrt(((v - c[b]) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7
         return start, c, r
+
+    def broad_phase(self) -> tuple:
+        """The arrays of the compiled path's broad phase, made once per scene: ``(tri, body, body centres,
+        body radii, cluster order, cluster starts, cluster bodies, cluster centres, cluster radii,
+        triangle centres, triangle radii)``."""
+        if self._broad is None:
+            centre, radius = self.spheres()
+            start, bc, br = self.body_spheres()
+            self._broad = (self.tri, self.body, bc, br, *self.clusters(centre, start), centre, radius)
+        return self._broad
 
     def near(self, T: np.ndarray) -> np.ndarray:
         """Indices of the triangles that may touch the gripper ``T`` (4, 4) at any opening: within the
@@ -406,14 +418,14 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     # (c) friction over the contact patches
     on = body == tbody
     n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    PL, NL = _rays(tri[on], n[on], 1.0, s, xl)
-    PR, NR = _rays(tri[on], n[on], -1.0, s, xr)
+    PL, NL = _rays(tri[on], n[on], lo[on], hi[on], 1.0, s, xl)
+    PR, NR = _rays(tri[on], n[on], lo[on], hi[on], -1.0, s, xr)
     tan, i, j = best_pair(PL, NL, PR, NR)
     q = quality_of(tan)
     contacts = np.stack([PL[i], PR[j]]) if i >= 0 else _NAN2
     on_task = None
     if task_region is not None and i >= 0:
-        on_task = _on_task(T, contacts, *task_region)
+        on_task = contacts_on_task(T, contacts, *task_region)
     if q is None or q > MU_SUCCESS:
         return Verdict("friction", q, opening, contacts, on_task)
     if on_task is False:
@@ -421,8 +433,9 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     return Verdict("ok", q, opening, contacts, on_task)
 
 
-def _rays(tri, n, sign: float, s: float, x_first: float):
+def _rays(tri, n, lo, hi, sign: float, s: float, x_first: float):
     """The contact patch of one finger: ``(points (m, 3), inward unit normals (m, 3))`` (gripper frame).
+    ``tri`` (k, 3, 3) and ``n`` are the target's slab pieces and their normals, ``lo``/``hi`` their x-ranges.
 
     Rays on the pad face grid (:data:`PAD_GRID`) are cast along the closing direction; the hits on the
     target within PAD_DEPTH of the first contact ``x_first`` are the patch. The exact first contact (the
@@ -436,8 +449,7 @@ def _rays(tri, n, sign: float, s: float, x_first: float):
             for k in np.nonzero(keep)[0]:
                 P.append((float(x[k]), float(yc), float(zc)))
                 N.append(n[k])
-    lo, hi, hit = slab_x_ranges(tri, -HALF_Y, HALF_Y, Z0, Z1)
-    ext = np.where(hit & (sign * np.where(sign > 0, hi, lo) <= s), np.where(sign > 0, hi, -lo), -np.inf)
+    ext = np.where(sign * np.where(sign > 0, hi, lo) <= s, np.where(sign > 0, hi, -lo), -np.inf)
     k = int(np.argmax(ext))
     P.append(tuple(_extreme_point(tri[k], sign)))
     N.append(n[k])
@@ -451,7 +463,9 @@ def _extreme_point(tri: np.ndarray, sign: float) -> np.ndarray:
     return P[0, int(np.argmax(x))]
 
 
-def _on_task(T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray) -> bool:
+def contacts_on_task(
+    T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray
+) -> bool:
     """Both contacts (2, 3) gripper frame have, as their nearest surface-sample point, a task point."""
     T_og = detmath.matmul(detmath.inverse_rigid(T_wo), T)
     c = detmath.transform(T_og, contacts)
@@ -523,10 +537,7 @@ def judge_many(
     contacts = np.full((N, 2, 3), np.nan)
     tbody = np.asarray(meshes.objects, np.int32)[tg] if N else np.zeros(0, np.int32)
     ny, nz = PAD_GRID
-    centre, radius = meshes.spheres()
-    _, bc, br = meshes.body_spheres()
-    order, cstart, cbody, cc, cr = meshes.clusters()
-    scene = (meshes.tri, meshes.body, bc, br, order, cstart, cbody, cc, cr, centre, radius)
+    scene = meshes.broad_phase()
     boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
     cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH, MU_SUCCESS])
     K.judge_all(
@@ -547,7 +558,7 @@ def judge_many(
     if task_region is not None:
         has = np.isfinite(contacts[:, 0, 0])
         for g in np.nonzero(has)[0]:
-            on_task[g] = int(_on_task(T[g], contacts[g], *task_region))
+            on_task[g] = int(contacts_on_task(T[g], contacts[g], *task_region))
         ok_but_off = (reason == 0) & (on_task == 0)
         reason[ok_but_off] = REASONS.index("task")
     return Verdicts(reason, quality, opening, contacts, on_task)

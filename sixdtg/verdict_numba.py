@@ -275,19 +275,19 @@ def _best_pair(PL, NL, nl, PR, NR, nr):  # pragma: no cover - compiled
 
 @_jit
 def _friction(
-    gt, idx, keep, m, body, target, s, xl, xr, ys, zs, pad_depth, half_y, z0, z1, mus, mu_success, P, OK, pair
+    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, half_y, z0, z1, mus, mu_success, P, OK, pair
 ):  # pragma: no cover - compiled
     """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3)."""
     on = np.empty(m, np.int64)
     mo = 0
     for q in range(m):
         if body[idx[keep[q]]] == target:
-            on[mo] = keep[q]
+            on[mo] = q
             mo += 1
     cap = len(ys) * len(zs) * mo + 1
     PL, NL, PR, NR = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
-    nl = _patch(gt, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
-    nr = _patch(gt, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
+    nl = _patch(gt, keep, los, his, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
+    nr = _patch(gt, keep, los, his, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
     best_c, bi, bj = _best_pair(PL, NL, nl, PR, NR, nr)
     if best_c <= 0.0:
         return 5, math.nan
@@ -360,6 +360,8 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
             gt,
             idx,
             keep,
+            los,
+            his,
             m,
             body,
             tbody[g],
@@ -381,13 +383,16 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
 
 
 @_jit
-def _patch(gt, on, mo, sign, s, x_first, ys, zs, pad_depth, half_y, z0, z1, PO, NO, P, OK):  # pragma: no cover
-    """One finger's contacts into PO, NO (inward unit normals); returns their count: verdict._rays."""
+def _patch(
+    gt, keep, los, his, on, mo, sign, s, x_first, ys, zs, pad_depth, half_y, z0, z1, PO, NO, P, OK
+):  # pragma: no cover
+    """One finger's contacts into PO, NO (inward unit normals); returns their count: verdict._rays. ``on``
+    holds the target's pieces (indices into los/his/keep)."""
     n = 0
     for yc in ys:
         for zc in zs:
             for q in range(mo):
-                t = gt[on[q]]
+                t = gt[keep[on[q]]]
                 x, hit = _line_hit(t, yc, zc)
                 if hit and sign * x <= s and sign * x >= sign * x_first - pad_depth:
                     PO[n, 0], PO[n, 1], PO[n, 2] = x, yc, zc
@@ -395,12 +400,12 @@ def _patch(gt, on, mo, sign, s, x_first, ys, zs, pad_depth, half_y, z0, z1, PO, 
                     n += 1
     best, kb = -INF, 0
     for q in range(mo):
-        lo, hi, hit = _range(gt[on[q]], -half_y, half_y, z0, z1, P, OK)
-        if hit and sign * (hi if sign > 0 else lo) <= s:
+        lo, hi = los[on[q]], his[on[q]]
+        if sign * (hi if sign > 0 else lo) <= s:
             e = hi if sign > 0 else -lo
             if e > best:
                 best, kb = e, q
-    t = gt[on[kb]]
+    t = gt[keep[on[kb]]]
     _candidates(t, -half_y, half_y, z0, z1, P, OK)
     bx, bq = -INF, 0
     for q in range(19):

@@ -89,18 +89,16 @@ def main(argv=None) -> int:
             per_cat[(cat, "n")] += int(sel.sum())
             per_cat[(cat, "ok")] += int(ok[sel].sum())
             mask = rows["grasp_task_mask"][sel]
+            a = lib.arrays(gt.asset_ids[int(o)], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
+            points = a[fmt.TASK_POINTS].astype(np.float64)
             for t in voc.tasks_of(cat):
                 tid = voc.task_id(t)
-                pick = np.nonzero(sel)[0][has_task(mask, tid) & ok[sel]]
-                if not len(pick):
-                    continue
-                a = lib.arrays(gt.asset_ids[int(o)], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
-                region = (rows["pose"][k], a[fmt.TASK_POINTS].astype(np.float64), has_task(a[fmt.TASK_POINT_MASK], tid))
-                w = V.judge_many(
-                    meshes, rows["grasp_pose"][pick].astype(np.float64), k, task_region=region, compiled=not args.numpy
-                )
-                task_total += len(pick)
-                task_on += int((w.on_task == 1).sum())
+                on_task = has_task(a[fmt.TASK_POINT_MASK], tid)
+                for g in np.nonzero(sel)[0][has_task(mask, tid) & ok[sel]]:  # the passing task grasps
+                    task_total += 1
+                    task_on += V.contacts_on_task(
+                        rows["grasp_pose"][g].astype(np.float64), v.contacts[g], rows["pose"][k], points, on_task
+                    )
     allok = np.concatenate(holds) if holds else np.zeros(0, bool)
     cats = sorted({c for c, _ in per_cat})
     print(

@@ -13,6 +13,7 @@ atomically and the manifest last, so an interrupted build resumes where it stopp
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -226,10 +227,9 @@ def _json_default(o):
     raise TypeError(f"not JSON-able: {type(o)}")
 
 
-def read_asset(path) -> Asset:
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: asset file not found")
+@contextlib.contextmanager
+def open_asset_file(path: Path):
+    """An asset file open for reading, after its format and version are checked."""
     with h5py.File(path, "r") as f:
         fmt.check_version(
             path,
@@ -238,6 +238,14 @@ def read_asset(path) -> Asset:
             fmt.ASSET_LIBRARY_FORMAT,
             fmt.ASSET_LIBRARY_VERSION,
         )
+        yield f
+
+
+def read_asset(path) -> Asset:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: asset file not found")
+    with open_asset_file(path) as f:
         for spec in fmt.ASSET_ARRAYS:
             if spec.path not in f and spec.path != fmt.MESH_FACE_PARTS:
                 raise InputError(f"{path}: missing /{spec.path} ({spec.shape} {spec.dtype})")
@@ -557,14 +565,7 @@ class AssetLibrary:
         are checked first."""
         path = self.path / self.entry(asset_id)["file"]
         try:
-            with h5py.File(path, "r") as f:
-                fmt.check_version(
-                    path,
-                    f.attrs.get("format"),
-                    f.attrs.get("format_version"),
-                    fmt.ASSET_LIBRARY_FORMAT,
-                    fmt.ASSET_LIBRARY_VERSION,
-                )
+            with open_asset_file(path) as f:
                 missing = [n for n in names if n not in f]
                 if missing:
                     raise InputError(f"{path}: missing /{missing[0]}; rebuild the library")
