@@ -11,13 +11,13 @@ verdict"):
 (b) **Closing.** Each finger then closes along the baseline (gripper x). The first triangle each finger
     meets must belong to the target (a lift cube or a neighbour met first fails), and each finger must
     meet something (a finger that closes on air fails).
-(c) **Friction.** A pad touches over an area. Each finger's contact patch is where the target's surface
-    lies within ``PAD_DEPTH`` of the pad face at first contact, sampled by a ``PAD_GRID`` of rays cast
-    from the pad face along the closing direction (plus the exact first-contact point). A pair of
+(c) **Friction.** A pad touches over an area, and the free object turns into the pads while they close.
+    Each finger's contact patch is sampled along the ``PAD_GRID`` of closing lines across its pad face:
+    a line holds a contact where the nearest surface in front of the pad is the target's and lies within
+    ``PAD_DEPTH`` of the finger's first contact; the exact first-contact point is always one. A pair of
     contacts, one per finger, is antipodal at friction coefficient mu when the line joining them lies
     inside both friction cones: the angle between each contact's inward normal and the line is at most
-    ``atan(mu)``. The grasp's quality is the smallest mu of ``MU`` at which some pair of its patches is
-    antipodal.
+    ``atan(mu)``. The grasp's quality is the smallest mu of ``MU`` at which some pair is antipodal.
 (d) **Task.** Both contacts of that pair lie on the target's region for the triplet's task: the nearest
     point of the asset's surface sample (``task_points``) to each carries the task's bit.
 
@@ -45,11 +45,14 @@ MU = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
 """The friction coefficients of the verdict (GraspNet's list); a grasp's quality is the smallest that holds."""
 MU_SUCCESS = 0.8
 """The coefficient at which a grasp counts as working for the physical success rates."""
-PAD_DEPTH = 0.001
-"""Metres: the target's surface within this distance of the pad face at first contact is in the contact
-patch (the pad's compliance)."""
-PAD_GRID = (5, 9)
-"""Rays across the pad face (y, z) that sample each finger's contact patch."""
+PAD_DEPTH = 0.025
+"""Metres: how far behind a finger's first contact the target's surface still joins its contact patch.
+It stands for the pad's compliance and for the turn that the free object makes into the pads as they
+close (2.5 cm over the 5.4 cm pad is a turn of about 25 degrees). Chosen on ACRONYM's simulated
+successes: the smallest depth at which the AGD ground truth passes (c) at mu 0.8 with a margin over 97%
+(``docs/benchmark.md``, "The physical verdict")."""
+PAD_GRID = (11, 21)
+"""Closing lines across the pad face (y, z): 2.1 mm by 2.7 mm apart, fine enough for a scissors blade."""
 MIN_OPENING = 0.001
 """Metres: a grasp whose widest collision-free opening is narrower cannot take the object."""
 TIE = 1e-9
@@ -126,13 +129,18 @@ def slab_candidates(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float)
 
 def slab_x_ranges(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float):
     """The x-extent of each triangle's part inside the slab ``y0 <= y <= y1, z0 <= z <= z1``:
-    ``(lo (K,), hi (K,), hit (K,) bool)`` from :func:`slab_candidates` (exact up to the rounding of the
-    candidate points)."""
+    ``(lo (K,), hi (K,), hit (K,) bool)``. A triangle that lies strictly inside the slab in y and z is its
+    own piece: its extent is that of its vertices. Any other is clipped (:func:`slab_candidates`; exact up
+    to the rounding of the candidate points)."""
+    if not len(tri):
+        return np.zeros(0), np.zeros(0), np.zeros(0, bool)
+    y, z, x = tri[:, :, 1], tri[:, :, 2], tri[:, :, 0]
+    whole = (y.min(1) > y0) & (y.max(1) < y1) & (z.min(1) > z0) & (z.max(1) < z1)
     P, OK = slab_candidates(tri, y0, y1, z0, z1)
     X = P[..., 0]
-    lo = np.where(OK, X, np.inf).min(1) if len(tri) else np.zeros(0)
-    hi = np.where(OK, X, -np.inf).max(1) if len(tri) else np.zeros(0)
-    return lo, hi, OK.any(1)
+    lo = np.where(whole, x.min(1), np.where(OK, X, np.inf).min(1))
+    hi = np.where(whole, x.max(1), np.where(OK, X, -np.inf).max(1))
+    return lo, hi, whole | OK.any(1)
 
 
 def line_hits(tri: np.ndarray, n: np.ndarray, yc, zc):
@@ -345,7 +353,8 @@ class Verdict:
         )
 
 
-_NAN2 = np.full((2, 3), np.nan)
+def _no_contacts() -> np.ndarray:
+    return np.full((2, 3), np.nan)
 
 
 def _inward(n: np.ndarray, sign: float) -> np.ndarray:
@@ -355,33 +364,56 @@ def _inward(n: np.ndarray, sign: float) -> np.ndarray:
     return np.where(along[:, None], u, -u)
 
 
-def best_pair(PL, NL, PR, NR) -> tuple[float, int, int]:
-    """The most antipodal pair of contacts, one per finger: ``(tan of its larger cone angle, i, j)``.
+def tan_of(c: np.ndarray) -> np.ndarray:
+    """The tangent of the angle whose cosine is ``c`` (clipped to [0, 1]; inf for c <= 0)."""
+    c = np.asarray(c, np.float64)
+    cm = np.minimum(np.maximum(c, 0.0), 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.sqrt(np.maximum(0.0, 1.0 - cm * cm)) / cm
+    return np.where(c > 0.0, t, np.inf)
 
-    P* (m, 3) points and N* (m, 3) inward unit normals. For a pair, the line runs from the left contact to
-    the right one; its angle to the left inward normal and (reversed) to the right one must both be at
-    most atan(mu). Returns (inf, -1, -1) when no pair has both angles under 90 degrees."""
-    d = PR[None, :, :] - PL[:, None, :]  # (mL, mR, 3)
+
+def level_of(tan: np.ndarray) -> np.ndarray:
+    """The index into MU of the smallest coefficient whose cone holds tangent ``tan``; len(MU) when none."""
+    tan = np.asarray(tan, np.float64)
+    level = np.full(tan.shape, len(MU), np.int64)
+    for k in range(len(MU) - 1, -1, -1):
+        level = np.where(tan <= MU[k], k, level)
+    return level
+
+
+def best_pair(PL, NL, okL, PR, NR, okR) -> tuple[int, int, int]:
+    """The pair of contacts, one per finger, that holds at the smallest mu: ``(level, i, j)``, level an
+    index into MU (``len(MU)`` and -1, -1 when no pair holds at any).
+
+    P* (C, 3) contact points, N* (C, 3) inward unit normals, ok* (C,) which slots hold a contact (slot c
+    of both fingers lies on the same closing line; the last slot is the exact first contact). For a pair,
+    the contact line runs from the left contact to the right one; the cosines of its angles to the left
+    inward normal and (reversed) to the right one give the pair's larger cone angle. Pairs are tried in a
+    fixed order, the same-slot pairs first (slot order), then every pair (left slot, then right slot); the
+    first pair at the best level is returned."""
+    d = PR[None, :, :] - PL[:, None, :]  # (C, C, 3)
     L = detmath.norm3(d)
     with np.errstate(divide="ignore", invalid="ignore"):
         cl = detmath.dot3(d, NL[:, None, :]) / L
         cr = -detmath.dot3(d, NR[None, :, :]) / L
     c = np.minimum(cl, cr)
-    c = np.where(np.isfinite(c), c, -1.0)
-    if c.size == 0 or c.max() <= 0.0:
-        return float("inf"), -1, -1
-    k = int(np.argmax(c))  # the first of the best, in a fixed order
-    i, j = divmod(k, c.shape[1])
-    cm = min(max(float(c[i, j]), 0.0), 1.0)
-    return float(np.sqrt(max(0.0, 1.0 - cm * cm)) / cm), i, j
+    c = np.where(np.isfinite(c) & okL[:, None] & okR[None, :], c, -1.0)
+    level = level_of(tan_of(c))
+    diag = np.diagonal(level)
+    best = int(min(diag.min(initial=len(MU)), level.min(initial=len(MU))))
+    if best == len(MU):
+        return best, -1, -1
+    hit = np.nonzero(diag == best)[0]
+    if len(hit):
+        return best, int(hit[0]), int(hit[0])
+    i, j = divmod(int(np.argmax(level.ravel() == best)), level.shape[1])
+    return best, i, j
 
 
-def quality_of(tan: float) -> float | None:
-    """The smallest mu of MU whose cone holds a pair of larger cone-angle tangent ``tan``."""
-    for mu in MU:
-        if tan <= mu:
-            return mu
-    return None
+def quality_of(level: int) -> float | None:
+    """The coefficient of MU at index ``level`` (None past its end: no coefficient holds)."""
+    return MU[level] if level < len(MU) else None
 
 
 def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) -> Verdict:
@@ -397,32 +429,32 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     body = meshes.body[idx]
     tbody = meshes.objects[target]
     if box_hits(tri, PALM[0], PALM[1]).any():
-        return Verdict("collision-palm", None, float("nan"), _NAN2, None)
+        return Verdict("collision-palm", None, float("nan"), _no_contacts(), None)
     lo, hi, hit = slab_x_ranges(tri, -HALF_Y, HALF_Y, Z0, Z1)
     tri, body, lo, hi = tri[hit], body[hit], lo[hit], hi[hit]
     s = widest_inner(lo, hi)
     if s * (G.MAX_WIDTH / S_MAX) < MIN_OPENING:
-        return Verdict("collision-fingers", None, float("nan"), _NAN2, None)
+        return Verdict("collision-fingers", None, float("nan"), _no_contacts(), None)
     opening = float(opening_of(s))
     # (b) closing: the left finger meets the piece of largest hi in (0, s], the right the smallest lo
     left = (hi > 0.0) & (hi <= s)
     right = (lo < 0.0) & (lo >= -s)
     if not left.any() or not right.any():
-        return Verdict("closing-air", None, opening, _NAN2, None)
+        return Verdict("closing-air", None, opening, _no_contacts(), None)
     xl = float(hi[left].max())
     xr = float(lo[right].min())
     first_l = left & (hi >= xl - TIE)
     first_r = right & (lo <= xr + TIE)
     if (body[first_l] != tbody).any() or (body[first_r] != tbody).any():
-        return Verdict("closing-other", None, opening, _NAN2, None)
+        return Verdict("closing-other", None, opening, _no_contacts(), None)
     # (c) friction over the contact patches
-    on = body == tbody
     n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    PL, NL = _rays(tri[on], n[on], lo[on], hi[on], 1.0, s, xl)
-    PR, NR = _rays(tri[on], n[on], lo[on], hi[on], -1.0, s, xr)
-    tan, i, j = best_pair(PL, NL, PR, NR)
-    q = quality_of(tan)
-    contacts = np.stack([PL[i], PR[j]]) if i >= 0 else _NAN2
+    on = body == tbody
+    PL, NL, okL = patch(tri, n, on, lo, hi, 1.0, s, xl)
+    PR, NR, okR = patch(tri, n, on, lo, hi, -1.0, s, xr)
+    level, i, j = best_pair(PL, NL, okL, PR, NR, okR)
+    q = quality_of(level)
+    contacts = np.stack([PL[i], PR[j]]) if i >= 0 else _no_contacts()
     on_task = None
     if task_region is not None and i >= 0:
         on_task = contacts_on_task(T, contacts, *task_region)
@@ -433,27 +465,44 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     return Verdict("ok", q, opening, contacts, on_task)
 
 
-def _rays(tri, n, lo, hi, sign: float, s: float, x_first: float):
-    """The contact patch of one finger: ``(points (m, 3), inward unit normals (m, 3))`` (gripper frame).
-    ``tri`` (k, 3, 3) and ``n`` are the target's slab pieces and their normals, ``lo``/``hi`` their x-ranges.
-
-    Rays on the pad face grid (:data:`PAD_GRID`) are cast along the closing direction; the hits on the
-    target within PAD_DEPTH of the first contact ``x_first`` are the patch. The exact first contact (the
-    extreme vertex of the first piece met) is always one of its contacts, so a patch is never empty."""
+def pad_lines() -> tuple[np.ndarray, np.ndarray]:
+    """The closing lines that sample the pads: ``(ys (NY,), zs (NZ,))`` of the :data:`PAD_GRID` across the
+    pad face; slot ``a * NZ + b`` is the line at ``(ys[a], zs[b])``."""
     ny, nz = PAD_GRID
-    P, N = [], []
-    for yc in np.linspace(-HALF_Y, HALF_Y, ny):
-        for zc in np.linspace(Z0, Z1, nz):
+    return np.linspace(-HALF_Y, HALF_Y, ny), np.linspace(Z0, Z1, nz)
+
+
+def patch(tri, n, on, lo, hi, sign: float, s: float, x_first: float):
+    """The contact patch of one finger: ``(points (C + 1, 3), inward unit normals (C + 1, 3), ok (C + 1,))``
+    in the gripper frame, one slot per pad line (:func:`pad_lines`) and a last slot for the exact first
+    contact.
+
+    ``tri`` (k, 3, 3) are every body's slab pieces, ``n`` their normals, ``on`` which are the target's,
+    ``lo``/``hi`` their x-ranges. Along each pad line the nearest surface in front of the pad face (x <= s
+    for the left finger, sign +1; x >= -s for the right) is found, the first of equals in piece order; the
+    line holds a contact when that surface is the target's and lies within :data:`PAD_DEPTH` of the
+    finger's first contact ``x_first``. The exact first contact (the extreme point of the first target
+    piece met) fills the last slot, so a patch is never empty."""
+    ys, zs = pad_lines()
+    C = len(ys) * len(zs)
+    P, N, ok = np.full((C + 1, 3), np.nan), np.full((C + 1, 3), np.nan), np.zeros(C + 1, bool)
+    for a, yc in enumerate(ys):
+        for b, zc in enumerate(zs):
             x, hit = line_hits(tri, n, yc, zc)
-            keep = hit & (sign * x <= s) & (sign * x >= sign * x_first - PAD_DEPTH)
-            for k in np.nonzero(keep)[0]:
-                P.append((float(x[k]), float(yc), float(zc)))
-                N.append(n[k])
-    ext = np.where(sign * np.where(sign > 0, hi, lo) <= s, np.where(sign > 0, hi, -lo), -np.inf)
+            front = np.where(hit & (sign * x <= s), sign * x, -np.inf)
+            k = int(np.argmax(front)) if len(front) else 0
+            if len(front) and np.isfinite(front[k]) and on[k] and front[k] >= sign * x_first - PAD_DEPTH:
+                c = a * len(zs) + b
+                P[c] = (x[k], yc, zc)
+                N[c] = n[k]
+                ok[c] = True
+    ext = np.where(on & (sign * np.where(sign > 0, hi, lo) <= s), np.where(sign > 0, hi, -lo), -np.inf)
     k = int(np.argmax(ext))
-    P.append(tuple(_extreme_point(tri[k], sign)))
-    N.append(n[k])
-    return np.asarray(P, np.float64), _inward(np.asarray(N, np.float64), sign)
+    P[C] = _extreme_point(tri[k], sign)
+    N[C] = n[k]
+    ok[C] = True
+    N[ok] = _inward(N[ok], sign)
+    return P, N, ok
 
 
 def _extreme_point(tri: np.ndarray, sign: float) -> np.ndarray:
@@ -505,13 +554,15 @@ class Verdicts:
 
 
 def judge_many(
-    meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None
+    meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None, threads: int = 1
 ) -> Verdicts:
     """The verdicts of grasps ``T`` (N, 4, 4) world frame on scene objects ``targets`` (N,) (or one int).
 
     compiled : run the steps in the numba twin (:mod:`sixdtg.verdict_numba`; the same decisions), or
     one :func:`judge` call per grasp; None uses numba when it is installed.
     task_region : as in :func:`judge`, for every grasp (one target and task).
+    threads : the compiled path judges contiguous runs of the grasps in this many threads (its kernel
+    releases the GIL). Each grasp is judged on its own, so the verdicts do not depend on it.
     """
     T = np.asarray(T, np.float64).reshape(-1, 4, 4)
     tg = np.broadcast_to(np.asarray(targets, np.int64), (len(T),))
@@ -536,24 +587,25 @@ def judge_many(
     opening = np.full(N, np.nan)
     contacts = np.full((N, 2, 3), np.nan)
     tbody = np.asarray(meshes.objects, np.int32)[tg] if N else np.zeros(0, np.int32)
-    ny, nz = PAD_GRID
+    ys, zs = pad_lines()
     scene = meshes.broad_phase()
     boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
     cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH, MU_SUCCESS])
-    K.judge_all(
-        T,
-        scene,
-        tbody,
-        boxes,
-        cfg,
-        np.linspace(-HALF_Y, HALF_Y, ny),
-        np.linspace(Z0, Z1, nz),
-        np.asarray(MU, np.float64),
-        reason,
-        quality,
-        opening,
-        contacts,
-    )
+    mus = np.asarray(MU, np.float64)
+
+    def run(a: int, b: int) -> None:
+        K.judge_all(
+            T[a:b], scene, tbody[a:b], boxes, cfg, ys, zs, mus, reason[a:b], quality[a:b], opening[a:b], contacts[a:b]
+        )
+
+    cuts = np.linspace(0, N, max(1, min(int(threads), N)) + 1).astype(np.int64)
+    if len(cuts) <= 2:
+        run(0, N)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(len(cuts) - 1) as pool:
+            list(pool.map(run, cuts[:-1], cuts[1:]))
     on_task = np.full(N, -1, np.int8)
     if task_region is not None:
         has = np.isfinite(contacts[:, 0, 0])

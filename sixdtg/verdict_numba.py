@@ -95,6 +95,11 @@ MISS = 1e-7
 any rounding of the candidate points, so skipping it decides nothing differently from the reference."""
 
 
+LINE_SLACK = 1e-3
+"""Pad-line spacings: a piece is tested against the lines whose index lies this close to its y and z
+extent. Far above any rounding of the indices, so the lines it skips cannot meet it."""
+
+
 @_jit
 def _range(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
     ymin = min(t[0, 1], min(t[1, 1], t[2, 1]))
@@ -103,6 +108,8 @@ def _range(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
     zmax = max(t[0, 2], max(t[1, 2], t[2, 2]))
     if ymax < y0 - MISS or ymin > y1 + MISS or zmax < z0 - MISS or zmin > z1 + MISS:
         return INF, -INF, False
+    if ymin > y0 and ymax < y1 and zmin > z0 and zmax < z1:  # the whole triangle is its piece
+        return min(t[0, 0], min(t[1, 0], t[2, 0])), max(t[0, 0], max(t[1, 0], t[2, 0])), True
     _candidates(t, y0, y1, z0, z1, P, OK)
     lo, hi, hit = INF, -INF, False
     for q in range(19):
@@ -256,21 +263,49 @@ def _closing(los, his, keep, m, s, bodies, target, tie):  # pragma: no cover - c
 
 
 @_jit
-def _best_pair(PL, NL, nl, PR, NR, nr):  # pragma: no cover - compiled
-    """verdict.best_pair: (largest cosine of the pair's worse cone angle, i, j); -1.0 when none."""
-    best_c, bi, bj = -1.0, -1, -1
-    for i in range(nl):
-        for j in range(nr):
-            d0, d1, d2 = PR[j, 0] - PL[i, 0], PR[j, 1] - PL[i, 1], PR[j, 2] - PL[i, 2]
-            L = _norm3(d0, d1, d2)
-            cl = ((d0 * NL[i, 0] + d1 * NL[i, 1]) + d2 * NL[i, 2]) / L
-            cr = (-((d0 * NR[j, 0] + d1 * NR[j, 1]) + d2 * NR[j, 2])) / L
-            c = cl if cl < cr else cr
-            if cl != cl or cr != cr or not math.isfinite(c):
-                c = -1.0
-            if c > best_c:
-                best_c, bi, bj = c, i, j
-    return best_c, bi, bj
+def _pair_level(PL, NL, i, PR, NR, j, mus):  # pragma: no cover - compiled
+    """verdict.best_pair's level of the pair (i, j): the index into mus of the smallest coefficient whose
+    cone holds both of its angles (len(mus) when none)."""
+    d0, d1, d2 = PR[j, 0] - PL[i, 0], PR[j, 1] - PL[i, 1], PR[j, 2] - PL[i, 2]
+    L = _norm3(d0, d1, d2)
+    cl = ((d0 * NL[i, 0] + d1 * NL[i, 1]) + d2 * NL[i, 2]) / L
+    cr = (-((d0 * NR[j, 0] + d1 * NR[j, 1]) + d2 * NR[j, 2])) / L
+    c = cl if cl < cr else cr
+    if cl != cl or cr != cr or not math.isfinite(c):
+        c = -1.0
+    if c <= 0.0:
+        return len(mus)
+    cm = min(max(c, 0.0), 1.0)
+    tan = math.sqrt(max(0.0, 1.0 - cm * cm)) / cm
+    for k in range(len(mus)):
+        if tan <= mus[k]:
+            return k
+    return len(mus)
+
+
+@_jit
+def _best_pair(PL, NL, okL, PR, NR, okR, mus):  # pragma: no cover - compiled
+    """verdict.best_pair: (level, i, j), the same-slot pairs first, then every pair; stops at level 0."""
+    best, bi, bj = len(mus), -1, -1
+    C = len(okL)
+    for c in range(C):
+        if okL[c] and okR[c]:
+            lv = _pair_level(PL, NL, c, PR, NR, c, mus)
+            if lv < best:
+                best, bi, bj = lv, c, c
+                if best == 0:
+                    return best, bi, bj
+    for i in range(C):
+        if not okL[i]:
+            continue
+        for j in range(C):
+            if okR[j]:
+                lv = _pair_level(PL, NL, i, PR, NR, j, mus)
+                if lv < best:
+                    best, bi, bj = lv, i, j
+                    if best == 0:
+                        return best, bi, bj
+    return best, bi, bj
 
 
 @_jit
@@ -278,28 +313,18 @@ def _friction(
     gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, half_y, z0, z1, mus, mu_success, P, OK, pair
 ):  # pragma: no cover - compiled
     """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3)."""
-    on = np.empty(m, np.int64)
-    mo = 0
-    for q in range(m):
-        if body[idx[keep[q]]] == target:
-            on[mo] = q
-            mo += 1
-    cap = len(ys) * len(zs) * mo + 1
-    PL, NL, PR, NR = np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3)), np.empty((cap, 3))
-    nl = _patch(gt, keep, los, his, on, mo, 1.0, s, xl, ys, zs, pad_depth, half_y, z0, z1, PL, NL, P, OK)
-    nr = _patch(gt, keep, los, his, on, mo, -1.0, s, xr, ys, zs, pad_depth, half_y, z0, z1, PR, NR, P, OK)
-    best_c, bi, bj = _best_pair(PL, NL, nl, PR, NR, nr)
-    if best_c <= 0.0:
+    C = len(ys) * len(zs)
+    PL, NL, okL = np.full((C + 1, 3), math.nan), np.full((C + 1, 3), math.nan), np.zeros(C + 1, np.bool_)
+    PR, NR, okR = np.full((C + 1, 3), math.nan), np.full((C + 1, 3), math.nan), np.zeros(C + 1, np.bool_)
+    _patches(gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, NL, okL, PR, NR, okR)
+    _extreme(gt, idx, keep, los, his, m, body, target, 1.0, s, half_y, z0, z1, PL, NL, okL, C, P, OK)
+    _extreme(gt, idx, keep, los, his, m, body, target, -1.0, s, half_y, z0, z1, PR, NR, okR, C, P, OK)
+    level, bi, bj = _best_pair(PL, NL, okL, PR, NR, okR, mus)
+    if bi < 0:
         return 5, math.nan
-    cm = min(max(best_c, 0.0), 1.0)
-    tan = math.sqrt(max(0.0, 1.0 - cm * cm)) / cm
     pair[0, :] = PL[bi]
     pair[1, :] = PR[bj]
-    quality = math.nan
-    for mu in mus:
-        if tan <= mu:
-            quality = mu
-            break
+    quality = mus[level] if level < len(mus) else math.nan
     if quality == quality and quality <= mu_success:
         return 0, quality
     return 5, quality
@@ -383,37 +408,76 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
 
 
 @_jit
-def _patch(
-    gt, keep, los, his, on, mo, sign, s, x_first, ys, zs, pad_depth, half_y, z0, z1, PO, NO, P, OK
-):  # pragma: no cover
-    """One finger's contacts into PO, NO (inward unit normals); returns their count: verdict._rays. ``on``
-    holds the target's pieces (indices into los/his/keep)."""
-    n = 0
-    for yc in ys:
-        for zc in zs:
-            for q in range(mo):
-                t = gt[keep[on[q]]]
-                x, hit = _line_hit(t, yc, zc)
-                if hit and sign * x <= s and sign * x >= sign * x_first - pad_depth:
-                    PO[n, 0], PO[n, 1], PO[n, 2] = x, yc, zc
-                    _normal_into(t, NO, n, sign)
-                    n += 1
-    best, kb = -INF, 0
-    for q in range(mo):
-        lo, hi = los[on[q]], his[on[q]]
+def _patches(
+    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, NL, okL, PR, NR, okR
+):  # pragma: no cover - compiled
+    """Both fingers' pad-line slots: verdict.patch. Each piece is tested only against the pad lines whose
+    (y, z) lies near its projection (a superset: the exact test decides); pieces are visited in index
+    order and a nearer surface replaces a farther one strictly, so the first of equals stays, as in the
+    reference."""
+    ny, nz = len(ys), len(zs)
+    C = ny * nz
+    nearL, nearR = np.full(C, -INF), np.full(C, -INF)
+    pieceL, pieceR = np.full(C, -1, np.int64), np.full(C, -1, np.int64)
+    xsL, xsR = np.empty(C), np.empty(C)
+    dy = (ys[ny - 1] - ys[0]) / (ny - 1) if ny > 1 else 1.0
+    dz = (zs[nz - 1] - zs[0]) / (nz - 1) if nz > 1 else 1.0
+    for q in range(m):
+        t = gt[keep[q]]
+        ymin, ymax = min(t[0, 1], min(t[1, 1], t[2, 1])), max(t[0, 1], max(t[1, 1], t[2, 1]))
+        zmin, zmax = min(t[0, 2], min(t[1, 2], t[2, 2])), max(t[0, 2], max(t[1, 2], t[2, 2]))
+        a0 = max(0, int(math.ceil((ymin - ys[0]) / dy - LINE_SLACK)))
+        a1 = min(ny - 1, int(math.floor((ymax - ys[0]) / dy + LINE_SLACK)))
+        b0 = max(0, int(math.ceil((zmin - zs[0]) / dz - LINE_SLACK)))
+        b1 = min(nz - 1, int(math.floor((zmax - zs[0]) / dz + LINE_SLACK)))
+        for a in range(a0, a1 + 1):
+            for b in range(b0, b1 + 1):
+                x, hit = _line_hit(t, ys[a], zs[b])
+                if not hit:
+                    continue
+                c = a * nz + b
+                if x <= s and x > nearL[c]:
+                    nearL[c], pieceL[c], xsL[c] = x, q, x
+                if x >= -s and -x > nearR[c]:
+                    nearR[c], pieceR[c], xsR[c] = -x, q, x
+    for a in range(ny):
+        for b in range(nz):
+            c = a * nz + b
+            q = pieceL[c]
+            if q >= 0 and body[idx[keep[q]]] == target and xsL[c] >= xl - pad_depth:
+                PL[c, 0], PL[c, 1], PL[c, 2] = xsL[c], ys[a], zs[b]
+                _normal_into(gt[keep[q]], NL, c, 1.0)
+                okL[c] = True
+            q = pieceR[c]
+            if q >= 0 and body[idx[keep[q]]] == target and -xsR[c] >= -xr - pad_depth:
+                PR[c, 0], PR[c, 1], PR[c, 2] = xsR[c], ys[a], zs[b]
+                _normal_into(gt[keep[q]], NR, c, -1.0)
+                okR[c] = True
+
+
+@_jit
+def _extreme(
+    gt, idx, keep, los, his, m, body, target, sign, s, half_y, z0, z1, PO, NO, ok, C, P, OK
+):  # pragma: no cover - compiled
+    """The exact first contact of one finger into slot C: the extreme point of the first target piece."""
+    best, kb = -INF, -1
+    for q in range(m):
+        if body[idx[keep[q]]] != target:
+            continue
+        lo, hi = los[q], his[q]
         if sign * (hi if sign > 0 else lo) <= s:
             e = hi if sign > 0 else -lo
-            if e > best:
+            if e > best or kb < 0:
                 best, kb = e, q
-    t = gt[keep[on[kb]]]
+    t = gt[keep[kb]]
     _candidates(t, -half_y, half_y, z0, z1, P, OK)
     bx, bq = -INF, 0
     for q in range(19):
         if OK[q] and P[q, 0] * sign > bx:
             bx, bq = P[q, 0] * sign, q
-    PO[n, 0], PO[n, 1], PO[n, 2] = P[bq, 0], P[bq, 1], P[bq, 2]
-    _normal_into(t, NO, n, sign)
-    return n + 1
+    PO[C, 0], PO[C, 1], PO[C, 2] = P[bq, 0], P[bq, 1], P[bq, 2]
+    _normal_into(t, NO, C, sign)
+    ok[C] = True
 
 
 @_jit

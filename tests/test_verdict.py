@@ -38,21 +38,45 @@ def judge(meshes, target=0, T=None):
     return V.judge(meshes, np.eye(4) if T is None else T, target)
 
 
+CUBE = (0.04, 0.04, 0.04)
+
+
 def test_a_box_between_the_pads_passes_at_every_mu():
     """A box squarely between the pads is held at the smallest friction coefficient."""
-    v = judge(scene(("object", box((0.04, 0.02, 0.04)))))
+    v = judge(scene(("object", box(CUBE))))
     assert v.ok and v.quality == 0.2
     assert all(v.holds(mu) for mu in V.MU)
     assert v.opening == pytest.approx(gripper.MAX_WIDTH)
     np.testing.assert_allclose(np.abs(v.contacts[:, 0]), 0.02)
 
 
-def test_a_box_turned_45_degrees_about_the_approach_fails_friction_below_mu_1():
-    """The same box turned 45 deg about the approach axis: the pads meet its edges, whose faces make 45
-    deg with the closing line, so it fails at mu 0.2 and holds at 1.2."""
-    v = judge(scene(("object", box((0.03, 0.03, 0.04), 45.0))))
-    assert v.reason == "friction" and v.quality == 1.0
-    assert not v.holds(0.2) and not v.holds(0.8) and v.holds(1.2)
+def test_a_box_turned_45_degrees_about_the_approach_fails_at_mu_0_2_and_holds_at_1_2():
+    """The same box turned 45 deg about the approach axis: the pads meet its vertical edges, and every
+    face in the patches makes 45 deg with the closing direction. The best pair joins contacts across the
+    pad's width (its line turned about 20 deg towards their normals): it fails at mu 0.2 and holds from
+    0.4. Each contact's normal makes 45 deg with the line of a same-line pair, which needs mu 1.0."""
+    v = judge(scene(("object", box(CUBE, 45.0))))
+    assert v.quality == 0.4
+    assert not v.holds(0.2) and v.holds(0.4) and v.holds(1.2)
+
+
+def test_a_thin_plate_tilted_into_the_pads_holds_through_its_patch():
+    """A 2 mm plate tilted 15 deg in the closing plane: each pad first meets it at one end, so the first
+    contacts alone make a steep line. The patch (the surface within PAD_DEPTH of the first contact, which
+    the plate reaches as it turns into the pads) holds a pair across the plate at mu 0.4."""
+    m = trimesh.creation.box(extents=(0.002, 0.015, 0.05))
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("y", 15.0, degrees=True).as_matrix()
+    T[:3, 3] = (0.0, 0.0, GP)
+    m.apply_transform(T)
+    v = judge(scene(("object", m.triangles)))
+    assert v.ok and v.quality == 0.4
+    shallow = V.PAD_DEPTH
+    try:
+        V.PAD_DEPTH = 0.001  # a rigid pad: only the first contacts, at opposite ends, are in the patches
+        assert judge(scene(("object", m.triangles))).reason == "friction"
+    finally:
+        V.PAD_DEPTH = shallow
 
 
 def test_a_lift_cube_in_one_fingers_sweep_fails_closing():
@@ -135,16 +159,45 @@ def _random_scene(seed: int = 0):
     return V.SceneMeshes.from_parts(parts), T, target
 
 
+def _closing_scene(seed: int = 0, n: int = 300):
+    """The scene of :func:`_random_scene`, with grasps from above (tilted about 20 deg at random, turned at
+    random about the approach) around each object's top: many close on the target and reach the friction
+    step, at every quality."""
+    from sixdtg.assets.procedural import make_object
+
+    meshes, _, _ = _random_scene(seed)
+    rng = np.random.default_rng(seed)
+    centres = []
+    for cat, (x, y) in zip(("mug", "bottle", "knife"), ((0.0, 0.0), (0.12, 0.0), (-0.1, 0.08))):
+        mesh = make_object(cat, 0).mesh.copy()
+        mesh.apply_translation([x, y, -mesh.bounds[0][2]])
+        c = mesh.bounds.mean(0)
+        c[2] = mesh.bounds[1][2] - 0.012
+        centres.append(c)
+    target = rng.integers(0, 3, n)
+    spin = Rotation.from_euler("z", rng.uniform(0, 360, (n, 1)), degrees=True)
+    R = Rotation.from_rotvec(rng.normal(0, 0.35, (n, 3))) * Rotation.from_euler("x", 180, degrees=True) * spin
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = R.as_matrix()
+    T[:, :3, 3] = np.asarray(centres)[target] + rng.normal(0, 0.01, (n, 3)) - T[:, :3, 2] * GP
+    return meshes, T, target
+
+
 @pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="the compiled verdict needs numba (sixdtg[fast])")
-def test_the_compiled_verdict_decides_every_grasp_as_the_reference():
-    """The numba twin gives the reference's reason, quality, opening and contacts bit for bit."""
-    meshes, T, target = _random_scene()
+@pytest.mark.parametrize("make", [_random_scene, _closing_scene], ids=["random", "closing"])
+def test_the_compiled_verdict_decides_every_grasp_as_the_reference(make):
+    """The numba twin gives the reference's reason, quality, opening and contacts bit for bit: on random
+    grasps (most collide) and on grasps that close on their target (every quality, and pairs found on
+    one closing line or across lines)."""
+    meshes, T, target = make()
     ref = V.judge_many(meshes, T, target, compiled=False)
     fast = V.judge_many(meshes, T, target, compiled=True)
     for name in ("reason", "quality", "opening", "contacts", "on_task"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
     counts = np.bincount(ref.reason, minlength=len(V.REASONS))
     assert counts[V.REASONS.index("collision-palm")] and counts[V.REASONS.index("ok")], counts
+    if make is _closing_scene:
+        assert len(np.unique(ref.quality[np.isfinite(ref.quality)])) == len(V.MU), ref.quality
 
 
 def test_the_verdict_does_not_depend_on_the_order_of_the_grasps():
@@ -154,3 +207,13 @@ def test_the_verdict_does_not_depend_on_the_order_of_the_grasps():
     b = V.judge_many(meshes, T[:60][::-1], target[:60][::-1])
     np.testing.assert_array_equal(a.reason, b.reason[::-1])
     np.testing.assert_array_equal(a.quality, b.quality[::-1])
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="the compiled verdict needs numba (sixdtg[fast])")
+def test_the_verdicts_do_not_depend_on_the_threads():
+    """Runs of the grasps judged in two threads give the verdicts of one thread, bit for bit."""
+    meshes, T, target = _random_scene(2)
+    one = V.judge_many(meshes, T, target, compiled=True, threads=1)
+    two = V.judge_many(meshes, T, target, compiled=True, threads=3)
+    for name in ("reason", "quality", "opening", "contacts", "on_task"):
+        np.testing.assert_array_equal(getattr(two, name), getattr(one, name), err_msg=name)
