@@ -246,34 +246,35 @@ class SceneMeshes:
         into runs of ``size``; ``centre`` (F, 3) and ``start`` are :meth:`spheres`' centres and
         :meth:`body_spheres`' body starts. (Only which triangles are looked at depends on this; the kernel
         sorts the ones it keeps back into index order, so no decision does.)"""
-        order, cstart, cbody, cc, cr = [], [0], [], [], []
-        for b in range(len(start) - 1):
-            idx = np.arange(start[b], start[b + 1])
-            if not len(idx):
-                continue
-            c = centre[idx]
-            q = np.floor((c - c.min(0)) / max(float((c.max(0) - c.min(0)).max()), 1e-9) * 1023).astype(np.int64)
-            code = np.zeros(len(idx), np.int64)
-            for bit in range(10):
-                for k in range(3):
-                    code |= ((q[:, k] >> bit) & 1) << (3 * bit + k)
-            idx = idx[np.argsort(code, kind="stable")]
-            for i in range(0, len(idx), size):
-                run = idx[i : i + size]
-                v = self.tri[run].reshape(-1, 3)
-                m = (v.min(0) + v.max(0)) / 2
-                order.extend(run.tolist())
-                cstart.append(len(order))
-                cbody.append(b)
-                cc.append(m)
-                cr.append(np.sqrt(((v - m) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7)
-        return (
-            np.asarray(order, np.int64),
-            np.asarray(cstart, np.int64),
-            np.asarray(cbody, np.int64),
-            np.asarray(cc, np.float64).reshape(-1, 3),
-            np.asarray(cr, np.float64),
-        )
+        F = len(self.tri)
+        if F == 0:
+            z = np.zeros(0, np.int64)
+            return z, np.zeros(1, np.int64), z, np.zeros((0, 3)), np.zeros(0)
+        counts = np.diff(start)
+        full = np.nonzero(counts)[0]  # the bodies that have triangles (stored body by body)
+        lo_b = np.minimum.reduceat(centre, start[full], axis=0)
+        hi_b = np.maximum.reduceat(centre, start[full], axis=0)
+        body = np.repeat(full, counts[full])
+        ext = np.maximum((hi_b - lo_b).max(1), 1e-9)
+        q = np.floor((centre - lo_b[np.searchsorted(full, body)]) / ext[np.searchsorted(full, body)][:, None] * 1023)
+        q = q.astype(np.int64)
+        code = np.zeros(F, np.int64)
+        for bit in range(10):
+            for k in range(3):
+                code |= ((q[:, k] >> bit) & 1) << (3 * bit + k)
+        order = np.lexsort((code, body))  # stable: each body's triangles along its Morton curve
+        rank = np.arange(F) - np.repeat(start[full], counts[full])  # position within its body
+        first = rank % size == 0
+        cstart = np.append(np.nonzero(first)[0], F).astype(np.int64)
+        cbody = body[cstart[:-1]]
+        v = self.tri[order]  # (F, 3, 3) in cluster order
+        m = (
+            np.minimum.reduceat(v.min(1), cstart[:-1], axis=0) + np.maximum.reduceat(v.max(1), cstart[:-1], axis=0)
+        ) / 2
+        d = v - np.repeat(m, np.diff(cstart), axis=0)[:, None, :]
+        r = np.sqrt((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2]).max(1)
+        cr = np.maximum.reduceat(r, cstart[:-1]) * (1 + 1e-6) + 1e-7
+        return order.astype(np.int64), cstart, cbody.astype(np.int64), m, cr
 
     def body_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(first triangle of each body (B+1,), centres (B, 3), radii (B,)): a sphere around each body
