@@ -94,8 +94,9 @@ def slab_candidates(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float)
 
     tri : (K, 3, 3) float64. Returns ``(P (K, 19, 3), ok (K, 19) bool)``. The part of a triangle inside
     the slab is a convex polygon; its extreme x is reached at one of its vertices, which are triangle
-    vertices inside the slab, crossings of triangle edges with the slab's four faces, and crossings of
-    the triangle with the slab's four edges (lines parallel to x): the 19 candidates.
+    vertices inside the slab, crossings of triangle edges with those of the slab's four faces that the
+    triangle straddles, and crossings of the triangle with those of the slab's four edges (lines parallel
+    to x) that its box holds: the 19 candidates (the others are never kept).
     """
     pts, oks = [], []
 
@@ -106,7 +107,8 @@ def slab_candidates(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float)
         p = tri[:, i]
         pts.append(p)
         oks.append(inside(p[:, 1], p[:, 2]))
-    for i, j in ((0, 1), (1, 2), (2, 0)):  # edges against the four faces
+    lo, hi = tri.min(1), tri.max(1)  # (K, 3) the triangles' boxes
+    for i, j in ((0, 1), (1, 2), (2, 0)):  # edges against the four faces the triangle straddles
         a, b = tri[:, i], tri[:, j]
         d = b - a
         for axis, c in ((1, y0), (1, y1), (2, z0), (2, z1)):
@@ -115,13 +117,14 @@ def slab_candidates(tri: np.ndarray, y0: float, y1: float, z0: float, z1: float)
                 p = a + u[:, None] * d
             p[:, axis] = c
             pts.append(p)
-            oks.append((u >= 0.0) & (u <= 1.0) & inside(p[:, 1], p[:, 2]))
+            straddle = (lo[:, axis] < c) & (hi[:, axis] > c)
+            oks.append(straddle & (u >= 0.0) & (u <= 1.0) & inside(p[:, 1], p[:, 2]))
     n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    for yc in (y0, y1):  # the slab's four edges against the triangle
+    for yc in (y0, y1):  # the slab's four edges against the triangles whose boxes hold them
         for zc in (z0, z1):
             x, ok = line_hits(tri, n, yc, zc)
             pts.append(np.stack([x, np.full_like(x, yc), np.full_like(x, zc)], 1))
-            oks.append(ok)
+            oks.append(ok & (lo[:, 1] <= yc) & (hi[:, 1] >= yc) & (lo[:, 2] <= zc) & (hi[:, 2] >= zc))
     P = np.stack(pts, 1)
     OK = np.stack(oks, 1) & np.isfinite(P).all(-1)
     return P, OK
@@ -292,12 +295,34 @@ class SceneMeshes:
     def broad_phase(self) -> tuple:
         """The arrays of the compiled path's broad phase, made once per scene: ``(tri, body, body centres,
         body radii, cluster order, cluster starts, cluster bodies, cluster centres, cluster radii,
-        triangle centres, triangle radii)``."""
+        triangle centres, triangle radii, group starts, group centres, group radii)``; a group is a run of
+        ``GROUP`` consecutive clusters of one body (:meth:`groups`)."""
         if self._broad is None:
             centre, radius = self.spheres()
             start, bc, br = self.body_spheres()
-            self._broad = (self.tri, self.body, bc, br, *self.clusters(centre, start), centre, radius)
+            cl = self.clusters(centre, start)
+            self._broad = (self.tri, self.body, bc, br, *cl, centre, radius, *self.groups(cl[2], cl[3], cl[4]))
         return self._broad
+
+    @staticmethod
+    def groups(cbody: np.ndarray, cc: np.ndarray, cr: np.ndarray, size: int = 16):
+        """Runs of ``size`` consecutive clusters of one body, with a sphere around each run's spheres:
+        ``(group starts (G+1,) into the clusters, centres (G, 3), radii (G,))``. The compiled broad phase
+        tests a group before its clusters; like the clusters, groups only choose what is looked at."""
+        C = len(cbody)
+        if C == 0:
+            return np.zeros(1, np.int64), np.zeros((0, 3)), np.zeros(0)
+        new_body = np.ones(C, bool)
+        new_body[1:] = cbody[1:] != cbody[:-1]
+        body_first = np.maximum.accumulate(np.where(new_body, np.arange(C), 0))
+        first = ((np.arange(C) - body_first) % size) == 0
+        gstart = np.append(np.nonzero(first)[0], C).astype(np.int64)
+        lo = np.minimum.reduceat(cc - cr[:, None], gstart[:-1], axis=0)
+        hi = np.maximum.reduceat(cc + cr[:, None], gstart[:-1], axis=0)
+        m = (lo + hi) / 2
+        d = cc - np.repeat(m, np.diff(gstart), axis=0)
+        r = np.sqrt((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2]) + cr
+        return gstart, m, np.maximum.reduceat(r, gstart[:-1]) * (1 + 1e-6) + 1e-7
 
     def near(self, T: np.ndarray) -> np.ndarray:
         """Indices of the triangles that may touch the gripper ``T`` (4, 4) at any opening: within the
@@ -391,8 +416,8 @@ def best_pair(PL, NL, okL, PR, NR, okR) -> tuple[int, int, int]:
     of both fingers lies on the same closing line; the last slot is the exact first contact). For a pair,
     the contact line runs from the left contact to the right one; the cosines of its angles to the left
     inward normal and (reversed) to the right one give the pair's larger cone angle. Pairs are tried in a
-    fixed order, the same-slot pairs first (slot order), then every pair (left slot, then right slot); the
-    first pair at the best level is returned."""
+    fixed order: the pair of exact first contacts (the last slot of both), then the same-slot pairs (slot
+    order), then every pair (left slot, then right slot); the first pair at the best level is returned."""
     d = PR[None, :, :] - PL[:, None, :]  # (C, C, 3)
     L = detmath.norm3(d)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -405,6 +430,8 @@ def best_pair(PL, NL, okL, PR, NR, okR) -> tuple[int, int, int]:
     best = int(min(diag.min(initial=len(MU)), level.min(initial=len(MU))))
     if best == len(MU):
         return best, -1, -1
+    if diag[-1] == best:
+        return best, len(diag) - 1, len(diag) - 1
     hit = np.nonzero(diag == best)[0]
     if len(hit):
         return best, int(hit[0]), int(hit[0])
@@ -595,8 +622,21 @@ def judge_many(
     mus = np.asarray(MU, np.float64)
 
     def run(a: int, b: int) -> None:
+        w = K.scratch(len(meshes.tri), len(ys), len(zs))
         K.judge_all(
-            T[a:b], scene, tbody[a:b], boxes, cfg, ys, zs, mus, reason[a:b], quality[a:b], opening[a:b], contacts[a:b]
+            T[a:b],
+            scene,
+            tbody[a:b],
+            boxes,
+            cfg,
+            ys,
+            zs,
+            mus,
+            reason[a:b],
+            quality[a:b],
+            opening[a:b],
+            contacts[a:b],
+            w,
         )
 
     cuts = np.linspace(0, N, max(1, min(int(threads), N)) + 1).astype(np.int64)

@@ -44,6 +44,8 @@ def _candidates(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
         P[k, 0], P[k, 1], P[k, 2] = t[i, 0], t[i, 1], t[i, 2]
         OK[k] = t[i, 1] >= y0 and t[i, 1] <= y1 and t[i, 2] >= z0 and t[i, 2] <= z1
         k += 1
+    ymin, ymax = min(t[0, 1], min(t[1, 1], t[2, 1])), max(t[0, 1], max(t[1, 1], t[2, 1]))
+    zmin, zmax = min(t[0, 2], min(t[1, 2], t[2, 2])), max(t[0, 2], max(t[1, 2], t[2, 2]))
     for e in range(3):
         i, j = e, (e + 1) % 3
         for f in range(4):
@@ -52,7 +54,8 @@ def _candidates(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
             d0, d1, d2 = t[j, 0] - t[i, 0], t[j, 1] - t[i, 1], t[j, 2] - t[i, 2]
             da = d1 if axis == 1 else d2
             aa = t[i, 1] if axis == 1 else t[i, 2]
-            if da == 0.0:  # the edge is parallel to the face: the reference's u is inf or NaN, never kept
+            straddle = (ymin < c and ymax > c) if axis == 1 else (zmin < c and zmax > c)
+            if da == 0.0 or not straddle:  # parallel to the face, or the triangle lies on one side of it
                 P[k, 0], P[k, 1], P[k, 2] = math.nan, math.nan, math.nan
                 OK[k] = False
                 k += 1
@@ -81,7 +84,10 @@ def _candidates(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
     for f in range(4):
         yc = y0 if f < 2 else y1
         zc = z0 if f % 2 == 0 else z1
-        x, hit = _line_hit(t, yc, zc)
+        if ymin <= yc and ymax >= yc and zmin <= zc and zmax >= zc:
+            x, hit = _line_hit(t, yc, zc)
+        else:
+            x, hit = math.nan, False
         P[k, 0], P[k, 1], P[k, 2] = x, yc, zc
         OK[k] = hit
         k += 1
@@ -95,6 +101,10 @@ MISS = 1e-7
 any rounding of the candidate points, so skipping it decides nothing differently from the reference."""
 
 
+SKIP = 1e-9
+"""Metres: the patch step passes over a piece whose x-range lies this far beyond where it could matter
+(deeper than the patch, or behind the pad face). Far above the rounding of a line's crossing of a piece
+(within its candidate points' range), so what it passes over decides nothing."""
 LINE_SLACK = 1e-3
 """Pad-line spacings: a piece is tested against the lines whose index lies this close to its y and z
 extent. Far above any rounding of the indices, so the lines it skips cannot meet it."""
@@ -158,30 +168,36 @@ def _near(R, x, y, z, r, B):  # pragma: no cover - compiled
 
 @_jit
 def _gather(
-    R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius
+    R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius, groups
 ):  # pragma: no cover - compiled
     """The triangles that may touch the gripper R, into cand as ``index * 4 + (bit 1: palm, bit 2: fingers)``
-    in index order (the reference's); returns how many."""
+    in index order (the reference's); returns how many. Bodies, groups of clusters, clusters, then
+    triangles whose spheres reach neither box are passed over."""
+    gstart, gcentre, gradius = groups
     K = 0
     for bb in range(len(body_centre)):
         near_body[bb] = 0 != _near(R, body_centre[bb, 0], body_centre[bb, 1], body_centre[bb, 2], body_radius[bb], B)
-    for c in range(len(cbody)):
-        if not near_body[cbody[c]] or _near(R, ccentre[c, 0], ccentre[c, 1], ccentre[c, 2], cradius[c], B) == 0:
+    for h in range(len(gradius)):
+        if not near_body[cbody[gstart[h]]] or _near(R, gcentre[h, 0], gcentre[h, 1], gcentre[h, 2], gradius[h], B) == 0:
             continue
-        for q in range(cstart[c], cstart[c + 1]):
-            f = order[q]
-            w = _near(R, centre[f, 0], centre[f, 1], centre[f, 2], radius[f], B)
-            if w:
-                cand[K] = f * 4 + w
-                K += 1
+        for c in range(gstart[h], gstart[h + 1]):
+            if _near(R, ccentre[c, 0], ccentre[c, 1], ccentre[c, 2], cradius[c], B) == 0:
+                continue
+            for q in range(cstart[c], cstart[c + 1]):
+                f = order[q]
+                w = _near(R, centre[f, 0], centre[f, 1], centre[f, 2], radius[f], B)
+                if w:
+                    cand[K] = f * 4 + w
+                    K += 1
     cand[:K] = np.sort(cand[:K])
     return K
 
 
 @_jit
-def _to_gripper(R, tri, idx):  # pragma: no cover - compiled
-    """(K, 3, 3) triangles idx in the frame of the gripper R: R^T (p - t), as verdict.to_gripper."""
-    gt = np.empty((len(idx), 3, 3))
+def _to_gripper(R, tri, idx, buf):  # pragma: no cover - compiled
+    """(K, 3, 3) triangles idx in the frame of the gripper R: R^T (p - t), as verdict.to_gripper (into the
+    first K rows of buf)."""
+    gt = buf[: len(idx)]
     for q in range(len(idx)):
         f = idx[q]
         for v in range(3):
@@ -284,12 +300,24 @@ def _pair_level(PL, NL, i, PR, NR, j, mus):  # pragma: no cover - compiled
 
 
 @_jit
-def _best_pair(PL, NL, okL, PR, NR, okR, mus):  # pragma: no cover - compiled
-    """verdict.best_pair: (level, i, j), the same-slot pairs first, then every pair; stops at level 0."""
-    best, bi, bj = len(mus), -1, -1
+def _normal_of(gt, pc, NO, done, i, sign):  # pragma: no cover - compiled
+    """Slot i's inward normal, from its piece, computed the first time it is needed."""
+    if not done[i]:
+        _normal_into(gt[pc[i]], NO, i, sign)
+        done[i] = True
+
+
+@_jit
+def _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, best, bi, bj):  # pragma: no cover
+    """verdict.best_pair after its first pair (best, bi, bj): the same-slot pairs, then every pair; a pair
+    replaces the best only when strictly better, and the search stops at level 0. A slot's normal is
+    computed from its piece (pc*) when a pair first needs it: the values the reference computes for
+    every slot."""
     C = len(okL)
     for c in range(C):
         if okL[c] and okR[c]:
+            _normal_of(gt, pcL, NL, doneL, c, 1.0)
+            _normal_of(gt, pcR, NR, doneR, c, -1.0)
             lv = _pair_level(PL, NL, c, PR, NR, c, mus)
             if lv < best:
                 best, bi, bj = lv, c, c
@@ -298,8 +326,10 @@ def _best_pair(PL, NL, okL, PR, NR, okR, mus):  # pragma: no cover - compiled
     for i in range(C):
         if not okL[i]:
             continue
+        _normal_of(gt, pcL, NL, doneL, i, 1.0)
         for j in range(C):
             if okR[j]:
+                _normal_of(gt, pcR, NR, doneR, j, -1.0)
                 lv = _pair_level(PL, NL, i, PR, NR, j, mus)
                 if lv < best:
                     best, bi, bj = lv, i, j
@@ -308,19 +338,60 @@ def _best_pair(PL, NL, okL, PR, NR, okR, mus):  # pragma: no cover - compiled
     return best, bi, bj
 
 
+def scratch(n_tri: int, ny: int, nz: int) -> tuple:
+    """The work arrays of :func:`judge_all`, made once per call: the gathered triangles and their pieces
+    (n_tri of each), and both fingers' pad-line slots (ny * nz lines and the first contact)."""
+    C = ny * nz + 1
+    slots = tuple(np.empty((C, 3)) for _ in range(4))  # PL, NL, PR, NR
+    flags = tuple(np.zeros(C, np.bool_) for _ in range(4))  # okL, doneL, okR, doneR
+    pieces = (np.empty(C, np.int64), np.empty(C, np.int64))  # pcL, pcR
+    lines = (np.empty(C), np.empty(C), np.empty(C, np.int64), np.empty(C, np.int64), np.empty(C), np.empty(C))
+    work = (np.empty((n_tri, 3, 3)), np.empty(n_tri), np.empty(n_tri), np.empty(n_tri, np.int64))
+    return slots + flags + pieces + lines + work
+
+
 @_jit
 def _friction(
-    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, half_y, z0, z1, mus, mu_success, P, OK, pair
+    gt,
+    idx,
+    keep,
+    los,
+    his,
+    m,
+    body,
+    target,
+    s,
+    xl,
+    xr,
+    ys,
+    zs,
+    pad_depth,
+    half_y,
+    z0,
+    z1,
+    mus,
+    mu_success,
+    P,
+    OK,
+    pair,
+    w,
 ):  # pragma: no cover - compiled
-    """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3)."""
+    """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3). w: scratch()."""
+    PL, NL, PR, NR, okL, doneL, okR, doneR, pcL, pcR = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
     C = len(ys) * len(zs)
-    PL, NL, okL = np.full((C + 1, 3), math.nan), np.full((C + 1, 3), math.nan), np.zeros(C + 1, np.bool_)
-    PR, NR, okR = np.full((C + 1, 3), math.nan), np.full((C + 1, 3), math.nan), np.zeros(C + 1, np.bool_)
-    _patches(gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, NL, okL, PR, NR, okR)
-    _extreme(gt, idx, keep, los, his, m, body, target, 1.0, s, half_y, z0, z1, PL, NL, okL, C, P, OK)
-    _extreme(gt, idx, keep, los, his, m, body, target, -1.0, s, half_y, z0, z1, PR, NR, okR, C, P, OK)
-    level, bi, bj = _best_pair(PL, NL, okL, PR, NR, okR, mus)
-    if bi < 0:
+    okL[:] = False
+    okR[:] = False
+    doneL[:] = False
+    doneR[:] = False
+    _extreme(gt, idx, keep, los, his, m, body, target, 1.0, s, half_y, z0, z1, PL, okL, pcL, C, P, OK)
+    _extreme(gt, idx, keep, los, his, m, body, target, -1.0, s, half_y, z0, z1, PR, okR, pcR, C, P, OK)
+    _normal_of(gt, pcL, NL, doneL, C, 1.0)
+    _normal_of(gt, pcR, NR, doneR, C, -1.0)
+    level, bi, bj = _pair_level(PL, NL, C, PR, NR, C, mus), C, C  # the first contacts are tried first
+    if level > 0:  # a better pair may lie in the patches
+        _patches(gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, okL, pcL, PR, okR, pcR, w)
+        level, bi, bj = _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, level, bi, bj)
+    if level == len(mus):
         return 5, math.nan
     pair[0, :] = PL[bi]
     pair[1, :] = PR[bj]
@@ -331,7 +402,7 @@ def _friction(
 
 
 @_jit
-def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, contacts):  # pragma: no cover
+def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, contacts, w):  # pragma: no cover
     """Every grasp's verdict: the steps of sixdtg.verdict.judge (codes as sixdtg.verdict.REASONS).
 
     scene : (tri, body, body centres, body radii, cluster order, cluster starts, cluster bodies, cluster
@@ -339,7 +410,8 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
     region; cfg the constants (half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success).
     Bodies, then triangles, whose bounding spheres reach neither box are skipped: they cannot change a
     decision (sixdtg.verdict.FINGER_REGION)."""
-    tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius = scene
+    tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius = scene[:11]
+    groups = (scene[11], scene[12], scene[13])
     half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success = (
         cfg[0],
         cfg[1],
@@ -359,17 +431,30 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
     for g in range(T.shape[0]):
         R = T[g]
         K = _gather(
-            R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius
+            R,
+            cand,
+            near_body,
+            B,
+            body_centre,
+            body_radius,
+            order,
+            cstart,
+            cbody,
+            ccentre,
+            cradius,
+            centre,
+            radius,
+            groups,
         )
         where = cand[:K] & 3
         idx = cand[:K] >> 2
-        gt = _to_gripper(R, tri, idx)
+        gt = _to_gripper(R, tri, idx, w[16])
         reason[g], quality[g], opening[g] = 0, math.nan, math.nan
         contacts[g, :, :] = math.nan
         if _palm_hit(gt, where, B, P, OK):  # (a) the palm
             reason[g] = 1
             continue
-        los, his, keep = np.empty(K), np.empty(K), np.empty(K, np.int64)
+        los, his, keep = w[17], w[18], w[19]
         m = _pieces(gt, where, half_y, z0, z1, P, OK, los, his, keep)
         s = _widest(los, his, m, s_max, thick)
         if s * ratio < min_opening:
@@ -404,25 +489,32 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
             P,
             OK,
             contacts[g],
+            w,
         )
 
 
 @_jit
 def _patches(
-    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, NL, okL, PR, NR, okR
+    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, okL, pcL, PR, okR, pcR, w
 ):  # pragma: no cover - compiled
     """Both fingers' pad-line slots: verdict.patch. Each piece is tested only against the pad lines whose
     (y, z) lies near its projection (a superset: the exact test decides); pieces are visited in index
     order and a nearer surface replaces a farther one strictly, so the first of equals stays, as in the
     reference."""
     ny, nz = len(ys), len(zs)
-    C = ny * nz
-    nearL, nearR = np.full(C, -INF), np.full(C, -INF)
-    pieceL, pieceR = np.full(C, -1, np.int64), np.full(C, -1, np.int64)
-    xsL, xsR = np.empty(C), np.empty(C)
+    nearL, nearR, pieceL, pieceR, xsL, xsR = w[10], w[11], w[12], w[13], w[14], w[15]
+    nearL[:] = -INF
+    nearR[:] = -INF
+    pieceL[:] = -1
+    pieceR[:] = -1
     dy = (ys[ny - 1] - ys[0]) / (ny - 1) if ny > 1 else 1.0
     dz = (zs[nz - 1] - zs[0]) / (nz - 1) if nz > 1 else 1.0
     for q in range(m):
+        # a piece wholly deeper than the patch, or behind the pad, can neither hold a contact nor hide one
+        useL = his[q] >= xl - pad_depth - SKIP and los[q] <= s + SKIP
+        useR = los[q] <= xr + pad_depth + SKIP and his[q] >= -s - SKIP
+        if not useL and not useR:
+            continue
         t = gt[keep[q]]
         ymin, ymax = min(t[0, 1], min(t[1, 1], t[2, 1])), max(t[0, 1], max(t[1, 1], t[2, 1]))
         zmin, zmax = min(t[0, 2], min(t[1, 2], t[2, 2])), max(t[0, 2], max(t[1, 2], t[2, 2]))
@@ -436,9 +528,9 @@ def _patches(
                 if not hit:
                     continue
                 c = a * nz + b
-                if x <= s and x > nearL[c]:
+                if useL and x <= s and x > nearL[c]:
                     nearL[c], pieceL[c], xsL[c] = x, q, x
-                if x >= -s and -x > nearR[c]:
+                if useR and x >= -s and -x > nearR[c]:
                     nearR[c], pieceR[c], xsR[c] = -x, q, x
     for a in range(ny):
         for b in range(nz):
@@ -446,18 +538,18 @@ def _patches(
             q = pieceL[c]
             if q >= 0 and body[idx[keep[q]]] == target and xsL[c] >= xl - pad_depth:
                 PL[c, 0], PL[c, 1], PL[c, 2] = xsL[c], ys[a], zs[b]
-                _normal_into(gt[keep[q]], NL, c, 1.0)
+                pcL[c] = keep[q]
                 okL[c] = True
             q = pieceR[c]
             if q >= 0 and body[idx[keep[q]]] == target and -xsR[c] >= -xr - pad_depth:
                 PR[c, 0], PR[c, 1], PR[c, 2] = xsR[c], ys[a], zs[b]
-                _normal_into(gt[keep[q]], NR, c, -1.0)
+                pcR[c] = keep[q]
                 okR[c] = True
 
 
 @_jit
 def _extreme(
-    gt, idx, keep, los, his, m, body, target, sign, s, half_y, z0, z1, PO, NO, ok, C, P, OK
+    gt, idx, keep, los, his, m, body, target, sign, s, half_y, z0, z1, PO, ok, pc, C, P, OK
 ):  # pragma: no cover - compiled
     """The exact first contact of one finger into slot C: the extreme point of the first target piece."""
     best, kb = -INF, -1
@@ -476,7 +568,7 @@ def _extreme(
         if OK[q] and P[q, 0] * sign > bx:
             bx, bq = P[q, 0] * sign, q
     PO[C, 0], PO[C, 1], PO[C, 2] = P[bq, 0], P[bq, 1], P[bq, 2]
-    _normal_into(t, NO, C, sign)
+    pc[C] = keep[kb]
     ok[C] = True
 
 
