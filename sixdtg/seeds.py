@@ -15,5 +15,5 @@ RESAMPLE_STREAM = 7003
 """A view's point resampling priorities: ``[seed, scene, view, RESAMPLE_STREAM]``."""
 VAL_STREAM = 7004
 """Whether a train scene goes to val: ``[seed, scene, VAL_STREAM]`` (so that it changes nothing else)."""
-BRACKET_STREAMS = {"ground-truth": 9101, "task-points": 9102, "uniform": 9103}
+BRACKET_STREAMS = {"ground-truth": 9101, "task-points": 9102, "uniform": 9103, "jitter": 9104}
 """The bracketing rows of the one-stage track (``sixdtg brackets``): ``[seed, triplet, stream]``."""

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from sixdtg import gripper
 from sixdtg.benchmark.brackets import KINDS, run_brackets, triplet_grasps
-from sixdtg.benchmark.metrics import closing_region_hits_dense
+from sixdtg.benchmark.metrics import closing_region_hits_dense, match_matrix
 from sixdtg.benchmark.truth import GroundTruth, ground_truth
 from sixdtg.cli import main
 from sixdtg.dataset import open_dataset
@@ -42,6 +42,8 @@ def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
     for k in ("success_rate@all", "success_rate@10", "precision", "coverage@all", "gt_coverage"):
         assert gt[k] >= loc[k] >= uni[k], k
     assert uni["coverage@all"] < 0.5 and uni["precision"] < loc["precision"]
+    # every jittered grasp still matches the ground-truth grasp it came from
+    assert m["jitter"]["success_rate@1"] == 1.0 and m["jitter"]["precision"] == 1.0
     assert all(r[k]["grasps_per_triplet"]["max"] <= 100 for k in KINDS)
 
 
@@ -58,6 +60,9 @@ def test_bracket_grasps_are_reproducible_and_where_they_should_be(small_dataset)
         if kind != "ground-truth":
             assert len(a) == 50 and not np.array_equal(a, triplet_grasps(ctx, i, kind, 50, seed=4))
     gt, pts = ground_truth(ctx, i)
+    jit = triplet_grasps(ctx, i, "jitter", 50)
+    assert match_matrix(jit, gt).any(1).all()  # inside the tolerance of some ground-truth grasp
+    assert not match_matrix(jit, gt, 0.001, np.deg2rad(1.0)).any(1).all()  # but moved
     loc = triplet_grasps(ctx, i, "task-points", 50)
     gp = gripper.to_grasp_point(loc)[0]
     assert np.abs(gp[:, None] - pts[None]).sum(-1).min(1).max() < 1e-9  # grasp points are task points
@@ -67,7 +72,7 @@ def test_bracket_grasps_are_reproducible_and_where_they_should_be(small_dataset)
 
 
 def test_cli_brackets_add_entries_shown_after_the_methods(small_dataset, tmp_path):
-    """`sixdtg brackets` adds the three bracket entries (one-stage, no ground-truth grasps), the board lists them
+    """`sixdtg brackets` adds the four bracket entries (one-stage, no ground-truth grasps), the board lists them
     after the methods, and it needs --dataset-name."""
     from sixdtg.benchmark.leaderboard import load_entries, render_markdown
 
@@ -92,6 +97,7 @@ def test_cli_brackets_add_entries_shown_after_the_methods(small_dataset, tmp_pat
     assert sorted(e["method"] for e in es) == sorted(
         [
             "bracket: ground truth (upper bound)",
+            "bracket: ground truth jittered inside the paper tolerance",
             "bracket: random orientation at the task points",
             "bracket: uniform random poses (floor)",
         ]

@@ -6,6 +6,12 @@ each kind scores, so that every learned result can be read against them.
 * ``task-points`` (what location alone earns): ``n`` grasps per triplet whose grasp points are drawn
   (with replacement) from the target's task-oriented points for the queried task (the asset's surface
   sample), each with a uniformly random rotation.
+* ``jitter`` (what the pose rule lets through): ``n`` ground-truth task grasps of the triplet (drawn with
+  replacement), each moved at random inside the paper's tolerance: its grasp point by a displacement
+  uniform in the ball of radius ``JITTER_FRACTION`` x 3 cm, its rotation by an angle uniform in
+  ``[0, JITTER_FRACTION x 30 deg)`` about a uniformly random axis. Every one still matches the grasp it
+  came from, so its pose-match scores are the upper bound's; its physical scores show how many of those
+  matches would work.
 * ``uniform`` (the floor): ``n`` grasps per triplet with uniformly random rotations and grasp points
   uniform in the axis-aligned box (world frame) of the grasp points of every stable grasp of the scene,
   the region where grasps of any object of the scene lie.
@@ -23,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sixdtg import gripper, seeds
+from sixdtg.benchmark.metrics import TH_ANGLE, TH_DIST
 from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.benchmark.results import write_result
 from sixdtg.benchmark.scorer import score
@@ -30,14 +37,34 @@ from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
 
-KINDS = ("ground-truth", "task-points", "uniform")
+KINDS = ("ground-truth", "jitter", "task-points", "uniform")
 METHOD_NAMES = {
     "ground-truth": "bracket: ground truth (upper bound)",
+    "jitter": "bracket: ground truth jittered inside the paper tolerance",
     "task-points": "bracket: random orientation at the task points",
     "uniform": "bracket: uniform random poses (floor)",
 }
 N_GRASPS = 100
 """Grasps per triplet: the one-stage board flags submissions with more."""
+JITTER_FRACTION = 0.99
+"""The jitter bracket moves grasps by at most this share of the paper's tolerances (3 cm, 30 deg), clear of
+their edges."""
+
+
+def _jitter(T: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(n, 4, 4) the grasps T moved inside the paper's tolerance about their grasp points (see the module)."""
+    n = len(T)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d *= (TH_DIST * JITTER_FRACTION * rng.random(n) ** (1 / 3))[:, None]
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = TH_ANGLE * JITTER_FRACTION * rng.random(n)
+    R = T[:, :3, :3] @ Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    out = np.tile(np.eye(4), (n, 1, 1))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = gripper.to_grasp_point(T)[0] + d - gripper.GRIPPER_DEPTH * R[:, :, 2]
+    return out
 
 
 def _poses(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -57,6 +84,8 @@ def triplet_grasps(ctx: GroundTruth, i: int, kind: str, n: int = N_GRASPS, seed:
     gt, pts = ground_truth(ctx, i)
     if kind == "ground-truth":
         return gt[np.sort(rng.choice(len(gt), n, replace=False))] if len(gt) > n else gt
+    if kind == "jitter":
+        return _jitter(gt[rng.integers(0, len(gt), n)], rng) if len(gt) else np.zeros((0, 4, 4))
     if kind == "task-points":
         return _poses(pts[rng.integers(0, len(pts), n)], rng) if len(pts) else np.zeros((0, 4, 4))
     t = ctx.ds.table
