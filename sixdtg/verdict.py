@@ -544,19 +544,29 @@ def contacts_on_task(
     T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray
 ) -> bool:
     """Both contacts (2, 3) gripper frame have, as their nearest surface-sample point, a task point."""
-    T_og = detmath.matmul(detmath.inverse_rigid(T_wo), T)
-    c = detmath.transform(T_og, contacts)
+    return bool(task_hits(np.asarray(T)[None], np.asarray(contacts)[None], T_wo, points, on_task)[0])
+
+
+def task_hits(T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray):
+    """(N,) bool: for each grasp ``T`` (N, 4, 4) world frame, both of its ``contacts`` (N, 2, 3) gripper
+    frame have, as their nearest point of the asset's surface sample ``points`` (P, 3) object frame (the
+    object at ``T_wo``), a point with ``on_task``. A KD-tree (made once per call) proposes the points
+    within a hair of the nearest; exact distances decide among them, the lowest index on a tie."""
+    N = len(T)
+    if N == 0:
+        return np.zeros(0, bool)
+    T_og = detmath.matmul(detmath.inverse_rigid(np.asarray(T_wo, np.float64))[None], np.asarray(T, np.float64))
+    c = np.stack([detmath.transform(T_og[g], contacts[g]) for g in range(N)]).reshape(-1, 3)
     tree = cKDTree(points)
-    for p in c:
-        d0, _ = tree.query(p)
-        cand = tree.query_ball_point(p, float(d0) * (1 + 1e-9) + 1e-12)
+    d0, _ = tree.query(c)
+    near = tree.query_ball_point(c, d0 * (1 + 1e-9) + 1e-12)
+    ok = np.empty(len(c), bool)
+    for k, cand in enumerate(near):
         cand = np.sort(np.asarray(cand, np.int64))
-        diff = points[cand] - p
+        diff = points[cand] - c[k]
         dd = (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]) + diff[:, 2] * diff[:, 2]
-        nearest = cand[int(np.argmin(dd))]  # exact distances decide, the lowest index on a tie
-        if not on_task[nearest]:
-            return False
-    return True
+        ok[k] = on_task[cand[int(np.argmin(dd))]]
+    return ok.reshape(N, 2).all(1)
 
 
 # --- many grasps ------------------------------------------------------------------------------------
@@ -649,9 +659,8 @@ def judge_many(
             list(pool.map(run, cuts[:-1], cuts[1:]))
     on_task = np.full(N, -1, np.int8)
     if task_region is not None:
-        has = np.isfinite(contacts[:, 0, 0])
-        for g in np.nonzero(has)[0]:
-            on_task[g] = int(contacts_on_task(T[g], contacts[g], *task_region))
+        has = np.nonzero(np.isfinite(contacts[:, 0, 0]))[0]
+        on_task[has] = task_hits(T[has], contacts[has], *task_region)
         ok_but_off = (reason == 0) & (on_task == 0)
         reason[ok_but_off] = REASONS.index("task")
     return Verdicts(reason, quality, opening, contacts, on_task)

@@ -167,13 +167,13 @@ def _near(R, x, y, z, r, B):  # pragma: no cover - compiled
 
 
 @_jit
-def _gather(
-    R, cand, near_body, B, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius, groups
-):  # pragma: no cover - compiled
+def _gather(R, cand, near_body, B, scene):  # pragma: no cover - compiled
     """The triangles that may touch the gripper R, into cand as ``index * 4 + (bit 1: palm, bit 2: fingers)``
     in index order (the reference's); returns how many. Bodies, groups of clusters, clusters, then
-    triangles whose spheres reach neither box are passed over."""
-    gstart, gcentre, gradius = groups
+    triangles whose spheres reach neither box are passed over. ``scene``: judge_all's."""
+    body_centre, body_radius, order, cstart, cbody, ccentre, cradius = scene[2:9]
+    centre, radius = scene[9], scene[10]
+    gstart, gcentre, gradius = scene[11], scene[12], scene[13]
     K = 0
     for bb in range(len(body_centre)):
         near_body[bb] = 0 != _near(R, body_centre[bb, 0], body_centre[bb, 1], body_centre[bb, 2], body_radius[bb], B)
@@ -352,31 +352,10 @@ def scratch(n_tri: int, ny: int, nz: int) -> tuple:
 
 @_jit
 def _friction(
-    gt,
-    idx,
-    keep,
-    los,
-    his,
-    m,
-    body,
-    target,
-    s,
-    xl,
-    xr,
-    ys,
-    zs,
-    pad_depth,
-    half_y,
-    z0,
-    z1,
-    mus,
-    mu_success,
-    P,
-    OK,
-    pair,
-    w,
-):  # pragma: no cover - compiled
+    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, cfg, mus, P, OK, pair, w
+):  # pragma: no cover
     """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3). w: scratch()."""
+    half_y, z0, z1, pad_depth, mu_success = cfg[0], cfg[1], cfg[2], cfg[8], cfg[9]
     PL, NL, PR, NR, okL, doneL, okR, doneR, pcL, pcR = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
     C = len(ys) * len(zs)
     okL[:] = False
@@ -410,9 +389,8 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
     region; cfg the constants (half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success).
     Bodies, then triangles, whose bounding spheres reach neither box are skipped: they cannot change a
     decision (sixdtg.verdict.FINGER_REGION)."""
-    tri, body, body_centre, body_radius, order, cstart, cbody, ccentre, cradius, centre, radius = scene[:11]
-    groups = (scene[11], scene[12], scene[13])
-    half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success = (
+    tri, body = scene[0], scene[1]
+    half_y, z0, z1, s_max, thick, ratio, min_opening, tie = (
         cfg[0],
         cfg[1],
         cfg[2],
@@ -421,31 +399,14 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
         cfg[5],
         cfg[6],
         cfg[7],
-        cfg[8],
-        cfg[9],
     )
     P = np.empty((19, 3))
     OK = np.empty(19, np.bool_)
     cand = np.empty(tri.shape[0], np.int64)
-    near_body = np.empty(len(body_centre), np.bool_)
+    near_body = np.empty(len(scene[2]), np.bool_)
     for g in range(T.shape[0]):
         R = T[g]
-        K = _gather(
-            R,
-            cand,
-            near_body,
-            B,
-            body_centre,
-            body_radius,
-            order,
-            cstart,
-            cbody,
-            ccentre,
-            cradius,
-            centre,
-            radius,
-            groups,
-        )
+        K = _gather(R, cand, near_body, B, scene)
         where = cand[:K] & 3
         idx = cand[:K] >> 2
         gt = _to_gripper(R, tri, idx, w[16])
@@ -467,29 +428,7 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
             continue
         # (c) friction: the patches of the target's slab pieces
         reason[g], quality[g] = _friction(
-            gt,
-            idx,
-            keep,
-            los,
-            his,
-            m,
-            body,
-            tbody[g],
-            s,
-            xl,
-            xr,
-            ys,
-            zs,
-            pad_depth,
-            half_y,
-            z0,
-            z1,
-            mus,
-            mu_success,
-            P,
-            OK,
-            contacts[g],
-            w,
+            gt, idx, keep, los, his, m, body, tbody[g], s, xl, xr, ys, zs, cfg, mus, P, OK, contacts[g], w
         )
 
 

@@ -63,6 +63,12 @@ def test_evaluator_matches_sixdtg_score_metric_for_metric(ds, tmp_path):
     assert in_memory["breakdowns"] == from_file["breakdowns"]
     assert in_memory["dataset_hash"] == ds.benchmark_hash and in_memory["track"] == "one-stage"
     assert 0.0 < from_file["metrics"]["success_rate@1"]["mean"] < 1.0, "the check must see both outcomes"
+    # the physical metrics (the verdict of each triplet's top 50) and the top-1 verdict counts, too
+    assert in_memory["physical"] == from_file["physical"] and from_file["physical"]["grasps_judged"] > 0
+    for k in ("physical_success_rate@1", "physical_success_rate@10", "task_ap"):
+        assert in_memory["metrics"][k] == from_file["metrics"][k] and "ci95" in from_file["metrics"][k], k
+    assert 0.0 < from_file["metrics"]["physical_success_rate@10"]["mean"] < 1.0
+    assert sum(from_file["physical"]["top1_reasons"].values()) == from_file["n_triplets"] - 1  # one empty
 
 
 def test_evaluator_takes_tuples_and_scores_a_subset(ds):

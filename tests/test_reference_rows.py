@@ -44,6 +44,12 @@ def test_brackets_are_ordered_and_ground_truth_is_exact(rows):
     assert uni["coverage@all"] < 0.5 and uni["precision"] < loc["precision"]
     # every jittered grasp still matches the ground-truth grasp it came from
     assert m["jitter"]["success_rate@1"] == 1.0 and m["jitter"]["precision"] == 1.0
+    # physically: the upper bound's grasps, ranked by their verdict, work; a match within the tolerance
+    # mostly does not, and location alone almost never does
+    p1 = {k: m[k]["physical_success_rate@1"] for k in KINDS}
+    assert p1["ground-truth"] >= 0.95, p1
+    assert p1["ground-truth"] > p1["jitter"] + 0.3 and p1["jitter"] >= p1["task-points"] >= p1["uniform"], p1
+    assert p1["task-points"] <= 0.1, p1
     assert all(r[k]["grasps_per_triplet"]["max"] <= 100 for k in KINDS)
 
 

@@ -3,11 +3,11 @@
 Usage:  python scripts/perf/bench_verdict.py --dataset D [--split test] [--scenes N] [--numpy]
 
 Every scene-level grasp of the split's scenes (each object's collision-free stable grasps, task grasps
-among them) is judged against the scene's meshes (objects, lift cubes, table) with its own object as the
-target, in one process. It reports verdicts per second (the compiled path unless ``--numpy``; the
-scene meshes' set-up included), the share that passes (a) to (c) at mu 0.8 overall, per category and
-per failure reason, and the share of the task grasps whose contacts lie on their task's region (d), as
-one JSON line. Nothing is written.
+among them) is judged against the scene's meshes (objects, lift cubes, table: the scorer's own,
+:func:`sixdtg.benchmark.physical.scene_meshes`) with its own object as the target, in one process. It
+reports verdicts per second (the compiled path unless ``--numpy``; the scene meshes' set-up included),
+the share that passes (a) to (c) at mu 0.8 overall, per category and per failure reason, and the share
+of the task grasps whose contacts lie on their task's region (d), as one JSON line. Nothing is written.
 """
 
 from __future__ import annotations
@@ -18,35 +18,12 @@ import time
 from collections import Counter
 
 import numpy as np
-import trimesh
 
-from sixdtg import format as fmt
 from sixdtg import verdict as V
-from sixdtg.assets.library import AssetLibrary
+from sixdtg.benchmark.physical import scene_meshes
 from sixdtg.benchmark.truth import GroundTruth
 from sixdtg.dataset import open_dataset
-from sixdtg.scenes.config import make_table
 from sixdtg.vocab import has_task, vocabulary
-
-
-def scene_meshes(
-    gt: GroundTruth, lib: AssetLibrary, table_tri: np.ndarray, index: int, mesh_cache: dict
-) -> V.SceneMeshes:
-    """The scene's table, cubes and objects as world-frame triangles."""
-    sc = gt.reader.scene(index)
-    parts = [("table", table_tri)]
-    for c in sc.cubes:
-        b = trimesh.creation.box(extents=c.extents)
-        b.apply_transform(c.pose)
-        parts.append(("cube", b.triangles))
-    for o in sc.objects:
-        aid = gt.asset_ids[o.asset]
-        if aid not in mesh_cache:
-            mesh_cache[aid] = lib[aid].mesh
-        m = mesh_cache[aid].copy()
-        m.apply_transform(o.pose)
-        parts.append(("object", m.triangles))
-    return V.SceneMeshes.from_parts(parts)
 
 
 def main(argv=None) -> int:
@@ -58,12 +35,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     ds = open_dataset(args.dataset)
     gt = GroundTruth(ds)
-    lib = AssetLibrary(ds.attrs["library"])
     voc = vocabulary()
-    table_tri = make_table(ds.scene_cfg.table).mesh.triangles
     idx = ds.split_indices(args.split)
     scenes = sorted({int(s) for s in np.asarray(ds.table["scene_index"])[idx]})[: args.scenes]
-    cache: dict = {}
     n = 0
     seconds = 0.0
     holds, reasons, per_cat = [], Counter(), Counter()
@@ -71,7 +45,7 @@ def main(argv=None) -> int:
     for s in scenes:
         rows = gt.scene(s)
         t0 = time.perf_counter()
-        meshes = scene_meshes(gt, lib, table_tri, s, cache)
+        meshes = scene_meshes(gt, s)
         v = V.judge_many(
             meshes,
             rows["grasp_pose"].astype(np.float64),
@@ -89,11 +63,10 @@ def main(argv=None) -> int:
             per_cat[(cat, "n")] += int(sel.sum())
             per_cat[(cat, "ok")] += int(ok[sel].sum())
             mask = rows["grasp_task_mask"][sel]
-            a = lib.arrays(gt.asset_ids[int(o)], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
-            points = a[fmt.TASK_POINTS].astype(np.float64)
+            points, point_mask = gt.surface_sample(int(o))
             for t in voc.tasks_of(cat):
                 tid = voc.task_id(t)
-                on_task = has_task(a[fmt.TASK_POINT_MASK], tid)
+                on_task = has_task(point_mask, tid)
                 for g in np.nonzero(sel)[0][has_task(mask, tid) & ok[sel]]:  # the passing task grasps
                     task_total += 1
                     task_on += V.contacts_on_task(

@@ -1,8 +1,9 @@
 """Bracketing rows of the one-stage track, computed by the toolkit on any dataset: what a submission of
 each kind scores, so that every learned result can be read against them.
 
-* ``ground-truth`` (the upper bound): each triplet's ground-truth task grasps (a seeded subset of
-  ``n`` when it has more).
+* ``ground-truth`` (the upper bound): each triplet's ground-truth task grasps, ranked by their physical
+  verdict (:func:`oracle_order`: the upper bound knows the scene), the best ``n`` of them, with scores
+  that follow the ranking.
 * ``task-points`` (what location alone earns): ``n`` grasps per triplet whose grasp points are drawn
   (with replacement) from the target's task-oriented points for the queried task (the asset's surface
   sample), each with a uniformly random rotation.
@@ -18,7 +19,7 @@ each kind scores, so that every learned result can be read against them.
 
 Rotations are uniform on SO(3) (``scipy.spatial.transform.Rotation.random``). The generator of triplet
 i is ``default_rng([seed, i, stream])`` with one stream per kind, so rows are reproducible and
-independent of the order of the triplets. Scores are uniform random (the order of the top-k is random).
+independent of the order of the triplets. Scores are uniform random (the order of the top-k is random), except the upper bound's.
 """
 
 from __future__ import annotations
@@ -30,12 +31,14 @@ from scipy.spatial.transform import Rotation
 
 from sixdtg import gripper, seeds
 from sixdtg.benchmark.metrics import TH_ANGLE, TH_DIST
+from sixdtg.benchmark.physical import judge_triplet
 from sixdtg.benchmark.predictions import write_predictions
 from sixdtg.benchmark.results import write_result
 from sixdtg.benchmark.scorer import score
 from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth
 from sixdtg.dataset import open_dataset
 from sixdtg.errors import InputError
+from sixdtg.verdict import MU_SUCCESS
 
 KINDS = ("ground-truth", "jitter", "task-points", "uniform")
 METHOD_NAMES = {
@@ -83,7 +86,7 @@ def triplet_grasps(ctx: GroundTruth, i: int, kind: str, n: int = N_GRASPS, seed:
     rng = np.random.default_rng([seed, i, seeds.BRACKET_STREAMS[kind]])
     gt, pts = ground_truth(ctx, i)
     if kind == "ground-truth":
-        return gt[np.sort(rng.choice(len(gt), n, replace=False))] if len(gt) > n else gt
+        return gt[oracle_order(ctx, i, gt, rng)[:n]]
     if kind == "jitter":
         return _jitter(gt[rng.integers(0, len(gt), n)], rng) if len(gt) else np.zeros((0, 4, 4))
     if kind == "task-points":
@@ -96,6 +99,20 @@ def triplet_grasps(ctx: GroundTruth, i: int, kind: str, n: int = N_GRASPS, seed:
     return T_cw @ _poses(lo + (hi - lo) * rng.random((n, 3)), rng)
 
 
+def oracle_order(ctx: GroundTruth, i: int, gt: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The ground-truth grasps ``gt`` (m, 4, 4) T_cam_gripper of triplet i, best first by their physical
+    verdict as the scorer will see them (float32, as a predictions file stores them): the grasps that
+    work at ``MU_SUCCESS`` first, by quality (the smallest mu that holds), then the rest; ties in a seeded
+    random order. The upper bound knows the scene, so it can rank as the verdict does."""
+    if not len(gt):
+        return np.zeros(0, np.int64)
+    stored = gt.astype(np.float32).astype(np.float64)
+    v = judge_triplet(ctx, i, stored, np.arange(len(gt)))
+    works = v.holds(MU_SUCCESS)
+    quality = np.where(works, v.quality, np.inf)
+    return np.lexsort((rng.random(len(gt)), quality, ~works))
+
+
 def write_bracket(dataset, kind: str, out, *, split: str = "test", n: int = N_GRASPS, seed: int = 0) -> Path:
     """Write one bracketing row's predictions file (format ``sixdtg-predictions``) for a split."""
     ds = open_dataset(dataset) if not hasattr(dataset, "table") else dataset
@@ -105,7 +122,10 @@ def write_bracket(dataset, kind: str, out, *, split: str = "test", n: int = N_GR
     for i in idx[np.argsort(ds.table["scene_index"][idx], kind="stable")]:  # each scene shard read once
         g = triplet_grasps(ctx, int(i), kind, n, seed)
         T[int(i)] = g
-        S[int(i)] = np.random.default_rng([seed, int(i), seeds.BRACKET_STREAMS[kind], 1]).random(len(g))
+        if kind == "ground-truth":  # ranked best first
+            S[int(i)] = np.linspace(1.0, 0.0, len(g), endpoint=False) if len(g) else np.zeros(0)
+        else:
+            S[int(i)] = np.random.default_rng([seed, int(i), seeds.BRACKET_STREAMS[kind], 1]).random(len(g))
     ids = ds.ids
     return write_predictions(
         out,

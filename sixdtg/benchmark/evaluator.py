@@ -65,8 +65,9 @@ class Evaluator:
         )
 
     def eval(self, predictions, *, complete: bool = True, method: str = "in-memory") -> dict:
-        """The one-stage result dict (``track``, ``metrics`` with ``mean`` and, with bootstrap, ``ci95``,
-        ``breakdowns`` per task, category and split) of ``predictions`` (see :meth:`expected_input`)."""
+        """The one-stage result dict (``track``, ``metrics`` with ``mean`` and, with bootstrap, ``ci95``: the
+        physical metrics and the paper's pose metrics; ``physical``; ``breakdowns`` per task, category and
+        split) of ``predictions`` (see :meth:`expected_input`)."""
         pred = self.predictions(predictions, complete=complete, method=method)
         return score_predictions(pred, self.ds, bootstrap=self.bootstrap, workers=self.workers)
 

@@ -61,6 +61,9 @@ LEGACY_NOTE = (
 )
 
 ONE_STAGE_COLUMNS = (
+    ("physical_success_rate@1", "Physical SR@1"),
+    ("physical_success_rate@10", "Physical SR@10"),
+    ("task_ap", "Task-AP"),
     ("success_rate@1", "SR@1"),
     ("success_rate@10", "SR@10"),
     ("precision", "Prec"),
@@ -81,6 +84,8 @@ TRACK_COLUMNS = {fmt.ONE_STAGE: ONE_STAGE_COLUMNS, fmt.TWO_STAGE: TWO_STAGE_COLU
 COLUMNS = TWO_STAGE_COLUMNS + ONE_STAGE_COLUMNS
 """Every metric the tables know, with its column label."""
 _LABEL_WORDS = (
+    ("physical_success_rate", "Physical SR"),
+    ("task_ap", "Task-AP"),
     ("task_precision_macro", "Macro precision"),
     ("task_precision", "Task precision (SR)"),
     ("task_accuracy", "Accuracy"),

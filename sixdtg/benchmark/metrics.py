@@ -29,6 +29,10 @@ the approach, with depth 0.0262 m).
   prediction within 2 cm (grasp points, no rotation term), averaged over triplets.
 * **Precision**: the fraction of a triplet's predictions that match a ground-truth task grasp, averaged
   over the triplets that have predictions (a triplet without predictions has no precision: ``None``).
+* **Physical metrics** (:func:`physical_metrics`): whether the top-ranked predictions would work, by the
+  physical verdict (:mod:`sixdtg.verdict`; judged by :mod:`sixdtg.benchmark.physical`): physical SR@1
+  and SR@10, and Task-AP. The pose metrics above stay, for comparison with the paper.
+* Every pose and box threshold is compared with a slack of ``EPS`` (1e-9 m, or rad for angles).
 
 **Two-stage track** (a method is handed the target's ground-truth stable grasps, the *candidates*, and
 assigns each one task class of the vocabulary, or none). The paper's two-stage Success Rate is "the
@@ -82,6 +86,40 @@ ONE_STAGE_METRICS = (
     + tuple(f"coverage@{'all' if k is None else k}" for k in TOPK)
     + ("gt_coverage", "precision", "strict_precision")
 )
+"""The pose-match metrics of the one-stage track (the paper's protocol)."""
+PHYSICAL_TOP = 50
+"""Only a triplet's top 50 predictions are judged physically (Task-AP's largest k)."""
+PHYSICAL_TOPK = (1, 10)
+PHYSICAL_METRICS = tuple(f"physical_success_rate@{k}" for k in PHYSICAL_TOPK) + ("task_ap",)
+"""The physical metrics of the one-stage track (:func:`physical_metrics`)."""
+
+
+def rank_order(scores: np.ndarray) -> np.ndarray:
+    """The ranking of a triplet's predictions: their indices by score, highest first; equal scores keep
+    their order in the file (a stable sort), so the top-k of a file is always the same set."""
+    return np.argsort(-np.asarray(scores, np.float64), kind="stable")
+
+
+def physical_metrics(success: np.ndarray, holds: np.ndarray, top: int = PHYSICAL_TOP) -> dict:
+    """The physical metrics of one triplet from the verdicts of its ranked predictions.
+
+    success : (n,) bool, ranked prediction j holds at ``MU_SUCCESS``; holds : (M, n) bool, it holds at
+    the m-th friction coefficient of the verdict's list; n <= ``top``, best first. A triplet with
+    fewer than k predictions counts the missing ones as failures.
+
+    * ``physical_success_rate@k`` (k = 1, 10): 1 when one of the top-k holds at ``MU_SUCCESS``, else 0.
+    * ``task_ap``: the mean over the M coefficients and k = 1..``top`` of precision@k, the number of the
+      top-k that hold at that coefficient divided by k (GraspNet's AP, with the task in the verdict).
+      Summed exactly (:func:`math.fsum`), so it does not depend on the machine.
+    """
+    success = np.asarray(success, bool)[:top]
+    holds = np.atleast_2d(np.asarray(holds, bool))[:, :top]
+    out: dict[str, float | int | None] = {f"physical_success_rate@{k}": float(success[:k].any()) for k in PHYSICAL_TOPK}
+    padded = np.zeros((len(holds), top), np.int64)
+    padded[:, : holds.shape[1]] = holds
+    precision = np.cumsum(padded, axis=1) / np.arange(1, top + 1, dtype=np.float64)
+    out["task_ap"] = math.fsum(precision.ravel().tolist()) / precision.size if precision.size else 0.0
+    return out
 
 
 # --- one-stage: reference (dense) implementations -----------------------------------------------
@@ -309,7 +347,7 @@ def triplet_metrics(
     ``compiled``: the pair tests run in :mod:`sixdtg.benchmark.pair_tests` (numba) rather than numpy; both
     make the same decisions (the kernels' docstring says why), so the metrics do not depend on which
     runs."""
-    order = np.argsort(-np.asarray(scores, np.float64), kind="stable")
+    order = rank_order(scores)
     pred = np.asarray(pred, np.float64)[order]
     n = len(pred)
     gt = np.asarray(gt, np.float64)

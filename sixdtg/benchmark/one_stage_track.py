@@ -4,7 +4,9 @@
 from a file by :func:`sixdtg.benchmark.scorer.open_submission`, or built in memory by the
 :class:`sixdtg.benchmark.evaluator.Evaluator`) triplet by triplet, shard by shard, in worker processes.
 The metrics of one triplet are :func:`sixdtg.benchmark.metrics.triplet_metrics`; the pair tests run in
-numpy or in the compiled kernels (:mod:`sixdtg.benchmark.pair_tests`), with the same decisions.
+numpy or in the compiled kernels (:mod:`sixdtg.benchmark.pair_tests`), with the same decisions. The
+physical metrics (the top 50 grasps judged by :mod:`sixdtg.verdict`) are
+:func:`sixdtg.benchmark.physical.triplet_physical`, in the same workers.
 """
 
 from __future__ import annotations
@@ -17,16 +19,19 @@ import numpy as np
 from sixdtg import detmath
 from sixdtg import format as fmt
 from sixdtg.benchmark import metrics as M
-from sixdtg.benchmark import pair_tests
+from sixdtg.benchmark import pair_tests, physical
 from sixdtg.benchmark.predictions import Predictions, read_predictions
-from sixdtg.benchmark.results import SCORER_VERSION, label_rows, write_csv
+from sixdtg.benchmark.results import SCORER_VERSION, check_per_grasp_path, label_rows, write_csv, write_per_grasp
 from sixdtg.benchmark.truth import GroundTruth, dataset_hash, ground_truth_object_frame
 from sixdtg.dataset import Dataset, open_dataset
 from sixdtg.errors import InputError
 from sixdtg.parallel import run_tasks
 
-METRICS = M.ONE_STAGE_METRICS
-"""The per-triplet metrics of the track, in the order results and the CSV list them."""
+METRICS = M.PHYSICAL_METRICS + M.ONE_STAGE_METRICS
+"""The per-triplet metrics of the track, in the order results and the CSV list them: the physical ones,
+then the paper's protocol (the pose match)."""
+CSV_FIELDS = ["id", "split", "category", "task", "n_pred", "n_gt", *METRICS, "verdict@1"]
+"""The columns of the per-triplet CSV."""
 
 
 _SHARED: dict = {}
@@ -38,7 +43,7 @@ platform) finds it empty and reads the file itself."""
 def _score_part(task) -> list:
     """Metrics of a run of triplets (module level: it runs in worker processes). ``rows`` are the
     triplets' positions in the predictions file, ``index`` their dataset indices."""
-    path, pred_path, index, rows, compiled = task
+    path, pred_path, index, rows, compiled, per_grasp = task
     pred = _SHARED.get(pred_path)
     if pred is None:
         if pred_path.startswith(IN_MEMORY):
@@ -52,7 +57,9 @@ def _score_part(task) -> list:
     out = []
     for i, j in zip(index, rows):
         sl = pred.of(int(j))
-        out.append(score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl], compiled=compiled))
+        out.append(
+            score_triplet(ctx, int(i), pred.transforms[sl], pred.scores[sl], compiled=compiled, per_grasp=per_grasp)
+        )
     return out
 
 
@@ -63,10 +70,14 @@ IN_MEMORY = "<in-memory>"
 """The ``path`` of predictions that come from memory (:class:`sixdtg.benchmark.evaluator.Evaluator`)."""
 
 
-def score_triplet(ctx: GroundTruth, i: int, transforms, scores, *, compiled: bool = False) -> dict:
+def score_triplet(
+    ctx: GroundTruth, i: int, transforms, scores, *, compiled: bool = False, per_grasp: bool = False
+) -> dict:
     """Every one-stage metric of triplet ``i`` for its predictions (n, 4, 4) T_cam_gripper and (n,) scores:
-    one row of the per-triplet table (with ``index``). ``compiled``: run the pair tests in the numba
-    kernels (the same decisions; :mod:`sixdtg.benchmark.pair_tests`)."""
+    one row of the per-triplet table (with ``index``), the physical metrics included
+    (:func:`sixdtg.benchmark.physical.triplet_physical`; ``per_grasp``: with each judged grasp's verdict
+    under ``grasps``). ``compiled``: run the pair tests in the numba kernels (the same decisions;
+    :mod:`sixdtg.benchmark.pair_tests`); the verdict is compiled whenever numba is installed."""
     T, S = np.asarray(transforms).astype(np.float64), np.asarray(scores, np.float64)
     if len(T):
         gt, pts, T_oc = ground_truth_object_frame(ctx, i)
@@ -83,6 +94,7 @@ def score_triplet(ctx: GroundTruth, i: int, transforms, scores, *, compiled: boo
     else:  # nothing predicted: the ground truth need not be read
         r = M.triplet_metrics(T, S, np.zeros((0, 4, 4)), np.zeros((0, 3)))
         r["n_gt"] = int(ctx.ds.table["n_gt"][i])
+    r.update(physical.triplet_physical(ctx, i, T, S, per_grasp=per_grasp))
     r["index"] = int(i)
     return r
 
@@ -103,19 +115,26 @@ def split_parts(order: np.ndarray, cost: np.ndarray, workers: int) -> list[np.nd
 
 
 def score_predictions(
-    pred: Predictions, ds: Dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2
+    pred: Predictions, ds: Dataset, *, per_triplet_csv=None, per_grasp_csv=None, bootstrap: int = 1000, workers: int = 2
 ) -> dict:
     """Score validated one-stage predictions (:class:`sixdtg.benchmark.predictions.Predictions`, read from a
-    file or built in memory) against a dataset: the result dict of :func:`score`."""
+    file or built in memory) against a dataset: the result dict of :func:`score`. ``per_grasp_csv``: also
+    write the verdict of every judged grasp there (:func:`sixdtg.benchmark.results.write_per_grasp`; the
+    path is checked before scoring starts)."""
+    if per_grasp_csv:
+        inputs = (
+            {"dataset": ds.path}
+            if pred.path.startswith(IN_MEMORY)
+            else {"dataset": ds.path, "predictions file": pred.path}
+        )
+        check_per_grasp_path(per_grasp_csv, inputs=inputs)
     index = np.array([ds.index_of(tid) for tid in pred.triplet_ids], dtype=np.int64)
     order = np.argsort(ds.table["scene_index"][index], kind="stable") if len(index) else index  # shard by shard
-    # a triplet costs about its predictions times (1 + its ground truth / 256); an empty one almost nothing
     n_pred = np.diff(pred.offsets)
-    cost = (n_pred * (1.0 + ds.table["n_gt"][index] / 256.0) + 1.0)[order] if len(order) else np.zeros(0)
-    parts = split_parts(order, cost, workers)
+    parts = split_parts(order, triplet_cost(n_pred, ds.table["n_gt"][index])[order], workers)
     key = pred.path if pred.path.startswith(IN_MEMORY) else str(Path(pred.path).resolve())
     compiled = pair_tests.use_for(int(n_pred.sum()))  # the same scores either way; numba pays off on big files
-    tasks = [(str(ds.path), key, index[p], p, compiled) for p in parts]
+    tasks = [(str(ds.path), key, index[p], p, compiled, bool(per_grasp_csv)) for p in parts]
     rows = []
     here = _CONTEXTS.get(str(ds.path))
     if here is None or here[0] != os.getpid() or here[1].ds is not ds:
@@ -124,12 +143,32 @@ def score_predictions(
     _SHARED[key] = pred
     if compiled:
         pair_tests.warm()  # compiled (or loaded) once here, not in every forked worker
+    physical.warm()  # the verdict's kernels too
     try:
         for _, part in run_tasks(_score_part, tasks, workers=min(workers, len(tasks)), start_method="fork"):
             rows.extend(part)
     finally:
         _SHARED.pop(key, None)
     label_rows(rows, ds)
+    grasps = [(r["id"], r.pop("grasps")) for r in rows if "grasps" in r]
+    result = _result(pred, ds, rows, n_pred, bootstrap)
+    if per_triplet_csv:
+        write_csv(per_triplet_csv, rows, CSV_FIELDS)
+    if per_grasp_csv:
+        write_per_grasp(per_grasp_csv, grasps)
+    return result
+
+
+def triplet_cost(n_pred: np.ndarray, n_gt: np.ndarray) -> np.ndarray:
+    """The estimated cost of scoring each triplet, to cut the work into even parts: its predictions times
+    (1 + its ground truth / 256) for the pose metrics, 15 units for each of its (at most 50) judged
+    grasps (a verdict costs about 15 times a prediction's pose tests), 1 for an empty one."""
+    n_pred = np.asarray(n_pred, np.float64)
+    return n_pred * (1.0 + np.asarray(n_gt) / 256.0) + 15.0 * np.minimum(n_pred, M.PHYSICAL_TOP) + 1.0
+
+
+def _result(pred: Predictions, ds: Dataset, rows: list, n_pred: np.ndarray, bootstrap: int) -> dict:
+    """The result dict of labelled per-triplet rows."""
     result: dict = {
         "track": fmt.ONE_STAGE,
         "scorer_version": SCORER_VERSION,
@@ -148,6 +187,7 @@ def score_predictions(
             ("loose" if p == "" else p.rstrip("_")): {"distance_m": d, "angle_deg": float(np.rad2deg(a))}
             for p, (d, a) in M.TOLERANCES.items()
         },
+        "physical": physical.summary(rows),
         "metrics": _aggregate(rows, bootstrap),
         "breakdowns": {},
     }
@@ -156,8 +196,6 @@ def score_predictions(
         result["breakdowns"][k] = {
             g: {m: v["mean"] for m, v in _aggregate([r for r in rows if r[k] == g], 0).items()} for g in groups
         }
-    if per_triplet_csv:
-        write_csv(per_triplet_csv, rows, ["id", "split", "category", "task", "n_pred", "n_gt", *METRICS])
     return result
 
 
@@ -178,8 +216,42 @@ def _aggregate(rows: list, bootstrap: int) -> dict:
     return out
 
 
+GROUPS = (
+    (
+        "physical",
+        "would the top-ranked grasps work (sixdtg.verdict, the top 50 judged; SR at mu 0.8)",
+        M.PHYSICAL_METRICS,
+    ),
+    ("paper protocol", "pose match to a ground-truth task grasp, 3 cm / 30 deg (strict: 1.5 cm / 15 deg)", None),
+)
+"""The metric groups of :func:`format_table`, in order: (name, what it measures, metrics; None: the rest)."""
+
+
+def _metric_lines(metrics: dict) -> list[str]:
+    """The table rows of the result's metrics, group by group (a group the result lacks is left out: results
+    of scorer 2.0 have no physical metrics)."""
+    lines = [f"{'metric':<24} {'value':>7}  95% CI"]
+    named = {m for _, _, ms in GROUPS if ms for m in ms}
+    for name, what, ms in GROUPS:
+        keys = [m for m in (ms if ms is not None else [m for m in metrics if m not in named]) if m in metrics]
+        if not keys:
+            continue
+        lines.append(f"-- {name}: {what}")
+        for m in keys:
+            v = metrics[m]
+            ci = v.get("ci95")
+            if v["mean"] is None:
+                lines.append(f"{m:<24} {'-':>7}  (no triplet with predictions)")
+                continue
+            lines.append(
+                f"{m:<24} {100 * v['mean']:7.2f}  " + (f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]" if ci else "")
+            )
+    return lines
+
+
 def format_table(result: dict) -> str:
-    """A readable terminal table of a one-stage result."""
+    """A readable terminal table of a one-stage result: the physical metrics (the headline), then the
+    paper's protocol (the pose match), the top-1 verdicts and the per-task table."""
     g = result.get("grasps_per_triplet", {})
     lines = [
         f"{result['method']} on {result['split']} ({result['n_triplets']} triplets), one-stage track, scorer "
@@ -191,18 +263,26 @@ def format_table(result: dict) -> str:
             else ""
         )
     ]
-    lines.append(f"{'metric':<24} {'value':>7}  95% CI")
-    for m, v in result["metrics"].items():
-        ci = v.get("ci95")
-        if v["mean"] is None:
-            lines.append(f"{m:<24} {'-':>7}  (no triplet with predictions)")
-            continue
-        lines.append(f"{m:<24} {100 * v['mean']:7.2f}  " + (f"[{100 * ci[0]:.2f}, {100 * ci[1]:.2f}]" if ci else ""))
+    lines += _metric_lines(result["metrics"])
+    reasons = (result.get("physical") or {}).get("top1_reasons")
+    if reasons:
+        lines.append("top-1 verdicts: " + (", ".join(f"{k} {n}" for k, n in reasons.items() if n) or "none"))
     lines.append("")
-    keys = ("success_rate@1", "success_rate@10", "precision", "coverage@all")
-    lines.append(f"{'per task':<18} " + " ".join(f"{k:>16}" for k in keys))
-    for t, vals in result["breakdowns"]["task"].items():
-        lines.append(
-            f"{t:<18} " + " ".join(f"{'-':>16}" if vals[k] is None else f"{100 * vals[k]:16.2f}" for k in keys)
+    keys = [
+        k
+        for k in (
+            "physical_success_rate@1",
+            "task_ap",
+            "success_rate@1",
+            "success_rate@10",
+            "precision",
+            "coverage@all",
         )
+        if k in result["metrics"]
+    ]
+    w = [max(16, len(k)) for k in keys]
+    lines.append(f"{'per task':<18} " + " ".join(f"{k:>{n}}" for k, n in zip(keys, w)))
+    for t, vals in result["breakdowns"]["task"].items():
+        cells = [f"{'-':>{n}}" if vals.get(k) is None else f"{100 * vals[k]:{n}.2f}" for k, n in zip(keys, w)]
+        lines.append(f"{t:<18} " + " ".join(cells))
     return "\n".join(lines)

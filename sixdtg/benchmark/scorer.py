@@ -17,10 +17,11 @@ import numpy as np
 from sixdtg import format as fmt
 from sixdtg.benchmark import one_stage_track, two_stage_file, two_stage_track
 from sixdtg.benchmark import predictions as one_stage_file
-from sixdtg.benchmark.results import SCORER_VERSION, write_result
+from sixdtg.benchmark.results import SCORER_VERSION, check_per_grasp_path, write_result
 from sixdtg.benchmark.submission import Submission, open_root
 from sixdtg.benchmark.truth import dataset_hash
 from sixdtg.dataset import Dataset, open_dataset
+from sixdtg.errors import InputError
 
 
 def _split_ids(ds: Dataset, split) -> list | None:
@@ -59,21 +60,35 @@ validate = open_submission
 
 
 def score(
-    submission, dataset, *, per_triplet_csv=None, bootstrap: int = 1000, workers: int = 2, progress: bool = False
+    submission,
+    dataset,
+    *,
+    per_triplet_csv=None,
+    per_grasp_csv=None,
+    bootstrap: int = 1000,
+    workers: int = 2,
+    progress: bool = False,
 ) -> dict:
     """Validate and score a submission file of either track. Returns the result dict
-    (``docs/benchmark.md``). ``progress``: a bar while a two-stage file's candidates are read (one-stage
-    scoring takes seconds)."""
+    (``docs/benchmark.md``). ``per_grasp_csv`` (one-stage track): also write the verdict of every judged
+    grasp there; the path is checked before the file is opened (:func:`results.check_per_grasp_path`).
+    ``progress``: a bar while a two-stage file's candidates are read (one-stage scoring takes seconds)."""
     ds = dataset if isinstance(dataset, Dataset) else open_dataset(dataset)
+    if per_grasp_csv:
+        check_per_grasp_path(per_grasp_csv, inputs={"dataset": ds.path, "submission": submission})
     sub, candidates = _open(submission, ds, progress=progress)
     if isinstance(sub, two_stage_file.TwoStageSubmission):
+        if per_grasp_csv:
+            raise InputError(
+                f"{submission}: a two-stage file has no grasps to judge; --per-grasp is for the one-stage track"
+            )
         idx, masks = candidates
         return two_stage_track.score_two_stage(
             sub, ds, np.asarray(idx), masks, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap
         )
     assert isinstance(sub, one_stage_file.Predictions)  # _open returns one of the two records
     return one_stage_track.score_predictions(
-        sub, ds, per_triplet_csv=per_triplet_csv, bootstrap=bootstrap, workers=workers
+        sub, ds, per_triplet_csv=per_triplet_csv, per_grasp_csv=per_grasp_csv, bootstrap=bootstrap, workers=workers
     )
 
 

@@ -31,7 +31,16 @@ class GroundTruth:
     """What scoring reads of a dataset: scene objects and grasps (whole-shard reads, cached by the
     reader), camera poses, and the task points of each asset (cached here, read once per asset)."""
 
-    SCENE_NAMES = ("obj_asset", "obj_pose", "grasp_pose", "grasp_object", "grasp_task_mask", "grasp_source")
+    SCENE_NAMES = (
+        "obj_asset",
+        "obj_pose",
+        "grasp_pose",
+        "grasp_object",
+        "grasp_task_mask",
+        "grasp_source",
+        "cube_pose",
+        "cube_extents",
+    )
 
     def __init__(self, ds: Dataset):
         self.ds = ds
@@ -46,8 +55,9 @@ class GroundTruth:
         self._last: tuple[tuple[int, int, int], np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def scene(self, scene: int) -> dict:
-        """Objects (``asset``, ``pose`` T_world_obj) and scene-level grasps (``grasp_pose`` T_world_gripper,
-        ``grasp_object``, ``grasp_task_mask``, ``grasp_source``) of one scene, in store order."""
+        """Objects (``asset``, ``pose`` T_world_obj), scene-level grasps (``grasp_pose`` T_world_gripper,
+        ``grasp_object``, ``grasp_task_mask``, ``grasp_source``) and lift cubes (``cube_pose`` T_world_cube,
+        ``cube_extents``) of one scene, in store order."""
         rows = self.reader.scene_rows(scene, self.SCENE_NAMES)
         rows["asset"], rows["pose"] = rows.pop("obj_asset"), rows.pop("obj_pose")
         return rows
@@ -60,12 +70,17 @@ class GroundTruth:
         sample, not the rendered points, so that scoring does not depend on the renderer."""
         key = (asset, task)
         if key not in self._points:
-            if asset not in self._raw:
-                a = self.lib.arrays(self.asset_ids[asset], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
-                self._raw[asset] = (a[fmt.TASK_POINTS].astype(np.float64), a[fmt.TASK_POINT_MASK])
-            xyz, mask = self._raw[asset]
+            xyz, mask = self.surface_sample(asset)
             self._points[key] = xyz[has_task(mask, task)]
         return self._points[key]
+
+    def surface_sample(self, asset: int) -> tuple[np.ndarray, np.ndarray]:
+        """The asset's whole surface sample: (points (P, 3) float64 object frame, task masks (P,) uint8),
+        read once per asset (the task points and the physical verdict's task region come from it)."""
+        if asset not in self._raw:
+            a = self.lib.arrays(self.asset_ids[asset], (fmt.TASK_POINTS, fmt.TASK_POINT_MASK))
+            self._raw[asset] = (a[fmt.TASK_POINTS].astype(np.float64), a[fmt.TASK_POINT_MASK])
+        return self._raw[asset]
 
     def task_chunks(self, asset: int, task: int) -> tuple:
         """:meth:`task_points` in the compiled box test's chunk order (:func:`pair_tests.chunked`; once per

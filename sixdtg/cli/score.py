@@ -40,18 +40,30 @@ def validate_cmd(predictions, dataset):
 @click.option("--dataset", type=click.Path(exists=True, file_okay=False), help="The dataset the predictions are for.")
 @click.option("--out", "out_json", type=click.Path(dir_okay=False), help="Write the JSON result here.")
 @click.option("--per-triplet", "per_triplet", type=click.Path(dir_okay=False), help="Write a per-triplet CSV here.")
+@click.option(
+    "--per-grasp",
+    "per_grasp",
+    type=click.Path(dir_okay=False),
+    help="One-stage track: write the physical verdict of every judged grasp (each triplet's top 50) to this "
+    "CSV: triplet id, rank, score, verdict (ok or the failure reason), quality (the smallest friction "
+    "coefficient that holds, blank when none), opening in metres, on_task. Checked before scoring; a file "
+    "that sixdtg did not write is never overwritten.",
+)
 @click.option("--print-format", is_flag=True, help="Print the expected formats of both tracks and exit.")
-def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
+def score_cmd(predictions, dataset, out_json, per_triplet, per_grasp, print_format):
     """Score a submission of either track, with 95% bootstrap intervals and breakdowns.
 
-    One-stage track (a predictions file): SR@1, SR@10, precision, at 3 cm / 30 deg and strict 1.5 cm /
-    15 deg, SR@all, coverage, GT coverage. Two-stage track (a task label per candidate): task precision
-    (micro, macro, per class), accuracy, recall. The file's 'format' attribute picks the track.
+    One-stage track (a predictions file): the physical metrics first (physical SR@1 and SR@10 at friction
+    0.8, Task-AP: each triplet's top 50 grasps judged in the scene by the gripper's physical verdict), then
+    the paper's protocol: SR@1, SR@10, precision, at 3 cm / 30 deg and strict 1.5 cm / 15 deg, SR@all,
+    coverage, GT coverage. Two-stage track (a task label per candidate): task precision (micro, macro, per
+    class), accuracy, recall. The file's 'format' attribute picks the track.
 
     \b
     Examples:
       sixdtg score --print-format
       sixdtg score predictions.h5 --dataset data --out result.json --per-triplet result.csv
+      sixdtg score predictions.h5 --dataset data --per-grasp grasps.csv
     """
     from sixdtg.benchmark.scorer import expected_input_format
     from sixdtg.errors import InputError
@@ -63,11 +75,15 @@ def score_cmd(predictions, dataset, out_json, per_triplet, print_format):
         raise InputError("score needs PREDICTIONS and --dataset (or --print-format)")
     from sixdtg.benchmark.scorer import format_table, score, write_result
 
-    r = score(predictions, dataset, per_triplet_csv=per_triplet)
+    if per_grasp and per_triplet and Path(per_grasp).resolve() == Path(per_triplet).resolve():
+        raise InputError("--per-grasp and --per-triplet name the same file; give each its own")
+    r = score(predictions, dataset, per_triplet_csv=per_triplet, per_grasp_csv=per_grasp)
     click.echo(format_table(r))
     if out_json:
         write_result(r, out_json)
         click.echo(f"result written to {out_json}")
+    if per_grasp:
+        click.echo(f"per-grasp verdicts written to {per_grasp}")
     from sixdtg.benchmark.leaderboard import load_entries
     from sixdtg.identity import leaderboard_notice
 
@@ -167,8 +183,9 @@ def leaderboard_add(result, method, paper, code, command, dataset_name, kind, ve
 )
 @click.option("--dataset-name", help="With --entries: a readable name of the dataset.")
 def brackets_cmd(dataset, split, grasps, seed, out_dir, entries, dataset_name):
-    """The one-stage track's bracketing rows: ground truth (upper bound), random orientations at the
-    target's task points (what location alone earns) and uniform random poses (the floor).
+    """The one-stage track's bracketing rows: ground truth (upper bound), ground truth jittered inside
+    the paper's tolerance (what the pose rule lets through), random orientations at the target's task
+    points (what location alone earns) and uniform random poses (the floor).
 
     \b
     Examples:
