@@ -416,8 +416,9 @@ def best_pair(PL, NL, okL, PR, NR, okR) -> tuple[int, int, int]:
     of both fingers lies on the same closing line; the last slot is the exact first contact). For a pair,
     the contact line runs from the left contact to the right one; the cosines of its angles to the left
     inward normal and (reversed) to the right one give the pair's larger cone angle. Pairs are tried in a
-    fixed order: the pair of exact first contacts (the last slot of both), then the same-slot pairs (slot
-    order), then every pair (left slot, then right slot); the first pair at the best level is returned."""
+    fixed order: the same-line pairs from the pad centre outwards (:func:`slot_order`), then the pair of
+    exact first contacts, then every pair (left slot, then right slot); the first pair at the best level
+    is returned."""
     d = PR[None, :, :] - PL[:, None, :]  # (C, C, 3)
     L = detmath.norm3(d)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -427,14 +428,12 @@ def best_pair(PL, NL, okL, PR, NR, okR) -> tuple[int, int, int]:
     c = np.where(np.isfinite(c) & okL[:, None] & okR[None, :], c, -1.0)
     level = level_of(tan_of(c))
     diag = np.diagonal(level)
-    best = int(min(diag.min(initial=len(MU)), level.min(initial=len(MU))))
+    best = int(level.min(initial=len(MU)))
     if best == len(MU):
         return best, -1, -1
-    if diag[-1] == best:
-        return best, len(diag) - 1, len(diag) - 1
-    hit = np.nonzero(diag == best)[0]
-    if len(hit):
-        return best, int(hit[0]), int(hit[0])
+    for k in np.append(slot_order(), len(diag) - 1):
+        if diag[k] == best:
+            return best, int(k), int(k)
     i, j = divmod(int(np.argmax(level.ravel() == best)), level.shape[1])
     return best, i, j
 
@@ -498,6 +497,15 @@ def pad_lines() -> tuple[np.ndarray, np.ndarray]:
     pad face; slot ``a * NZ + b`` is the line at ``(ys[a], zs[b])``."""
     ny, nz = PAD_GRID
     return np.linspace(-HALF_Y, HALF_Y, ny), np.linspace(Z0, Z1, nz)
+
+
+def slot_order() -> np.ndarray:
+    """The pad-line slots (:func:`pad_lines`) from the pad centre ``(0, GRIPPER_DEPTH)`` outwards: by the
+    squared distance of their line from it, the lower slot first on a tie."""
+    ys, zs = pad_lines()
+    y, z = np.meshgrid(ys, zs, indexing="ij")
+    dz = z - G.GRIPPER_DEPTH
+    return np.argsort((y * y + dz * dz).ravel(), kind="stable").astype(np.int64)
 
 
 def patch(tri, n, on, lo, hi, sign: float, s: float, x_first: float):
@@ -626,6 +634,7 @@ def judge_many(
     contacts = np.full((N, 2, 3), np.nan)
     tbody = np.asarray(meshes.objects, np.int32)[tg] if N else np.zeros(0, np.int32)
     ys, zs = pad_lines()
+    order = slot_order()
     scene = meshes.broad_phase()
     boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
     cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH, MU_SUCCESS])
@@ -641,6 +650,7 @@ def judge_many(
             cfg,
             ys,
             zs,
+            order,
             mus,
             reason[a:b],
             quality[a:b],

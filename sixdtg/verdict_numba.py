@@ -308,13 +308,15 @@ def _normal_of(gt, pc, NO, done, i, sign):  # pragma: no cover - compiled
 
 
 @_jit
-def _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, best, bi, bj):  # pragma: no cover
-    """verdict.best_pair after its first pair (best, bi, bj): the same-slot pairs, then every pair; a pair
-    replaces the best only when strictly better, and the search stops at level 0. A slot's normal is
-    computed from its piece (pc*) when a pair first needs it: the values the reference computes for
-    every slot."""
+def _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, order):  # pragma: no cover
+    """verdict.best_pair: the same-line pairs in ``order`` (from the pad centre outwards), the pair of
+    first contacts (the last slot), then every pair; a pair replaces the best only when strictly better,
+    and the search stops at level 0. A slot's normal is computed from its piece (pc*) when a pair first
+    needs it: the values the reference computes for every slot."""
+    best, bi, bj = len(mus), -1, -1
     C = len(okL)
-    for c in range(C):
+    for k in range(len(order) + 1):
+        c = order[k] if k < len(order) else C - 1
         if okL[c] and okR[c]:
             _normal_of(gt, pcL, NL, doneL, c, 1.0)
             _normal_of(gt, pcR, NR, doneR, c, -1.0)
@@ -351,11 +353,10 @@ def scratch(n_tri: int, ny: int, nz: int) -> tuple:
 
 
 @_jit
-def _friction(
-    gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, cfg, mus, P, OK, pair, w
-):  # pragma: no cover
+def _friction(gt, idx, keep, los, his, m, body, target, s, xl, xr, lines, cfg, mus, P, OK, pair, w):  # pragma: no cover
     """Step (c): (code 0 or 5, quality or NaN), the best pair of contacts into pair (2, 3). w: scratch()."""
     half_y, z0, z1, pad_depth, mu_success = cfg[0], cfg[1], cfg[2], cfg[8], cfg[9]
+    ys, zs, order = lines
     PL, NL, PR, NR, okL, doneL, okR, doneR, pcL, pcR = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8], w[9]
     C = len(ys) * len(zs)
     okL[:] = False
@@ -364,12 +365,8 @@ def _friction(
     doneR[:] = False
     _extreme(gt, idx, keep, los, his, m, body, target, 1.0, s, half_y, z0, z1, PL, okL, pcL, C, P, OK)
     _extreme(gt, idx, keep, los, his, m, body, target, -1.0, s, half_y, z0, z1, PR, okR, pcR, C, P, OK)
-    _normal_of(gt, pcL, NL, doneL, C, 1.0)
-    _normal_of(gt, pcR, NR, doneR, C, -1.0)
-    level, bi, bj = _pair_level(PL, NL, C, PR, NR, C, mus), C, C  # the first contacts are tried first
-    if level > 0:  # a better pair may lie in the patches
-        _patches(gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, okL, pcL, PR, okR, pcR, w)
-        level, bi, bj = _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, level, bi, bj)
+    _patches(gt, idx, keep, los, his, m, body, target, s, xl, xr, ys, zs, pad_depth, PL, okL, pcL, PR, okR, pcR, w)
+    level, bi, bj = _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, order)
     if level == len(mus):
         return 5, math.nan
     pair[0, :] = PL[bi]
@@ -381,7 +378,7 @@ def _friction(
 
 
 @_jit
-def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, contacts, w):  # pragma: no cover
+def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, opening, contacts, w):  # pragma: no cover
     """Every grasp's verdict: the steps of sixdtg.verdict.judge (codes as sixdtg.verdict.REASONS).
 
     scene : (tri, body, body centres, body radii, cluster order, cluster starts, cluster bodies, cluster
@@ -428,7 +425,7 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, mus, reason, quality, opening, co
             continue
         # (c) friction: the patches of the target's slab pieces
         reason[g], quality[g] = _friction(
-            gt, idx, keep, los, his, m, body, tbody[g], s, xl, xr, ys, zs, cfg, mus, P, OK, contacts[g], w
+            gt, idx, keep, los, his, m, body, tbody[g], s, xl, xr, (ys, zs, order), cfg, mus, P, OK, contacts[g], w
         )
 
 
