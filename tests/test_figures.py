@@ -429,3 +429,29 @@ def test_metric_labels_are_one_scheme():
         "Task precision (SR)",
         "something_else",
     ]
+
+
+def test_verdict_chart_stacks_each_categorys_outcomes(tmp_path):
+    """The verdict chart draws one stacked bar per category, in the verdict colours, and refuses a report
+    without counts."""
+
+    from sixdtg.errors import InputError
+    from sixdtg.viz.charts import verdict_chart
+    from sixdtg.viz.palette import VERDICT_COLORS
+
+    report = {
+        "dataset": "d",
+        "split": "test",
+        "by_category": {
+            "knife": {"grasps": 100, "reasons": {"ok": 70, "closing-other": 30}, "friction_pass_of_closing": 1.0},
+            "mug": {"grasps": 50, "reasons": {"ok": 40, "friction": 10}, "friction_pass_of_closing": 0.8},
+        },
+    }
+    out = verdict_chart(report, tmp_path / "v.png")
+    img = np.asarray(Image.open(out).convert("RGB")).reshape(-1, 3)
+    colours = {tuple(c) for c in np.unique(img, axis=0)}
+    for r in ("ok", "closing-other", "friction"):
+        assert VERDICT_COLORS[r] in colours, r
+    assert VERDICT_COLORS["collision-palm"] not in colours
+    with pytest.raises(InputError, match="by_category"):
+        verdict_chart({"by_category": {}}, tmp_path / "w.png")

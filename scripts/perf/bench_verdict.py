@@ -1,7 +1,7 @@
 """Throughput of the physical verdict (sixdtg.verdict) and the share of a dataset's ground truth it passes.
 
 Usage:  python scripts/perf/bench_verdict.py --dataset D [--split test] [--scenes N] [--threads 2] [--numpy]
-                                              [--out result.json]
+                                              [--out result.json] [--figure outcomes.png]
 
 Every scene-level grasp of the split's scenes (each object's collision-free stable grasps, task grasps
 among them) is judged against the scene's meshes (objects, lift cubes, table: the scorer's own,
@@ -28,6 +28,7 @@ from sixdtg import verdict as V
 from sixdtg.benchmark.physical import scene_meshes
 from sixdtg.benchmark.truth import GroundTruth
 from sixdtg.dataset import open_dataset
+from sixdtg.viz.charts import verdict_chart
 from sixdtg.vocab import has_task, vocabulary
 
 
@@ -39,6 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2, help="threads of the compiled path (default 2)")
     ap.add_argument("--numpy", action="store_true", help="the numpy reference instead of the compiled path")
     ap.add_argument("--out", help="also write the JSON here")
+    ap.add_argument("--figure", help="also draw the outcomes per category as a PNG here")
     args = ap.parse_args(argv)
     ds = open_dataset(args.dataset)
     gt = GroundTruth(ds)
@@ -68,6 +70,8 @@ def main(argv=None) -> int:
     print(line)
     if args.out:
         Path(args.out).write_text(line + "\n")
+    if args.figure:
+        verdict_chart(json.loads(line), args.figure)
     return 0
 
 

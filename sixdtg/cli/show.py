@@ -134,15 +134,24 @@ def show_grasps(dataset, scene, object, tasks, max_markers, seed, out, size, bac
 @click.argument("predictions")
 @click.argument("triplet_id")
 @click.option("--max-markers", default=200, show_default=True, help="Draw the best-scored predictions only.")
+@click.option(
+    "--color-by",
+    type=click.Choice(["match", "verdict"]),
+    default="match",
+    show_default=True,
+    help="match: matched (green) or not (red); verdict: each drawn prediction's physical verdict (ok or why it fails).",
+)
 @_out
 @_size
 @_backend
-def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, backend):
-    """One triplet of a predictions file: matched (green), unmatched (red), ground truth (grey).
+def show_prediction(dataset, predictions, triplet_id, max_markers, color_by, out, size, backend):
+    """One triplet of a predictions file: matched (green), unmatched (red), ground truth (grey); with
+    --color-by verdict, each drawn prediction in the colour of its physical verdict.
 
     \b
-    Example:
+    Examples:
       sixdtg show prediction data runs/ostg-seed0/predictions-test.h5 s000012-v1-o3-cut
+      sixdtg show prediction data runs/ostg-seed0/predictions-test.h5 s000012-v1-o3-cut --color-by verdict
     """
     from sixdtg.viz.figures import prediction_figure
 
@@ -152,6 +161,7 @@ def show_prediction(dataset, predictions, triplet_id, max_markers, out, size, ba
             predictions,
             triplet_id,
             out or f"prediction-{triplet_id}.png",
+            color_by=color_by,
             max_markers=max_markers,
             size=size,
             backend=backend,

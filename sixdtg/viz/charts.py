@@ -26,7 +26,7 @@ from sixdtg.viz.draw import (
     text_size,
     vertical_text,
 )
-from sixdtg.viz.palette import OVERALL_COLOR, TEXT_COLOR, task_color
+from sixdtg.viz.palette import OVERALL_COLOR, TEXT_COLOR, VERDICT_COLORS, task_color
 from sixdtg.vocab import vocabulary
 
 DEFAULT_METRICS = ("success_rate@1", "success_rate@10", "precision", "success_rate@all", "coverage@all")
@@ -439,3 +439,46 @@ def _metrics_panel(d, panel, xpx, lr, val: list, names: list, h: dict, s: float,
         d.text(((left + right) / 2, (y0 + y1) / 2), "no validation recorded", fill=TEXT_COLOR, font=f_lab, anchor="mm")
     how = (h.get("validation", {}) or {}).get("how")
     d.text((left + 8, y0 + 4), "validation" + (f" ({how})" if how else ""), fill=TEXT_COLOR, font=f_lab, anchor="lt")
+
+
+# --- the verdict's outcomes per category ---------------------------------------------------------------
+
+
+def verdict_chart(report: dict, out, *, size=DEFAULT_SIZE) -> Path:
+    """Stacked bars of the physical verdicts of a dataset's ground truth, one bar per category: the share
+    of its grasps with each outcome (:data:`sixdtg.viz.palette.VERDICT_COLORS`), with the number of
+    grasps and the share of those that close on their target that passes friction under each bar.
+
+    ``report``: the JSON of ``scripts/perf/bench_verdict.py`` (``by_category``: ``{category: {"grasps":
+    n, "reasons": {reason: count}, "friction_pass_of_closing": share}}``, plus ``dataset`` and ``split``).
+    """
+    size = parse_size(size)
+    cats = report.get("by_category")
+    if not isinstance(cats, dict) or not cats:
+        raise InputError("verdict chart: the report has no 'by_category' counts (write it with bench_verdict.py)")
+    names = sorted(cats)
+    present = [r for r in VERDICT_COLORS if any(cats[c]["reasons"].get(r) for c in names)]
+    title = f"physical verdicts of the ground truth: {report.get('dataset', '?')}, {report.get('split', '?')}"
+    img, d, s, fonts, box = _chart_frame(size, title, [(r, VERDICT_COLORS[r]) for r in present], "the chart")
+    left, right, top, bottom = box
+    f_lab, f_val = fonts
+    ylab = vertical_text("grasps (%)", f_lab, text_size(d, "grasps (%)", f_lab))
+    img.paste(ylab, (int(8 * s), int((top + bottom) / 2 - ylab.size[1] / 2)))
+    slot = (right - left) / len(names)
+    bar = slot * 0.6
+    for i, c in enumerate(names):
+        n = max(1, int(cats[c]["grasps"]))
+        x0 = left + i * slot + (slot - bar) / 2
+        y = float(bottom)
+        for r in present:
+            h = (bottom - top) * cats[c]["reasons"].get(r, 0) / n
+            if h > 0:
+                d.rectangle([x0, y - h, x0 + bar, y], fill=VERDICT_COLORS[r])
+            y -= h
+        share = cats[c].get("friction_pass_of_closing")
+        under = f"{c} ({cats[c]['grasps']:,})"
+        d.text((x0 + bar / 2, bottom + 8 * s), under, fill=TEXT_COLOR, font=f_lab, anchor="mt")
+        if share is not None:
+            lab = f"friction {100 * share:.2f}%"
+            d.text((x0 + bar / 2, bottom + 26 * s), lab, fill=TEXT_COLOR, font=f_val, anchor="mt")
+    return save_png(img, out, "verdict-chart")

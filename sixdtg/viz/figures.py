@@ -1,6 +1,7 @@
 """The 3-D PNG figures of ``sixdtg show`` (``docs/figures.md``): a scene, a view's point cloud, one
-object's task grasps and a submission's predictions against the ground truth; one function each,
-returning the PNG path. The benchmark's match-tolerance figure lives in :mod:`sixdtg.viz.tolerance_figure`.
+object's task grasps and a submission's predictions against the ground truth (or by their physical
+verdicts); one function each, returning the PNG path. The benchmark's match-tolerance figure lives in
+:mod:`sixdtg.viz.tolerance_figure`.
 
 They are drawn offscreen (:mod:`sixdtg.viz.offscreen`: framing camera, two-pass render), written with
 :mod:`sixdtg.viz.draw` (text, legends, PNG text chunks) and read their dataset through
@@ -45,6 +46,7 @@ from sixdtg.viz.figure_data import (
     scene_objects,
     scene_of_view,
 )
+from sixdtg.viz.grasp_verdicts import COLOR_BY, judge_drawn, verdict_counts, verdict_groups, verdict_legend
 from sixdtg.viz.offscreen import (
     auto_point_size,
     azimuth_elevation,
@@ -68,6 +70,7 @@ from sixdtg.viz.palette import (
     object_color,
     shade,
     task_color,
+    verdict_color,
 )
 from sixdtg.vocab import count_task, has_task, vocabulary
 
@@ -534,6 +537,7 @@ def prediction_figure(
     triplet_id: str,
     out,
     *,
+    color_by: str = "match",
     size=DEFAULT_SIZE,
     backend: str = "auto",
     max_markers: int = 200,
@@ -545,19 +549,26 @@ def prediction_figure(
     legend: bool = True,
     supersample: int = 2,
 ) -> Path:
-    """One triplet of a predictions file: its cloud (faint grey, the target darker), the predictions
-    that match a ground-truth task grasp in ``MATCHED_COLOR``, the others in ``UNMATCHED_COLOR``, and the
-    ground truth in ``GT_COLOR`` (thinner).
+    """One triplet of a predictions file: its cloud (faint grey, the target darker), its predictions and
+    the ground truth in ``GT_COLOR`` (thinner).
 
-    Matching is the benchmark's own :func:`sixdtg.benchmark.metrics.match_matrix`. The file is validated
-    against the dataset (:func:`sixdtg.benchmark.predictions.read_predictions`, content hash included).
-    The ``max_markers`` best-scored predictions and ``max_gt`` ground-truth grasps (seeded) are drawn.
+    ``color_by="match"`` (the default): the predictions that match a ground-truth task grasp in
+    ``MATCHED_COLOR``, the others in ``UNMATCHED_COLOR``. Matching is the benchmark's own
+    :func:`sixdtg.benchmark.metrics.match_matrix`. ``color_by="verdict"``: each drawn prediction in the
+    colour of its physical verdict (``VERDICT_COLORS``: ``ok`` or the failure reason), judged by
+    :func:`sixdtg.benchmark.physical.judge_triplet` (:mod:`sixdtg.viz.grasp_verdicts`); the legend names
+    each verdict present with its count. The file is validated against the dataset
+    (:func:`sixdtg.benchmark.predictions.read_predictions`, content hash included). The ``max_markers``
+    best-scored predictions and ``max_gt`` ground-truth grasps (seeded) are drawn.
     """
+    if color_by not in COLOR_BY:
+        raise InputError(f"color_by {color_by!r}: expected one of {', '.join(map(repr, COLOR_BY))}")
     size = parse_size(size)
     ds = as_dataset(dataset)
     t, pred, P, S, Wd = _triplet_predictions(ds, predictions, triplet_id)
     matched = M.match_matrix(P, t.gt_grasps).any(1) if len(P) else np.zeros(0, bool)
     order = np.argsort(-S, kind="stable")[:max_markers]
+    verdicts = judge_drawn(ds, t.index, P, order) if color_by == "verdict" else None
     T_wc = np.asarray(t.T_world_cam, np.float64)
     to_w = lambda X: T_wc @ np.asarray(X, np.float64)  # noqa: E731
     pts = np.asarray(t.points, np.float64) @ T_wc[:3, :3].T + T_wc[:3, 3]
@@ -566,39 +577,49 @@ def prediction_figure(
         gt_sel = np.sort(np.random.default_rng(seed).choice(gt_sel, size=max_gt, replace=False))
     GT = to_w(t.gt_grasps[gt_sel]) if len(gt_sel) else np.zeros((0, 4, 4))
     PW = to_w(P[order]) if len(order) else np.zeros((0, 4, 4))
-    m_sh = matched[order]
     frame, centre, outside = _prediction_framing(t, pts, GT, PW)
     az, el = azimuth_elevation(T_wc[:3, 2])
     rows = caption_rows(size)
+    bands = 1 if verdicts is None else 2  # the verdict legend takes a row of its own
     cam = frame_camera(
         np.concatenate(frame),
         view_direction(az + yaw_deg, el + pitch_deg),
         size,
         margin=0.06,
-        top=(3 if legend else 2) * rows,
+        top=(2 + bands if legend else 2) * rows,
     )
     r = world_length(cam, centre, marker_px / 2)
     overlays = _triplet_cloud(t, pts)
     overlays.append((grasp_markers(GT, t.gt_widths[gt_sel], 0.5 * r), GT_COLOR))
-    overlays.append((grasp_markers(PW[m_sh], Wd[order][m_sh], r), MATCHED_COLOR))
-    overlays.append((grasp_markers(PW[~m_sh], Wd[order][~m_sh], r), UNMATCHED_COLOR))
+    marks, items = _prediction_marks(PW, Wd[order], matched[order], verdicts, r)
+    overlays += marks
     img = render(cam, [], overlays, backend=backend, supersample=supersample, point_size=auto_point_size(cam, pts))
     scale = min(size) / 720
-    draw_caption(img, _prediction_caption(t, pred, len(P), int(matched.sum()), len(order), outside, len(gt_sel)), scale)
-    if legend:  # a row under the caption, above the picture: it never covers a marker
-        draw_legend_band(
-            img,
-            [
-                ("matched", MATCHED_COLOR),
-                ("unmatched", UNMATCHED_COLOR),
-                ("ground truth", GT_COLOR),
-                (f"target: object {t.object} ({t.category})", shade(object_color(t.object), 0.8)),
-            ],
-            2 * rows,
-            rows,
-            scale,
-        )
+    caption = _prediction_caption(t, pred, len(P), int(matched.sum()), len(order), outside, len(gt_sel), verdicts)
+    draw_caption(img, caption, scale)
+    if legend:  # rows under the caption, above the picture: they never cover a marker
+        target = (f"target: object {t.object} ({t.category})", shade(object_color(t.object), 0.8))
+        rest = [("ground truth", GT_COLOR), target]
+        if verdicts is None:
+            draw_legend_band(img, items + rest, 2 * rows, rows, scale)
+        else:
+            draw_legend_band(img, items, 2 * rows, rows, scale)
+            draw_legend_band(img, rest, 3 * rows, rows, scale)
     return save_png(img, out, "prediction", cam.to_json())
+
+
+def _prediction_marks(PW: np.ndarray, widths: np.ndarray, matched: np.ndarray, verdicts, r: float):
+    """``(overlays, legend items)`` of the drawn predictions ``PW`` (n, 4, 4) world frame: by match (matched,
+    then unmatched) when ``verdicts`` is None, else one overlay per verdict present (:data:`VERDICT_COLORS`),
+    named with its count."""
+    if verdicts is None:
+        overlays = [
+            (grasp_markers(PW[matched], widths[matched], r), MATCHED_COLOR),
+            (grasp_markers(PW[~matched], widths[~matched], r), UNMATCHED_COLOR),
+        ]
+        return overlays, [("matched", MATCHED_COLOR), ("unmatched", UNMATCHED_COLOR)]
+    overlays = [(grasp_markers(PW[sel], widths[sel], r), verdict_color(v)) for v, sel in verdict_groups(verdicts)]
+    return overlays, verdict_legend(verdicts)
 
 
 def _triplet_predictions(ds, predictions, triplet_id):
@@ -651,12 +672,19 @@ def _triplet_cloud(t, pts: np.ndarray) -> list:
     return overlays
 
 
-def _prediction_caption(t, pred, n_pred: int, n_matched: int, n_drawn: int, outside: int, n_gt_drawn: int) -> list:
-    """The prediction figure's two caption lines."""
+def _prediction_caption(
+    t, pred, n_pred: int, n_matched: int, n_drawn: int, outside: int, n_gt_drawn: int, verdicts=None
+) -> list:
+    """The prediction figure's two caption lines (by match, or by the drawn predictions' ``verdicts``)."""
     nm = n_matched
+    if verdicts is None:
+        head = f"{n_pred} predictions: {nm} matched, {n_pred - nm} unmatched"
+    else:
+        n_ok = verdict_counts(verdicts)["ok"]
+        head = f"{n_pred} predictions, physical verdict: {n_ok} ok, {n_drawn - n_ok} fail"
     return [
         f"{t.id} ({t.category}, {t.task}), {pred.method}",
-        f"{n_pred} predictions: {nm} matched, {n_pred - nm} unmatched"
+        head
         + (f" (best {n_drawn} by score drawn)" if n_drawn < n_pred else "")
         + (f", {outside} of them more than {PREDICTION_FRAME_RADIUS:g} m from the target" if outside else "")
         + f"; {len(t.gt_grasps)} ground-truth grasps"

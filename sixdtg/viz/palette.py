@@ -1,10 +1,11 @@
-"""The one palette of the figures and the web pages: a colour per task and per object, and
-the colours that mean matched, unmatched and ground truth."""
+"""The one palette of the figures and the web pages: a colour per task and per object, the colours
+that mean matched, unmatched and ground truth, and one per physical verdict."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from sixdtg.errors import InputError
 from sixdtg.vocab import vocabulary
 
 __all__ = [
@@ -23,9 +24,11 @@ __all__ = [
     "TARGET_CLOUD_COLOR",
     "OVERALL_COLOR",
     "TEXT_COLOR",
+    "VERDICT_COLORS",
     "object_color",
     "shade",
     "task_color",
+    "verdict_color",
 ]
 
 TASK_COLORS: tuple[tuple[int, int, int], ...] = (
@@ -82,12 +85,32 @@ target's points without the task in a triplet's task-coloured cloud)."""
 OVERALL_COLOR = (70, 70, 70)
 """The "all tasks" bar of the bar chart."""
 TEXT_COLOR = (30, 30, 30)
+VERDICT_COLORS: dict[str, tuple[int, int, int]] = {
+    "ok": (0, 158, 115),  # bluish green: the grasp works
+    "collision-palm": (213, 94, 0),  # vermillion
+    "collision-fingers": (204, 121, 167),  # reddish purple
+    "closing-air": (86, 180, 233),  # sky blue
+    "closing-other": (230, 159, 0),  # orange
+    "friction": (0, 114, 178),  # blue
+    "task": (0, 0, 0),  # black
+}
+"""One colour per physical verdict (the names of :data:`sixdtg.verdict.REASONS`, in its order): ``ok``
+and each failure reason. The Okabe-Ito palette, which stays apart under the common colour-vision
+deficiencies; its yellow is left out, as it hardly shows on the white background."""
 
 
 def task_color(task) -> tuple[int, int, int]:
     """The palette colour of a task (name or id)."""
     tid = vocabulary().task_id(task) if isinstance(task, str) else int(task)
     return TASK_COLORS[tid % len(TASK_COLORS)]
+
+
+def verdict_color(reason: str) -> tuple[int, int, int]:
+    """The colour of a physical verdict (a name of :data:`sixdtg.verdict.REASONS`; InputError for another)."""
+    try:
+        return VERDICT_COLORS[reason]
+    except KeyError:
+        raise InputError(f"verdict {reason!r}: expected one of {', '.join(VERDICT_COLORS)}") from None
 
 
 def object_color(k: int) -> tuple[int, int, int]:

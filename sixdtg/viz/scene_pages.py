@@ -4,8 +4,9 @@
 to a triangle budget), lift cubes, the table, the point clouds of its views and its scene-level grasps
 as gripper line markers, one layer per task. ``triplet_page(dataset, triplet_id, out, predictions=None)``
 draws one triplet: its point cloud (target, the target's task-oriented points, the rest), the scene's
-meshes (hidden at first), the ground-truth task grasps and, with a predictions file, the top-scored
-predictions split into those that match a ground-truth grasp (the benchmark's match) and the others.
+meshes, the ground-truth task grasps and, with a predictions file, the top-scored predictions coloured
+by their physical verdict (:mod:`sixdtg.viz.grasp_verdicts`; a table counts each verdict) and, hidden at
+first, split into those that match a ground-truth grasp (the benchmark's match) and the others.
 
 Everything is inline: the data as JSON (typed arrays as base64 little-endian), the viewer
 (``viewer.js``: WebGL, or a canvas 2D painter's-algorithm fallback) and its CSS, so the page works
@@ -32,6 +33,7 @@ from sixdtg.benchmark.predictions import Predictions, read_predictions
 from sixdtg.errors import InputError
 from sixdtg.scenes import make_table
 from sixdtg.viz.figure_data import as_dataset
+from sixdtg.viz.grasp_verdicts import judge_drawn, verdict_counts, verdict_groups
 from sixdtg.viz.leaderboard_page import ERROR_HOOK, page_head
 from sixdtg.viz.palette import (
     CUBE_COLOR,
@@ -43,6 +45,7 @@ from sixdtg.viz.palette import (
     object_color,
     shade,
     task_color,
+    verdict_color,
 )
 from sixdtg.vocab import has_task, vocabulary
 
@@ -458,11 +461,14 @@ def triplet_data(
         {"label": f"target: object {t.object} ({t.category})", "color": list(oc)},
     ]
     info = _triplet_info(ds, t, on, task_pts, len(gt))
+    verdicts = None
     if predictions is not None:
-        pred_layers, pred_legend, pred_info = _prediction_layers(predictions, ds, t, T_wc, gt, max_predictions)
-        layers += pred_layers
-        legend += pred_legend
-        info += pred_info
+        pred = _prediction_layers(predictions, ds, t, T_wc, gt, max_predictions)
+        layers += pred[0]
+        legend += pred[1]
+        info += pred[2]
+        notes += pred[3]
+        verdicts = pred[4]
     centre = p[on].mean(0) if on.any() else p.mean(0)
     eye = oblique_eye(centre, T_wc[:3, 3], p[on] if on.any() else p)
     return {
@@ -475,6 +481,7 @@ def triplet_data(
         "layers": layers,
         "legend": legend,
         "point_size": 2,
+        **({} if verdicts is None else {"verdicts": verdicts}),
     }
 
 
@@ -565,14 +572,22 @@ def _triplet_info(ds, t, on: np.ndarray, task_pts: np.ndarray, n_gt: int) -> lis
 
 
 def _prediction_layers(predictions, ds, t, T_wc: np.ndarray, gt: np.ndarray, max_predictions: int) -> tuple:
-    """``(layers, legend items, info rows)`` of a triplet's top ``max_predictions`` predictions by score,
-    split into those that match a ground-truth grasp of ``gt`` (the benchmark's match) and the others."""
+    """``(layers, legend items, info rows, notes, verdict counts or None)`` of a triplet's top
+    ``max_predictions`` predictions by score: one layer per physical verdict present (shown), and the
+    same grasps split into those that match a ground-truth grasp of ``gt`` (the benchmark's match) and
+    the others (hidden at first; shown when the verdicts cannot be computed)."""
     T, s, w, method = _load_predictions(predictions, ds, t.id)
     order = np.argsort(-s, kind="stable")[:max_predictions]
     T, s = T[order], s[order]
     w = None if w is None else w[order]
+    try:
+        v_layers, v_legend, counts = _verdict_layers(ds, t, T_wc, T, w)
+        notes = []
+    except (InputError, OSError, KeyError) as exc:  # a moved asset library: the match layers stay usable
+        v_layers, v_legend, counts = [], [], None
+        notes = [f"physical verdicts not shown: the scene's meshes could not be read ({exc})"]
     matched = match_matrix(T, gt).any(1) if len(T) else np.zeros(0, bool)
-    layers, legend = [], []
+    layers, legend = list(v_layers), list(v_legend)
     for name, sel, col in (
         ("matching ground truth", matched, MATCHED_COLOR),
         ("not matching", ~matched, UNMATCHED_COLOR),
@@ -584,6 +599,7 @@ def _prediction_layers(predictions, ds, t, T_wc: np.ndarray, gt: np.ndarray, max
                 f"{name} ({int(sel.sum())})",
                 grasp_segments(T_wc @ T[sel] if sel.any() else np.zeros((0, 4, 4)), None if w is None else w[sel]),
                 col,
+                visible=counts is None,
             )
         )
         legend.append({"label": f"prediction {name}", "color": list(col)})
@@ -592,7 +608,30 @@ def _prediction_layers(predictions, ds, t, T_wc: np.ndarray, gt: np.ndarray, max
         ("matched", f"{int(matched.sum())} of {len(T)}"),
         ("top-1 matches", "yes" if len(T) and matched[0] else "no"),
     ]
-    return layers, legend, info
+    if counts is not None:
+        info.append(("physical verdict ok", f"{counts['ok']} of {len(T)}"))
+    return layers, legend, info, notes, counts
+
+
+def _verdict_layers(ds, t, T_wc: np.ndarray, T: np.ndarray, w) -> tuple:
+    """``(layers, legend items, {verdict: count})`` of the drawn predictions ``T`` (n, 4, 4) T_cam_gripper:
+    their physical verdicts (:func:`sixdtg.viz.grasp_verdicts.judge_drawn`), one line layer per verdict
+    present in its colour (``VERDICT_COLORS``), named with its count."""
+    reasons = judge_drawn(ds, t.index, T)
+    layers, legend = [], []
+    for reason, sel in verdict_groups(reasons):
+        n = int(sel.sum())
+        layers.append(
+            lines_layer(
+                f"verdict-{reason}",
+                "verdicts",
+                f"{reason} ({n})",
+                grasp_segments(T_wc @ T[sel], None if w is None else w[sel]),
+                verdict_color(reason),
+            )
+        )
+        legend.append({"label": f"verdict {reason} ({n})", "color": list(verdict_color(reason))})
+    return layers, legend, verdict_counts(reasons)
 
 
 def oblique_eye(
@@ -628,7 +667,8 @@ def triplet_page(
 
     ``predictions``: a predictions file (``docs/benchmark.md``; its dataset hash must be this dataset's),
     a read :class:`~sixdtg.benchmark.predictions.Predictions`, or a dict with ``transforms`` (n,4,4)
-    ``T_cam_gripper`` and ``scores`` (n,). The top ``max_predictions`` by score are drawn.
+    ``T_cam_gripper`` and ``scores`` (n,). The top ``max_predictions`` by score are drawn, coloured by
+    their physical verdict (a legend and a table count each verdict), and, hidden at first, by the match.
     """
     return write_page(
         triplet_data(
@@ -671,7 +711,7 @@ def render_html(data: dict) -> str:
     js = resources.files("sixdtg.viz").joinpath("viewer.js").read_text(encoding="utf-8")
     if "</script" in js.lower():  # pragma: no cover - a broken edit of viewer.js
         raise InputError("sixdtg/viz/viewer.js contains '</script' and cannot be inlined")
-    payload = {k: v for k, v in data.items() if k not in ("info", "notes")}
+    payload = {k: v for k, v in data.items() if k not in ("info", "notes", "verdicts")}
     # "<" only occurs inside JSON strings, where \u003c means the same: nothing can close the script
     blob = json.dumps(payload, separators=(",", ":")).replace("<", "\\u003c")
     e = html.escape
@@ -690,7 +730,7 @@ def render_html(data: dict) -> str:
 <p class="sub">{e(str(data.get("subtitle", "")))}</p>
 {notes}
 <div id="layers"></div>
-<div id="legend"></div>
+<div id="legend"></div>{verdict_table(data.get("verdicts"))}
 <p><button id="reset" type="button">Reset view</button>
 <label>point size <input id="psize" type="range" min="1" max="8" step="0.5" value="2"></label></p>
 <p class="help">Drag to orbit, right-drag or shift-drag to pan, wheel to zoom, double-click to reset.
@@ -704,6 +744,28 @@ World frame, z up, metres.</p>
 </body>
 </html>
 """
+    )
+
+
+def verdict_table(counts: dict | None) -> str:
+    """The triplet page's table of how many drawn predictions got each physical verdict (every verdict,
+    0 included, with its colour), or nothing without predictions (its styles are inline, so that a page
+    without predictions is unchanged)."""
+    if counts is None:
+        return ""
+    e = html.escape
+    cell = ' style="padding:1px 10px 1px 0;text-align:left"'
+    rows = "".join(
+        f'<tr data-verdict="{e(r)}" data-count="{int(n)}"><td{cell}>'
+        f'<span class="swatch" style="background:rgb{verdict_color(r)}"></span>{e(r)}</td>'
+        f"<td{cell}>{int(n)}</td></tr>"
+        for r, n in counts.items()
+    )
+    total = sum(int(n) for n in counts.values())
+    return (
+        f'<table id="verdicts" style="border-collapse:collapse;font-size:12px;margin:8px 0">'
+        f'<caption style="text-align:left;color:#666">physical verdicts of the {total} drawn predictions</caption>'
+        f"<thead><tr><th{cell}>verdict</th><th{cell}>grasps</th></tr></thead><tbody>{rows}</tbody></table>"
     )
 
 
