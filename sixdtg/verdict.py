@@ -241,7 +241,7 @@ class SceneMeshes:
         return c, r * (1 + 1e-6) + 1e-7
 
     def clusters(
-        self, centre: np.ndarray, start: np.ndarray, size: int = 16
+        self, centre: np.ndarray, start: np.ndarray, size: int = 8
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The triangles grouped into spatially close clusters for the compiled broad phase: ``(order (F,)
         triangle indices cluster by cluster, cluster start (C+1,) into order, cluster body (C,), centres

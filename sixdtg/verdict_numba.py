@@ -37,6 +37,18 @@ def _line_hit(t, yc, zc):  # pragma: no cover - compiled
 
 
 @_jit
+def _line_hit_n(t, n0, n1, n2, yc, zc):  # pragma: no cover - compiled
+    """_line_hit with the triangle's normal (n0 != 0) given: the same arithmetic."""
+    s0 = (t[1, 1] - t[0, 1]) * (zc - t[0, 2]) - (t[1, 2] - t[0, 2]) * (yc - t[0, 1])
+    s1 = (t[2, 1] - t[1, 1]) * (zc - t[1, 2]) - (t[2, 2] - t[1, 2]) * (yc - t[1, 1])
+    s2 = (t[0, 1] - t[2, 1]) * (zc - t[2, 2]) - (t[0, 2] - t[2, 2]) * (yc - t[2, 1])
+    if not ((s0 >= 0 and s1 >= 0 and s2 >= 0) or (s0 <= 0 and s1 <= 0 and s2 <= 0)):
+        return 0.0, False
+    x = t[0, 0] - ((n1 * (yc - t[0, 1])) + n2 * (zc - t[0, 2])) / n0
+    return x, math.isfinite(x)
+
+
+@_jit
 def _candidates(t, y0, y1, z0, z1, P, OK):  # pragma: no cover - compiled
     """The 19 candidate points of triangle t's slab piece into P (19, 3), OK (19,): slab_candidates."""
     k = 0
@@ -458,9 +470,21 @@ def _patches(
         a1 = min(ny - 1, int(math.floor((ymax - ys[0]) / dy + LINE_SLACK)))
         b0 = max(0, int(math.ceil((zmin - zs[0]) / dz - LINE_SLACK)))
         b1 = min(nz - 1, int(math.floor((zmax - zs[0]) / dz + LINE_SLACK)))
+        if a0 > a1 or b0 > b1:  # between the lines
+            continue
+        n0, n1, n2 = _cross(
+            t[1, 0] - t[0, 0],
+            t[1, 1] - t[0, 1],
+            t[1, 2] - t[0, 2],
+            t[2, 0] - t[0, 0],
+            t[2, 1] - t[0, 1],
+            t[2, 2] - t[0, 2],
+        )
+        if n0 == 0.0:  # parallel to the closing direction: no line crosses it
+            continue
         for a in range(a0, a1 + 1):
             for b in range(b0, b1 + 1):
-                x, hit = _line_hit(t, ys[a], zs[b])
+                x, hit = _line_hit_n(t, n0, n1, n2, ys[a], zs[b])
                 if not hit:
                     continue
                 c = a * nz + b
