@@ -33,6 +33,7 @@ strictly inside both in x (touching faces do not collide), which :func:`slab_x_r
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -447,8 +448,9 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     """The verdict of the grasp ``T`` (4, 4) world frame on scene object ``target`` (its body is
     ``meshes.objects[target]``).
 
-    task_region : optional ``(T_world_obj (4, 4), points (P, 3) object frame, on_task (P,) bool)``: the
-    asset's surface sample and which of its points carry the task; both contacts' nearest points must.
+    task_region : optional ``(T_world_obj (4, 4), points (P, 3) object frame, on_task (P,) bool[, tree])``:
+    the asset's surface sample and which of its points carry the task (and a KD-tree over the points, to
+    reuse); both contacts' nearest points must.
     """
     T = np.asarray(T, np.float64)
     idx = meshes.near(T)
@@ -549,23 +551,26 @@ def _extreme_point(tri: np.ndarray, sign: float) -> np.ndarray:
 
 
 def contacts_on_task(
-    T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray
+    T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray, tree=None
 ) -> bool:
     """Both contacts (2, 3) gripper frame have, as their nearest surface-sample point, a task point."""
-    return bool(task_hits(np.asarray(T)[None], np.asarray(contacts)[None], T_wo, points, on_task)[0])
+    return bool(task_hits(np.asarray(T)[None], np.asarray(contacts)[None], T_wo, points, on_task, tree)[0])
 
 
-def task_hits(T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray):
+def task_hits(
+    T: np.ndarray, contacts: np.ndarray, T_wo: np.ndarray, points: np.ndarray, on_task: np.ndarray, tree=None
+) -> np.ndarray:
     """(N,) bool: for each grasp ``T`` (N, 4, 4) world frame, both of its ``contacts`` (N, 2, 3) gripper
     frame have, as their nearest point of the asset's surface sample ``points`` (P, 3) object frame (the
-    object at ``T_wo``), a point with ``on_task``. A KD-tree (made once per call) proposes the points
-    within a hair of the nearest; exact distances decide among them, the lowest index on a tie."""
+    object at ``T_wo``), a point with ``on_task``. A KD-tree over ``points`` (``tree``, or one made for
+    the call) proposes the points within a hair of the nearest; exact distances decide among them, the
+    lowest index on a tie."""
     N = len(T)
     if N == 0:
         return np.zeros(0, bool)
     T_og = detmath.matmul(detmath.inverse_rigid(np.asarray(T_wo, np.float64))[None], np.asarray(T, np.float64))
     c = np.stack([detmath.transform(T_og[g], contacts[g]) for g in range(N)]).reshape(-1, 3)
-    tree = cKDTree(points)
+    tree = cKDTree(points) if tree is None else tree
     d0, _ = tree.query(c)
     near = tree.query_ball_point(c, d0 * (1 + 1e-9) + 1e-12)
     ok = np.empty(len(c), bool)
@@ -599,6 +604,14 @@ class Verdicts:
             return ok & (self.quality <= mu + 1e-12) & (self.on_task != 0)
 
 
+@functools.lru_cache(maxsize=1)
+def has_numba() -> bool:
+    """Whether numba (the ``fast`` extra) is installed, so that the compiled path can run."""
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
+
+
 def judge_many(
     meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None, threads: int = 1
 ) -> Verdicts:
@@ -613,9 +626,7 @@ def judge_many(
     T = np.asarray(T, np.float64).reshape(-1, 4, 4)
     tg = np.broadcast_to(np.asarray(targets, np.int64), (len(T),))
     if compiled is None:
-        import importlib.util
-
-        compiled = importlib.util.find_spec("numba") is not None
+        compiled = has_numba()
     if not compiled:
         vs = [judge(meshes, t, int(k), task_region=task_region) for t, k in zip(T, tg)]
         return Verdicts(

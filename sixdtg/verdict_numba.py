@@ -113,6 +113,8 @@ MISS = 1e-7
 any rounding of the candidate points, so skipping it decides nothing differently from the reference."""
 
 
+COS_SLACK = 1e-7
+"""The margin of :func:`_cos_bound` (a cosine)."""
 SKIP = 1e-9
 """Metres: the patch step passes over a piece whose x-range lies this far beyond where it could matter
 (deeper than the patch, or behind the pad face). Far above the rounding of a line's crossing of a piece
@@ -337,19 +339,34 @@ def _best_pair(gt, PL, NL, okL, pcL, doneL, PR, NR, okR, pcR, doneR, mus, order)
                 best, bi, bj = lv, c, c
                 if best == 0:
                     return best, bi, bj
+    thr = _cos_bound(mus, best)
     for i in range(C):
         if not okL[i]:
             continue
         _normal_of(gt, pcL, NL, doneL, i, 1.0)
         for j in range(C):
-            if okR[j]:
-                _normal_of(gt, pcR, NR, doneR, j, -1.0)
-                lv = _pair_level(PL, NL, i, PR, NR, j, mus)
-                if lv < best:
-                    best, bi, bj = lv, i, j
-                    if best == 0:
-                        return best, bi, bj
+            if not okR[j]:
+                continue
+            d0, d1, d2 = PR[j, 0] - PL[i, 0], PR[j, 1] - PL[i, 1], PR[j, 2] - PL[i, 2]
+            cl = ((d0 * NL[i, 0] + d1 * NL[i, 1]) + d2 * NL[i, 2]) / _norm3(d0, d1, d2)
+            if cl < thr:  # the left cone alone rules the pair out of a better level
+                continue
+            _normal_of(gt, pcR, NR, doneR, j, -1.0)
+            lv = _pair_level(PL, NL, i, PR, NR, j, mus)
+            if lv < best:
+                best, bi, bj = lv, i, j
+                if best == 0:
+                    return best, bi, bj
+                thr = _cos_bound(mus, best)
     return best, bi, bj
+
+
+@_jit
+def _cos_bound(mus, best):  # pragma: no cover - compiled
+    """A cosine below which a pair's left angle rules it out of every level better than ``best``: that of
+    atan(mus[best - 1]) lowered by COS_SLACK, far more than the rounding of the level's arithmetic."""
+    mu = mus[best - 1] if best > 0 else mus[0]
+    return 1.0 / math.sqrt(1.0 + mu * mu) - COS_SLACK
 
 
 def scratch(n_tri: int, ny: int, nz: int) -> tuple:

@@ -22,6 +22,7 @@ from collections import OrderedDict
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from sixdtg import detmath
 from sixdtg import format as fmt
@@ -48,6 +49,7 @@ class SceneMeshCache:
         self.assets: OrderedDict[int, np.ndarray] = OrderedDict()
         self.table: np.ndarray | None = None
         self.last: tuple[int, V.SceneMeshes] | None = None
+        self.trees: dict[int, cKDTree] = {}
 
     def table_triangles(self) -> np.ndarray:
         """(F, 3, 3) the table's triangles, world frame (the scene config's table)."""
@@ -68,6 +70,13 @@ class SceneMeshCache:
         ):
             self.assets.popitem(last=False)
         return tri
+
+    def sample_tree(self, asset: int, points: np.ndarray) -> cKDTree:
+        """A KD-tree over the asset's surface sample ``points`` (made once per asset): it only proposes
+        the nearest points to the verdict's task rule, whose exact distances decide."""
+        if asset not in self.trees:
+            self.trees[asset] = cKDTree(points)
+        return self.trees[asset]
 
     def scene(self, index: int) -> V.SceneMeshes:
         """The scene's meshes in body order: the table, its lift cubes, then its objects (so that object k
@@ -110,14 +119,15 @@ def scene_meshes(truth: GroundTruth, index: int) -> V.SceneMeshes:
     return mesh_cache(truth).scene(index)
 
 
-def task_region(truth: GroundTruth, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def task_region(truth: GroundTruth, i: int) -> tuple:
     """The verdict's task region of triplet i: ``(T_world_obj (4, 4), the asset's surface sample (P, 3)
-    object frame, which of its points carry the task (P,) bool)``."""
+    object frame, which of its points carry the task (P,) bool, a KD-tree over the sample)``."""
     t = truth.ds.table
     rows = truth.scene(int(t["scene_index"][i]))
     k = int(t["object"][i])
-    points, mask = truth.surface_sample(int(rows["asset"][k]))
-    return rows["pose"][k], points, has_task(mask, int(t["task"][i]))
+    asset = int(rows["asset"][k])
+    points, mask = truth.surface_sample(asset)
+    return rows["pose"][k], points, has_task(mask, int(t["task"][i])), mesh_cache(truth).sample_tree(asset, points)
 
 
 def judge_triplet(
