@@ -48,8 +48,11 @@ class Triplet:
     """One (point cloud, object, task) triplet with its ground truth, in the view's camera frame.
 
     points (N, 3) float32; instance (N,) int16; category_labels (N,) int8; task_mask (N,) uint8;
-    gt_grasps (K, 4, 4) T_cam_gripper of the target's scene-level grasps for the task; gt_widths (K,);
-    stable_grasps (S, 4, 4) / stable_widths (S,): all the target's scene-level grasps (two-stage protocol).
+    gt_grasps (K, 4, 4) T_cam_gripper of the target's scene-level grasps for the task; gt_widths (K,)
+    their contact widths and gt_openings (K,) their pre-grasp openings (metres, the opening between the
+    finger pads that the ground truth's pruning found free, :mod:`sixdtg.scenes.sweep`);
+    stable_grasps (S, 4, 4) / stable_widths (S,) / stable_openings (S,): all the target's scene-level
+    grasps (two-stage protocol).
     """
 
     id: str
@@ -71,6 +74,8 @@ class Triplet:
     gt_widths: np.ndarray
     stable_grasps: np.ndarray
     stable_widths: np.ndarray
+    gt_openings: np.ndarray
+    stable_openings: np.ndarray
 
 
 class Dataset:
@@ -201,6 +206,8 @@ class Dataset:
             gt_widths=g["width"][gt],
             stable_grasps=to_cam(g["pose"][mine]),
             stable_widths=g["width"][mine],
+            gt_openings=g["opening"][gt],
+            stable_openings=g["opening"][mine],
         )
 
     def iter_split(self, split: str) -> Iterator[Triplet]:

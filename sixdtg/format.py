@@ -85,7 +85,7 @@ def check_version(
 
 # --- dataset store (zarr v3) ---------------------------------------------------------------------
 DATASET_FORMAT = "sixdtg-dataset"
-DATASET_VERSION = 2
+DATASET_VERSION = 3
 """2: machine-independent benchmark identity (identity group, benchmark_hash, canonical stable poses,
 visibility-grid targets); version 1 stores are rebuilt."""
 SCENES_GROUP = "scenes"
@@ -108,6 +108,11 @@ ASSET_TABLE_ARRAYS = (
     ArraySpec("stable_offsets", "int64", "(A+1,)", "packed offsets into stable_poses"),
     ArraySpec("stable_poses", "float64", "(S, 4, 4)", "T_support_obj: rests the object on the plane z = 0"),
     ArraySpec("stable_probs", "float64", "(S,)", "probability of each stable pose (trimesh), renormalised per asset"),
+    ArraySpec("closing_offsets", "int64", "(A+1,)", "packed offsets into closing_reason and closing_opening"),
+    ArraySpec("closing_reason", "int8", "(G,)", "the verdict's (a)-(b) on the object alone, per object-level grasp"),
+    ArraySpec(
+        "closing_opening", "float64", "(G,)", "the widest free opening on the object alone, metres (NaN if none)"
+    ),
 )
 """The asset table; attrs: asset_ids (list of str, index = asset index), library (path), library_digest."""
 
@@ -121,17 +126,29 @@ SCENE_ARRAYS = (
     ArraySpec("obj_stable", "int32", "(O,)", "index of the stable pose used (within the asset's poses)"),
     ArraySpec("obj_support", "int8", "(O,)", "SUPPORT_TABLE or SUPPORT_CUBE"),
     ArraySpec("obj_cube", "int32", "(O,)", "index of the object's lift cube within the scene, -1 if none"),
+    ArraySpec(
+        "obj_pruned", "int32", "(O,)", "collision-free grasps of the object dropped by the verdict's (a) and (b)"
+    ),
+    ArraySpec(
+        "obj_tasks_lost",
+        "uint8",
+        "(O,)",
+        "bit mask of the tasks the object-level grasps carry and no scene-level grasp does",
+    ),
     ArraySpec("cube_offsets", "int64", "(K+1,)", "packed offsets of the lift cubes of each scene"),
     ArraySpec("cube_pose", "float64", "(C, 4, 4)", "T_world_cube (cube centre)"),
     ArraySpec("cube_extents", "float64", "(C, 3)", "cube size, metres"),
     ArraySpec("skip_offsets", "int64", "(K+1,)", "packed offsets of the objects that could not be placed"),
     ArraySpec("skip_asset", "int32", "(Q,)", "asset index of each skipped object"),
     ArraySpec("grasp_offsets", "int64", "(K+1,)", "packed offsets of the scene-level grasps of each scene"),
-    ArraySpec("grasp_pose", "float32", "(G, 4, 4)", "T_world_gripper of each collision-free grasp"),
+    ArraySpec(
+        "grasp_pose", "float32", "(G, 4, 4)", "T_world_gripper of each grasp that opens and closes on its object"
+    ),
     ArraySpec("grasp_object", "int8", "(G,)", "object index within the scene (0-based, placement order)"),
     ArraySpec("grasp_task_mask", "uint8", "(G,)", "task bit mask (bit = task id); 0 = stable only"),
     ArraySpec("grasp_source", "int32", "(G,)", "row of the grasp in the asset's object-level grasps"),
     ArraySpec("grasp_width", "float32", "(G,)", "contact width, metres (NaN if unknown)"),
+    ArraySpec("grasp_opening", "float32", "(G,)", "pre-grasp opening between the finger pads, metres"),
     ArraySpec("n_checked", "int64", "(K,)", "object-level grasps checked per scene"),
 )
 """One shard of scenes; shard attrs: shard, first_scene, n_scenes."""

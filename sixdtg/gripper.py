@@ -187,8 +187,9 @@ def to_graspnet(T, width, score=None, object_id=-1) -> np.ndarray:
     """GraspNet-1Billion rows (N, 17) float64: [score, width, height, depth, R (9, row-major), t (3), object_id].
 
     T (N,4,4) grasps in our convention; width scalar or (N,) (m), the opening GraspNet's fingers are
-    drawn at (pass 0.08, ACRONYM's constant opening, for ACRONYM grasps: a contact width puts its
-    finger boxes on the contacts); score scalar or (N,) (default 1.0); object_id scalar or (N,).
+    drawn at (a ground-truth grasp's pre-grasp opening, ``grasp_opening``; 0.08, ACRONYM's constant
+    opening, for raw ACRONYM grasps; a contact width would put its finger boxes on the contacts); score
+    scalar or (N,) (default 1.0); object_id scalar or (N,).
 
     The translation is the point ``GRASPNET_TRANSLATION_Z`` = 0.086 m along our approach (0.02 m ahead
     of the palm face), **not** our grasp point (0.1034 m), and ``depth`` is ``GRASPNET_DEPTH`` =

@@ -35,7 +35,7 @@ from sixdtg._version import __version__
 from sixdtg.errors import InputError
 from sixdtg.fileio import atomic_write_text, read_json
 
-IDENTITY_VERSION = 1
+IDENTITY_VERSION = 2
 
 DATA_DEPENDENCIES = (
     "numpy",
@@ -61,6 +61,8 @@ SCENE_IDENTITY = (
     "obj_stable",
     "obj_support",
     "obj_cube",
+    "obj_pruned",
+    "obj_tasks_lost",
     "cube_pose",
     "cube_extents",
     "skip_asset",
@@ -69,6 +71,7 @@ SCENE_IDENTITY = (
     "grasp_task_mask",
     "grasp_source",
     "grasp_width",
+    "grasp_opening",
 )
 """Per-scene arrays of a scene shard (``format.SCENE_ARRAYS``) that are part of the identity."""
 VIEW_IDENTITY = ("T_world_cam", "intrinsics")
@@ -117,7 +120,16 @@ def assets_digest(path) -> bytes:
     lib = AssetLibrary(store.root_attrs(path)["library"])
     h = hashlib.sha256()
     h.update(json.dumps(attrs["asset_ids"]).encode())
-    for k in ("category", "held_out", "stable_offsets", "stable_poses", "stable_probs"):
+    for k in (
+        "category",
+        "held_out",
+        "stable_offsets",
+        "stable_poses",
+        "stable_probs",
+        "closing_offsets",
+        "closing_reason",
+        "closing_opening",
+    ):
         _update(h, k, arrays[k])
     for aid in attrs["asset_ids"]:
         h.update(asset_digest(lib[aid]))

@@ -34,7 +34,7 @@ from sixdtg.vocab import has_task, vocabulary
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 torch = require("torch", "baselines")
 
-RAGGED = ("id", "gt_grasps", "gt_widths", "stable_grasps", "stable_widths")
+RAGGED = ("id", "gt_grasps", "gt_widths", "gt_openings", "stable_grasps", "stable_widths", "stable_openings")
 """Item fields of varying length, kept as lists by :func:`collate`."""
 
 
@@ -44,7 +44,9 @@ class TripletDataset(torch.utils.data.Dataset):
     Item: ``points`` (N, 3) float32 camera frame; ``objectness`` (N,) 1 on objects; ``target`` (N,) 1 on
     the target; ``taskness`` (N,) 1 on the target's task-t points; ``category_onehot`` (C,);
     ``task_onehot`` (T,); ``gt_grasps`` (K, 4, 4) and ``stable_grasps`` (S, 4, 4) T_cam_gripper with their
-    contact widths ``gt_widths`` (K,) and ``stable_widths`` (S,) (metres, NaN where unknown); ``id`` (str). ``n_points`` subsamples the cloud with a per-item seed (None keeps all).
+    contact widths ``gt_widths`` (K,) and ``stable_widths`` (S,) (metres, NaN where unknown) and pre-grasp
+    openings ``gt_openings`` (K,) and ``stable_openings`` (S,) (metres); ``id`` (str). ``n_points``
+    subsamples the cloud with a per-item seed (None keeps all).
 
     ``plan`` = (levels, n_fp) of a PointNet++ adds ``plan``, the cloud's neighbourhoods
     (:func:`sixdtg.baselines.plan.geometry_plan`), computed where the item is loaded (a data loader
@@ -117,6 +119,8 @@ class TripletDataset(torch.utils.data.Dataset):
             "gt_widths": torch.from_numpy(t.gt_widths.astype(np.float32)),
             "stable_grasps": torch.from_numpy(t.stable_grasps.astype(np.float32)),
             "stable_widths": torch.from_numpy(t.stable_widths.astype(np.float32)),
+            "gt_openings": torch.from_numpy(t.gt_openings.astype(np.float32)),
+            "stable_openings": torch.from_numpy(t.stable_openings.astype(np.float32)),
         }
         if self.plan is not None:
             levels, n_fp = self.plan

@@ -34,13 +34,16 @@ strictly inside both in x (touching faces do not collide), which :func:`slab_x_r
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from sixdtg import detmath
 from sixdtg import gripper as G
+from sixdtg.scene_meshes import FINGER_REGION, PALM, BodyBroad, SceneMeshes, body_broad
+
+__all__ = ["FINGER_REGION", "PALM", "BodyBroad", "SceneMeshes", "body_broad"]
 
 MU = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
 """The friction coefficients of the verdict (GraspNet's list); a grasp's quality is the smallest that holds."""
@@ -190,165 +193,6 @@ def widest_inner(lo: np.ndarray, hi: np.ndarray) -> float:
             return -1.0
 
 
-# --- the scene ----------------------------------------------------------------------------------------
-
-
-@dataclass
-class SceneMeshes:
-    """Every mesh of a scene as world-frame triangles: ``tri`` (F, 3, 3) float64 and ``body`` (F,) int32,
-    the body index of each (``kinds[body]`` is ``"table"``, ``"cube"`` or ``"object"``, ``objects[k]`` the
-    body of scene object k). The broad phase keeps the objects' triangle centres in a KD-tree (it only
-    proposes triangles: the exact tests decide); the table's and cubes' few large triangles are always
-    candidates."""
-
-    tri: np.ndarray
-    body: np.ndarray
-    kinds: list
-    objects: list
-    _tree: cKDTree | None = field(default=None, repr=False)
-    _small: np.ndarray | None = field(default=None, repr=False)
-    _big: np.ndarray | None = field(default=None, repr=False)
-    _reach: float = 0.0
-    _broad: tuple | None = field(default=None, repr=False)
-
-    @classmethod
-    def from_parts(cls, parts) -> SceneMeshes:
-        """From ``[(kind, triangles (F_i, 3, 3) world frame)]`` in body order."""
-        tris, bodies, kinds, objects = [], [], [], []
-        for b, (kind, t) in enumerate(parts):
-            t = np.asarray(t, np.float64).reshape(-1, 3, 3)
-            tris.append(t)
-            bodies.append(np.full(len(t), b, np.int32))
-            kinds.append(kind)
-            if kind == "object":
-                objects.append(b)
-        return cls(np.concatenate(tris), np.concatenate(bodies), kinds, objects)
-
-    def _index(self) -> None:
-        if self._tree is not None:
-            return
-        obj = np.isin(self.body, [b for b, k in enumerate(self.kinds) if k == "object"])
-        self._small = np.nonzero(obj)[0]
-        self._big = np.nonzero(~obj)[0]
-        centre = self.tri[self._small].mean(1)
-        self._tree = cKDTree(centre if len(centre) else np.zeros((0, 3)))
-        r = np.sqrt(((self.tri[self._small] - centre[:, None]) ** 2).sum(-1)).max() if len(centre) else 0.0
-        self._reach = float(r) * (1 + 1e-6) + 1e-6
-
-    def spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """(centres (F, 3), radii (F,)) of a sphere around each triangle (grown past any rounding)."""
-        c = self.tri.mean(1)
-        r = np.sqrt(((self.tri - c[:, None]) ** 2).sum(-1)).max(1)
-        return c, r * (1 + 1e-6) + 1e-7
-
-    def clusters(
-        self, centre: np.ndarray, start: np.ndarray, size: int = 8
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The triangles grouped into spatially close clusters for the compiled broad phase: ``(order (F,)
-        triangle indices cluster by cluster, cluster start (C+1,) into order, cluster body (C,), centres
-        (C, 3), radii (C,))``. Each body's triangles are sorted along a Morton curve of their centres and cut
-        into runs of ``size``; ``centre`` (F, 3) and ``start`` are :meth:`spheres`' centres and
-        :meth:`body_spheres`' body starts. (Only which triangles are looked at depends on this; the kernel
-        sorts the ones it keeps back into index order, so no decision does.)"""
-        F = len(self.tri)
-        if F == 0:
-            z = np.zeros(0, np.int64)
-            return z, np.zeros(1, np.int64), z, np.zeros((0, 3)), np.zeros(0)
-        counts = np.diff(start)
-        full = np.nonzero(counts)[0]  # the bodies that have triangles (stored body by body)
-        lo_b = np.minimum.reduceat(centre, start[full], axis=0)
-        hi_b = np.maximum.reduceat(centre, start[full], axis=0)
-        body = np.repeat(full, counts[full])
-        ext = np.maximum((hi_b - lo_b).max(1), 1e-9)
-        q = np.floor((centre - lo_b[np.searchsorted(full, body)]) / ext[np.searchsorted(full, body)][:, None] * 1023)
-        q = q.astype(np.int64)
-        code = np.zeros(F, np.int64)
-        for bit in range(10):
-            for k in range(3):
-                code |= ((q[:, k] >> bit) & 1) << (3 * bit + k)
-        order = np.lexsort((code, body))  # stable: each body's triangles along its Morton curve
-        rank = np.arange(F) - np.repeat(start[full], counts[full])  # position within its body
-        first = rank % size == 0
-        cstart = np.append(np.nonzero(first)[0], F).astype(np.int64)
-        cbody = body[cstart[:-1]]
-        v = self.tri[order]  # (F, 3, 3) in cluster order
-        m = (
-            np.minimum.reduceat(v.min(1), cstart[:-1], axis=0) + np.maximum.reduceat(v.max(1), cstart[:-1], axis=0)
-        ) / 2
-        d = v - np.repeat(m, np.diff(cstart), axis=0)[:, None, :]
-        r = np.sqrt((d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) + d[..., 2] * d[..., 2]).max(1)
-        cr = np.maximum.reduceat(r, cstart[:-1]) * (1 + 1e-6) + 1e-7
-        return order.astype(np.int64), cstart, cbody.astype(np.int64), m, cr
-
-    def body_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(first triangle of each body (B+1,), centres (B, 3), radii (B,)): a sphere around each body
-        (the triangles are stored body by body)."""
-        B = len(self.kinds)
-        start = np.searchsorted(self.body, np.arange(B + 1)).astype(np.int64)
-        c, r = np.zeros((B, 3)), np.zeros(B)
-        for b in range(B):
-            v = self.tri[start[b] : start[b + 1]].reshape(-1, 3)
-            if len(v):
-                c[b] = (v.min(0) + v.max(0)) / 2
-                r[b] = np.sqrt(((v - c[b]) ** 2).sum(1)).max() * (1 + 1e-6) + 1e-7
-        return start, c, r
-
-    def broad_phase(self) -> tuple:
-        """The arrays of the compiled path's broad phase, made once per scene: ``(tri, body, body centres,
-        body radii, cluster order, cluster starts, cluster bodies, cluster centres, cluster radii,
-        triangle centres, triangle radii, group starts, group centres, group radii)``; a group is a run of
-        ``GROUP`` consecutive clusters of one body (:meth:`groups`)."""
-        if self._broad is None:
-            centre, radius = self.spheres()
-            start, bc, br = self.body_spheres()
-            cl = self.clusters(centre, start)
-            self._broad = (self.tri, self.body, bc, br, *cl, centre, radius, *self.groups(cl[2], cl[3], cl[4]))
-        return self._broad
-
-    @staticmethod
-    def groups(cbody: np.ndarray, cc: np.ndarray, cr: np.ndarray, size: int = 16):
-        """Runs of ``size`` consecutive clusters of one body, with a sphere around each run's spheres:
-        ``(group starts (G+1,) into the clusters, centres (G, 3), radii (G,))``. The compiled broad phase
-        tests a group before its clusters; like the clusters, groups only choose what is looked at."""
-        C = len(cbody)
-        if C == 0:
-            return np.zeros(1, np.int64), np.zeros((0, 3)), np.zeros(0)
-        new_body = np.ones(C, bool)
-        new_body[1:] = cbody[1:] != cbody[:-1]
-        body_first = np.maximum.accumulate(np.where(new_body, np.arange(C), 0))
-        first = ((np.arange(C) - body_first) % size) == 0
-        gstart = np.append(np.nonzero(first)[0], C).astype(np.int64)
-        lo = np.minimum.reduceat(cc - cr[:, None], gstart[:-1], axis=0)
-        hi = np.maximum.reduceat(cc + cr[:, None], gstart[:-1], axis=0)
-        m = (lo + hi) / 2
-        d = cc - np.repeat(m, np.diff(gstart), axis=0)
-        r = np.sqrt((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2]) + cr
-        return gstart, m, np.maximum.reduceat(r, gstart[:-1]) * (1 + 1e-6) + 1e-7
-
-    def near(self, T: np.ndarray) -> np.ndarray:
-        """Indices of the triangles that may touch the gripper ``T`` (4, 4) at any opening: within the
-        gripper's bounding sphere (grown by the largest object triangle), and every table and cube
-        triangle."""
-        self._index()
-        centre_g, radius = _gripper_sphere()
-        c = detmath.transform(T, centre_g[None])[0]
-        idx = self._tree.query_ball_point(c, radius + self._reach)
-        return np.sort(np.concatenate([self._small[np.asarray(idx, np.int64)], self._big]))
-
-
-PALM = (np.asarray(G.PALM_BOUNDS[0], np.float64), np.asarray(G.PALM_BOUNDS[1], np.float64))
-FINGER_REGION = (np.array([-(S_MAX + THICK), -HALF_Y, Z0]), np.array([S_MAX + THICK, HALF_Y, Z1]))
-"""The box that both fingers sweep at every opening (gripper frame): nothing outside it and the palm
-can change a verdict (the compiled path skips such triangles; the reference does not need to)."""
-
-
-def _gripper_sphere() -> tuple[np.ndarray, float]:
-    """(centre (3,), radius) of a sphere around the palm and the fingers' region, gripper frame."""
-    lo = np.minimum(PALM[0], FINGER_REGION[0])
-    hi = np.maximum(PALM[1], FINGER_REGION[1])
-    return (lo + hi) / 2, float(np.sqrt((((hi - lo) / 2) ** 2).sum()))
-
-
 # --- the verdict ---------------------------------------------------------------------------------------
 
 
@@ -444,13 +288,15 @@ def quality_of(level: int) -> float | None:
     return MU[level] if level < len(MU) else None
 
 
-def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) -> Verdict:
+def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None, closing_only: bool = False) -> Verdict:
     """The verdict of the grasp ``T`` (4, 4) world frame on scene object ``target`` (its body is
     ``meshes.objects[target]``).
 
     task_region : optional ``(T_world_obj (4, 4), points (P, 3) object frame, on_task (P,) bool[, tree])``:
     the asset's surface sample and which of its points carry the task (and a KD-tree over the points, to
     reuse); both contacts' nearest points must.
+    closing_only : end after (b): a grasp that opens and closes on its target reads ``"ok"`` with no
+    quality and no contacts (what the ground truth's pruning asks, :mod:`sixdtg.scenes.sweep`).
     """
     T = np.asarray(T, np.float64)
     idx = meshes.near(T)
@@ -476,6 +322,8 @@ def judge(meshes: SceneMeshes, T: np.ndarray, target: int, *, task_region=None) 
     first_r = right & (lo <= xr + TIE)
     if (body[first_l] != tbody).any() or (body[first_r] != tbody).any():
         return Verdict("closing-other", None, opening, _no_contacts(), None)
+    if closing_only:
+        return Verdict("ok", None, opening, _no_contacts(), None)
     # (c) friction over the contact patches
     n = detmath.cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     on = body == tbody
@@ -582,6 +430,40 @@ def task_hits(
     return ok.reshape(N, 2).all(1)
 
 
+def others_touch(meshes: SceneMeshes, T: np.ndarray, targets, *, compiled: bool | None = None) -> np.ndarray:
+    """(N,) bool: a body other than the grasp's target reaches the gripper ``T`` (N, 4, 4) world frame: one
+    of its triangles overlaps the palm box (as in step (a)) or has a finger-slab piece whose x-range meets
+    the fingers' region, ``|x| < S_MAX + THICK``. Where none does, no other body can change steps (a) and
+    (b): a piece farther out never narrows the opening (a finger at ``s <= S_MAX`` spans ``[s, s + THICK]``)
+    and is never met first, so those steps decide as they would on the target alone
+    (:mod:`sixdtg.scenes.sweep`). ``compiled`` as in :func:`judge_many` (the same answers)."""
+    T = np.asarray(T, np.float64).reshape(-1, 4, 4)
+    tg = np.broadcast_to(np.asarray(targets, np.int64), (len(T),))
+    tbody = np.asarray(meshes.objects, np.int64)[tg] if len(T) else np.zeros(0, np.int64)
+    reach = S_MAX + THICK
+    if compiled is None:
+        compiled = has_numba()
+    if not compiled:
+        out = np.zeros(len(T), bool)
+        for g in range(len(T)):
+            idx = meshes.near(T[g])
+            idx = idx[meshes.body[idx] != tbody[g]]
+            tri = to_gripper(T[g], meshes.tri[idx])
+            if box_hits(tri, PALM[0], PALM[1]).any():
+                out[g] = True
+                continue
+            lo, hi, hit = slab_x_ranges(tri, -HALF_Y, HALF_Y, Z0, Z1)
+            out[g] = bool((hit & (lo < reach) & (hi > -reach)).any())
+        return out
+    from sixdtg import verdict_numba as K
+
+    out = np.zeros(len(T), np.int8)
+    cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK])
+    boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
+    K.others_touch(T, meshes.broad_phase(), tbody, boxes, cfg, out, K.scratch(len(meshes.tri), *PAD_GRID))
+    return out.astype(bool)
+
+
 # --- many grasps ------------------------------------------------------------------------------------
 
 
@@ -613,7 +495,14 @@ def has_numba() -> bool:
 
 
 def judge_many(
-    meshes: SceneMeshes, T: np.ndarray, targets, *, task_region=None, compiled: bool | None = None, threads: int = 1
+    meshes: SceneMeshes,
+    T: np.ndarray,
+    targets,
+    *,
+    task_region=None,
+    compiled: bool | None = None,
+    threads: int = 1,
+    closing_only: bool = False,
 ) -> Verdicts:
     """The verdicts of grasps ``T`` (N, 4, 4) world frame on scene objects ``targets`` (N,) (or one int).
 
@@ -622,13 +511,14 @@ def judge_many(
     task_region : as in :func:`judge`, for every grasp (one target and task).
     threads : the compiled path judges contiguous runs of the grasps in this many threads (its kernel
     releases the GIL). Each grasp is judged on its own, so the verdicts do not depend on it.
+    closing_only : steps (a) and (b) only, as in :func:`judge`.
     """
     T = np.asarray(T, np.float64).reshape(-1, 4, 4)
     tg = np.broadcast_to(np.asarray(targets, np.int64), (len(T),))
     if compiled is None:
         compiled = has_numba()
     if not compiled:
-        vs = [judge(meshes, t, int(k), task_region=task_region) for t, k in zip(T, tg)]
+        vs = [judge(meshes, t, int(k), task_region=task_region, closing_only=closing_only) for t, k in zip(T, tg)]
         return Verdicts(
             np.array([REASONS.index(v.reason) for v in vs], np.int8),
             np.array([np.nan if v.quality is None else v.quality for v in vs], np.float64),
@@ -636,6 +526,20 @@ def judge_many(
             np.stack([v.contacts for v in vs]) if vs else np.zeros((0, 2, 3)),
             np.array([-1 if v.on_task is None else int(v.on_task) for v in vs], np.int8),
         )
+    reason, quality, opening, contacts = _judge_compiled(meshes, T, tg, threads, closing_only)
+    N = len(T)
+    on_task = np.full(N, -1, np.int8)
+    if task_region is not None:
+        has = np.nonzero(np.isfinite(contacts[:, 0, 0]))[0]
+        on_task[has] = task_hits(T[has], contacts[has], *task_region)
+        ok_but_off = (reason == 0) & (on_task == 0)
+        reason[ok_but_off] = REASONS.index("task")
+    return Verdicts(reason, quality, opening, contacts, on_task)
+
+
+def _judge_compiled(meshes: SceneMeshes, T: np.ndarray, tg: np.ndarray, threads: int, closing_only: bool):
+    """:func:`judge_many`'s steps in the numba kernel, in ``threads`` contiguous runs of the grasps:
+    ``(reason, quality, opening, contacts)``."""
     from sixdtg import verdict_numba as K
 
     N = len(T)
@@ -648,7 +552,21 @@ def judge_many(
     order = slot_order()
     scene = meshes.broad_phase()
     boxes = np.stack([np.stack(PALM), np.stack(FINGER_REGION)])
-    cfg = np.array([HALF_Y, Z0, Z1, S_MAX, THICK, G.MAX_WIDTH / S_MAX, MIN_OPENING, TIE, PAD_DEPTH, MU_SUCCESS])
+    cfg = np.array(
+        [
+            HALF_Y,
+            Z0,
+            Z1,
+            S_MAX,
+            THICK,
+            G.MAX_WIDTH / S_MAX,
+            MIN_OPENING,
+            TIE,
+            PAD_DEPTH,
+            MU_SUCCESS,
+            float(closing_only),
+        ]
+    )
     mus = np.asarray(MU, np.float64)
 
     def run(a: int, b: int) -> None:
@@ -678,10 +596,4 @@ def judge_many(
 
         with ThreadPoolExecutor(len(cuts) - 1) as pool:
             list(pool.map(run, cuts[:-1], cuts[1:]))
-    on_task = np.full(N, -1, np.int8)
-    if task_region is not None:
-        has = np.nonzero(np.isfinite(contacts[:, 0, 0]))[0]
-        on_task[has] = task_hits(T[has], contacts[has], *task_region)
-        ok_but_off = (reason == 0) & (on_task == 0)
-        reason[ok_but_off] = REASONS.index("task")
-    return Verdicts(reason, quality, opening, contacts, on_task)
+    return reason, quality, opening, contacts

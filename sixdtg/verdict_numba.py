@@ -181,16 +181,19 @@ def _near(R, x, y, z, r, B):  # pragma: no cover - compiled
 
 
 @_jit
-def _gather(R, cand, near_body, B, scene):  # pragma: no cover - compiled
+def _gather(R, cand, near_body, B, scene, skip=-1):  # pragma: no cover - compiled
     """The triangles that may touch the gripper R, into cand as ``index * 4 + (bit 1: palm, bit 2: fingers)``
     in index order (the reference's); returns how many. Bodies, groups of clusters, clusters, then
-    triangles whose spheres reach neither box are passed over. ``scene``: judge_all's."""
+    triangles whose spheres reach neither box are passed over, and every triangle of body ``skip``.
+    ``scene``: judge_all's."""
     body_centre, body_radius, order, cstart, cbody, ccentre, cradius = scene[2:9]
     centre, radius = scene[9], scene[10]
     gstart, gcentre, gradius = scene[11], scene[12], scene[13]
     K = 0
     for bb in range(len(body_centre)):
         near_body[bb] = 0 != _near(R, body_centre[bb, 0], body_centre[bb, 1], body_centre[bb, 2], body_radius[bb], B)
+    if skip >= 0:
+        near_body[skip] = False
     for h in range(len(gradius)):
         if not near_body[cbody[gstart[h]]] or _near(R, gcentre[h, 0], gcentre[h, 1], gcentre[h, 2], gradius[h], B) == 0:
             continue
@@ -412,7 +415,9 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, open
 
     scene : (tri, body, body centres, body radii, cluster order, cluster starts, cluster bodies, cluster
     centres, cluster radii, triangle centres, triangle radii); B (2, 2, 3) the palm box and the fingers'
-    region; cfg the constants (half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success).
+    region; cfg the constants (half_y, z0, z1, s_max, thick, ratio, min_opening, tie, pad_depth, mu_success
+    [, closing_only]): with an eleventh constant above 0.5 the steps end after (b), a grasp that closes on
+    its target reading 0 with no quality or contacts (the ground truth's pruning).
     Bodies, then triangles, whose bounding spheres reach neither box are skipped: they cannot change a
     decision (sixdtg.verdict.FINGER_REGION)."""
     tri, body = scene[0], scene[1]
@@ -426,6 +431,7 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, open
         cfg[6],
         cfg[7],
     )
+    closing_only = cfg.shape[0] > 10 and cfg[10] > 0.5
     P = np.empty((19, 3))
     OK = np.empty(19, np.bool_)
     cand = np.empty(tri.shape[0], np.int64)
@@ -449,13 +455,43 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, open
             continue
         opening[g] = s * ratio
         code, xl, xr = _closing(los, his, keep, m, s, body[idx], tbody[g], tie)  # (b) closing
-        if code:
+        if code or closing_only:
             reason[g] = code
             continue
         # (c) friction: the patches of the target's slab pieces
         reason[g], quality[g] = _friction(
             gt, idx, keep, los, his, m, body, tbody[g], s, xl, xr, (ys, zs, order), cfg, mus, P, OK, contacts[g], w
         )
+
+
+@_jit
+def others_touch(T, scene, tbody, B, cfg, out, w):  # pragma: no cover - compiled
+    """out[g] = 1 where a triangle of a body other than tbody[g] overlaps the palm box or has a finger-slab
+    piece within the fingers' region (x within s_max + thick of the centre), else 0: sixdtg.verdict.
+    others_touch. Where none does, steps (a) and (b) decide on the target alone."""
+    tri = scene[0]
+    half_y, z0, z1, reach = cfg[0], cfg[1], cfg[2], cfg[3] + cfg[4]
+    P = np.empty((19, 3))
+    OK = np.empty(19, np.bool_)
+    cand = np.empty(tri.shape[0], np.int64)
+    near_body = np.empty(len(scene[2]), np.bool_)
+    for g in range(T.shape[0]):
+        R = T[g]
+        K = _gather(R, cand, near_body, B, scene, tbody[g])
+        out[g] = 0
+        if K == 0:
+            continue
+        where = cand[:K] & 3
+        gt = _to_gripper(R, tri, cand[:K] >> 2, w[16])
+        if _palm_hit(gt, where, B, P, OK):
+            out[g] = 1
+            continue
+        los, his, keep = w[17], w[18], w[19]
+        m = _pieces(gt, where, half_y, z0, z1, P, OK, los, his, keep)
+        for q in range(m):
+            if los[q] < reach and his[q] > -reach:
+                out[g] = 1
+                break
 
 
 @_jit

@@ -68,6 +68,8 @@ def shipped(name: str, dataset_hash: str, directory=None) -> tuple[Path, dict]:
         raise InputError(f"--pretrained: no shipped checkpoints for {name!r} (learned methods: {', '.join(METHODS)})")
     d = Path(directory) if directory is not None else checkpoints_dir()
     ck, card_path = d / f"{stem(name, dataset_hash)}.pt", d / f"{stem(name, dataset_hash)}.json"
+    if card_path.is_file() and not ck.is_file():
+        ck = d / _checkpoint_name(read_card(card_path), card_path)
     if not ck.is_file() or not card_path.is_file():
         have = sorted(p.stem for p in d.glob("*.pt")) if d.is_dir() else []
         raise InputError(
@@ -82,6 +84,63 @@ def shipped(name: str, dataset_hash: str, directory=None) -> tuple[Path, dict]:
             f"{card_path}: describes {card['method']} on {card['dataset_hash'][:12]}, not {name} on {dataset_hash[:12]}"
         )
     return ck, card
+
+
+def _checkpoint_name(card: dict, path) -> str:
+    """The checkpoint file a card describes: its ``checkpoint`` field (a carried-over card, whose model
+    was trained on another benchmark identity) or, by default, the card's own stem."""
+    name = card.get("checkpoint", Path(path).with_suffix(".pt").name)
+    if not isinstance(name, str) or Path(name).name != name or not name.endswith(".pt"):
+        raise InputError(f"{path}: field 'checkpoint' should be a .pt file name in the same folder, got {name!r}")
+    return name
+
+
+def trained_on(card: dict) -> str:
+    """The benchmark hash the card's model was trained on (``trained_on``; by default the card's own)."""
+    return str(card.get("trained_on", card["dataset_hash"]))
+
+
+def carry_over(name: str, old_hash: str, new_hash: str, *, probe_dataset, work, note: str, directory=None) -> Path:
+    """Write the card ``NAME-NEW12.json`` of the shipped checkpoint of ``old_hash`` re-scored on the dataset
+    of ``new_hash`` (a new benchmark identity): the same file (field ``checkpoint``), trained on the old
+    ground truth (``trained_on``), with ``note`` saying so, its probe made again. The test metrics are
+    left to :func:`set_test_metrics` (a run of ``sixdtg baseline NAME --pretrained`` on the new dataset)."""
+    d = Path(directory) if directory is not None else checkpoints_dir()
+    ck, old = shipped(name, old_hash, d)
+    card = dict(old)
+    card.update(
+        dataset_hash=new_hash,
+        trained_on=trained_on(old),
+        checkpoint=ck.name,
+        note=note,
+        test_metrics={},
+        probe=probe(name, ck, probe_dataset, work),
+    )
+    target = d / f"{stem(name, new_hash)}.json"
+    atomic_write_text(target, json.dumps(card, indent=1) + "\n")
+    return target
+
+
+def reprobe(card_path, *, probe_dataset, work) -> dict:
+    """Make a card's probe again on the probe dataset (after a change of the benchmark's identity moved
+    the probe dataset); the card is rewritten with the new probe and returned."""
+    card_path = Path(card_path)
+    card = read_card(card_path)
+    ck = card_path.parent / _checkpoint_name(card, card_path)
+    card["probe"] = probe(card["method"], ck, probe_dataset, work)
+    atomic_write_text(card_path, json.dumps(card, indent=1) + "\n")
+    return card
+
+
+def set_test_metrics(card_path, result_file) -> dict:
+    """Put the means of a result file (``sixdtg score`` / ``sixdtg baseline`` output on the card's dataset)
+    into the card's ``test_metrics``."""
+    card_path = Path(card_path)
+    card = read_card(card_path)
+    result = json.loads(Path(result_file).read_text())
+    card["test_metrics"] = {k: v["mean"] for k, v in result.get("metrics", {}).items()}
+    atomic_write_text(card_path, json.dumps(card, indent=1) + "\n")
+    return card
 
 
 def read_card(path) -> dict:

@@ -21,7 +21,6 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
-import trimesh
 from scipy.spatial import cKDTree
 
 from sixdtg import detmath
@@ -50,6 +49,7 @@ class SceneMeshCache:
         self.table: np.ndarray | None = None
         self.last: tuple[int, V.SceneMeshes] | None = None
         self.trees: dict[int, cKDTree] = {}
+        self.broad: dict[int, V.BodyBroad] = {}
 
     def table_triangles(self) -> np.ndarray:
         """(F, 3, 3) the table's triangles, world frame (the scene config's table)."""
@@ -71,6 +71,12 @@ class SceneMeshCache:
             self.assets.popitem(last=False)
         return tri
 
+    def asset_broad(self, asset: int) -> V.BodyBroad:
+        """The verdict's broad-phase spheres of an asset's mesh, object frame (made once per asset)."""
+        if asset not in self.broad:
+            self.broad[asset] = V.body_broad(self.asset_triangles(asset))
+        return self.broad[asset]
+
     def sample_tree(self, asset: int, points: np.ndarray) -> cKDTree:
         """A KD-tree over the asset's surface sample ``points`` (made once per asset): it only proposes
         the nearest points to the verdict's task rule, whose exact distances decide."""
@@ -84,13 +90,14 @@ class SceneMeshCache:
         if self.last is not None and self.last[0] == index:
             return self.last[1]
         rows = self.truth.scene(index)
-        parts = [("table", self.table_triangles())]
-        for pose, extents in zip(rows["cube_pose"], rows["cube_extents"]):
-            box = np.asarray(trimesh.creation.box(extents=extents).triangles, np.float64)
-            parts.append(("cube", detmath.transform(pose, box)))
-        for asset, pose in zip(rows["asset"], rows["pose"]):
-            parts.append(("object", detmath.transform(pose, self.asset_triangles(int(asset)))))
-        meshes = V.SceneMeshes.from_parts(parts)
+        meshes = V.SceneMeshes.of_scene(
+            self.table_triangles(),
+            zip(rows["cube_pose"], rows["cube_extents"]),
+            [
+                (self.asset_triangles(int(a)), pose, self.asset_broad(int(a)))
+                for a, pose in zip(rows["asset"], rows["pose"])
+            ],
+        )
         self.last = (index, meshes)
         return meshes
 

@@ -321,6 +321,7 @@ def _run_learned(
     st = None
     if pretrained:
         ck, st = _pretrained(ctx, name, dataset)
+        allow_other_dataset = st.pop("other_identity", False)
     elif not skip_train:
         st = _train(
             name,
@@ -432,7 +433,7 @@ _TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume"
 
 def _pretrained(ctx, name, dataset):
     """(shipped checkpoint, its training record) for ``--pretrained``; the training options do not apply."""
-    from sixdtg.baselines.shipped import shipped
+    from sixdtg.baselines.shipped import shipped, trained_on
     from sixdtg.dataset import open_dataset
 
     given = [
@@ -463,7 +464,12 @@ def _pretrained(ctx, name, dataset):
         f"shipped checkpoint {ck.name} ({card['bytes'] / 1e6:.1f} MB; trained {card['train_config']['steps']} "
         f"steps, seed {card['train_config']['seed']}, {card['train_seconds'] / 60:.1f} min on {card['hardware']})"
     )
+    other = trained_on(card) != ds.benchmark_hash
+    if other:
+        click.echo(f"note: {card.get('note') or 'trained on dataset ' + trained_on(card)[:12]}")
     return ck, {
+        "other_identity": other,
+        "trained_on": trained_on(card),
         "pretrained": ck.name,
         "sha256": card["sha256"],
         "config": card["train_config"],

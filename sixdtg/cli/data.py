@@ -104,6 +104,16 @@ def _print_scene_summary(s: dict, echo=click.echo):
     echo(f"objects: {s['objects']}  lift cubes: {s['cubes']}  skipped objects: {s['skipped_objects']}")
     echo(f"grasps checked: {s['grasps_checked']}  kept: {s['grasps_kept']}  task grasps: {s['task_grasps']}")
     echo("task grasps per task: " + ", ".join(f"{t} {n}" for t, n in s["task_grasps_per_task"].items()))
+    if "grasps_pruned_closing" in s:
+        per = s["grasps_pruned_closing_per_category"]
+        echo(
+            f"dropped because the gripper cannot open or a finger closes on another body first: "
+            f"{s['grasps_pruned_closing']} ({', '.join(f'{c} {n}' for c, n in per.items())})"
+        )
+        echo(
+            f"(object, task) pairs with no task grasp left in their scene, so no triplet: "
+            f"{s['object_tasks_without_grasp']}"
+        )
 
 
 @main.command("info")

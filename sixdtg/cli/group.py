@@ -13,6 +13,7 @@ from sixdtg.errors import SixdtgError
 POSITIONAL_DATASET = {
     ("info",),
     ("render",),
+    ("export",),
     ("show", "scene"),
     ("show", "cloud"),
     ("show", "grasps"),

@@ -11,6 +11,7 @@ import numpy as np
 import trimesh
 
 from sixdtg import detmath, seeds
+from sixdtg import verdict as V
 from sixdtg.assets.library import AssetLibrary
 from sixdtg.collision import bvh
 from sixdtg.parallel import run_tasks
@@ -33,6 +34,8 @@ class SceneAsset:
     width: np.ndarray
     point_xyz: np.ndarray  # (P, 3) task-oriented surface points, object frame
     point_mask: np.ndarray  # (P,) their task masks
+    closing_reason: np.ndarray  # (G,) steps (a)-(b) of the verdict on the object alone (object_closing)
+    closing_opening: np.ndarray  # (G,) and the opening they found
 
     @functools.cached_property
     def model(self) -> fcl.BVHModel:
@@ -40,11 +43,34 @@ class SceneAsset:
         needs it)."""
         return bvh(self.mesh)
 
+    @functools.cached_property
+    def triangles(self) -> np.ndarray:
+        """(F, 3, 3) the mesh's triangles, object frame, float64 (as scoring reads them)."""
+        return np.asarray(self.mesh.vertices, np.float64)[np.asarray(self.mesh.faces, np.int64)]
+
+    @functools.cached_property
+    def broad(self) -> V.BodyBroad:
+        """The verdict's broad-phase spheres of the mesh, object frame (made on first use)."""
+        return V.body_broad(self.triangles)
+
 
 def _stable_task(task):
+    """An asset's stable poses and the closing-only verdict of its object-level grasps on it alone."""
     lib_path, asset_id, threshold = task
     a = AssetLibrary(lib_path)[asset_id]
-    return stable_poses(a.mesh, threshold)
+    poses, probs = stable_poses(a.mesh, threshold)
+    reason, opening = object_closing(a.mesh, a.grasps)
+    return poses, probs, reason, opening
+
+
+def object_closing(mesh: trimesh.Trimesh, grasps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(reason (G,) int8, opening (G,) float64)``: steps (a) and (b) of the physical verdict
+    (:func:`sixdtg.verdict.judge_many`, ``closing_only``) of each object-level grasp on its object alone,
+    object frame. The scene stage reuses them for every grasp that no other body reaches
+    (:mod:`sixdtg.scenes.sweep`)."""
+    tri = np.asarray(mesh.vertices, np.float64)[np.asarray(mesh.faces, np.int64)]
+    v = V.judge_many(V.SceneMeshes.from_parts([("object", tri)]), np.asarray(grasps, np.float64), 0, closing_only=True)
+    return v.reason, v.opening
 
 
 def asset_table(lib: AssetLibrary, cfg: SceneConfig, *, workers=1, progress=False) -> tuple[dict, dict]:
@@ -63,7 +89,8 @@ def asset_table(lib: AssetLibrary, cfg: SceneConfig, *, workers=1, progress=Fals
             held[rng.permutation(idx)[:k]] = True
     res: list = [None] * len(ids)
     tasks = [(str(lib.path), a, cfg.stable_threshold) for a in ids]
-    for i, r in run_tasks(_stable_task, tasks, workers=workers, progress=progress, desc="stable poses", unit="obj"):
+    desc = "stable poses, opening"
+    for i, r in run_tasks(_stable_task, tasks, workers=workers, progress=progress, desc=desc, unit="obj"):
         res[i] = r
     offs = np.zeros(len(ids) + 1, dtype=np.int64)
     offs[1:] = np.cumsum([len(r[1]) for r in res])
@@ -73,6 +100,9 @@ def asset_table(lib: AssetLibrary, cfg: SceneConfig, *, workers=1, progress=Fals
         "stable_offsets": offs,
         "stable_poses": np.concatenate([r[0] for r in res]).astype(np.float64),
         "stable_probs": np.concatenate([r[1] for r in res]).astype(np.float64),
+        "closing_offsets": np.concatenate([[0], np.cumsum([len(r[2]) for r in res])]).astype(np.int64),
+        "closing_reason": np.concatenate([r[2] for r in res]).astype(np.int8),
+        "closing_opening": np.concatenate([r[3] for r in res]).astype(np.float64),
     }
     return arrays, {"asset_ids": ids, "library": str(lib.path)}
 
@@ -88,6 +118,7 @@ def load_scene_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset],
     for i, aid in enumerate(table.ids):
         a = lib[aid]
         s0, s1 = arrays["stable_offsets"][i], arrays["stable_offsets"][i + 1]
+        c0, c1 = arrays["closing_offsets"][i], arrays["closing_offsets"][i + 1]
         hull = a.mesh.convex_hull.vertices if len(a.mesh.vertices) > 3 else a.mesh.vertices
         com = detmath.center_mass(a.mesh.vertices, a.mesh.faces)
         out.append(
@@ -103,6 +134,8 @@ def load_scene_assets(lib_path: str, store_path: str) -> tuple[list[SceneAsset],
                 a.width,
                 a.point_xyz,
                 a.point_mask,
+                arrays["closing_reason"][c0:c1],
+                arrays["closing_opening"][c0:c1],
             )
         )
     return out, arrays

@@ -21,7 +21,8 @@ from sixdtg.scenes.asset_table import SceneAsset, asset_table, load_scene_assets
 from sixdtg.scenes.config import SceneConfig, Table, make_table, scene_table
 from sixdtg.scenes.placement import generate_scene
 from sixdtg.scenes.pruning import prune_grasps
-from sixdtg.vocab import count_task, vocabulary
+from sixdtg.scenes.sweep import closing_prune
+from sixdtg.vocab import count_task, task_bit, vocabulary
 
 # --- shards ----------------------------------------------------------------------------------------
 
@@ -44,6 +45,8 @@ def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -
         "obj_stable": np.array([o.stable for o in objs], np.int32),
         "obj_support": np.array([o.support for o in objs], np.int8),
         "obj_cube": np.array([o.cube for o in objs], np.int32),
+        "obj_pruned": np.array([n for g in grasps for n in g["pruned"]], np.int32),
+        "obj_tasks_lost": np.array([n for g in grasps for n in g["tasks_lost"]], np.uint8),
         "cube_offsets": offs([len(s.cubes) for s in scenes]),
         "cube_pose": np.array([c.pose for c in cubes], np.float64).reshape(-1, 4, 4),
         "cube_extents": np.array([c.extents for c in cubes], np.float64).reshape(-1, 3),
@@ -55,6 +58,7 @@ def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -
         "grasp_task_mask": np.concatenate([g["task_mask"] for g in grasps]).astype(np.uint8),
         "grasp_source": np.concatenate([g["source"] for g in grasps]).astype(np.int32),
         "grasp_width": np.concatenate([g["width"] for g in grasps]).astype(np.float32),
+        "grasp_opening": np.concatenate([g["opening"] for g in grasps]).astype(np.float32),
         "n_checked": np.array(checked, np.int64),
     }
     if set(packed) != set(SCENE_FIELDS):  # the writer and format.SCENE_ARRAYS must agree, name for name
@@ -62,6 +66,27 @@ def _pack(scenes: list[Scene], grasps: list[dict], checked: list[int], assets) -
             f"scene shard arrays {sorted(set(packed) ^ set(SCENE_FIELDS))} differ from format.SCENE_ARRAYS"
         )
     return packed
+
+
+def scene_grasps(scene: Scene, assets: list[SceneAsset], table: Table) -> tuple[dict, int]:
+    """A scene's ground-truth grasps: collision-free at full opening (:func:`prune_grasps`), then opening and
+    closing on their own object (:func:`sixdtg.scenes.sweep.closing_prune`), with per object the grasps
+    the second step dropped (``pruned``) and the bit mask of the tasks its object-level grasps carry but
+    none of its scene-level grasps does (``tasks_lost``); and the number of object-level grasps checked."""
+    g, n = prune_grasps(scene, assets, table)
+    g, lost = closing_prune(scene, assets, table, g)
+    voc = vocabulary()
+    g["pruned"], g["tasks_lost"] = [], []
+    for k, o in enumerate(scene.objects):
+        gm = g["task_mask"][g["object"] == k]
+        bits = 0
+        a = assets[o.asset]
+        for t in voc.tasks_of(voc.categories[a.category]):
+            if count_task(a.task_mask, t) and not count_task(gm, t):
+                bits |= task_bit(t)
+        g["pruned"].append(lost.get(k, 0))
+        g["tasks_lost"].append(bits)
+    return g, n
 
 
 GRASP_CHUNK_ROWS = 8192
@@ -81,7 +106,7 @@ def build_shard(task) -> dict:
     scenes, grasps, checked = [], [], []
     for i in idx:
         s = generate_scene(i, assets, arrays, table, cfg)
-        g, n = prune_grasps(s, assets, table)
+        g, n = scene_grasps(s, assets, table)
         scenes.append(s)
         grasps.append(g)
         checked.append(n)
@@ -267,7 +292,8 @@ def summarize_scenes(path) -> dict:
     n_sc = n_obj = n_g = n_chk = n_skip = n_cube = 0
     per_task = {t: 0 for t in voc.tasks}
     per_split = {s: 0 for s in fmt.SPLITS}
-    stable_only = 0
+    stable_only = n_lost = 0
+    pruned = {c: 0 for c in voc.categories}
     for _, a in StoreReader(path).iter_scene_shards():
         n_sc += len(a["scene_index"])
         n_obj += len(a["obj_asset"])
@@ -279,6 +305,9 @@ def summarize_scenes(path) -> dict:
             per_split[s] += int(np.count_nonzero(a["scene_split"] == i))
         m = a["grasp_task_mask"]
         stable_only += int(np.count_nonzero(m == 0))
+        for c, name in enumerate(voc.categories):
+            pruned[name] += int(a["obj_pruned"][a["obj_category"] == c].sum())
+        n_lost += int(np.unpackbits(a["obj_tasks_lost"]).sum())
         for t in voc.tasks:
             per_task[t] += count_task(m, t)
     return {
@@ -290,6 +319,9 @@ def summarize_scenes(path) -> dict:
         "grasps_kept": n_g,
         "task_grasps": sum(per_task.values()),
         "stable_only_grasps": stable_only,
+        "grasps_pruned_closing": sum(pruned.values()),
+        "grasps_pruned_closing_per_category": pruned,
+        "object_tasks_without_grasp": n_lost,
         "task_grasps_per_task": per_task,
         "scenes_per_split": per_split,
     }
