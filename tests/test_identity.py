@@ -94,10 +94,16 @@ def test_the_environments_take_effect():
 
 @pytest.mark.slow
 def test_benchmark_hash_is_the_same_in_every_numeric_environment(builds):
-    """The tiny build gives one benchmark hash under every BLAS kernel, numpy SIMD level, worker count and render
-    backend this machine can play."""
+    """The tiny build gives one benchmark hash, and one physical verdict for each ground-truth grasp, under
+    every BLAS kernel, numpy SIMD level, worker count and render backend this machine can play."""
     hashes = {name: res["benchmark_hash"] for name, (res, _) in builds.items()}
     assert len(set(hashes.values())) == 1, hashes
+    # the physical verdict is part of the benchmark: every ground-truth grasp's verdict, bit for bit, and
+    # at least 99.5% of the ground truth holds at mu 0.8
+    verdicts = {name: res["verdict_digest"] for name, (res, _) in builds.items()}
+    assert len(set(verdicts.values())) == 1, verdicts
+    res = next(iter(builds.values()))[0]
+    assert res["ground_truth_grasps"] > 1000 and res["ground_truth_pass"] >= 0.995 * res["ground_truth_grasps"], res
     assert all(res["triplets"] > 0 for res, _ in builds.values())
     if "numpy-no-simd-dispatch" not in builds:
         pytest.skip("this CPU has no numpy dispatch group above the baseline to turn off; the other variants passed")

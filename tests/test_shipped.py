@@ -25,8 +25,34 @@ def test_the_repository_ships_checkpoints_within_the_size_limit():
         ck, _ = S.shipped(card["method"], card["dataset_hash"])  # checks the SHA-256 and the names
         assert ck.stat().st_size <= 10 * 1024 * 1024, ck
         saved = torch.load(ck, map_location="cpu", weights_only=True)
-        assert saved["dataset_hash"] == card["dataset_hash"] and saved["method"] == card["method"]
+        assert saved["dataset_hash"] == S.trained_on(card) and saved["method"] == card["method"]
         assert c.stem == S.stem(card["method"], card["dataset_hash"])
+        if S.trained_on(card) != card["dataset_hash"]:  # carried over: the file of the dataset it was trained on
+            _, own = S.shipped(card["method"], S.trained_on(card))
+            assert own["sha256"] == card["sha256"] and card.get("note")
+
+
+def test_a_card_carried_over_to_a_new_identity_serves_the_old_file(tmp_path, monkeypatch):
+    """A carried-over card (same file, ``trained_on`` the old hash) is what ``shipped`` finds for the new
+    hash; it points at the old file, and a card whose ``checkpoint`` leaves the folder is refused."""
+    src = next(c for c in S.cards() if "trained_on" not in S.read_card(c))
+    card = S.read_card(src)
+    dest = tmp_path / "ck"
+    dest.mkdir()
+    old_ck, _ = S.shipped(card["method"], card["dataset_hash"])
+    shutil.copyfile(old_ck, dest / old_ck.name)
+    shutil.copyfile(src, dest / src.name)
+    monkeypatch.setattr(S, "probe", lambda *a, **k: {"dataset_hash": "p" * 64, "metrics": {}, "sample": {}})
+    new = "cd" * 32
+    S.carry_over(
+        card["method"], card["dataset_hash"], new, probe_dataset=None, work=tmp_path, note="re-scored", directory=dest
+    )
+    ck, carried = S.shipped(card["method"], new, dest)
+    assert ck.name == old_ck.name and carried["trained_on"] == S.trained_on(card) and carried["note"] == "re-scored"
+    bad = dict(carried, checkpoint="../elsewhere.pt")
+    (dest / f"{S.stem(card['method'], new)}.json").write_text(json.dumps(bad))
+    with pytest.raises(InputError, match="field 'checkpoint'"):
+        S.shipped(card["method"], new, dest)
 
 
 @pytest.mark.slow

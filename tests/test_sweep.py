@@ -213,3 +213,57 @@ def test_info_counts_the_pruned_grasps_and_the_tasks_left_without_a_grasp(small_
     assert r.exit_code == 0, r.output
     assert f"first: {s['grasps_pruned_closing']} (" in r.output
     assert f"so no triplet: {n_lost}" in r.output
+
+
+def _ground_truth_pass(store) -> tuple[int, int, dict]:
+    """(grasps, passing at mu 0.8, {category: (grasps, passing)}) of every scene-level grasp of a scenes-only
+    store, judged by the verdict on its own object in its scene."""
+    from sixdtg.reader import StoreReader
+    from sixdtg.scenes import sweep
+    from sixdtg.scenes.asset_table import load_scene_assets
+    from sixdtg.scenes.config import SceneConfig, scene_table
+    from sixdtg.vocab import vocabulary
+
+    reader = StoreReader(store)
+    assets, _ = load_scene_assets(str(reader.assets.library), str(store))
+    table = scene_table(SceneConfig.from_dict(reader.scene_config))
+    per: dict = {}
+    n = n_pass = 0
+    for i in range(SceneConfig.from_dict(reader.scene_config).n_scenes):
+        s, g = reader.scene(i), reader.grasps(i)
+        v = V.judge_many(
+            sweep.scene_meshes(s, assets, table), np.asarray(g["pose"], np.float64), g["object"].astype(np.int64)
+        )
+        assert (v.reason != V.REASONS.index("closing-other")).all() and (
+            v.reason != V.REASONS.index("closing-air")
+        ).all()
+        holds = v.holds()
+        for k, o in enumerate(s.objects):
+            c = vocabulary().categories[assets[o.asset].category]
+            a, b = per.get(c, (0, 0))
+            per[c] = (a + int((g["object"] == k).sum()), b + int(holds[g["object"] == k].sum()))
+        n += len(holds)
+        n_pass += int(holds.sum())
+    return n, n_pass, per
+
+
+@pytest.mark.agd
+@pytest.mark.slow
+def test_the_agd_ground_truth_holds_at_97_percent_or_more(agd_assets, tmp_path):
+    """On the AGD meshes the pruned ground truth opens and closes on its object everywhere, and at least 97%
+    of it passes friction at mu 0.8 (ACRONYM simulated all of it as a success); per category in the
+    message."""
+    from sixdtg.scenes import SceneConfig, build_scenes
+
+    store = tmp_path / "agd"
+    build_scenes(agd_assets, store, SceneConfig(n_scenes=6, seed=1), workers=2)
+    n, n_pass, per = _ground_truth_pass(store)
+    assert n > 2000 and n_pass >= 0.97 * n, (n_pass / n, per)
+
+
+def test_the_procedural_ground_truth_holds_at_99_5_percent_or_more(make_store):
+    """The pruned procedural ground truth: no grasp closes on another body or on air, and at least 99.5%
+    passes friction at mu 0.8."""
+    store = make_store({"n_scenes": 4, "scenes_per_shard": 4, "novel_object_fraction": 0.5, "seed": 3})
+    n, n_pass, per = _ground_truth_pass(store)
+    assert n > 1000 and n_pass >= 0.995 * n, (n_pass / n, per)

@@ -38,6 +38,33 @@ def numeric_environment() -> dict:
     }
 
 
+def ground_truth_verdicts(path) -> dict:
+    """The physical verdict of every scene-level ground-truth grasp, on its own object in its scene: a
+    sha256 over the reasons, qualities, openings and contacts (compiled path, numba when installed) and
+    the share that passes at mu 0.8."""
+    import hashlib
+
+    import numpy as np
+
+    from sixdtg import verdict as V
+    from sixdtg.benchmark.physical import scene_meshes
+    from sixdtg.benchmark.truth import GroundTruth
+    from sixdtg.dataset import open_dataset
+
+    truth = GroundTruth(open_dataset(path))
+    h = hashlib.sha256()
+    n = n_pass = 0
+    for i in range(CONFIG["scenes"]["n_scenes"]):
+        g = truth.reader.grasps(i)
+        T = np.asarray(g["pose"], np.float64)
+        v = V.judge_many(scene_meshes(truth, i), T, g["object"].astype(np.int64))
+        for a in (v.reason, v.quality, v.opening, v.contacts):
+            h.update(np.ascontiguousarray(a).tobytes())
+        n += len(T)
+        n_pass += int(v.holds().sum())
+    return {"verdict_digest": h.hexdigest(), "ground_truth_grasps": n, "ground_truth_pass": n_pass}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("out")
@@ -53,6 +80,7 @@ def main(argv=None) -> int:
 
     s = build_all(CONFIG, args.out, workers=args.workers, backend=args.backend)
     r = s["render"]
+    verdicts = ground_truth_verdicts(args.out)
     print(
         json.dumps(
             {
@@ -61,6 +89,7 @@ def main(argv=None) -> int:
                 "triplets": r["triplets"],
                 "backend": r["backend"],
                 "env": env,
+                **verdicts,
             }
         )
     )
