@@ -417,16 +417,21 @@ def task_hits(
     if N == 0:
         return np.zeros(0, bool)
     T_og = detmath.matmul(detmath.inverse_rigid(np.asarray(T_wo, np.float64))[None], np.asarray(T, np.float64))
-    c = np.stack([detmath.transform(T_og[g], contacts[g]) for g in range(N)]).reshape(-1, 3)
+    c = detmath.transform(T_og[:, None], np.asarray(contacts, np.float64)).reshape(-1, 3)
     tree = cKDTree(points) if tree is None else tree
-    d0, _ = tree.query(c)
-    near = tree.query_ball_point(c, d0 * (1 + 1e-9) + 1e-12)
-    ok = np.empty(len(c), bool)
-    for k, cand in enumerate(near):
+    k = min(2, len(points))
+    d, j = tree.query(c, k=k)
+    d, j = d.reshape(len(c), k), j.reshape(len(c), k)
+    hair = d[:, 0] * (1 + 1e-9) + 1e-12
+    ok = np.asarray(on_task, bool)[j[:, 0]]
+    # only where a second point lies within a hair of the nearest can the tree's order be a rounding: there
+    # exact distances decide among every point within the hair (the lowest index on a tie)
+    close = np.nonzero(d[:, 1] <= hair)[0] if k > 1 else np.zeros(0, np.int64)
+    for q, cand in zip(close, tree.query_ball_point(c[close], hair[close]) if len(close) else []):
         cand = np.sort(np.asarray(cand, np.int64))
-        diff = points[cand] - c[k]
+        diff = points[cand] - c[q]
         dd = (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]) + diff[:, 2] * diff[:, 2]
-        ok[k] = on_task[cand[int(np.argmin(dd))]]
+        ok[q] = on_task[cand[int(np.argmin(dd))]]
     return ok.reshape(N, 2).all(1)
 
 

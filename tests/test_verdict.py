@@ -217,3 +217,37 @@ def test_the_verdicts_do_not_depend_on_the_threads():
     two = V.judge_many(meshes, T, target, compiled=True, threads=3)
     for name in ("reason", "quality", "opening", "contacts", "on_task"):
         np.testing.assert_array_equal(getattr(two, name), getattr(one, name), err_msg=name)
+
+
+def test_the_task_rule_takes_the_exact_nearest_sample_point_lowest_index_on_a_tie():
+    """task_hits against a brute force over every sample point (exact float64 distances, the lowest index
+    among equal ones), with duplicated points and contacts placed exactly on sample points and midway
+    between two, so that ties really occur."""
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(-0.05, 0.05, (400, 3))
+    pts = np.concatenate([pts, pts[:50]])  # exact duplicates: ties between index i and 400 + i
+    on_task = rng.random(len(pts)) < 0.5
+    on_task[400:] = ~on_task[:50]  # a duplicate disagrees with its twin: only the lowest index is right
+    T_wo = np.eye(4)
+    T_wo[:3, 3] = (0.1, -0.2, 0.05)
+    n = 300
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = Rotation.random(n, random_state=8).as_matrix()
+    T[:, :3, 3] = rng.uniform(-0.1, 0.1, (n, 3))
+    world = np.concatenate([pts[rng.integers(0, 450, n)], (pts[:n] + pts[1 : n + 1]) / 2]) + T_wo[:3, 3]
+    world = np.concatenate([world, rng.uniform(-0.06, 0.06, (2 * n, 3)) + T_wo[:3, 3]])[: 2 * n]
+    contacts = np.stack(
+        [np.einsum("nji,nj->ni", T[:, :3, :3], world.reshape(n, 2, 3)[:, s] - T[:, :3, 3]) for s in (0, 1)], 1
+    )
+    got = V.task_hits(T, contacts, T_wo, pts, on_task)
+    T_og = np.linalg.inv(T_wo)[None] @ T
+    c = np.einsum("nij,nkj->nki", T_og[:, :3, :3], contacts) + T_og[:, None, :3, 3]
+    want = np.empty(n, bool)
+    for g in range(n):
+        hits = []
+        for q in c[g]:
+            diff = pts - q
+            dd = (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]) + diff[:, 2] * diff[:, 2]
+            hits.append(on_task[int(np.flatnonzero(dd <= dd.min() * (1 + 1e-9) + 1e-24)[0])])
+        want[g] = all(hits)
+    assert (got == want).mean() >= 0.99 and got.any() and not got.all()
