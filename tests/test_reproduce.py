@@ -30,12 +30,20 @@ def _script():
 
 def _doc_blocks(block):
     """(repository root, docs/baselines.md's text, its [(hash12, text)] blocks of this kind): one per small
-    dataset, procedural first."""
+    dataset, procedural first; the entries tables also have the identity-2 builds (the shipped
+    checkpoints re-scored), between the two identity-1 datasets."""
     root = SCRIPT.parents[2]
     doc = (root / "docs" / "baselines.md").read_text()
     blocks = re.findall(rf"<!-- {block} ([0-9a-f]{{12}}) -->\n(.*?)<!-- /{block} -->", doc, flags=re.S)
-    assert [h for h, _ in blocks] == ["4f5c91f8d8be", "884b629744c4"], f"docs/baselines.md: a {block} block is missing"
+    want = ["4f5c91f8d8be", "884b629744c4"]
+    if block == "entries-table":
+        want = ["4f5c91f8d8be", IDENTITY_2["small"], IDENTITY_2["agd-small"], "884b629744c4"]
+    assert [h for h, _ in blocks] == want, f"docs/baselines.md: a {block} block is missing"
     return root, doc, blocks
+
+
+IDENTITY_2 = {"small": "5d825281dad7", "agd-small": "d972bae466af"}
+"""The identity-2 builds of the small configs, whose entries are the shipped checkpoints re-scored (one seed)."""
 
 
 def _reproduce(dataset, runs, *args):
@@ -149,7 +157,8 @@ def test_the_docs_tables_of_reference_entries_are_the_committed_entries():
     for h, got in blocks:
         want = mod.entries_table(root / "benchmark" / "entries", h)
         assert got == want, f"docs/baselines.md's entries table for {h} differs from benchmark/entries; regenerate it"
-        assert "| OSTG | 0, 1, 2 |" in got and "| bracket: random orientation at the task points |" in got, got
+        seeds = "0" if h in IDENTITY_2.values() else "0, 1, 2"
+        assert f"| OSTG | {seeds} |" in got and "| bracket: random orientation at the task points |" in got, got
 
 
 def test_entries_table_orders_tracks_and_shows_spread(tmp_path):

@@ -360,12 +360,18 @@ def local_rows(result_paths) -> list[dict]:
 
 def group_entries(entries: list[dict]) -> list[tuple[tuple, list[dict]]]:
     """``[((track, hash, scorer_version, split), entries), ...]``: two-stage track first (as in the paper's
-    Table 3), within a track hashed groups first and the paper's (null hash) last."""
+    Table 3), within a track hashed groups first and the paper's (null hash) last, the newest scorer
+    first (so a benchmark identity's current groups come before the superseded ones)."""
     groups: dict = {}
     for e in entries:
         groups.setdefault((e["track"], e["dataset"]["hash"], str(e["scorer_version"]), e["split"]), []).append(e)
+
+    def newest_first(version: str) -> tuple:
+        return tuple(-int(p) if p.isdigit() else 0 for p in version.split("."))
+
     return sorted(
-        groups.items(), key=lambda kv: (TRACKS.index(kv[0][0]), kv[0][1] is None, str(kv[0][1]), kv[0][2], kv[0][3])
+        groups.items(),
+        key=lambda kv: (TRACKS.index(kv[0][0]), kv[0][1] is None, newest_first(kv[0][2]), str(kv[0][1]), kv[0][3]),
     )
 
 
@@ -379,13 +385,14 @@ def columns_of(track: str, es: list[dict]) -> tuple:
 
 def rank_key(e: dict) -> tuple:
     """Sort key inside a group: methods before bracketing rows, then the headline metric, best first
-    (two-stage: task precision; one-stage: SR@1, else SR@all for the paper's rows)."""
+    (two-stage: task precision; one-stage: physical SR@1 where scored, else SR@1, else SR@all for the
+    paper's rows)."""
     m = e["metrics"]
     order: tuple[str, ...]
     if e["track"] == fmt.TWO_STAGE:
         order = ("task_precision", "precision")
     else:
-        order = ("success_rate@1", "success_rate@all", "precision")
+        order = ("physical_success_rate@1", "success_rate@1", "success_rate@all", "precision")
     v = next((m[k]["mean"] for k in order if k in m), 0.0)
     return (e["kind"] == "bracket", -float(v))
 
