@@ -410,6 +410,13 @@ def _friction(gt, idx, keep, los, his, m, body, target, s, xl, xr, lines, cfg, m
 
 
 @_jit
+def _buffers(n_tri, n_body):  # pragma: no cover - compiled
+    """A kernel's per-call buffers: a triangle's 19 candidate points and their flags, the gathered
+    triangles (n_tri) and the bodies' near flags (n_body)."""
+    return np.empty((19, 3)), np.empty(19, np.bool_), np.empty(n_tri, np.int64), np.empty(n_body, np.bool_)
+
+
+@_jit
 def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, opening, contacts, w):  # pragma: no cover
     """Every grasp's verdict: the steps of sixdtg.verdict.judge (codes as sixdtg.verdict.REASONS).
 
@@ -432,10 +439,7 @@ def judge_all(T, scene, tbody, B, cfg, ys, zs, order, mus, reason, quality, open
         cfg[7],
     )
     closing_only = cfg.shape[0] > 10 and cfg[10] > 0.5
-    P = np.empty((19, 3))
-    OK = np.empty(19, np.bool_)
-    cand = np.empty(tri.shape[0], np.int64)
-    near_body = np.empty(len(scene[2]), np.bool_)
+    P, OK, cand, near_body = _buffers(tri.shape[0], len(scene[2]))
     for g in range(T.shape[0]):
         R = T[g]
         K = _gather(R, cand, near_body, B, scene)
@@ -471,10 +475,7 @@ def others_touch(T, scene, tbody, B, cfg, out, w):  # pragma: no cover - compile
     others_touch. Where none does, steps (a) and (b) decide on the target alone."""
     tri = scene[0]
     half_y, z0, z1, reach = cfg[0], cfg[1], cfg[2], cfg[3] + cfg[4]
-    P = np.empty((19, 3))
-    OK = np.empty(19, np.bool_)
-    cand = np.empty(tri.shape[0], np.int64)
-    near_body = np.empty(len(scene[2]), np.bool_)
+    P, OK, cand, near_body = _buffers(tri.shape[0], len(scene[2]))
     for g in range(T.shape[0]):
         R = T[g]
         K = _gather(R, cand, near_body, B, scene, tbody[g])

@@ -20,6 +20,10 @@ of configs/paper.json) and content hash f9bda91986ab... in both runs:
   (scenes 348.1 s, render 349.7 s); before the identity work (commit 8bd13f2): 596.0 s (296.3 / 299.7).
 * after (fcl asked only about pairs whose world boxes come within 1 um, corner-major broad phase):
   502.5 s (scenes 180.1 s, render 322.5 s, 27.2 views/s), 652 MB peak per worker.
+* identity 2 (the verdict's opening and closing steps prune the ground truth; benchmark hash
+  6c008af4d43c..., 63073 triplets), another session and machine, back to back: identity 1 377.4 s
+  (scenes 113.9 s, render 263.5 s, 668 MB per worker), identity 2 463.6 s (scenes 179.5 s, render
+  284.0 s, 855 MB per worker).
 """
 
 from __future__ import annotations
