@@ -384,15 +384,17 @@ def test_every_shipped_reference_build_is_consistent_with_its_config():
 
 
 def test_scene_digests_agree_between_configs_that_share_assets_and_seed():
-    """Scene i depends on the library and the seed only: the small build is the paper build's first 200
-    scenes. Two reference files written at different times and scales cross-check each other."""
+    """Scene i depends on the library and the seed only: each small build is its paper build's first 200
+    scenes (procedural and AGD). Two reference files written at different times and scales cross-check
+    each other."""
     refs = _configs_with_reference()
-    small = identity.load_reference(CONFIGS / refs["small.json"]["reference"]["details"])
-    paper = identity.load_reference(CONFIGS / refs["paper.json"]["reference"]["details"])
-    assert refs["small.json"]["assets"] == refs["paper.json"]["assets"]
-    assert refs["small.json"]["scenes"]["seed"] == refs["paper.json"]["scenes"]["seed"]
-    n = len(small["scene_digests"])
-    assert n == 200 and paper["scene_digests"][:n] == small["scene_digests"]
+    for a, b in (("small.json", "paper.json"), ("agd-small.json", "agd-paper.json")):
+        small = identity.load_reference(CONFIGS / refs[a]["reference"]["details"])
+        paper = identity.load_reference(CONFIGS / refs[b]["reference"]["details"])
+        assert refs[a]["assets"] == refs[b]["assets"], (a, b)
+        assert refs[a]["scenes"]["seed"] == refs[b]["scenes"]["seed"], (a, b)
+        n = len(small["scene_digests"])
+        assert n == 200 and paper["scene_digests"][:n] == small["scene_digests"], (a, b)
 
 
 # --- stable poses: the quasi-static search done in exact arithmetic ------------------------------------
