@@ -20,6 +20,12 @@ HALF_Y = G.FINGER_HALF_Y
 Z0, Z1 = G.FINGER_Z
 
 
+def mesh_triangles(mesh) -> np.ndarray:
+    """(F, 3, 3) a trimesh's triangles, float64: its vertices indexed by its faces (as the scorer reads an
+    asset's stored vertices and faces)."""
+    return np.asarray(mesh.vertices, np.float64)[np.asarray(mesh.faces, np.int64)]
+
+
 def _spread3(x: np.ndarray) -> np.ndarray:
     """Bit i of each 10-bit integer of x moved to bit 3 i (a Morton code's spacing)."""
     x = x & 0x3FF
@@ -79,20 +85,17 @@ class SceneMeshes:
         look at: the decisions are the same)."""
         import trimesh
 
+        objects = list(objects)
         parts = [("table", np.asarray(table_tri, np.float64))]
         for pose, extents in cubes:
             box = np.asarray(trimesh.creation.box(extents=extents).triangles, np.float64)
             parts.append(("cube", detmath.transform(pose, box)))
-        local: list | None = [(body_broad(p[1]), None) for p in parts]
-        for o in objects:
-            tri, pose = np.asarray(o[0], np.float64), o[1]
-            parts.append(("object", detmath.transform(pose, tri)))
-            if local is not None and len(o) > 2:
-                local.append((o[2], np.asarray(pose, np.float64)))
-            else:
-                local = None
+        fixed = len(parts)  # the table and the cubes: their spheres are built from the world triangles
+        parts += [("object", detmath.transform(o[1], np.asarray(o[0], np.float64))) for o in objects]
         out = cls.from_parts(parts)
-        out._local = local
+        if all(len(o) > 2 for o in objects):
+            out._local = [(body_broad(t), None) for _, t in parts[:fixed]]
+            out._local += [(o[2], np.asarray(o[1], np.float64)) for o in objects]
         return out
 
     def _index(self) -> None:

@@ -320,8 +320,7 @@ def _run_learned(
     ck = out / f"{name}.pt"
     st = None
     if pretrained:
-        ck, st = _pretrained(ctx, name, dataset)
-        allow_other_dataset = st.pop("other_identity", False)
+        ck, st, allow_other_dataset = _pretrained(ctx, name, dataset)
     elif not skip_train:
         st = _train(
             name,
@@ -432,7 +431,8 @@ _TRAIN_ONLY = ("steps", "batch_size", "lr", "tiny", "amp", "val_every", "resume"
 
 
 def _pretrained(ctx, name, dataset):
-    """(shipped checkpoint, its training record) for ``--pretrained``; the training options do not apply."""
+    """(shipped checkpoint, its training record, whether it was trained on another dataset: a card
+    carried over to a new benchmark identity) for ``--pretrained``; the training options do not apply."""
     from sixdtg.baselines.shipped import shipped, trained_on
     from sixdtg.dataset import open_dataset
 
@@ -467,14 +467,17 @@ def _pretrained(ctx, name, dataset):
     other = trained_on(card) != ds.benchmark_hash
     if other:
         click.echo(f"note: {card.get('note') or 'trained on dataset ' + trained_on(card)[:12]}")
-    return ck, {
-        "other_identity": other,
-        "trained_on": trained_on(card),
-        "pretrained": ck.name,
-        "sha256": card["sha256"],
-        "config": card["train_config"],
-        "seconds": card["train_seconds"],
-    }
+    return (
+        ck,
+        {
+            "trained_on": trained_on(card),
+            "pretrained": ck.name,
+            "sha256": card["sha256"],
+            "config": card["train_config"],
+            "seconds": card["train_seconds"],
+        },
+        other,
+    )
 
 
 def _cuda_name() -> str:

@@ -16,6 +16,7 @@ from sixdtg.assets.library import AssetLibrary
 from sixdtg.collision import bvh
 from sixdtg.parallel import run_tasks
 from sixdtg.reader import StoreReader
+from sixdtg.scene_meshes import mesh_triangles
 from sixdtg.scenes.config import SceneConfig
 from sixdtg.scenes.stable_poses import stable_poses
 from sixdtg.vocab import vocabulary
@@ -46,7 +47,7 @@ class SceneAsset:
     @functools.cached_property
     def triangles(self) -> np.ndarray:
         """(F, 3, 3) the mesh's triangles, object frame, float64 (as scoring reads them)."""
-        return np.asarray(self.mesh.vertices, np.float64)[np.asarray(self.mesh.faces, np.int64)]
+        return mesh_triangles(self.mesh)
 
     @functools.cached_property
     def broad(self) -> V.BodyBroad:
@@ -68,8 +69,8 @@ def object_closing(mesh: trimesh.Trimesh, grasps: np.ndarray) -> tuple[np.ndarra
     (:func:`sixdtg.verdict.judge_many`, ``closing_only``) of each object-level grasp on its object alone,
     object frame. The scene stage reuses them for every grasp that no other body reaches
     (:mod:`sixdtg.scenes.sweep`)."""
-    tri = np.asarray(mesh.vertices, np.float64)[np.asarray(mesh.faces, np.int64)]
-    v = V.judge_many(V.SceneMeshes.from_parts([("object", tri)]), np.asarray(grasps, np.float64), 0, closing_only=True)
+    meshes = V.SceneMeshes.from_parts([("object", mesh_triangles(mesh))])
+    v = V.judge_many(meshes, np.asarray(grasps, np.float64), 0, closing_only=True)
     return v.reason, v.opening
 
 
